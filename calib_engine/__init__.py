@@ -1,0 +1,1 @@
+"""AccelCal calibration engine: pure numpy/scipy (no Qt, no devices)."""

@@ -1,0 +1,205 @@
+"""The calibration result and its versioned JSON file (the DESIGN.md contract).
+
+``a = matrix @ (raw - offset)`` maps raw readings in ``input_units`` to ``output_units``.
+``covariance`` is the 9x9 covariance of the symmetric-gauge parameters
+[sx, sy, sz, sxy, sxz, syz, bx, by, bz] of that same matrix and offset (so in the file's own
+units), from which the sigma of either gauge follows.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import models
+from .atomic import write_text_atomic
+from .poses import Pose
+
+FORMAT = "accelcal.calibration"
+FORMAT_VERSION = 1
+
+
+class CalibrationFileError(ValueError):
+    """A calibration file that cannot be read: the message says what and where."""
+
+
+@dataclass
+class Calibration:
+    matrix: np.ndarray
+    offset: np.ndarray
+    input_units: str = "g"
+    output_units: str = "g"
+    model: str = "symmetric"
+    covariance: np.ndarray | None = None
+    gravity: float = 1.0  # |a| target in output units (1 for g, local g for m/s^2)
+    lsb_per_g: float | None = None
+    solver: dict = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
+    poses: list[Pose] = field(default_factory=list)
+    device: dict = field(default_factory=dict)
+    created: str = ""
+    source: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.matrix = np.asarray(self.matrix, dtype=float)
+        self.offset = np.asarray(self.offset, dtype=float)
+        if self.covariance is not None:
+            self.covariance = np.asarray(self.covariance, dtype=float)
+        if not self.created:
+            self.created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+    # -- the two gauges -------------------------------------------------------------------
+    def in_model(self, model: str) -> "Calibration":
+        """The same calibration with its matrix in the ``symmetric`` or ``upper-triangular`` gauge."""
+        if model == "symmetric":
+            m = models.to_symmetric(self.matrix)
+        elif model == "upper-triangular":
+            m = models.to_upper(self.matrix)
+        else:
+            raise ValueError(f"unknown model {model!r}: use 'symmetric' or 'upper-triangular'")
+        out = Calibration(**{**self.__dict__, "matrix": m, "model": model})
+        return out
+
+    def theta(self) -> np.ndarray:
+        """Symmetric-gauge parameter vector [sx, sy, sz, sxy, sxz, syz, bx, by, bz]."""
+        return models.sb_to_theta(models.to_symmetric(self.matrix), self.offset)
+
+    def params(self, model: str | None = None) -> dict[str, float]:
+        model = model or self.model
+        th = self.theta()
+        if model == "symmetric":
+            return dict(zip(models.PARAM_NAMES, map(float, th)))
+        vec = models.upper_to_vector(models.to_upper(self.matrix), self.offset)
+        return dict(zip(models.UPPER_PARAM_NAMES, map(float, vec)))
+
+    def param_covariance(self, model: str | None = None) -> np.ndarray | None:
+        if self.covariance is None:
+            return None
+        jac = models.gauge_jacobian(self.theta(), model or self.model)
+        return jac @ self.covariance @ jac.T
+
+    def sigma(self, model: str | None = None) -> dict[str, float]:
+        cov = self.param_covariance(model)
+        if cov is None:
+            return {}
+        names = models.PARAM_NAMES if (model or self.model) == "symmetric" else models.UPPER_PARAM_NAMES
+        return dict(zip(names, map(float, np.sqrt(np.clip(np.diag(cov), 0, None)))))
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        return models.apply(self.matrix, self.offset, raw)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.quality.get("pass", False))
+
+    # -- JSON -------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        d = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "matrix": self.matrix.tolist(),
+            "offset": self.offset.tolist(),
+            "input_units": self.input_units,
+            "output_units": self.output_units,
+            "model": self.model,
+            "gravity": float(self.gravity),
+            "lsb_per_g": self.lsb_per_g,
+            "params": self.params(),
+            "sigma": self.sigma(),
+            "covariance": None if self.covariance is None else self.covariance.tolist(),
+            "solver": self.solver,
+            "quality": self.quality,
+            "poses": [p.to_dict() for p in self.poses],
+            "device": self.device,
+            "created": self.created,
+            "source": self.source,
+        }
+        if self.extra:
+            d["extra"] = self.extra
+        return _jsonable(d)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the calibration JSON atomically."""
+        return write_text_atomic(path, self.to_json())
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "calibration") -> "Calibration":
+        if not isinstance(d, dict):
+            raise CalibrationFileError(f"{where}: top level must be a JSON object")
+        if d.get("format") != FORMAT:
+            raise CalibrationFileError(f"{where}: 'format' is {d.get('format')!r}, expected {FORMAT!r}")
+        version = d.get("format_version")
+        if not isinstance(version, int):
+            raise CalibrationFileError(f"{where}: 'format_version' missing or not an integer")
+        if version > FORMAT_VERSION:
+            raise CalibrationFileError(
+                f"{where}: format_version {version} is newer than this AccelCal reads "
+                f"({FORMAT_VERSION}); upgrade AccelCal to read it"
+            )
+        for key in ("matrix", "offset"):
+            if key not in d:
+                raise CalibrationFileError(f"{where}: missing required key {key!r}")
+        matrix = np.asarray(d["matrix"], dtype=float)
+        offset = np.asarray(d["offset"], dtype=float)
+        if matrix.shape != (3, 3):
+            raise CalibrationFileError(f"{where}: 'matrix' must be 3x3, got shape {matrix.shape}")
+        if offset.shape != (3,):
+            raise CalibrationFileError(f"{where}: 'offset' must have 3 numbers, got shape {offset.shape}")
+        cov = d.get("covariance")
+        return cls(
+            matrix=matrix,
+            offset=offset,
+            input_units=d.get("input_units", "g"),
+            output_units=d.get("output_units", "g"),
+            model=d.get("model", "symmetric"),
+            covariance=None if cov is None else np.asarray(cov, float),
+            gravity=float(d.get("gravity", 1.0)),
+            lsb_per_g=d.get("lsb_per_g"),
+            solver=d.get("solver", {}),
+            quality=d.get("quality", {}),
+            poses=[Pose.from_dict(p) for p in d.get("poses", [])],
+            device=d.get("device", {}),
+            created=d.get("created", ""),
+            source=d.get("source", {}),
+            extra=d.get("extra", {}),
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Calibration":
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise CalibrationFileError(f"{path}: cannot read: {e.strerror or e}") from e
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise CalibrationFileError(f"{path}: line {e.lineno} column {e.colno}: not valid JSON ({e.msg})") from e
+        return cls.from_dict(d, where=str(path))
+
+
+def _jsonable(obj):
+    """Numpy scalars/arrays -> plain Python, NaN/inf -> None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if np.isfinite(v) else None
+    return obj

@@ -1,0 +1,65 @@
+"""A recording: timestamped raw accelerometer samples and what is known about their units."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Standard gravity, used wherever the source gives no local value.
+STANDARD_GRAVITY = 9.80665
+
+UNITS = ("g", "m/s^2", "counts")
+
+
+@dataclass
+class Recording:
+    """Samples ``acc`` (n, 3) at times ``t`` (n,) seconds, in ``units`` ("g", "m/s^2", "counts").
+
+    ``lsb_per_g`` converts counts to g when known; ``gravity`` is the local gravity in m/s^2
+    that the recording's site had (it sets the target |a| for m/s^2 outputs).
+    ``metadata`` holds the session file's ``# key: value`` lines; ``columns`` any further
+    columns by name (e.g. gyro), ``temp`` the temperature column if there was one.
+    """
+
+    t: np.ndarray
+    acc: np.ndarray
+    units: str = "g"
+    lsb_per_g: float | None = None
+    gravity: float = STANDARD_GRAVITY
+    temp: np.ndarray | None = None
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    metadata: dict[str, str] = field(default_factory=dict)
+    source: str | None = None
+    sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, dtype=float)
+        self.acc = np.asarray(self.acc, dtype=float)
+        if self.acc.ndim != 2 or self.acc.shape[1] != 3:
+            raise ValueError(f"acc must have shape (n, 3), got {self.acc.shape}")
+        if len(self.t) != len(self.acc):
+            raise ValueError(f"t has {len(self.t)} rows but acc has {len(self.acc)}")
+        if self.units not in UNITS:
+            raise ValueError(f"units must be one of {UNITS}, got {self.units!r}")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sample rate (0 when there are fewer than two samples)."""
+        if len(self.t) < 2:
+            return 0.0
+        dt = np.median(np.diff(self.t))
+        return float(1.0 / dt) if dt > 0 else 0.0
+
+    def nominal_g(self) -> float:
+        """The magnitude of 1 g in this recording's units (for normalising before a fit)."""
+        if self.units == "g":
+            return 1.0
+        if self.units == "m/s^2":
+            return float(self.gravity)
+        if self.lsb_per_g:
+            return float(self.lsb_per_g)
+        return float("nan")  # counts of unknown scale: the fit finds it

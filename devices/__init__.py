@@ -1,0 +1,1 @@
+"""AccelCal device layer: transports, frame parsers, simulator, recording (no Qt)."""
