@@ -1,0 +1,65 @@
+"""The ``accelcal`` command line. Qt-free: only ``accelcal gui`` imports the GUI, lazily.
+
+Each group of subcommands lives in its own ``app.cli_*`` module exposing
+``register(subparsers)``; every subcommand sets ``func(args) -> exit status``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from importlib import metadata
+
+from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, InputError
+
+# Subcommand modules, in the order their commands appear in --help.
+COMMAND_MODULES: tuple[str, ...] = (
+    "app.cli_calibrate",
+)
+
+
+def version() -> str:
+    try:
+        return metadata.version("accelcal")
+    except metadata.PackageNotFoundError:  # running from a source tree that was never installed
+        return "0+unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="accelcal",
+        description="Field calibration of MEMS accelerometers: record, detect rests, solve, export.",
+    )
+    parser.add_argument("--version", action="version", version=f"accelcal {version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse exits 2 on bad usage, 0 on --help/--version
+        return int(e.code or 0)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.func(args))
+    except CalibrationError as e:
+        print(f"accelcal: could not calibrate: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    except InputError as e:
+        print(f"accelcal: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("accelcal: interrupted", file=sys.stderr)
+        return 130
+
+
+def gui_main() -> int:
+    """Entry point of ``accelcal-gui``."""
+    return main(["gui", *sys.argv[1:]])
