@@ -1,0 +1,47 @@
+"""Fisher information and the Cramer-Rao bound of the 9-parameter calibration.
+
+Model: ybar_k = b + S^-1 g_k + e_k, e_k ~ N(0, Sigma_k), g_k an unknown unit vector (the pose's
+gravity direction, 2 nuisance parameters each). Eliminating g_k (Schur complement) leaves, per
+pose, the information carried by the one direction orthogonal to the tangent plane of the
+ellipsoid: ``J_k^T J_k / sigma_k^2`` with J_k = d r_k / d theta and sigma_k^2 the propagated
+residual variance (see residuals.py). So J^T W J evaluated at the true parameters *is* the
+Fisher information, and a GNLS estimator whose weights converge to 1/sigma_k^2 attains the bound.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .models import theta_to_sb
+from .residuals import residual_variances, residuals_and_jacobian
+
+
+def information_matrix(theta: np.ndarray, means: np.ndarray, mean_covs: np.ndarray) -> np.ndarray:
+    """Fisher information (9, 9) of theta from poses with these means and mean covariances.
+
+    ``means`` may be the noise-free readings at the true theta (for a bound) or measured means
+    (for the estimate's own information); only the directions they imply matter.
+    """
+    means = np.asarray(means, dtype=float)
+    _, jac, _ = residuals_and_jacobian(theta, means)
+    var = residual_variances(theta, means, np.asarray(mean_covs, dtype=float))
+    return (jac / var[:, None]).T @ jac
+
+
+def crlb(theta: np.ndarray, means: np.ndarray, mean_covs: np.ndarray) -> np.ndarray:
+    """Cramer-Rao bound: the smallest covariance (9, 9) any unbiased estimator of theta can have.
+
+    Raises numpy.linalg.LinAlgError when the poses cannot identify all nine parameters.
+    """
+    info = information_matrix(theta, means, mean_covs)
+    if np.linalg.matrix_rank(info, tol=1e-12 * np.abs(info).max()) < 9:
+        raise np.linalg.LinAlgError("Fisher information is singular: the poses do not identify all 9 parameters")
+    return np.linalg.inv(info)
+
+
+def ideal_means(theta: np.ndarray, directions: np.ndarray, gravity: float = 1.0) -> np.ndarray:
+    """The noise-free raw means ybar_k = b + S^-1 (gravity * g_k) a sensor with theta reads."""
+    s, b = theta_to_sb(theta)
+    d = np.asarray(directions, dtype=float)
+    d = d / np.linalg.norm(d, axis=1)[:, None]
+    return np.linalg.solve(s, (gravity * d).T).T + b
