@@ -1,0 +1,199 @@
+"""One calibration, end to end: rests -> identifiability -> solve -> outliers -> gates -> Calibration.
+
+The CLI, batch mode and the GUI all call ``calibrate_recording`` (a whole recording) or
+``calibrate_poses`` (rests already found, e.g. live), so a result never depends on which tool
+produced it. Units: the fit maps raw input units to output units; the target |a| is 1 g in
+output units (1 for "g", the local gravity for "m/s^2").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quality
+from .calibration import Calibration
+from .errors import CalibrationError
+from .models import to_symmetric, to_upper
+from .poses import Pose, stack
+from .recording import STANDARD_GRAVITY, Recording
+from .solvers import METHODS, SolveResult, solve
+
+
+@dataclass
+class CalibrateOptions:
+    """What to solve and how to judge it. ``output_units`` None: g, or m/s^2 for m/s^2 input."""
+
+    solver: str = "gnls"
+    output_units: str | None = None
+    model: str = "symmetric"  # gauge of the matrix written to the file
+    gates: quality.Gates = field(default_factory=quality.Gates)
+    refit_without_outliers: bool = False
+    nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
+    detector: object | None = None  # calib_engine.detection config; None: its defaults
+    device: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.solver not in METHODS:
+            raise ValueError(f"unknown solver {self.solver!r}: choose one of {', '.join(METHODS)}")
+        if self.output_units not in (None, "g", "m/s^2"):
+            raise ValueError(f"output units must be 'g' or 'm/s^2', got {self.output_units!r}")
+        if self.model not in ("symmetric", "upper-triangular"):
+            raise ValueError(f"model must be 'symmetric' or 'upper-triangular', got {self.model!r}")
+
+
+def _input_scale(units: str, lsb_per_g: float | None, gravity: float) -> float | None:
+    """One g in input units, or None for counts of unknown scale."""
+    if units == "g":
+        return 1.0
+    if units == "m/s^2":
+        return gravity
+    return float(lsb_per_g) if lsb_per_g else None
+
+
+def _rough_directions(means: np.ndarray, input_scale: float | None, nominal_offset) -> np.ndarray:
+    """Gravity directions good enough to judge coverage before any fit (bias << 1 g)."""
+    if nominal_offset is not None:
+        centre = np.asarray(nominal_offset, float)
+    elif input_scale is None:  # counts of unknown offset: the middle of the range the rests span
+        centre = 0.5 * (means.max(axis=0) + means.min(axis=0))
+    else:
+        centre = np.zeros(3)
+    return quality.unit(means - centre)
+
+
+def calibrate_poses(
+    poses: list[Pose],
+    input_units: str = "g",
+    lsb_per_g: float | None = None,
+    gravity: float = STANDARD_GRAVITY,
+    opts: CalibrateOptions | None = None,
+) -> Calibration:
+    """Calibrate from rests; raise CalibrationError when the rests cannot determine the result."""
+    opts = opts or CalibrateOptions()
+    used = [p for p in poses if p.enabled]
+    means, covs = stack(used)
+    in_scale = _input_scale(input_units, lsb_per_g, gravity)
+    if len(used) == 0:
+        raise CalibrationError(
+            "no rests found in the recording",
+            advice="hold the sensor still for a few seconds in each orientation, then turn it",
+        )
+    directions = _rough_directions(means, in_scale, opts.nominal_offset)
+    coverage = quality.check_identifiable(directions)
+
+    output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")
+    out_g = gravity if output_units == "m/s^2" else 1.0
+    have_covs = bool(np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0))
+    result = solve(means, covs if have_covs else None, method=opts.solver, gravity=out_g)
+    if not result.converged:
+        raise CalibrationError(
+            f"the {opts.solver} solver did not converge in {result.iterations} iterations ({result.message})",
+            advice="check the rests for motion, or try another solver (--solver lm)",
+        )
+    conditioning = quality.check_conditioning(result)
+    flagged = quality.outliers(result)
+    removed: list[int] = []
+    if opts.refit_without_outliers and len(flagged):
+        removed = [int(i) for i in flagged]
+        keep = np.setdiff1d(np.arange(len(used)), flagged)
+        quality.check_identifiable(directions[keep])
+        result = solve(means[keep], covs[keep] if have_covs else None, method=opts.solver, gravity=out_g,
+                       init=result.theta)
+        conditioning = quality.check_conditioning(result)
+        for i in removed:
+            used[i].enabled = False
+        flagged = np.zeros(0, dtype=int)
+
+    checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset)
+    fitted = [p for p in used if p.enabled]
+    matrix = to_symmetric(result.matrix) if opts.model == "symmetric" else to_upper(result.matrix)
+    qual = {
+        "poses": len(fitted),
+        "rms_residual": result.rms,
+        "chi2_dof": result.chi2_dof,
+        "pass": all(c["pass"] for c in checks),
+        "checks": checks,
+        "residuals": result.residuals.tolist(),
+        "normalized_residuals": result.normalized_residuals.tolist() if have_covs else None,
+        "outliers": [int(i) for i in flagged],
+        "removed_outliers": removed,
+        "rms_residual_before": _rms_before(means, in_scale, out_g, opts.nominal_offset),
+        "identifiability": {**coverage, **conditioning},
+        "gates": opts.gates.to_dict(),
+    }
+    return Calibration(
+        matrix=matrix,
+        offset=result.offset,
+        input_units=input_units,
+        output_units=output_units,
+        model=opts.model,
+        covariance=result.cov,
+        gravity=out_g,
+        lsb_per_g=lsb_per_g,
+        solver=solver_summary(result),
+        quality=qual,
+        poses=poses,
+        device=dict(opts.device),
+    )
+
+
+def solver_summary(result: SolveResult) -> dict:
+    return {
+        "name": result.method,
+        "iterations": result.iterations,
+        "converged": result.converged,
+        "message": result.message,
+        "history": list(result.history),
+        "seconds": result.seconds,
+    }
+
+
+def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal_offset) -> float | None:
+    """RMS of |y| - g with the nominal calibration (for "before/after" in reports)."""
+    if in_scale is None:
+        return None
+    off = np.zeros(3) if nominal_offset is None else np.asarray(nominal_offset, float)
+    norms = np.linalg.norm(means - off, axis=1) / in_scale * out_g
+    return float(np.sqrt(np.mean((norms - out_g) ** 2)))
+
+
+def detect(rec: Recording, opts: CalibrateOptions):
+    """Offline rest detection with the options' detector configuration."""
+    from .detection import detect_offline
+
+    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp) if opts.detector else detect_offline(
+        rec.t, rec.acc, temp=rec.temp
+    )
+
+
+def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) -> Calibration:
+    """Detect the rests of a whole recording and calibrate from them."""
+    opts = opts or CalibrateOptions()
+    if len(rec) < 2:
+        raise CalibrationError(f"the recording has {len(rec)} samples", advice="record for longer")
+    detection = detect(rec, opts)
+    try:
+        cal = calibrate_poses(detection.poses, rec.units, rec.lsb_per_g, rec.gravity, opts)
+    except CalibrationError as e:
+        e.details.setdefault("detection", detection_summary(detection))
+        raise
+    cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
+    cal.extra["detection"] = detection_summary(detection)
+    if not cal.device and rec.metadata.get("device"):
+        cal.device = {"id": rec.metadata["device"]}
+    return cal
+
+
+def detection_summary(detection) -> dict:
+    keys = ("multiplier", "threshold", "noise_floor", "window")
+    return {k: _plain(getattr(detection, k)) for k in keys if hasattr(detection, k)}
+
+
+def _plain(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v

@@ -1,0 +1,268 @@
+"""Can these poses determine the calibration, and is the result good enough to use?
+
+Two kinds of judgement, kept apart because they lead to different exit statuses:
+
+* identifiability (before numbers are shown): fewer than 9 distinct directions, only the six box
+  faces, or every direction in one hemisphere leave some parameters unknowable. Then
+  ``check_identifiable`` raises CalibrationError naming those parameters and the pose to add;
+  a numerically singular normal matrix after the solve is caught the same way.
+* quality gates (after a solve): scale, cross-axis and bias within plausible limits, enough
+  poses, residual and every parameter's sigma below a limit. Each check says its value, limit
+  and, when it fails, why and what to do. A failed gate is exit status 3, not 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from .errors import CalibrationError
+from .models import PARAM_NAMES, theta_to_sb
+from .solvers import SolveResult
+
+DISTINCT_ANGLE_DEG = 10.0  # directions closer than this count as one
+BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"
+HEMISPHERE_MARGIN = np.sin(np.radians(5.0))  # all directions 5 deg inside one half-space
+MAX_CONDITION = 1e10
+OUTLIER_SIGMA = 4.0
+
+AXES = ("X", "Y", "Z")
+
+
+@dataclass
+class Gates:
+    """Pass/fail limits; the defaults suit a consumer MEMS part (MPU-6050, LIS3DH, BMI160)."""
+
+    min_poses: int = 12
+    max_scale_error: float = 0.10  # |s_ii - 1| on the nominal scale
+    max_cross_axis: float = 0.05  # |s_ij| relative to the diagonal
+    max_bias_g: float = 0.2  # |S (b - nominal_offset)| in g
+    max_rms_residual_g: float = 0.01  # RMS of |a| - g, in g
+    max_sigma_scale: float = 2e-3  # sigma of scale and cross-axis terms, relative
+    max_sigma_bias_g: float = 5e-3  # sigma of each bias, in g
+    max_chi2_dof: float | None = None  # off by default: the noise model of hand-held rests is rough
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# -- direction analysis ------------------------------------------------------------------------
+def unit(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def distinct_directions(directions: np.ndarray, angle_deg: float = DISTINCT_ANGLE_DEG) -> np.ndarray:
+    """Representatives of the directions, greedily merging those within ``angle_deg`` of one kept."""
+    cos_min = np.cos(np.radians(angle_deg))
+    kept: list[np.ndarray] = []
+    for d in unit(directions):
+        if all(float(d @ k) < cos_min for k in kept):
+            kept.append(d)
+    return np.array(kept).reshape(-1, 3)
+
+
+def box_faces_only(directions: np.ndarray, angle_deg: float = BOX_FACE_ANGLE_DEG) -> bool:
+    """True when every direction lies within ``angle_deg`` of one of the six +-axis directions."""
+    d = unit(directions)
+    return bool(np.all(np.max(np.abs(d), axis=1) >= np.cos(np.radians(angle_deg))))
+
+
+def hemisphere_axis(directions: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """The axis n of the largest margin m with n . d_k >= m for all k (LP; |n_i| <= 1).
+
+    Returns (n normalised, angular margin in radians) when all directions fit strictly inside
+    one hemisphere, else (None, margin <= 0).
+    """
+    d = unit(directions)
+    # variables: n (3), m; maximise m subject to -d_k . n + m <= 0, -1 <= n_i <= 1
+    res = linprog(
+        c=[0, 0, 0, -1],
+        A_ub=np.column_stack([-d, np.ones(len(d))]),
+        b_ub=np.zeros(len(d)),
+        bounds=[(-1, 1)] * 3 + [(None, 1)],
+        method="highs",
+    )
+    if not res.success:
+        return None, 0.0
+    n = res.x[:3]
+    norm = np.linalg.norm(n)
+    if norm == 0:
+        return None, 0.0
+    margin = float(np.min(d @ (n / norm)))
+    return (n / norm if margin > HEMISPHERE_MARGIN else None), float(np.arcsin(np.clip(margin, -1, 1)))
+
+
+def scatter_eigenvalues(directions: np.ndarray) -> np.ndarray:
+    """Eigenvalues (ascending) of the scatter (1/K) sum d d^T: near 1/3 each for a good spread."""
+    d = unit(directions)
+    return np.linalg.eigvalsh(d.T @ d / len(d))
+
+
+def describe_direction(d: np.ndarray) -> str:
+    """The pose in words: which sensor axes point up (the direction gravity is read along)."""
+    d = unit(d)
+    parts = [f"{'+' if v > 0 else '-'}{AXES[i]}" for i, v in enumerate(d) if abs(v) >= 0.3]
+    if len(parts) == 1:
+        return f"{parts[0]} pointing up"
+    return " and ".join(parts) + f" tilted up together (reading about {np.round(d, 2).tolist()} g)"
+
+
+def analyse_directions(directions: np.ndarray) -> dict:
+    """Numbers for the report: distinct count, scatter eigenvalues, hemisphere, box faces."""
+    d = unit(directions)
+    axis, margin = hemisphere_axis(d)
+    distinct = distinct_directions(d)
+    return {
+        "poses": int(len(d)),
+        "distinct_directions": int(len(distinct)),
+        "scatter_eigenvalues": scatter_eigenvalues(d).tolist(),
+        "box_faces_only": box_faces_only(d),
+        "one_hemisphere": axis is not None,
+        "hemisphere_axis": None if axis is None else axis.tolist(),
+        "hemisphere_margin_deg": float(np.degrees(margin)),
+        "axes_seen": {f"{s}{a}": bool(np.any(s_ * d[:, i] > 0.5)) for i, a in enumerate(AXES) for s, s_ in (("+", 1), ("-", -1))},
+    }
+
+
+def check_identifiable(directions: np.ndarray) -> dict:
+    """Raise CalibrationError when these pose directions cannot determine all nine parameters."""
+    info = analyse_directions(directions)
+    missing_faces = [k for k, seen in info["axes_seen"].items() if not seen]
+    if info["poses"] and info["box_faces_only"]:
+        raise CalibrationError(
+            f"all {info['poses']} poses are box faces ({info['distinct_directions']} distinct directions, each "
+            f"within {BOX_FACE_ANGLE_DEG:.0f} deg of an axis): they never identify the cross-axis terms "
+            "sxy, sxz, syz (only the 6 scales and biases of a reduced model)",
+            advice="add tilted rests between the faces, e.g. "
+            + describe_direction(np.array([1.0, 1.0, 1.0]))
+            + ", and at least 9 well-spread directions in all",
+            details=info,
+        )
+    if info["distinct_directions"] < 9:
+        raise CalibrationError(
+            f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
+            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the 9 parameters need at least 9 "
+            "well-spread directions",
+            advice="add rests in new orientations"
+            + (f", starting with {', '.join(missing_faces)} pointing up" if missing_faces else "")
+            + "; 12 or more directions spread over the whole sphere give a good fit",
+            details=info,
+        )
+    if info["one_hemisphere"]:
+        axis = np.asarray(info["hemisphere_axis"])
+        worst = int(np.argmax(np.abs(axis)))
+        raise CalibrationError(
+            f"every pose lies in one hemisphere (all directions at least {info['hemisphere_margin_deg']:.0f} deg to "
+            f"the side of {describe_direction(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
+            f"separated from its scale s{AXES[worst].lower()}{AXES[worst].lower()}",
+            advice=f"add rests in the other hemisphere, e.g. {describe_direction(-axis)}",
+            details=info,
+        )
+    return info
+
+
+def check_conditioning(result: SolveResult) -> dict:
+    """Rank and condition of J^T W J; raise when some parameter combination is not determined."""
+    normal = result.normal_matrix
+    w, v = np.linalg.eigh(normal)
+    cond = float(w[-1] / w[0]) if w[0] > 0 else float("inf")
+    rank = int(np.sum(w > w[-1] * 1e-12))
+    out = {"rank": rank, "condition": cond}
+    if rank < 9 or cond > MAX_CONDITION:
+        weak = v[:, 0]
+        names = [PARAM_NAMES[i] for i in np.argsort(-np.abs(weak))[:3] if abs(weak[i]) > 0.3]
+        raise CalibrationError(
+            f"the poses do not determine every parameter: the normal matrix has rank {rank} of 9 and condition "
+            f"{cond:.3g} (limit {MAX_CONDITION:.0g}); the combination of {', '.join(names)} is not known",
+            advice="add rests in orientations not yet covered (see the coverage map / guidance)",
+            details=out,
+        )
+    return out
+
+
+# -- outliers and gates ----------------------------------------------------------------------
+def outliers(result: SolveResult, limit: float = OUTLIER_SIGMA) -> np.ndarray:
+    """Indices of poses whose residual is more than ``limit`` times its expected spread.
+
+    The expected spread is sigma_k when pose covariances are known, scaled up to the fit's
+    own robust scatter (1.4826 MAD of the normalised residuals) when that is larger, so that a
+    generally rough noise model does not flag every pose.
+    """
+    z = result.normalized_residuals if np.all(np.isfinite(result.sigma_r)) else result.residuals
+    scale = max(1.4826 * float(np.median(np.abs(z - np.median(z)))), 1.0 if np.all(np.isfinite(result.sigma_r)) else 0.0)
+    if scale == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(np.abs(z) > limit * scale)
+
+
+def _check(name: str, value: float, limit: float, ok: bool, reason: str, advice: str) -> dict:
+    return {
+        "name": name,
+        "value": float(value),
+        "limit": float(limit),
+        "pass": bool(ok),
+        "reason": "" if ok else reason,
+        "advice": "" if ok else advice,
+    }
+
+
+def evaluate_gates(
+    result: SolveResult,
+    gates: Gates,
+    input_scale: float | None,
+    output_g: float,
+    nominal_offset: np.ndarray | None = None,
+) -> list[dict]:
+    """Every gate's value, limit and verdict.
+
+    ``input_scale`` is one g in input units (None for counts of unknown LSB/g: the scale gate is
+    then not applied); ``output_g`` is one g in output units; biases are judged as the error
+    they cause, |S (b - nominal_offset)| in g.
+    """
+    s, b = theta_to_sb(result.theta)
+    off = np.zeros(3) if nominal_offset is None else np.asarray(nominal_offset, float)
+    checks = []
+    k = len(result.residuals)
+    checks.append(_check("poses", k, gates.min_poses, k >= gates.min_poses,
+                         f"{k} poses, fewer than the {gates.min_poses} required",
+                         "collect more rests in new orientations"))
+    diag = np.diag(s)
+    if input_scale is not None:
+        scale = diag * input_scale / output_g
+        err = np.abs(scale - 1.0)
+        worst = int(np.argmax(err))
+        checks.append(_check("scale_error", err[worst], gates.max_scale_error, err[worst] <= gates.max_scale_error,
+                             f"scale s{'xyz'[worst] * 2} is {scale[worst]:.4f}, {100 * err[worst]:.1f} % from nominal",
+                             "check the input units / lsb_per_g, or the part is damaged"))
+    cross = np.array([s[0, 1] / np.sqrt(diag[0] * diag[1]), s[0, 2] / np.sqrt(diag[0] * diag[2]), s[1, 2] / np.sqrt(diag[1] * diag[2])])
+    worst = int(np.argmax(np.abs(cross)))
+    checks.append(_check("cross_axis", abs(cross[worst]), gates.max_cross_axis, abs(cross[worst]) <= gates.max_cross_axis,
+                         f"cross-axis term {PARAM_NAMES[3 + worst]} is {100 * cross[worst]:.2f} % of the scale",
+                         "check that the sensor is mounted square and the axes are wired as declared"))
+    bias_g = np.abs(s @ (b - off)) / output_g
+    worst = int(np.argmax(bias_g))
+    checks.append(_check("bias", bias_g[worst], gates.max_bias_g, bias_g[worst] <= gates.max_bias_g,
+                         f"bias on {AXES[worst]} causes {bias_g[worst]:.3f} g of error",
+                         "check the units and nominal offset (an unsigned ADC needs --nominal-offset, e.g. 32768)"))
+    rms_g = result.rms / output_g
+    checks.append(_check("rms_residual", rms_g, gates.max_rms_residual_g, rms_g <= gates.max_rms_residual_g,
+                         f"RMS of |a| - g after calibration is {1000 * rms_g:.2f} mg",
+                         "some rests were not still (remove them) or the sensor moved during a rest"))
+    sig_scale = result.sigma[:6] / np.r_[diag, np.sqrt(diag[[0, 0, 1]] * diag[[1, 2, 2]])]
+    worst = int(np.argmax(sig_scale))
+    checks.append(_check("sigma_scale", sig_scale[worst], gates.max_sigma_scale, sig_scale[worst] <= gates.max_sigma_scale,
+                         f"sigma of {PARAM_NAMES[worst]} is {100 * sig_scale[worst]:.3f} % of the scale",
+                         "add rests in well-spread orientations or hold each rest longer"))
+    sig_b = np.abs(s @ np.diag(result.sigma[6:9])).max(axis=0) / output_g
+    worst = int(np.argmax(sig_b))
+    checks.append(_check("sigma_bias", sig_b[worst], gates.max_sigma_bias_g, sig_b[worst] <= gates.max_sigma_bias_g,
+                         f"sigma of b{'xyz'[worst]} is {1000 * sig_b[worst]:.2f} mg",
+                         f"add rests with {AXES[worst]} pointing up and down"))
+    if gates.max_chi2_dof is not None and np.isfinite(result.chi2_dof):
+        checks.append(_check("chi2_dof", result.chi2_dof, gates.max_chi2_dof, result.chi2_dof <= gates.max_chi2_dof,
+                             f"chi2/dof is {result.chi2_dof:.2f}: the fit is worse than the rest noise explains",
+                             "remove outlier rests or check for temperature drift"))
+    return checks
