@@ -79,7 +79,9 @@ def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     """
     x, y, z = means.T
     design = np.column_stack([x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z])
-    coef, *_ = np.linalg.lstsq(design, np.ones(len(means)), rcond=None)
+    coef, _, rank, _ = np.linalg.lstsq(design, np.ones(len(means)), rcond=None)
+    if rank < 9:
+        return None
     a = np.array([[coef[0], coef[3], coef[4]], [coef[3], coef[1], coef[5]], [coef[4], coef[5], coef[2]]])
     p = coef[6:9]
     try:
@@ -205,8 +207,8 @@ def solve(
             accepted = cost_t <= cost
             step = alpha * step
         else:
-            if lam is None:
-                lam = 1e-3 * float(np.max(jtj_diag))
+            if lam is None:  # dimensionless: the damping is lam * diag(J^T W J) (Marquardt scaling)
+                lam = 1e-3
             step = _solve_normal(jw, rw, lam * jtj_diag)
             trial = theta + step
             r_t = residuals_and_jacobian(trial, y)[0]

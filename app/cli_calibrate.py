@@ -1,0 +1,218 @@
+"""``accelcal calibrate`` (a session file or a live device URL) and ``accelcal apply``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from calib_engine import quality
+from calib_engine.calibration import Calibration, CalibrationFileError
+from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
+from calib_engine.gravity import normal_gravity
+from calib_engine.pipeline import CalibrateOptions, calibrate_recording
+from calib_engine.recording import Recording
+from calib_engine.solvers import METHODS
+from calib_engine.summary import format_summary
+
+LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
+
+
+def add_input_options(p: argparse.ArgumentParser) -> None:
+    """Options that say how to read a recording (shared with batch)."""
+    g = p.add_argument_group("reading the recording")
+    g.add_argument("--columns", help="the three acceleration columns, by name or 0-based index: ax,ay,az or 1,2,3")
+    g.add_argument("--time-column", help="the time column by name or index (default: detected)")
+    g.add_argument("--units", choices=("g", "m/s^2", "counts"), help="units of the acceleration columns (default: from the file, else g)")
+    g.add_argument("--lsb-per-g", type=float, help="counts per g, for --units counts")
+    g.add_argument("--delimiter", help="column separator (default: detected)")
+    g.add_argument("--rate", type=float, help="sample rate in Hz when the file has no time column")
+    grav = g.add_mutually_exclusive_group()
+    grav.add_argument("--gravity", type=float, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
+    grav.add_argument("--latitude", type=float, help="compute local gravity from latitude (deg) and --height")
+    g.add_argument("--height", type=float, default=0.0, help="height in metres, with --latitude")
+
+
+def add_solve_options(p: argparse.ArgumentParser) -> None:
+    """Options of the solve and its gates (shared with batch)."""
+    g = p.add_argument_group("solving")
+    g.add_argument("--solver", choices=METHODS, default="gnls", help="gnls (default), lm or gn")
+    g.add_argument("--model", choices=("symmetric", "upper-triangular"), default="symmetric",
+                   help="gauge of the matrix written to the file")
+    g.add_argument("--output-units", choices=("g", "m/s^2"), help="units of the calibrated output")
+    g.add_argument("--nominal-offset", help="x,y,z raw reading of zero g (an unsigned ADC: 32768,32768,32768)")
+    g.add_argument("--refit-without-outliers", action="store_true", help="drop rests flagged as outliers and fit again")
+    g.add_argument("--min-rest", type=float, help="shortest rest to use, seconds")
+    d = quality.Gates()
+    gates = p.add_argument_group("quality gates")
+    gates.add_argument("--min-poses", type=int, default=d.min_poses)
+    gates.add_argument("--max-scale-error", type=float, default=d.max_scale_error, help="|s - 1|, fraction")
+    gates.add_argument("--max-cross-axis", type=float, default=d.max_cross_axis, help="fraction of the scale")
+    gates.add_argument("--max-bias", type=float, default=d.max_bias_g, help="g")
+    gates.add_argument("--max-rms", type=float, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
+    gates.add_argument("--max-sigma-scale", type=float, default=d.max_sigma_scale, help="fraction")
+    gates.add_argument("--max-sigma-bias", type=float, default=d.max_sigma_bias_g, help="g")
+    gates.add_argument("--max-chi2-dof", type=float, default=None)
+
+
+def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{option} {text!r}: expected three numbers separated by commas") from None
+    if len(vals) == 1:
+        vals = vals * 3
+    if len(vals) != 3:
+        raise InputError(f"{option} {text!r}: expected three numbers separated by commas")
+    return vals  # type: ignore[return-value]
+
+
+def gravity_from_args(args: argparse.Namespace) -> float | None:
+    if getattr(args, "latitude", None) is not None:
+        try:
+            return normal_gravity(args.latitude, args.height)
+        except ValueError as e:
+            raise InputError(f"--latitude: {e}") from None
+    return getattr(args, "gravity", None)
+
+
+def options_from_args(args: argparse.Namespace) -> CalibrateOptions:
+    gates = quality.Gates(
+        min_poses=args.min_poses,
+        max_scale_error=args.max_scale_error,
+        max_cross_axis=args.max_cross_axis,
+        max_bias_g=args.max_bias,
+        max_rms_residual_g=args.max_rms,
+        max_sigma_scale=args.max_sigma_scale,
+        max_sigma_bias_g=args.max_sigma_bias,
+        max_chi2_dof=args.max_chi2_dof,
+    )
+    detector = None
+    if args.min_rest is not None:
+        from calib_engine.detection import DetectorConfig
+
+        detector = DetectorConfig(min_rest_s=args.min_rest)
+    return CalibrateOptions(
+        solver=args.solver,
+        output_units=args.output_units,
+        model=args.model,
+        gates=gates,
+        refit_without_outliers=args.refit_without_outliers,
+        nominal_offset=_triple(args.nominal_offset, "--nominal-offset"),
+        detector=detector,
+    )
+
+
+def _columns(text: str | None):
+    if text is None:
+        return None
+    parts = [c.strip() for c in text.split(",")]
+    if len(parts) != 3:
+        raise InputError(f"--columns {text!r}: name exactly three columns, e.g. ax,ay,az or 1,2,3")
+    return tuple(int(c) if c.lstrip("-").isdigit() else c for c in parts)
+
+
+def read_recording(path: str, args: argparse.Namespace) -> Recording:
+    """The recording at ``path`` read with the command's input options."""
+    from calib_engine.session_io import read_session
+
+    tcol = args.time_column
+    if tcol is not None and tcol.lstrip("-").isdigit():
+        tcol = int(tcol)
+    return read_session(
+        path,
+        columns=_columns(args.columns),
+        time_column=tcol,
+        units=args.units,
+        lsb_per_g=args.lsb_per_g,
+        gravity=gravity_from_args(args),
+        delimiter=args.delimiter,
+        rate_hz=args.rate,
+    )
+
+
+def is_live(source: str) -> bool:
+    return source.startswith(LIVE_SCHEMES)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    opts = options_from_args(args)
+    if is_live(args.session):
+        from devices.live import record_until_calibratable
+
+        rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to)
+    else:
+        if not Path(args.session).exists():
+            raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
+        rec = read_recording(args.session, args)
+    if args.gravity is None and args.latitude is None and rec.units != "m/s^2" and opts.output_units == "m/s^2":
+        print(f"note: using gravity {rec.gravity} m/s^2 (pass --gravity or --latitude for your site)", file=sys.stderr)
+    cal = calibrate_recording(rec, opts)
+    print(format_summary(cal))
+    if args.out:
+        cal.save(args.out)
+        print(f"wrote {args.out}")
+    for spec in args.export or []:
+        fmt, sep, path = spec.partition(":")
+        if not sep or not path:
+            raise InputError(f"--export {spec!r}: use FORMAT:PATH, e.g. header:accel_cal.h")
+        from calib_engine.exporters import export
+
+        for warning in export(cal, fmt, path) or []:
+            print(f"warning: {warning}", file=sys.stderr)
+        print(f"wrote {path} ({fmt})")
+    return EXIT_OK if cal.passed else EXIT_GATE
+
+
+def run_apply(args: argparse.Namespace) -> int:
+    from calib_engine.session_io import write_session
+
+    try:
+        cal = Calibration.load(args.calibration)
+    except CalibrationFileError as e:
+        raise InputError(str(e)) from None
+    rec = read_recording(args.session, args)
+    if rec.units != cal.input_units:
+        raise InputError(
+            f"{args.session}: samples are in {rec.units} but {args.calibration} expects {cal.input_units} "
+            f"(pass --units {cal.input_units} if the file's units are mislabelled)"
+        )
+    out = Recording(
+        t=rec.t,
+        acc=cal.apply(rec.acc),
+        units=cal.output_units,
+        gravity=rec.gravity,
+        temp=rec.temp,
+        metadata={**rec.metadata, "units": cal.output_units, "calibration": str(args.calibration),
+                  "calibrated_from": str(args.session)},
+    )
+    write_session(args.out, out)
+    norm = np.linalg.norm(out.acc, axis=1)
+    print(f"wrote {args.out}: {len(out)} samples, |a| median {np.median(norm):.5g} {cal.output_units}")
+    return EXIT_OK
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="calibrate from a session file or a live device",
+                       description="Detect the rests in a recording (or record them live), fit the 9-parameter "
+                       "calibration, check the quality gates and write the calibration JSON. Exit status: 0 passed, "
+                       "3 a gate failed, 1 could not calibrate, 2 bad usage.")
+    p.add_argument("session", help="session file (CSV/TSV/space separated) or a device URL (sim://, serial://, hid://)")
+    p.add_argument("--out", help="write the calibration JSON here")
+    p.add_argument("--export", action="append", metavar="FORMAT:PATH", help="also export, e.g. header:cal.h (repeatable)")
+    p.add_argument("--duration", type=float, help="live only: stop recording after this many seconds")
+    p.add_argument("--record-to", help="live only: keep the recording in this session file")
+    add_input_options(p)
+    add_solve_options(p)
+    p.set_defaults(func=run_calibrate)
+
+    a = sub.add_parser("apply", help="apply a calibration to a session file")
+    a.add_argument("calibration", help="calibration JSON")
+    a.add_argument("session", help="session file with raw samples")
+    a.add_argument("--out", required=True, help="calibrated session file to write")
+    add_input_options(a)
+    a.set_defaults(func=run_apply)

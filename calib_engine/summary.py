@@ -1,0 +1,72 @@
+"""A calibration as text a technician reads: rests, parameters +- sigma in both gauges, gates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .calibration import Calibration
+from .models import split_tk, to_upper
+
+_GROUPS = (("scale", ("sx", "sy", "sz")), ("cross-axis", ("sxy", "sxz", "syz")), ("bias", ("bx", "by", "bz")))
+
+
+def _pm(value: float, sigma: float | None) -> str:
+    if sigma is None or not np.isfinite(sigma):
+        return f"{value: .8g}"
+    return f"{value: .8g} +- {sigma:.2g}"
+
+
+def format_summary(cal: Calibration) -> str:
+    """Multi-line human summary of a calibration and its quality."""
+    q = cal.quality
+    lines = []
+    det = cal.extra.get("detection", {})
+    det_txt = f" (detector multiplier {det['multiplier']:g})" if "multiplier" in det else ""
+    lines.append(f"rests found: {len(cal.poses)}, used: {q.get('poses', len(cal.poses))}{det_txt}")
+    ident = q.get("identifiability", {})
+    if ident:
+        lines.append(
+            f"directions: {ident.get('distinct_directions')} distinct, normal matrix condition "
+            f"{ident.get('condition', float('nan')):.3g}"
+        )
+    s = cal.solver
+    lines.append(
+        f"solver: {s.get('name')} ({s.get('iterations')} iterations, "
+        f"{'converged' if s.get('converged') else 'NOT converged'})"
+    )
+    lines.append(f"model: a = M (raw - b), raw in {cal.input_units}, a in {cal.output_units}")
+
+    sym, sym_sig = cal.params("symmetric"), cal.sigma("symmetric")
+    lines.append("symmetric gauge (Hassan & Bao): M = S symmetric")
+    for group, names in _GROUPS:
+        cells = [f"{n} = {_pm(sym[n], sym_sig.get(n))}" for n in names]
+        lines.append(f"  {group:<10} " + "   ".join(cells))
+    upper = to_upper(cal.matrix)
+    t, k = split_tk(upper)
+    up_sig = cal.sigma("upper-triangular")
+    lines.append("upper-triangular gauge (imu_tk): M = T K")
+    lines.append("  K diag     " + "   ".join(f"{n} = {_pm(k[i, i], up_sig.get(n))}" for i, n in enumerate(("kx", "ky", "kz"))))
+    lines.append(
+        "  T upper    "
+        + "   ".join(f"{n} = {_pm(v, up_sig.get(n))}" for n, v in (("txy", t[0, 1]), ("txz", t[0, 2]), ("tyz", t[1, 2])))
+    )
+    rms_before = q.get("rms_residual_before")
+    before = f" (before: {rms_before:.4g})" if rms_before is not None else ""
+    lines.append(f"RMS of |a| - g: {q.get('rms_residual', float('nan')):.4g} {cal.output_units}{before}")
+    chi2 = q.get("chi2_dof")
+    if chi2 is not None and np.isfinite(chi2):
+        lines.append(f"chi2/dof: {chi2:.3g}")
+    if q.get("outliers"):
+        lines.append(f"outlier rests (|residual| > 4 sigma): {', '.join(str(i) for i in q['outliers'])}"
+                     " — rerun with --refit-without-outliers to drop them")
+    if q.get("removed_outliers"):
+        lines.append(f"removed outlier rests: {', '.join(str(i) for i in q['removed_outliers'])}")
+    lines.append("quality gates:")
+    for c in q.get("checks", []):
+        mark = "pass" if c["pass"] else "FAIL"
+        text = f"  [{mark}] {c['name']}: {c['value']:.4g} (limit {c['limit']:.4g})"
+        if not c["pass"]:
+            text += f": {c['reason']}; {c['advice']}"
+        lines.append(text)
+    lines.append("result: " + ("PASSED" if q.get("pass") else "FAILED a quality gate"))
+    return "\n".join(lines)
