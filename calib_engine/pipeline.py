@@ -86,12 +86,7 @@ def calibrate_poses(
     output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")
     out_g = gravity if output_units == "m/s^2" else 1.0
     have_covs = bool(np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0))
-    result = solve(means, covs if have_covs else None, method=opts.solver, gravity=out_g)
-    if not result.converged:
-        raise CalibrationError(
-            f"the {opts.solver} solver did not converge in {result.iterations} iterations ({result.message})",
-            advice="check the rests for motion, or try another solver (--solver lm)",
-        )
+    result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g)
     conditioning = quality.check_conditioning(result)
     flagged = quality.outliers(result)
     removed: list[int] = []
@@ -99,8 +94,7 @@ def calibrate_poses(
         removed = [int(i) for i in flagged]
         keep = np.setdiff1d(np.arange(len(used)), flagged)
         quality.check_identifiable(directions[keep])
-        result = solve(means[keep], covs[keep] if have_covs else None, method=opts.solver, gravity=out_g,
-                       init=result.theta)
+        result = _solve_checked(means[keep], covs[keep] if have_covs else None, opts.solver, out_g, init=result.theta)
         conditioning = quality.check_conditioning(result)
         for i in removed:
             used[i].enabled = False
@@ -137,6 +131,18 @@ def calibrate_poses(
         poses=poses,
         device=dict(opts.device),
     )
+
+
+def _solve_checked(means, covs, method: str, gravity: float, init=None) -> SolveResult:
+    """Solve, then refuse a result that is undetermined (conditioning) or unconverged, in that order."""
+    result = solve(means, covs, method=method, gravity=gravity, init=init)
+    quality.check_conditioning(result)
+    if not result.converged:
+        raise CalibrationError(
+            f"the {method} solver did not converge in {result.iterations} iterations ({result.message})",
+            advice="check the rests for motion, or try another solver (--solver lm)",
+        )
+    return result
 
 
 def solver_summary(result: SolveResult) -> dict:

@@ -26,6 +26,8 @@ DISTINCT_ANGLE_DEG = 10.0  # directions closer than this count as one
 BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"
 HEMISPHERE_MARGIN = np.sin(np.radians(5.0))  # all directions 5 deg inside one half-space
 MAX_CONDITION = 1e10
+# A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
+MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
 
 AXES = ("X", "Y", "Z")
@@ -151,13 +153,24 @@ def check_identifiable(directions: np.ndarray) -> dict:
             + "; 12 or more directions spread over the whole sphere give a good fit",
             details=info,
         )
+    eig = np.asarray(info["scatter_eigenvalues"])
+    if eig[0] < MIN_SCATTER_EIGENVALUE:
+        normal = np.linalg.eigh(unit(directions).T @ unit(directions))[1][:, 0]
+        worst = int(np.argmax(np.abs(normal)))
+        raise CalibrationError(
+            f"the directions lie close to one plane (smallest scatter eigenvalue {eig[0]:.3f}, limit "
+            f"{MIN_SCATTER_EIGENVALUE}): nothing is known along {describe_direction(normal)}, so "
+            f"s{AXES[worst].lower()} and b{AXES[worst].lower()} cannot be determined",
+            advice=f"add rests with {describe_direction(normal)} and with {describe_direction(-normal)}",
+            details=info,
+        )
     if info["one_hemisphere"]:
         axis = np.asarray(info["hemisphere_axis"])
         worst = int(np.argmax(np.abs(axis)))
         raise CalibrationError(
             f"every pose lies in one hemisphere (all directions at least {info['hemisphere_margin_deg']:.0f} deg to "
             f"the side of {describe_direction(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
-            f"separated from its scale s{AXES[worst].lower()}{AXES[worst].lower()}",
+            f"separated from its scale s{AXES[worst].lower()}",
             advice=f"add rests in the other hemisphere, e.g. {describe_direction(-axis)}",
             details=info,
         )
@@ -172,11 +185,12 @@ def check_conditioning(result: SolveResult) -> dict:
     rank = int(np.sum(w > w[-1] * 1e-12))
     out = {"rank": rank, "condition": cond}
     if rank < 9 or cond > MAX_CONDITION:
-        weak = v[:, 0]
-        names = [PARAM_NAMES[i] for i in np.argsort(-np.abs(weak))[:3] if abs(weak[i]) > 0.3]
+        weak = v[:, w <= max(w[-1] / MAX_CONDITION, w[0])]  # the (near-)null space
+        share = np.sum(weak**2, axis=1)  # how much of each parameter lies in it
+        names = [PARAM_NAMES[i] for i in np.flatnonzero(share > 0.1)]
         raise CalibrationError(
             f"the poses do not determine every parameter: the normal matrix has rank {rank} of 9 and condition "
-            f"{cond:.3g} (limit {MAX_CONDITION:.0g}); the combination of {', '.join(names)} is not known",
+            f"{cond:.3g} (limit {MAX_CONDITION:.0g}); {', '.join(names)} cannot be known from these rests",
             advice="add rests in orientations not yet covered (see the coverage map / guidance)",
             details=out,
         )
@@ -235,7 +249,7 @@ def evaluate_gates(
         err = np.abs(scale - 1.0)
         worst = int(np.argmax(err))
         checks.append(_check("scale_error", err[worst], gates.max_scale_error, err[worst] <= gates.max_scale_error,
-                             f"scale s{'xyz'[worst] * 2} is {scale[worst]:.4f}, {100 * err[worst]:.1f} % from nominal",
+                             f"scale s{'xyz'[worst]} is {scale[worst]:.4f}, {100 * err[worst]:.1f} % from nominal",
                              "check the input units / lsb_per_g, or the part is damaged"))
     cross = np.array([s[0, 1] / np.sqrt(diag[0] * diag[1]), s[0, 2] / np.sqrt(diag[0] * diag[2]), s[1, 2] / np.sqrt(diag[1] * diag[2])])
     worst = int(np.argmax(np.abs(cross)))

@@ -1,0 +1,137 @@
+"""Identifiability refusals, outliers and quality gates: each says why."""
+
+import numpy as np
+import pytest
+
+from calib_engine import quality
+from calib_engine.errors import CalibrationError
+from calib_engine.fisher import ideal_means
+from calib_engine.pipeline import CalibrateOptions, calibrate_poses
+from calib_engine.poses import Pose
+from calib_engine.solvers import solve
+from tests.sim_poses import TRUE_THETA, covs, draw_means, spread_directions
+
+BOX = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+
+
+def poses_for(directions, rng, cov_scale=1.0, shift=None):
+    k = len(directions)
+    c = covs(k) * cov_scale
+    means = draw_means(directions, c, rng)
+    if shift is not None:
+        means = means + shift
+    return [Pose(t_start=i, t_end=i + 1, n=200, mean=m, cov=cc * 200, mean_cov=cc) for i, (m, cc) in enumerate(zip(means, c))]
+
+
+def test_six_box_faces_are_refused_naming_the_cross_axis_terms(rng):
+    with pytest.raises(CalibrationError, match="sxy, sxz, syz") as e:
+        calibrate_poses(poses_for(np.repeat(BOX, 3, axis=0), rng))
+    assert "tilted" in e.value.advice
+
+
+def test_fewer_than_nine_distinct_directions_are_refused_with_the_count(rng):
+    d = spread_directions(7, rng)
+    with pytest.raises(CalibrationError, match="only 7 distinct directions"):
+        calibrate_poses(poses_for(np.repeat(d, 3, axis=0), rng))
+
+
+def test_one_hemisphere_is_refused_naming_the_bias_of_the_vertical_axis(rng):
+    d = spread_directions(40, rng)
+    upper = d[d[:, 2] > 0.2]
+    with pytest.raises(CalibrationError, match="bz") as e:
+        calibrate_poses(poses_for(upper, rng))
+    assert "-Z pointing up" in e.value.advice
+
+
+def test_a_missing_negative_x_side_is_refused_naming_bx(rng):
+    d = spread_directions(40, rng)
+    with pytest.raises(CalibrationError, match="bx"):
+        calibrate_poses(poses_for(d[d[:, 0] > 0.15], rng))
+
+
+def test_hemisphere_axis_is_none_for_a_whole_sphere(rng):
+    axis, margin = quality.hemisphere_axis(spread_directions(20, rng))
+    assert axis is None and margin <= 0
+
+
+def test_distinct_directions_merge_those_closer_than_ten_degrees(rng):
+    d = np.array([[0, 0, 1.0], [0, np.sin(0.1), np.cos(0.1)], [1.0, 0, 0]])
+    assert len(quality.distinct_directions(d)) == 2
+
+
+def test_well_spread_poses_pass_every_gate(rng):
+    cal = calibrate_poses(poses_for(spread_directions(20, rng), rng))
+    assert cal.passed, [c for c in cal.quality["checks"] if not c["pass"]]
+    assert np.allclose(cal.theta(), TRUE_THETA, atol=2e-3)
+
+
+def test_too_few_poses_fail_the_pose_gate_with_a_reason(rng):
+    cal = calibrate_poses(poses_for(spread_directions(10, rng), rng))
+    gate = next(c for c in cal.quality["checks"] if c["name"] == "poses")
+    assert not gate["pass"] and "fewer than the 12" in gate["reason"]
+    assert not cal.passed
+
+
+def test_large_bias_fails_the_bias_gate(rng):
+    cal = calibrate_poses(poses_for(spread_directions(20, rng), rng, shift=np.array([0.0, 0.3, 0.0])))
+    gate = next(c for c in cal.quality["checks"] if c["name"] == "bias")
+    assert not gate["pass"] and "on Y" in gate["reason"]
+
+
+def test_noisy_rests_fail_the_sigma_gate(rng):
+    cal = calibrate_poses(poses_for(spread_directions(14, rng), rng, cov_scale=400.0))
+    failed = {c["name"] for c in cal.quality["checks"] if not c["pass"]}
+    assert {"sigma_scale", "sigma_bias"} & failed
+
+
+def test_gates_are_configurable(rng):
+    opts = CalibrateOptions(gates=quality.Gates(min_poses=8))
+    cal = calibrate_poses(poses_for(spread_directions(10, rng), rng), opts=opts)
+    assert next(c for c in cal.quality["checks"] if c["name"] == "poses")["pass"]
+
+
+def test_a_bumped_rest_is_flagged_as_an_outlier(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    poses[5].mean = poses[5].mean * 1.02
+    cal = calibrate_poses(poses)
+    assert cal.quality["outliers"] == [5]
+
+
+def test_refit_without_outliers_drops_the_bumped_rest_and_recovers_the_truth(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    poses[5].mean = poses[5].mean * 1.02
+    cal = calibrate_poses(poses, opts=CalibrateOptions(refit_without_outliers=True))
+    assert cal.quality["removed_outliers"] == [5]
+    assert not cal.poses[5].enabled
+    assert cal.quality["poses"] == 19
+    assert np.allclose(cal.theta(), TRUE_THETA, atol=2e-3)
+
+
+def equator(k=14):
+    ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    return np.column_stack([np.cos(ang), np.sin(ang), np.zeros(k)])
+
+
+def test_directions_on_one_great_circle_are_refused_naming_the_unseen_axis(rng):
+    with pytest.raises(CalibrationError, match="one plane.*sz and bz") as e:
+        calibrate_poses(poses_for(equator(), rng))
+    assert "-Z pointing up" in e.value.advice
+
+
+def test_conditioning_check_names_the_undetermined_parameters(rng):
+    means = ideal_means(TRUE_THETA, equator())
+    result = solve(means, covs(14), method="lm")
+    with pytest.raises(CalibrationError, match="rank|condition") as e:
+        quality.check_conditioning(result)
+    assert "sz" in str(e.value) or "bz" in str(e.value)
+
+
+def test_counts_of_unknown_scale_skip_the_scale_gate_and_say_nothing_false(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    for p in poses:
+        p.mean = p.mean * 16384 + 32768
+        p.mean_cov = p.mean_cov * 16384**2
+    cal = calibrate_poses(poses, input_units="counts", opts=CalibrateOptions(nominal_offset=(32768,) * 3))
+    names = {c["name"] for c in cal.quality["checks"]}
+    assert "scale_error" not in names
+    assert cal.passed
