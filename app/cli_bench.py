@@ -1,0 +1,28 @@
+"""``accelcal bench NAME``: the benchmarks, each printing a table of measured numbers."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# name -> module exposing main(argv) -> int
+BENCHMARKS: dict[str, str] = {
+    "solvers": "calib_engine.bench_solvers",
+    "detection": "calib_engine.bench_detection",
+    "devices": "devices.bench_devices",
+    "batch": "calib_engine.bench_batch",
+    "gui": "app.bench_gui",
+}
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(importlib.import_module(BENCHMARKS[args.name]).main(args.rest))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="run a benchmark and print its table",
+                       description="Benchmarks: " + ", ".join(BENCHMARKS) + ". Options after the name go to "
+                       "the benchmark (e.g. accelcal bench solvers --trials 200).")
+    p.add_argument("name", choices=sorted(BENCHMARKS))
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark")
+    p.set_defaults(func=run)

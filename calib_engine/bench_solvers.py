@@ -1,0 +1,124 @@
+"""Solver benchmark: the paper's comparison reproduced and extended, and solve speed.
+
+``accelcal bench solvers [--trials N] [--realdata DIR]`` prints:
+1. GN, LM, GNLS and the paper's own fixed 1/r^2 weighting over many simulated sessions, once
+   with equal noise per pose and once with unequal noise (sample counts differing 10x, one axis
+   4x noisier): RMSE / CRLB and |bias| / CRLB per parameter, iterations, time per solve;
+2. time of a 50-pose solve by each solver beside scipy.optimize.least_squares on the same
+   residuals and analytic Jacobian;
+3. wall time of ``accelcal calibrate`` on imu_tk/xsens_acc.mat when the real data are present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .models import PARAM_NAMES, sb_to_theta
+from .montecarlo import draw_means, noise_covs, run_trials
+from .residuals import residuals_and_jacobian
+from .simulate import tour_directions
+from .solvers import solve
+
+THETA = sb_to_theta(
+    np.array([[1.025, 0.008, -0.012], [0.008, 0.978, 0.010], [-0.012, 0.010, 1.041]]), np.array([0.035, -0.052, 0.021])
+)
+SCENARIOS = {
+    "equal noise (4 mg, N=200 each)": ((4e-3, 4e-3, 4e-3), (200,)),
+    "unequal noise (N 50..500, z 4x noisier)": ((3e-3, 3e-3, 12e-3), (50, 500, 120, 300)),
+}
+
+
+def _table(rows: list[list[str]], header: list[str]) -> str:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+    return "\n".join([fmt.format(*header), fmt.format(*["-" * w for w in widths]), *(fmt.format(*r) for r in rows)])
+
+
+def comparison(trials: int, poses: int, seed: int) -> str:
+    out = []
+    rng = np.random.default_rng(seed)
+    directions = tour_directions(poses, seed=seed)
+    for title, (sd, n) in SCENARIOS.items():
+        stats = run_trials(THETA, directions, noise_covs(poses, sd, n), trials, rng)
+        header = ["solver", *[f"{p}" for p in PARAM_NAMES], "max", "max|bias|", "iter", "ms", "fail"]
+        rows = [
+            [s.name, *[f"{v:.3f}" for v in s.rmse_over_crlb], f"{s.rmse_over_crlb.max():.3f}",
+             f"{np.abs(s.bias_over_crlb).max():.3f}", f"{s.mean_iterations:.1f}", f"{s.mean_ms:.2f}", str(s.failures)]
+            for s in stats
+        ]
+        out.append(f"{title}: RMSE / CRLB per parameter, {trials} sessions of {poses} poses\n" + _table(rows, header))
+    return "\n\n".join(out)
+
+
+def speed(poses: int = 50, repeats: int = 200, seed: int = 1) -> str:
+    rng = np.random.default_rng(seed)
+    d = tour_directions(poses, seed=seed)
+    c = noise_covs(poses, (4e-3, 4e-3, 4e-3), (200,))
+    means = draw_means(THETA, d, c, rng)
+    rows = []
+    timings = {}
+    for method in ("gn", "lm", "gnls"):
+        solve(means, c, method=method)  # warm-up
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            res = solve(means, c, method=method)
+        timings[method] = (time.perf_counter() - t0) / repeats
+        rows.append([method, f"{1e3 * timings[method]:.3f}", str(res.iterations), "-"])
+
+    def fun(th):
+        return residuals_and_jacobian(th, means)[0]
+
+    def jac(th):
+        return residuals_and_jacobian(th, means)[1]
+
+    start = solve(means, c, method="gn", max_iter=0).init
+    for scipy_method in ("lm", "trf"):
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            sp = least_squares(fun, start, jac=jac, method=scipy_method, xtol=1e-12, ftol=1e-14, gtol=1e-15)
+        dt = (time.perf_counter() - t0) / repeats
+        agree = np.abs(sp.x - solve(means, c, method="lm").theta).max()
+        rows.append([f"scipy {scipy_method}", f"{1e3 * dt:.3f}", str(sp.nfev),
+                     f"{dt / timings['lm']:.2f}x of our lm (|d theta| {agree:.1e})"])
+    return f"solve time for {poses} poses (target < 5 ms), mean of {repeats}\n" + _table(
+        rows, ["solver", "ms", "iter/nfev", "ratio"]
+    )
+
+
+def calibrate_wall(realdata: Path) -> str:
+    path = realdata / "imu_tk" / "xsens_acc.mat"
+    if not path.exists():
+        return f"accelcal calibrate on xsens_acc.mat: skipped ({path} not found)"
+    cmd = [sys.executable, "-m", "app", "calibrate", str(path), "--units", "counts", "--gravity", "9.81744",
+           "--output-units", "m/s^2", "--nominal-offset", "32768"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    return (f"accelcal calibrate on xsens_acc.mat (51175 samples): {wall:.2f} s wall (target < 1.5 s), "
+            f"exit status {proc.returncode}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="accelcal bench solvers", description=__doc__.splitlines()[0])
+    p.add_argument("--trials", type=int, default=500)
+    p.add_argument("--poses", type=int, default=18)
+    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--realdata", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "realdata")
+    args = p.parse_args(argv)
+    print(comparison(args.trials, args.poses, args.seed))
+    print()
+    print(speed())
+    print()
+    print(calibrate_wall(args.realdata))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
