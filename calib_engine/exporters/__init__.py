@@ -1,0 +1,94 @@
+"""Calibration exporters: one small module per format, and a registry to reach them by name.
+
+``FORMATS`` maps each DESIGN.md export format (json, header, csv, imu_tk, ros-yaml, ardupilot,
+px4) to its module's ``render(cal, **options) -> (text, warnings)`` and, where the format can be
+read back, ``parse(text, where=..., **options)``. ``export(cal, fmt, path)`` writes atomically and
+returns the warnings (what the format dropped or converted), which the CLI prints; the files say
+the same in a comment wherever the format allows comments.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Callable
+
+from ..atomic import write_text_atomic
+from ..calibration import Calibration
+from . import ardupilot, c_header, csv_format, imu_tk, json_format, px4, ros_yaml
+
+
+@dataclass(frozen=True)
+class Format:
+    name: str
+    suffix: str
+    description: str
+    render: Callable[..., tuple[str, list[str]]]
+    parse: Callable[..., object] | None = None
+
+
+def _fmt(name: str, mod: ModuleType) -> Format:
+    return Format(name, mod.SUFFIX, mod.DESCRIPTION, mod.render, getattr(mod, "parse", None))
+
+
+FORMATS: dict[str, Format] = {
+    "json": _fmt("json", json_format),
+    "header": _fmt("header", c_header),
+    "csv": _fmt("csv", csv_format),
+    "imu_tk": _fmt("imu_tk", imu_tk),
+    "ros-yaml": _fmt("ros-yaml", ros_yaml),
+    "ardupilot": _fmt("ardupilot", ardupilot),
+    "px4": _fmt("px4", px4),
+}
+
+
+class ExportError(ValueError):
+    """An export that cannot be made (unknown format, missing unit information)."""
+
+
+@dataclass
+class ExportResult:
+    path: Path
+    format: str
+    warnings: list[str] = field(default_factory=list)
+
+
+def get_format(fmt: str) -> Format:
+    try:
+        return FORMATS[fmt]
+    except KeyError:
+        raise ExportError(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}") from None
+
+
+def render(cal: Calibration, fmt: str, **options: object) -> tuple[str, list[str]]:
+    """The export as text, and its warnings, without writing anything."""
+    from .units import UnitError
+
+    try:
+        return get_format(fmt).render(cal, **options)
+    except UnitError as e:
+        raise ExportError(f"{fmt}: {e}") from None
+
+
+def export(cal: Calibration, fmt: str, path: str | os.PathLike, **options: object) -> ExportResult:
+    """Write ``cal`` as ``fmt`` to ``path`` (atomically); returns the path and the warnings."""
+    text, warnings = render(cal, fmt, path=path, **options)
+    return ExportResult(write_text_atomic(path, text), fmt, list(warnings))
+
+
+def read(path: str | os.PathLike, fmt: str | None = None, **options: object):
+    """Read a calibration file back (a list of calibrations for csv). ``fmt`` defaults from the suffix."""
+    path = Path(path)
+    if fmt is None:
+        by_suffix = {f.suffix: f.name for f in FORMATS.values()}
+        fmt = by_suffix.get(path.suffix.lower(), "json")
+    f = get_format(fmt)
+    if f.parse is None:
+        raise ExportError(f"format {fmt!r} has no reader")
+    return f.parse(path.read_text(encoding="utf-8"), where=str(path), **options)
+
+
+def readable_formats() -> list[str]:
+    return [name for name, f in FORMATS.items() if f.parse is not None]

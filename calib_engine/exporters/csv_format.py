@@ -1,0 +1,139 @@
+"""CSV for spreadsheets: one row per calibration, one column per number.
+
+Columns: identity (device_id, created, units, solver, gates), the matrix m00..m22 and offset
+(``a = M (raw - offset)``), the parameters and 1-sigma of both gauges (symmetric ``sx..bz``,
+upper-triangular ``upper_kx..upper_bz``), and the session file and hash. Floats are written
+with 17 significant digits, so reading a row back gives the same matrix and offset bit for bit.
+``append=True`` adds a row to an existing file with the same columns (rewritten atomically).
+The reader returns a list of calibrations; the covariance is not in the CSV (only its sigma,
+kept in ``extra["sigma_csv"]``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .. import models
+from ..calibration import Calibration, CalibrationFileError
+from .identity import device_id
+
+SUFFIX = ".csv"
+DESCRIPTION = "CSV, one row per calibration (both gauges with sigma)"
+
+MATRIX_COLS = [f"m{i}{j}" for i in range(3) for j in range(3)]
+OFFSET_COLS = ["offset_x", "offset_y", "offset_z"]
+SYM_COLS = list(models.PARAM_NAMES)
+UPPER_COLS = [f"upper_{n}" for n in models.UPPER_PARAM_NAMES]
+COLUMNS = (
+    ["device_id", "created", "input_units", "output_units", "lsb_per_g", "gravity", "model",
+     "solver", "converged", "iterations", "poses", "rms_residual", "chi2_dof", "pass"]
+    + MATRIX_COLS + OFFSET_COLS
+    + SYM_COLS + [f"sigma_{c}" for c in SYM_COLS]
+    + UPPER_COLS + [f"sigma_{c}" for c in UPPER_COLS]
+    + ["source_file", "source_sha256"]
+)
+
+
+def _num(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "" if not np.isfinite(v) else repr(float(v))
+    return str(v)
+
+
+def row(cal: Calibration) -> dict[str, str]:
+    q, s, src = cal.quality or {}, cal.solver or {}, cal.source or {}
+    d = {
+        "device_id": device_id(cal), "created": cal.created, "input_units": cal.input_units,
+        "output_units": cal.output_units, "lsb_per_g": _num(cal.lsb_per_g), "gravity": _num(cal.gravity),
+        "model": cal.model, "solver": s.get("name", ""), "converged": _num(s.get("converged")),
+        "iterations": _num(s.get("iterations")), "poses": _num(q.get("poses", len(cal.poses))),
+        "rms_residual": _num(q.get("rms_residual")), "chi2_dof": _num(q.get("chi2_dof")),
+        "pass": _num(bool(q.get("pass", False))),
+        "source_file": src.get("file", "") or "", "source_sha256": src.get("sha256", "") or "",
+    }
+    d.update(zip(MATRIX_COLS, map(_num, np.asarray(cal.matrix, float).ravel())))
+    d.update(zip(OFFSET_COLS, map(_num, cal.offset)))
+    for prefix, model, names in (("", "symmetric", SYM_COLS), ("upper_", "upper-triangular", UPPER_COLS)):
+        p, sig = cal.params(model), cal.sigma(model)
+        for name, col in zip(p, names):
+            d[col] = _num(p[name])
+            d[f"sigma_{col}"] = _num(sig.get(name))
+    return {c: d.get(c, "") for c in COLUMNS}
+
+
+def render_many(cals: list[Calibration]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for cal in cals:
+        w.writerow(row(cal))
+    return buf.getvalue()
+
+
+def render(cal: Calibration, append: bool = False, path: str | os.PathLike | None = None, **_: object) -> tuple[str, list[str]]:
+    if append and path is not None and Path(path).is_file():
+        old = Path(path).read_text(encoding="utf-8")
+        header = old.splitlines()[0] if old.strip() else ""
+        if header and header.split(",") != COLUMNS:
+            raise CalibrationFileError(f"{path}: line 1: columns differ from this AccelCal's CSV; cannot append")
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n").writerow(row(cal))
+        return (old if old.endswith("\n") else old + "\n") + buf.getvalue(), []
+    return render_many([cal]), []
+
+
+def _float(text: str, where: str) -> float | None:
+    if text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise CalibrationFileError(f"{where}: {text!r} is not a number") from None
+
+
+def parse(text: str, where: str = "calibration.csv", **_: object) -> list[Calibration]:
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in MATRIX_COLS + OFFSET_COLS + ["input_units", "output_units"] if c not in (reader.fieldnames or [])]
+    if missing:
+        raise CalibrationFileError(f"{where}: line 1: missing columns {', '.join(missing)}")
+    out = []
+    for lineno, r in enumerate(reader, start=2):
+        loc = f"{where}: line {lineno}"
+
+        def num(col: str) -> float | None:
+            return _float(r.get(col, "") or "", f"{loc}, column {col}")
+
+        vals = [num(c) for c in MATRIX_COLS + OFFSET_COLS]
+        if any(v is None for v in vals):
+            raise CalibrationFileError(f"{loc}: matrix and offset columns must all hold numbers")
+        it = r.get("iterations", "")
+        cal = Calibration(
+            matrix=np.array(vals[:9]).reshape(3, 3),
+            offset=np.array(vals[9:]),
+            input_units=r["input_units"],
+            output_units=r["output_units"],
+            model=r.get("model") or "symmetric",
+            gravity=num("gravity") or 1.0,
+            lsb_per_g=num("lsb_per_g"),
+            solver={"name": r.get("solver", ""), "converged": r.get("converged") == "true",
+                    "iterations": int(it) if it else None},
+            quality={"poses": int(r["poses"]) if r.get("poses") else None, "rms_residual": num("rms_residual"),
+                     "chi2_dof": num("chi2_dof"), "pass": r.get("pass") == "true"},
+            device={"id": r.get("device_id", "")},
+            created=r.get("created", ""),
+            source={k: v for k, v in (("file", r.get("source_file")), ("sha256", r.get("source_sha256"))) if v},
+            extra={"sigma_csv": {c: num(f"sigma_{c}") for c in SYM_COLS if num(f"sigma_{c}") is not None}},
+        )
+        out.append(cal)
+    return out

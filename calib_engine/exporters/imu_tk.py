@@ -1,0 +1,69 @@
+"""imu_tk's ``.calib`` text (Pretto & Grisetti's IMU-TK, ``CalibratedTriad_::save/load``).
+
+Layout (checked against imu_tk's ``include/imu_tk/calibration.h`` save/load and the files in
+realdata/getovermassif_imu_tk): the 3x3 misalignment matrix T (row-major), a blank line, the
+3x3 scale matrix K, a blank line, the 3 biases one per line, a blank line; numbers right-aligned
+in a common width, as Eigen prints them. imu_tk's loader reads exactly 21 whitespace-separated
+numbers, so the file can hold no comment: the device id etc. stay in the JSON.
+
+Model: ``a = T K (y - b)`` (imu_tk's ``unbiasNormalize``) with T unit upper triangular (its
+"body frame" case) and K diagonal: exactly our upper-triangular gauge, nothing dropped. Units:
+b is in the raw input units (counts for the Xsens test data) and K maps them to imu_tk's output
+unit, m/s^2 (it fits |a| = g_mag, default 9.81744 m/s^2); an export in g is converted to m/s^2.
+Reading infers the input units from K unless given: mean K near 1 is m/s^2 in, near g is g in,
+otherwise counts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import models
+from ..calibration import Calibration, CalibrationFileError
+from .units import convert
+
+SUFFIX = ".calib"
+DESCRIPTION = "imu_tk .calib (T, K, b; a = T K (y - b), output m/s^2)"
+IMU_TK_GRAVITY = 9.81744  # imu_tk's default g_mag
+
+
+def _block(rows: list[list[float]]) -> str:
+    cells = [[f"{v:.9g}" for v in r] for r in rows]
+    width = max(len(c) for r in cells for c in r)
+    return "\n".join(" ".join(c.rjust(width) for c in r) for r in cells)
+
+
+def render(cal: Calibration, gravity: float | None = None, **_: object) -> tuple[str, list[str]]:
+    warnings = []
+    if cal.output_units != "m/s^2":
+        cal = convert(cal, output_units="m/s^2", gravity=gravity)
+        warnings.append(
+            f"imu_tk's output unit is m/s^2: scales converted with g = {cal.extra['local_gravity']:.6g} m/s^2"
+        )
+    t, k = models.split_tk(models.to_upper(cal.matrix))
+    text = (
+        _block(t.tolist()) + "\n\n" + _block(k.tolist()) + "\n\n" + _block([[v] for v in cal.offset]) + "\n\n"
+    )
+    return text, warnings
+
+
+def parse(text: str, where: str = "imu_tk.calib", input_units: str | None = None,
+          gravity: float = IMU_TK_GRAVITY, **_: object) -> Calibration:
+    tokens = text.split()
+    if len(tokens) < 21:
+        raise CalibrationFileError(f"{where}: an imu_tk .calib holds 21 numbers (T, K, b); found {len(tokens)}")
+    try:
+        vals = [float(x) for x in tokens[:21]]
+    except ValueError as e:
+        raise CalibrationFileError(f"{where}: not an imu_tk .calib: {e}") from None
+    t = np.array(vals[:9]).reshape(3, 3)
+    k = np.array(vals[9:18]).reshape(3, 3)
+    b = np.array(vals[18:21])
+    if input_units is None:
+        mean_k = float(np.mean(np.diag(k)))
+        input_units = "m/s^2" if 0.5 < mean_k < 2.0 else ("g" if 5.0 < mean_k < 20.0 else "counts")
+    return Calibration(
+        matrix=t @ k, offset=b, input_units=input_units, output_units="m/s^2",
+        model="upper-triangular", gravity=gravity, source={"file": where},
+        extra={"local_gravity": gravity},
+    )

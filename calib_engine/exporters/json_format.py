@@ -1,0 +1,31 @@
+"""AccelCal's own calibration JSON (the DESIGN.md contract), with provenance filled in.
+
+Writing adds ``device.id`` and the raw session's ``source.sha256`` when they are known and
+missing (only keys are added); reading is ``Calibration.from_dict`` with its checks.
+"""
+
+from __future__ import annotations
+
+import json
+
+from ..calibration import Calibration, CalibrationFileError
+from .identity import with_provenance
+
+SUFFIX = ".json"
+DESCRIPTION = "AccelCal calibration JSON (full model, covariance, poses, provenance)"
+
+
+def render(cal: Calibration, device: str | None = None, session=None, **_: object) -> tuple[str, list[str]]:
+    out = with_provenance(Calibration.from_dict(cal.to_dict()), device=device, session=session)
+    warnings = []
+    if not out.source.get("sha256"):
+        warnings.append("no raw session hash: the calibration cannot be traced back to its recording")
+    return out.to_json(), warnings
+
+
+def parse(text: str, where: str = "calibration", **_: object) -> Calibration:
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise CalibrationFileError(f"{where}: line {e.lineno} column {e.colno}: not valid JSON ({e.msg})") from e
+    return Calibration.from_dict(d, where=where)
