@@ -50,9 +50,17 @@ class ExportError(ValueError):
 
 @dataclass
 class ExportResult:
+    """Where an export went and what it had to drop or convert.
+
+    Iterating gives the warnings, so ``for w in export(...)`` prints them.
+    """
+
     path: Path
     format: str
     warnings: list[str] = field(default_factory=list)
+
+    def __iter__(self):
+        return iter(self.warnings)
 
 
 def get_format(fmt: str) -> Format:
