@@ -42,8 +42,11 @@ Coverage score: the fraction of the sphere's surface that lies within ``COVER_RA
 ``region_coverage`` over the regions). 0 = no rests, 1 = every orientation has a rest within 35
 degrees: "coverage 62 %" means 62 % of all the ways the board can be turned are near a rest
 already. The six box faces alone give 0.54; 16 ideally spread rests give 1; 20 rests in
-random orientations give 0.84 on average. The score measures spread only; whether the nine parameters are
-identifiable is ``analyse_directions`` (and the guidance module), not this number.
+random orientations give 0.84 on average. The score measures spread only; whether the nine
+parameters are identifiable is ``analyse_directions`` (and the guidance module), not this
+number. ``summarize`` also gives ``fill`` per region (the covered fraction of each region):
+shade regions by it and the picture shows exactly what the score counts; ``counts`` (rests
+per region) can be drawn on top, e.g. as the region's saturation.
 
 2D map (for the view used when OpenGL is missing)
 -------------------------------------------------
@@ -52,8 +55,9 @@ hemisphere, scaled so each hemisphere is a unit disc: the +Z hemisphere (z >= 0)
 centred at (-``MAP_DISC_OFFSET``, 0), the -Z hemisphere the disc centred at
 (+``MAP_DISC_OFFSET``, 0). Both discs show the sensor's XY plane with +X to the right and +Y up
 (the south disc is seen through the board from above), +Z / -Z at the disc centres and the
-equator (X, Y horizontal... the directions +-X, +-Y) on the rims. Areas on the map are the
-sphere's areas divided by 2 (each region is a patch of area pi / 50), so shading is honest.
+equator (among it +-X and +-Y) on the rims; z = 0 goes to the north disc. Areas on the map
+are the sphere's areas divided by 2 (each region is a patch of area pi / 50), so shading is
+honest.
 ``unproject_equal_area(xy) -> (n, 3)`` its inverse (NaN outside the discs), for clicks;
 ``region_outlines(step_deg) -> list of R closed (m, 2) polylines`` in that map;
 ``region_outlines_3d(step_deg) -> list of R closed (m, 3) polylines`` on the unit sphere;
@@ -66,8 +70,8 @@ once per disc, as "+X (N)" / "+X (S)").
 region of each triangle of a mesh (e.g. pyqtgraph's ``MeshData.sphere``: pass
 ``md.vertexes()`` and ``md.faces()``), so a view colours faces by ``counts[face_regions]``.
 
-Direction analysis (also used by the quality gates)
----------------------------------------------------
+Direction analysis (general, for the views and the quality gates alike)
+-----------------------------------------------------------------------
 ``merge_directions(directions, merge_deg) -> (labels (n,), centres (m, 3))``;
 ``distinct_directions(directions, merge_deg) -> int``;
 ``scatter_eigenvalues(directions) -> (3,)`` eigenvalues (descending, sum 1) of the mean of u u^T;

@@ -30,6 +30,13 @@ API
     False and ``.reason`` says why when the rests cannot determine that group.
 ``describe_direction(direction) -> str`` e.g. "Lay it flat: +Z up",
     "Start lying flat (+Z up), then tilt so +X points 45 degrees down".
+``information_rank(directions, theta=None, ...) -> int`` how many of the nine parameter
+    combinations the rests determine (9: all).
+``axis_elevations(direction) -> (3,)`` degrees each sensor axis points above the horizontal;
+``simple_directions() -> (m, 3)`` the easy rests guidance prefers;
+``parameter_scales(theta) -> (9,)`` the natural size of each parameter (for dimensionless use).
+Every function taking rests also takes ``mean_covs`` (n, 3, 3), the measured covariances of the
+rests' means, which then replace noise_sd^2 / n_per_pose. Each call costs about 2-3 ms.
 
 Criterion: D-optimal (maximise the increase of log det of the information). It does not
 depend on the units or gauge of the parameters (scales are dimensionless, biases in g: any
@@ -41,9 +48,9 @@ every candidate on a 2000-point grid is scored in one matrix product.
 
 Before nine well-spread rests the information is singular. Guidance then adds a weak prior
 (what any MEMS part satisfies: scale and cross-axis within about 5 %, bias within 0.1 g,
-``PRIOR_SD_*``): it is 10^4-10^5 times weaker than one rest's information, so it only fills the
-directions the rests do not determine yet, and the D-optimal rule then picks the rest that
-determines the most of what is still unknown. The prior never enters ``predicted_sigma``.
+``PRIOR_SD_*``): with the default noise it is about 5 x 10^4 times weaker than one rest's
+information, so it only fills the directions the rests do not determine yet, and the D-optimal
+rule then picks the rest that determines the most of what is still unknown. The prior never enters ``predicted_sigma``.
 
 Rests that are easy to hold (box faces, edges, corners, and tilts in steps of 15 degrees) are
 preferred when they are within ``SIMPLE_TOLERANCE`` of the best gain, so the instruction reads
