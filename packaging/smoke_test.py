@@ -75,7 +75,8 @@ def simulated_session(path: Path, seed: int = 7) -> Path | str:
     finally:
         sys.path.remove(str(ROOT))
     kwargs = {"seed": seed} if "seed" in inspect.signature(simulate_recording).parameters else {}
-    write_session(path, simulate_recording(**kwargs))
+    made = simulate_recording(**kwargs)  # (Recording, SimulationTruth)
+    write_session(path, made[0] if isinstance(made, tuple) else made)
     return path
 
 
@@ -127,10 +128,20 @@ def check_gui_self_check(bindir: Path, cwd: Path, exe: str = "accelcal") -> Resu
                   (r.stdout.strip() or r.stderr.strip())[-300:] or f"exit {r.returncode}")
 
 
+def check_devices(bindir: Path, cwd: Path) -> Result:
+    """`accelcal devices` lists ports and HID devices: pyserial's port listers and hidapi load."""
+    missing = has_subcommand(bindir / "accelcal", ["devices"], None, cwd)
+    if missing:
+        return Result("accelcal devices", "SKIP", 0.0, missing)
+    r = run([str(bindir / "accelcal"), "devices"], cwd)
+    return Result("accelcal devices", "PASS" if r.returncode == 0 else "FAIL", r.seconds,
+                  (r.stdout.strip() or r.stderr.strip())[-300:] or f"exit {r.returncode}")
+
+
 def all_checks(bindir: Path) -> list[Result]:
     with tempfile.TemporaryDirectory(prefix="accelcal-smoke-") as tmp:
         cwd = Path(tmp)
-        return [check_version(bindir, cwd), check_calibrate(bindir, cwd),
+        return [check_version(bindir, cwd), check_calibrate(bindir, cwd), check_devices(bindir, cwd),
                 check_gui_self_check(bindir, cwd, "accelcal"), check_gui_self_check(bindir, cwd, "accelcal-gui")]
 
 

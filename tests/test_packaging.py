@@ -155,3 +155,10 @@ def _project_version() -> str:
     import tomllib
 
     return tomllib.loads((PROJECT / "pyproject.toml").read_text())["project"]["version"]
+
+
+def test_installed_accelcal_lists_devices(installed, tmp_path):
+    r = smoke.check_devices(installed, tmp_path)
+    if r.status == "SKIP":
+        pytest.skip(r.detail)
+    assert r.status == "PASS", r.detail
