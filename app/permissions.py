@@ -314,10 +314,8 @@ def _permission_lines(facts: NodeFacts) -> list[str]:
               "(uaccess)" + (f" and the {grant!r} group read/write" if facts.kind == "hidraw" and grant else "")
               + ":"]
     lines += _udev_steps(facts)
-    if facts.kind == "hidraw" and grant and grant not in facts.user_groups_db:
+    if grant and grant not in facts.user_groups_db:
         lines += [f"  For access over ssh (no local seat), also: sudo usermod -aG {grant} {user}, then log in again."]
-    elif facts.kind == "serial" and grant not in facts.user_groups_db:
-        lines += [f"  Or join the serial group instead: sudo usermod -aG {grant} {user}, then log in again."]
     return lines
 
 

@@ -187,3 +187,16 @@ def test_rules_file_sorts_between_udev_defaults_and_seat_late_so_uaccess_applies
 
 def test_source_tree_finds_its_own_rules_file():
     assert permissions.find_rules_file() == str(RULES)
+
+
+def test_serial_node_without_group_write_needs_the_rule_not_just_the_group():
+    text = advice_for(replace(SERIAL, mode=stat.S_IFCHR | 0o600), EACCES)
+    assert text.index("Fix: install AccelCal's udev rule") < text.index("sudo usermod -aG dialout alice")
+    assert 'SUBSYSTEM=="tty", ATTRS{idVendor}=="1a86"' in text
+
+
+def test_process_already_holding_the_group_is_told_a_sandbox_blocks_it():
+    facts = replace(SERIAL, user_groups_db=frozenset({"dialout"}), user_groups_now=frozenset({"dialout"}))
+    text = advice_for(facts, EACCES)
+    assert "sandbox" in text and "docker run --device /dev/ttyUSB0" in text
+    assert "usermod" not in text
