@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import linprog
 
+from . import coverage, guidance
 from .errors import CalibrationError
 from .models import PARAM_NAMES, theta_to_sb
 from .solvers import SolveResult
@@ -50,26 +51,18 @@ class Gates:
         return asdict(self)
 
 
-# -- direction analysis ------------------------------------------------------------------------
-def unit(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+# -- direction analysis (the geometry lives in coverage.py; the wording in guidance.py) ---------
+unit = coverage.unit_directions
+describe_direction = guidance.describe_direction
 
 
-def distinct_directions(directions: np.ndarray, angle_deg: float = DISTINCT_ANGLE_DEG) -> np.ndarray:
-    """Representatives of the directions, greedily merging those within ``angle_deg`` of one kept."""
-    cos_min = np.cos(np.radians(angle_deg))
-    kept: list[np.ndarray] = []
-    for d in unit(directions):
-        if all(float(d @ k) < cos_min for k in kept):
-            kept.append(d)
-    return np.array(kept).reshape(-1, 3)
-
-
-def box_faces_only(directions: np.ndarray, angle_deg: float = BOX_FACE_ANGLE_DEG) -> bool:
-    """True when every direction lies within ``angle_deg`` of one of the six +-axis directions."""
-    d = unit(directions)
-    return bool(np.all(np.max(np.abs(d), axis=1) >= np.cos(np.radians(angle_deg))))
+def axis_phrase(v: np.ndarray) -> str:
+    """'+Z' for a direction near an axis, else its rounded components."""
+    v = unit(v)[0]
+    i = int(np.argmax(np.abs(v)))
+    if abs(v[i]) > 0.9:
+        return f"{'+' if v[i] > 0 else '-'}{AXES[i]}"
+    return "(" + ", ".join(f"{c:+.2f}" for c in v) + ")"
 
 
 def hemisphere_axis(directions: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -97,35 +90,19 @@ def hemisphere_axis(directions: np.ndarray) -> tuple[np.ndarray | None, float]:
     return (n / norm if margin > HEMISPHERE_MARGIN else None), float(np.arcsin(np.clip(margin, -1, 1)))
 
 
-def scatter_eigenvalues(directions: np.ndarray) -> np.ndarray:
-    """Eigenvalues (ascending) of the scatter (1/K) sum d d^T: near 1/3 each for a good spread."""
-    d = unit(directions)
-    return np.linalg.eigvalsh(d.T @ d / len(d))
-
-
-def describe_direction(d: np.ndarray) -> str:
-    """The pose in words: which sensor axes point up (the direction gravity is read along)."""
-    d = unit(d)
-    parts = [f"{'+' if v > 0 else '-'}{AXES[i]}" for i, v in enumerate(d) if abs(v) >= 0.3]
-    if len(parts) == 1:
-        return f"{parts[0]} pointing up"
-    return " and ".join(parts) + f" tilted up together (reading about {np.round(d, 2).tolist()} g)"
-
-
 def analyse_directions(directions: np.ndarray) -> dict:
     """Numbers for the report: distinct count, scatter eigenvalues, hemisphere, box faces."""
     d = unit(directions)
     axis, margin = hemisphere_axis(d)
-    distinct = distinct_directions(d)
     return {
         "poses": int(len(d)),
-        "distinct_directions": int(len(distinct)),
-        "scatter_eigenvalues": scatter_eigenvalues(d).tolist(),
-        "box_faces_only": box_faces_only(d),
+        "distinct_directions": coverage.distinct_directions(d, DISTINCT_ANGLE_DEG),
+        "scatter_eigenvalues": coverage.scatter_eigenvalues(d).tolist(),
+        "box_faces_only": coverage.only_box_faces(d, BOX_FACE_ANGLE_DEG),
         "one_hemisphere": axis is not None,
         "hemisphere_axis": None if axis is None else axis.tolist(),
         "hemisphere_margin_deg": float(np.degrees(margin)),
-        "axes_seen": {f"{s}{a}": bool(np.any(s_ * d[:, i] > 0.5)) for i, a in enumerate(AXES) for s, s_ in (("+", 1), ("-", -1))},
+        "axes_seen": {k.upper(): v for k, v in coverage.hemisphere_coverage(d).items()},
     }
 
 
@@ -138,9 +115,8 @@ def check_identifiable(directions: np.ndarray) -> dict:
             f"all {info['poses']} poses are box faces ({info['distinct_directions']} distinct directions, each "
             f"within {BOX_FACE_ANGLE_DEG:.0f} deg of an axis): they never identify the cross-axis terms "
             "sxy, sxz, syz (only the 6 scales and biases of a reduced model)",
-            advice="add tilted rests between the faces, e.g. "
-            + describe_direction(np.array([1.0, 1.0, 1.0]))
-            + ", and at least 9 well-spread directions in all",
+            advice=f"add tilted rests between the faces, e.g. \"{describe_direction(np.array([1.0, 1.0, 1.0]))}\", "
+            "and at least 9 well-spread directions in all",
             details=info,
         )
     if info["distinct_directions"] < 9:
@@ -149,19 +125,19 @@ def check_identifiable(directions: np.ndarray) -> dict:
             f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the 9 parameters need at least 9 "
             "well-spread directions",
             advice="add rests in new orientations"
-            + (f", starting with {', '.join(missing_faces)} pointing up" if missing_faces else "")
+            + (f", starting with {', '.join(missing_faces)} up" if missing_faces else "")
             + "; 12 or more directions spread over the whole sphere give a good fit",
             details=info,
         )
-    eig = np.asarray(info["scatter_eigenvalues"])
-    if eig[0] < MIN_SCATTER_EIGENVALUE:
+    smallest = min(info["scatter_eigenvalues"])
+    if smallest < MIN_SCATTER_EIGENVALUE:
         normal = np.linalg.eigh(unit(directions).T @ unit(directions))[1][:, 0]
         worst = int(np.argmax(np.abs(normal)))
         raise CalibrationError(
-            f"the directions lie close to one plane (smallest scatter eigenvalue {eig[0]:.3f}, limit "
-            f"{MIN_SCATTER_EIGENVALUE}): nothing is known along {describe_direction(normal)}, so "
+            f"the directions lie close to one plane (smallest scatter eigenvalue {smallest:.3f}, limit "
+            f"{MIN_SCATTER_EIGENVALUE}): nothing is known along {axis_phrase(normal)}, so "
             f"s{AXES[worst].lower()} and b{AXES[worst].lower()} cannot be determined",
-            advice=f"add rests with {describe_direction(normal)} and with {describe_direction(-normal)}",
+            advice=f"add rests such as \"{describe_direction(normal)}\" and \"{describe_direction(-normal)}\"",
             details=info,
         )
     if info["one_hemisphere"]:
@@ -169,9 +145,9 @@ def check_identifiable(directions: np.ndarray) -> dict:
         worst = int(np.argmax(np.abs(axis)))
         raise CalibrationError(
             f"every pose lies in one hemisphere (all directions at least {info['hemisphere_margin_deg']:.0f} deg to "
-            f"the side of {describe_direction(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
+            f"the side of {axis_phrase(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
             f"separated from its scale s{AXES[worst].lower()}",
-            advice=f"add rests in the other hemisphere, e.g. {describe_direction(-axis)}",
+            advice=f"add rests in the other hemisphere, e.g. \"{describe_direction(-axis)}\"",
             details=info,
         )
     return info

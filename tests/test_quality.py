@@ -40,7 +40,7 @@ def test_one_hemisphere_is_refused_naming_the_bias_of_the_vertical_axis(rng):
     upper = d[d[:, 2] > 0.2]
     with pytest.raises(CalibrationError, match="bz") as e:
         calibrate_poses(poses_for(upper, rng))
-    assert "-Z pointing up" in e.value.advice
+    assert "-Z up" in e.value.advice
 
 
 def test_a_missing_negative_x_side_is_refused_naming_bx(rng):
@@ -54,9 +54,9 @@ def test_hemisphere_axis_is_none_for_a_whole_sphere(rng):
     assert axis is None and margin <= 0
 
 
-def test_distinct_directions_merge_those_closer_than_ten_degrees(rng):
+def test_direction_analysis_merges_rests_closer_than_ten_degrees(rng):
     d = np.array([[0, 0, 1.0], [0, np.sin(0.1), np.cos(0.1)], [1.0, 0, 0]])
-    assert len(quality.distinct_directions(d)) == 2
+    assert quality.analyse_directions(d)["distinct_directions"] == 2
 
 
 def test_well_spread_poses_pass_every_gate(rng):
@@ -115,7 +115,7 @@ def equator(k=14):
 def test_directions_on_one_great_circle_are_refused_naming_the_unseen_axis(rng):
     with pytest.raises(CalibrationError, match="one plane.*sz and bz") as e:
         calibrate_poses(poses_for(equator(), rng))
-    assert "-Z pointing up" in e.value.advice
+    assert "-Z up" in e.value.advice
 
 
 def test_conditioning_check_names_the_undetermined_parameters(rng):
