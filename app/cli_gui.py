@@ -1,0 +1,32 @@
+"""``accelcal gui``: start the desktop application (Qt is imported only when it runs)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "gui",
+        help="start the desktop application",
+        description="Start the AccelCal window. With no hardware, pick the simulated board.",
+    )
+    p.add_argument("--demo", action="store_true",
+                   help="connect to the simulated board following its automatic tour, and solve as rests come in")
+    p.add_argument("--url", help="connect to this device URL at start (e.g. sim://?rate=200, serial:///dev/ttyUSB0)")
+    p.add_argument("--session", metavar="FILE", help="open this recorded session and replay it")
+    p.add_argument("--speed", type=float, default=10.0,
+                   help="replay speed for --session / --demo (1 = real time, 0 = as fast as possible; default 10)")
+    p.add_argument("--screenshot", metavar="FILE", help="save a PNG of the window after --after seconds, then quit")
+    p.add_argument("--after", type=float, default=20.0, metavar="S", help="seconds before the screenshot (default 20)")
+    p.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800)")
+    p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
+    p.add_argument("--self-check", action="store_true",
+                   help="build the window offscreen, stream the simulated board for two seconds, print one line, exit")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from app.gui.app import run_gui  # PySide6 is imported here, never by the CLI itself
+
+    return run_gui(args)

@@ -1,0 +1,176 @@
+"""The acquisition thread: device stream -> session file, rest detector, plot ring (no Qt).
+
+One plain ``threading.Thread`` per connection pulls the device stream's new samples every few
+milliseconds, writes them to the autosaved session as they arrive, feeds the online rest
+detector and pushes them into the :class:`SampleRing` the plot reads. Poses and status
+messages go into queues the GUI timer drains; nothing here touches Qt, so the GUI thread only
+ever copies what is ready. Every sample the stream delivers is counted, so "dropped" is a
+number (stream losses + plot-ring overwrites the GUI never needed are not drops).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ring import SampleRing
+
+POLL_S = 0.005
+CURSOR_SAMPLES = 0.25  # seconds of samples averaged for the live gravity cursor
+
+
+@dataclass
+class AcquisitionStats:
+    """Counters the status line and the benchmark read."""
+
+    samples: int = 0  # delivered by the stream and processed here
+    written: int = 0  # written to the session file
+    poses: int = 0
+    last_t: float = float("nan")
+    lag_s: float = 0.0  # wall-clock delay from a batch's arrival to its processing
+    errors: int = 0
+
+
+class Acquisition:
+    """Pull ``stream`` into ``ring``, ``writer`` and ``detector`` on a background thread.
+
+    ``stream``: ``start()``, ``stop()``, ``read_new() -> (t (n,), acc (n, 3), temp (n,))``.
+    ``detector``: ``feed(t, acc) -> list[Pose]`` (and optionally ``still_since``), or None.
+    ``writer``: ``write(t, acc, temp)`` / ``close()``, or None (no session file).
+    """
+
+    def __init__(self, stream, ring: SampleRing, detector=None, writer=None, on_pose=None):
+        self.stream = stream
+        self.ring = ring
+        self.detector = detector
+        self.writer = writer
+        self.on_pose = on_pose
+        self.poses: queue.SimpleQueue = queue.SimpleQueue()
+        self.messages: queue.SimpleQueue = queue.SimpleQueue()
+        self.stats = AcquisitionStats()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._cursor = np.zeros(3)
+        self._cursor_n = 0
+        self._lock = threading.Lock()
+        self.still_since: float | None = None
+        self.ended = False  # the stream reported its end (replay finished)
+
+    # -- life cycle ----------------------------------------------------------------------------
+    def start(self) -> None:
+        self.stream.start()
+        self._thread = threading.Thread(target=self._run, name="accelcal-acquisition", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop the thread, drain what the stream still holds, close the session file."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        try:
+            self.stream.stop()
+        finally:
+            try:
+                self._pull_once()  # samples that arrived while stopping are still recorded
+            except Exception:
+                pass
+            if self.writer is not None:
+                self.writer.close()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # -- the loop ------------------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                n = self._pull_once()
+            except Exception as e:  # report, keep the recording, stop reading
+                self.stats.errors += 1
+                traceback.print_exc()
+                self.messages.put(("error", f"reading stopped: {e}"))
+                break
+            if n == 0:
+                if getattr(self.stream, "finished", False):
+                    self.ended = True
+                    self.messages.put(("ended", "end of the recording"))
+                    break
+                self._stop.wait(POLL_S)
+
+    def _pull_once(self) -> int:
+        t, acc, temp = self.stream.read_new()
+        n = len(t)
+        if n == 0:
+            return 0
+        arrived = time.monotonic()
+        acc = np.asarray(acc, float).reshape(-1, 3)
+        t = np.asarray(t, float)
+        if self.writer is not None:
+            self.writer.write(t, acc, temp)
+            self.stats.written += n
+        self.ring.push(np.column_stack([t, acc]))
+        k = max(1, int(CURSOR_SAMPLES * max(self._rate_guess(t), 1.0)))
+        with self._lock:
+            self._cursor = acc[-k:].mean(axis=0)
+            self._cursor_n = min(k, n)
+        if self.detector is not None:
+            for pose in self.detector.feed(t, acc):
+                self.stats.poses += 1
+                self.poses.put(pose)
+                if self.on_pose is not None:
+                    self.on_pose(pose)
+            self.still_since = _still_since(self.detector, t[-1])
+        self.stats.samples += n
+        self.stats.last_t = float(t[-1])
+        self.stats.lag_s = time.monotonic() - arrived
+        return n
+
+    @staticmethod
+    def _rate_guess(t: np.ndarray) -> float:
+        if len(t) < 2:
+            return 100.0
+        span = t[-1] - t[0]
+        return (len(t) - 1) / span if span > 0 else 100.0
+
+    # -- what the GUI reads ----------------------------------------------------------------------
+    def cursor(self) -> np.ndarray | None:
+        """Mean of the newest quarter-second of samples (raw units), None before any sample."""
+        with self._lock:
+            return None if self._cursor_n == 0 else self._cursor.copy()
+
+    def drain_poses(self) -> list:
+        out = []
+        while True:
+            try:
+                out.append(self.poses.get_nowait())
+            except queue.Empty:
+                return out
+
+    def drain_messages(self) -> list[tuple[str, str]]:
+        out = []
+        while True:
+            try:
+                out.append(self.messages.get_nowait())
+            except queue.Empty:
+                return out
+
+
+def _still_since(detector, t_now: float) -> float | None:
+    """Start time of the rest being measured now, from whatever the detector exposes."""
+    since = getattr(detector, "still_since", None)
+    if callable(since):
+        since = since()
+    if since is not None:
+        return float(since)
+    dur = getattr(detector, "still_duration", None)
+    if callable(dur):
+        dur = dur()
+    if dur:
+        return float(t_now - dur)
+    return None

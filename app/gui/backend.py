@@ -1,0 +1,157 @@
+"""Everything the window asks of ``calib_engine`` and ``devices``, in one replaceable object.
+
+The controller calls only these methods, so this is the one place that knows the engine's and
+the device layer's APIs. No Qt here: it is plain Python, testable on its own.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from calib_engine import coverage, guidance
+from calib_engine.pipeline import CalibrateOptions, calibrate_poses
+from calib_engine.recording import STANDARD_GRAVITY
+
+from . import session_store
+from .solve_worker import SolveOutcome
+
+
+def one_g(units: str, lsb_per_g: float | None, gravity: float = STANDARD_GRAVITY) -> float:
+    """1 g in ``units`` (counts of unknown scale: 1, i.e. left as they are)."""
+    if units == "m/s^2":
+        return gravity
+    if units == "counts":
+        return float(lsb_per_g) if lsb_per_g else 1.0
+    return 1.0
+
+
+@dataclass
+class Backend:
+    """The real engine and device layer, with a few knobs for tests and the demo.
+
+    ``sessions_dir``: where every connection's session is autosaved; ``target_poses``: the
+    "poses: N / target" goal; ``gates``: the quality gates (None: the engine's defaults);
+    ``detector_config``: passed to the online detector (None: its defaults).
+    """
+
+    sessions_dir: Path = field(default_factory=session_store.default_sessions_dir)
+    target_poses: int = coverage.DEFAULT_TARGET_POSES
+    gates: object | None = None
+    detector_config: object | None = None
+    gravity: float = STANDARD_GRAVITY
+    device: dict = field(default_factory=dict)
+
+    # -- devices -------------------------------------------------------------------------------
+    def discover(self) -> list[tuple[str, str]]:
+        """(label, url) of the serial ports and HID devices found now."""
+        from devices import discovery
+
+        out = []
+        for d in discovery.list_devices():
+            out.append((discovery.describe(d), d.url))
+        return out
+
+    def open_stream(self, url: str, options: dict):
+        from .device_source import open_stream
+
+        return open_stream(url, options)
+
+    def stream_stats(self, stream) -> dict:
+        from .device_source import stream_stats
+
+        return stream_stats(stream)
+
+    def sim_control(self, stream):
+        from .device_source import sim_control
+
+        return sim_control(stream)
+
+    def replay_url(self, path: str, speed: float) -> str:
+        from .device_source import replay_url
+
+        return replay_url(path, speed)
+
+    # -- detection and recording ---------------------------------------------------------------
+    def make_detector(self, rate_hz: float, units: str, lsb_per_g: float | None):
+        from calib_engine.detection import OnlineDetector
+
+        return OnlineDetector(self.detector_config, rate_hz) if self.detector_config is not None else OnlineDetector(
+            rate_hz=rate_hz)
+
+    def open_session_writer(self, url: str, units: str, lsb_per_g: float | None, rate_hz: float):
+        """A session writer for this connection and its path; the recovery marker is set."""
+        path = session_store.new_session_path(self.sessions_dir)
+        writer = session_store.open_writer(path, url, units, lsb_per_g, rate_hz)
+        session_store.mark_open(self.sessions_dir, path)
+        return writer, str(path)
+
+    def session_closed(self, path: str) -> None:
+        session_store.mark_closed(self.sessions_dir, path)
+
+    # -- coverage and guidance -----------------------------------------------------------------
+    def coverage_summary(self, directions: np.ndarray):
+        return coverage.summarize(directions, target=self.target_poses)
+
+    def guidance(self, poses: list, units_info: dict):
+        """(next-pose Suggestion, predicted sigma per group) from the enabled poses so far."""
+        used = [p for p in poses if p.enabled]
+        g1 = one_g(units_info.get("units", "g"), units_info.get("lsb_per_g"), self.gravity)
+        if used:
+            means = np.array([p.mean for p in used], float) / g1
+            covs = np.array([p.mean_cov for p in used], float) / (g1 * g1)
+            ok = np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0)
+            covs = covs if ok else None
+        else:
+            means, covs = np.zeros((0, 3)), None
+        suggestion = guidance.next_pose(means, mean_covs=covs)
+        predicted = guidance.predicted_sigma(means, mean_covs=covs) if len(means) else None
+        return suggestion, predicted
+
+    # -- solving (runs in the worker thread) ----------------------------------------------------
+    def options(self, method: str, model: str = "symmetric") -> CalibrateOptions:
+        kw = {"solver": method, "model": model, "device": dict(self.device)}
+        if self.gates is not None:
+            kw["gates"] = self.gates
+        if self.detector_config is not None:
+            kw["detector"] = self.detector_config
+        return CalibrateOptions(**kw)
+
+    def solve(self, method: str, poses: list, units: str, lsb_per_g: float | None, model: str = "symmetric") -> SolveOutcome:
+        """Calibrate ``poses`` with one solver through the same pipeline as ``accelcal calibrate``."""
+        index = [i for i, p in enumerate(poses) if p.enabled]
+        cal = calibrate_poses(poses, input_units=units, lsb_per_g=lsb_per_g, gravity=self.gravity,
+                              opts=self.options(method, model))
+        residuals = np.asarray(cal.quality.get("residuals", []), float)
+        history = [float(h) for h in cal.solver.get("history", [])]
+        return SolveOutcome(method=method, calibration=cal, history=history, residuals=residuals, pose_index=index)
+
+    # -- exports and history -------------------------------------------------------------------
+    @staticmethod
+    def export_formats() -> dict:
+        from calib_engine.exporters import FORMATS
+
+        return FORMATS
+
+    @staticmethod
+    def export(cal, fmt: str, path: str):
+        from calib_engine.exporters import export
+
+        return export(cal, fmt, path)
+
+    def save_history(self, cal) -> str | None:
+        """Add ``cal`` to its device's history; returns where, or None when there is no history store."""
+        from calib_engine import history
+
+        return str(history.add(cal))
+
+
+def stamp() -> str:
+    return time.strftime("%Y%m%d-%H%M%S")
+
+
+__all__ = ["Backend", "one_g", "stamp", "os"]

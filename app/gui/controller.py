@@ -1,0 +1,337 @@
+"""The session controller: the one GUI-thread object between the views and the engine/devices.
+
+It owns the connection (device stream + acquisition thread + autosaved session file), the
+poses found so far, the coverage and guidance derived from them, and the solve jobs. A single
+``QTimer`` (``Qt.PreciseTimer``, ~33 ms) drains what the acquisition thread queued and emits
+``frame``; views redraw from the ring buffer then, never once per sample. Everything that can
+take long (reading, detection, solving) runs off the GUI thread.
+
+Collaborators come in through the constructor (a :class:`Backend`), so tests and the demo use
+the real engine with the simulated board, and nothing here needs patching.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from PySide6 import QtCore
+
+from calib_engine.errors import CalibrationError
+
+from .acquisition import Acquisition
+from .ring import SampleRing
+from .solve_worker import SolveJob, SolveOutcome
+
+FRAME_MS = 33
+RING_SECONDS = 120.0
+
+
+@dataclass
+class Connection:
+    """What is open now: the URL, the stream's units and the acquisition around it."""
+
+    url: str
+    units: str
+    lsb_per_g: float | None
+    rate_hz: float
+    acquisition: Acquisition
+    stream: object
+    session_path: str | None = None
+    is_replay: bool = False
+    started: float = field(default_factory=time.monotonic)
+
+
+class SessionController(QtCore.QObject):
+    """Connection, poses, coverage, guidance and solving, for one window."""
+
+    frame = QtCore.Signal()  # a timer tick with something new to draw
+    connectionChanged = QtCore.Signal(bool)
+    statusChanged = QtCore.Signal(str)  # the live status line
+    message = QtCore.Signal(str, str)  # (level 'info'|'warning'|'error', text) for the user
+    posesChanged = QtCore.Signal()
+    guidanceChanged = QtCore.Signal()
+    solveStarted = QtCore.Signal(list)
+    solved = QtCore.Signal(list)  # list[SolveOutcome]
+    replayFinished = QtCore.Signal()
+
+    def __init__(self, backend, parent: QtCore.QObject | None = None, frame_ms: int = FRAME_MS):
+        super().__init__(parent)
+        self.backend = backend
+        self.connection: Connection | None = None
+        self.ring = SampleRing(1024)
+        self.poses: list = []
+        self.outcomes: list[SolveOutcome] = []
+        self.coverage = backend.coverage_summary(np.zeros((0, 3)))
+        self.suggestion = None
+        self.predicted = None
+        self.last_session_path: str | None = None
+        self.frames = 0
+        self.frame_times: list[float] = []
+        self._jobs: dict[int, SolveJob] = {}
+        self._job_ids = itertools.count(1)
+        self._pool = QtCore.QThreadPool(self)
+        self._pool.setMaxThreadCount(1)
+        self.timer = QtCore.QTimer(self)
+        self.timer.setTimerType(QtCore.Qt.PreciseTimer)
+        self.timer.setInterval(frame_ms)
+        self.timer.timeout.connect(self._tick)
+        self._last_total = 0
+        self._last_status = 0.0
+
+    # -- connection ----------------------------------------------------------------------------
+    @property
+    def connected(self) -> bool:
+        return self.connection is not None
+
+    def connect_device(self, url: str, options: dict | None = None, record: bool = True) -> bool:
+        """Open ``url``, start reading, recording and detecting. False (with a message) on failure."""
+        if self.connection is not None:
+            self.disconnect_device()
+        options = dict(options or {})
+        try:
+            stream = self.backend.open_stream(url, options)
+        except Exception as e:  # a missing port or a bad URL is a sentence for the user
+            self.message.emit("error", f"Could not open {url}: {e}")
+            self.statusChanged.emit(f"not connected — {e}")
+            return False
+        units = getattr(stream, "units", options.get("units", "g")) or "g"
+        lsb = getattr(stream, "lsb_per_g", None) or (options.get("lsb_per_g") if units == "counts" else None)
+        rate = float(getattr(stream, "nominal_rate_hz", 0) or 200.0)
+        is_replay = url.startswith("replay:")
+        writer = path = None
+        if record and not is_replay:
+            try:
+                writer, path = self.backend.open_session_writer(url, units, lsb, rate)
+            except Exception as e:
+                self.message.emit("warning", f"This session is not being recorded: {e}")
+        self.ring = SampleRing(int(max(rate, 50.0) * RING_SECONDS))
+        self.poses = []
+        self.outcomes = []
+        detector = self.backend.make_detector(rate, units, lsb)
+        acq = Acquisition(stream, self.ring, detector=detector, writer=writer)
+        try:
+            acq.start()
+        except Exception as e:
+            if writer is not None:
+                writer.close()
+            self.message.emit("error", f"Could not start {url}: {e}")
+            return False
+        self.connection = Connection(url, units, lsb, rate, acq, stream, path, is_replay)
+        if path:
+            self.last_session_path = path
+        self._last_total = 0
+        self._update_coverage()
+        self.posesChanged.emit()
+        self.timer.start()
+        self.connectionChanged.emit(True)
+        self.statusChanged.emit(f"connected to {url}")
+        return True
+
+    @QtCore.Slot()
+    def disconnect_device(self) -> None:
+        conn = self.connection
+        if conn is None:
+            return
+        self.connection = None
+        self.timer.stop()
+        try:
+            conn.acquisition.stop()
+        except Exception as e:
+            self.message.emit("warning", f"Closing {conn.url}: {e}")
+        self._take_poses(conn.acquisition)
+        if conn.session_path:
+            self.backend.session_closed(conn.session_path)
+        self.connectionChanged.emit(False)
+        saved = f"; session saved to {conn.session_path}" if conn.session_path else ""
+        self.statusChanged.emit(f"disconnected ({len(self.poses)} poses{saved})")
+
+    def replay_session(self, path: str, speed: float = 10.0) -> bool:
+        """Play a recorded session through the same pipeline (x``speed``, 0 = as fast as possible)."""
+        return self.connect_device(self.backend.replay_url(path, speed), {}, record=False)
+
+    # -- the frame timer -----------------------------------------------------------------------
+    @QtCore.Slot()
+    def _tick(self) -> None:
+        conn = self.connection
+        if conn is None:
+            return
+        acq = conn.acquisition
+        for level, text in acq.drain_messages():
+            if level == "ended":
+                self._take_poses(acq)
+                self.disconnect_device()
+                self.statusChanged.emit(f"replay finished: {len(self.poses)} poses")
+                self.replayFinished.emit()
+                return
+            self.message.emit(level, text)
+        if self._take_poses(acq):
+            self.posesChanged.emit()
+        now = time.monotonic()
+        if now - self._last_status > 0.5:
+            self._last_status = now
+            self.statusChanged.emit(self.status_text())
+        total = self.ring.total
+        if total != self._last_total:
+            self._last_total = total
+            self.frames += 1
+            self.frame_times.append(now)
+            if len(self.frame_times) > 600:
+                del self.frame_times[:300]
+            self.frame.emit()
+
+    def _take_poses(self, acq: Acquisition) -> bool:
+        new = acq.drain_poses()
+        if not new:
+            return False
+        self.poses.extend(new)
+        self._update_coverage()
+        return True
+
+    def status_text(self) -> str:
+        conn = self.connection
+        if conn is None:
+            return "not connected"
+        st = self.backend.stream_stats(conn.stream)
+        state = st.get("state", "connected")
+        rate = st.get("rate_hz")
+        rej = st.get("rejected", 0)
+        parts = [f"{state}", f"{conn.url}"]
+        if rate is not None:
+            parts.append(f"{rate:.0f} Hz")
+        parts.append(f"{conn.acquisition.stats.samples:,} samples")
+        parts.append(f"{rej} lines rejected")
+        if conn.session_path:
+            parts.append(f"recording to {conn.session_path}")
+        return " · ".join(parts)
+
+    # -- poses, coverage, guidance -------------------------------------------------------------
+    def directions(self, enabled_only: bool = True) -> np.ndarray:
+        """Unit gravity directions (sensor frame) of the poses, from their raw means."""
+        ps = [p for p in self.poses if p.enabled or not enabled_only]
+        if not ps:
+            return np.zeros((0, 3))
+        m = np.array([p.mean for p in ps], float)
+        return m / np.linalg.norm(m, axis=1)[:, None]
+
+    def cursor_direction(self) -> np.ndarray | None:
+        if self.connection is None:
+            return None
+        c = self.connection.acquisition.cursor()
+        if c is None:
+            return None
+        n = np.linalg.norm(c)
+        return c / n if n > 0 else None
+
+    def set_pose_enabled(self, index: int, enabled: bool) -> None:
+        if 0 <= index < len(self.poses) and self.poses[index].enabled != enabled:
+            self.poses[index].enabled = enabled
+            self._update_coverage()
+            self.posesChanged.emit()
+
+    def _update_coverage(self) -> None:
+        d = self.directions()
+        self.coverage = self.backend.coverage_summary(d)
+        try:
+            self.suggestion, self.predicted = self.backend.guidance(self.poses, self.units_info())
+        except Exception as e:  # guidance is advice: never let it break the session
+            self.suggestion, self.predicted = None, None
+            self.message.emit("warning", f"guidance unavailable: {e}")
+        self.guidanceChanged.emit()
+
+    def units_info(self) -> dict:
+        conn = self.connection
+        if conn is None:
+            return {"units": getattr(self, "_units", "g"), "lsb_per_g": getattr(self, "_lsb", None)}
+        self._units, self._lsb = conn.units, conn.lsb_per_g
+        return {"units": conn.units, "lsb_per_g": conn.lsb_per_g}
+
+    def load_poses(self, poses: list, units: str = "g", lsb_per_g: float | None = None) -> None:
+        """Take poses from elsewhere (a session read offline, a test)."""
+        self.poses = list(poses)
+        self._units, self._lsb = units, lsb_per_g
+        self._update_coverage()
+        self.posesChanged.emit()
+
+    # -- solving -------------------------------------------------------------------------------
+    @property
+    def solving(self) -> bool:
+        return bool(self._jobs)
+
+    def solve(self, methods: list[str], model: str = "symmetric") -> int | None:
+        """Start solving with each method off the GUI thread; the result arrives as ``solved``."""
+        if not self.poses:
+            self.message.emit("warning", "No poses yet: hold the board still in a few orientations first.")
+            return None
+        info = self.units_info()
+        poses = [_copy_pose(p) for p in self.poses]  # the worker gets its own copies
+        job_id = next(self._job_ids)
+        job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model)
+        job.signals.finished.connect(self._on_solved)
+        self._jobs[job_id] = job
+        self.solveStarted.emit(list(methods))
+        self._pool.start(job)
+        return job_id
+
+    @QtCore.Slot(int, object)
+    def _on_solved(self, job_id: int, outcomes: list) -> None:
+        self._jobs.pop(job_id, None)
+        self.outcomes = list(outcomes)
+        self.solved.emit(self.outcomes)
+
+    def residuals_by_pose(self) -> dict[int, float]:
+        """Residual of each pose index in the first successful outcome."""
+        first = next((o for o in self.outcomes if o.ok), None)
+        if first is None:
+            return {}
+        return {int(i): float(r) for i, r in zip(first.pose_index, first.residuals)}
+
+    def best_calibration(self):
+        first = next((o for o in self.outcomes if o.ok), None)
+        return None if first is None else first.calibration
+
+    def wait_idle(self, timeout_ms: int = 10000) -> bool:
+        """Block until solve jobs finished (used on close and by the benchmark)."""
+        return self._pool.waitForDone(timeout_ms)
+
+    def shutdown(self) -> None:
+        self.disconnect_device()
+        self.wait_idle()
+        QtCore.QCoreApplication.processEvents()
+
+    # -- the simulated board ---------------------------------------------------------------------
+    def sim_board(self):
+        conn = self.connection
+        return None if conn is None else self.backend.sim_control(conn.stream)
+
+    def turn_board(self, yaw_deg: float, pitch_deg: float) -> bool:
+        board = self.sim_board()
+        if board is None:
+            return False
+        board.turn(yaw_deg, pitch_deg)
+        return True
+
+    def point_board(self, direction: np.ndarray) -> bool:
+        board = self.sim_board()
+        if board is None:
+            return False
+        board.point(np.asarray(direction, float))
+        return True
+
+    def set_tour(self, on: bool) -> bool:
+        board = self.sim_board()
+        if board is None:
+            return False
+        board.set_tour(on)
+        return True
+
+
+def _copy_pose(p):
+    from dataclasses import replace
+
+    return replace(p)
+
+
+__all__ = ["SessionController", "Connection", "CalibrationError"]

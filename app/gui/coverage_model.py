@@ -1,0 +1,61 @@
+"""The geometry the coverage views draw, taken from ``calib_engine.coverage`` (no Qt here).
+
+Views need the equal-area map (projection, its inverse for clicks, region outlines, axis
+labels) and the region of any direction (for the 3D mesh's faces); all of it is the engine's,
+this class only gathers it once and adds the inverse projection used to turn a click on the map
+into a direction for the simulated board.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from calib_engine import coverage
+
+
+class CoverageGeometry:
+    """Regions and the 2D equal-area map of ``calib_engine.coverage``, ready to draw."""
+
+    def __init__(self, outline_step_deg: float = 3.0):
+        self.n_regions = coverage.N_REGIONS
+        self.outlines = coverage.region_outlines(outline_step_deg)
+        self.outline_curves = coverage.region_outlines_3d(outline_step_deg)
+        o = coverage.MAP_DISC_OFFSET
+        self.extent = (-o - 1.05, o + 1.05, -1.12, 1.12)
+        marks = coverage.map_axis_markers()
+        # Disc centres and rim labels, pushed just outside the rim so they never hide a dot.
+        labels = [("+Z up", marks["+Z"]), ("−Z up", marks["-Z"])]
+        for name, (x, y) in marks.items():
+            if name in ("+Z", "-Z"):
+                continue
+            axis, disc = name.split(" ")
+            cx = -o if disc == "(N)" else o
+            labels.append((axis, (cx + 1.12 * (x - cx), 1.12 * y)))
+        self.labels = labels
+        self.disc_titles = (("+Z half (board face up)", (-o, 1.2)), ("−Z half (face down)", (o, 1.2)))
+
+    @staticmethod
+    def region_of(directions: np.ndarray) -> np.ndarray:
+        return coverage.region_of(directions)
+
+    @staticmethod
+    def project(directions: np.ndarray) -> np.ndarray:
+        return coverage.project_equal_area(directions)
+
+    @staticmethod
+    def unproject(xy: np.ndarray) -> np.ndarray | None:
+        """The unit direction at map point ``xy``, or None outside both discs.
+
+        Inverse of the per-hemisphere Lambert projection: in a disc, r^2 = 1 - |z| and
+        (u_x, u_y) = (x, y) * sqrt(2 - r^2).
+        """
+        o = coverage.MAP_DISC_OFFSET
+        x, y = float(xy[0]), float(xy[1])
+        for cx, sign in ((-o, 1.0), (o, -1.0)):
+            dx, dy = x - cx, y
+            r2 = dx * dx + dy * dy
+            if r2 <= 1.0:
+                k = np.sqrt(2.0 - r2)
+                d = np.array([dx * k, dy * k, sign * (1.0 - r2)])
+                return d / np.linalg.norm(d)
+        return None

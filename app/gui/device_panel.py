@@ -1,0 +1,191 @@
+"""The device bar: pick a port, HID device or the simulated board (or type a URL), set baud,
+stream format and units, connect; a status line shows state, live rate and rejected lines.
+
+Pure view over a discovery callable (``() -> list[(label, url)]``): it never opens a device.
+``connectRequested(url, options)`` carries what the user chose; the controller does the rest.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+from PySide6 import QtCore, QtWidgets
+
+BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000, 2000000)
+FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
+UNITS = ("g", "m/s^2", "counts")
+SIM_URL = "sim://?seed=1&rate=200&tour=1"
+
+
+def with_options(url: str, options: dict) -> str:
+    """``url`` with the serial options (baud, format) and units merged into its query.
+
+    Only serial URLs take a baud rate; every scheme takes a format and units. Options already in
+    the URL's query win over the boxes (a typed URL says exactly what the user wants).
+    """
+    parts = urlsplit(url)
+    scheme = parts.scheme or "serial"
+    query = dict(parse_qsl(parts.query))
+    wanted = {}
+    if scheme == "serial" and options.get("baud"):
+        wanted["baud"] = str(options["baud"])
+    if scheme in ("serial", "hid") and options.get("format") and options["format"] != "auto":
+        wanted["format"] = options["format"]
+    if scheme in ("serial", "hid"):
+        if options.get("units") and options["units"] != "g":
+            wanted["units"] = options["units"]
+        if options.get("units") == "counts" and options.get("lsb_per_g"):
+            wanted["lsb_per_g"] = f"{float(options['lsb_per_g']):g}"
+    for k, v in wanted.items():
+        query.setdefault(k, v)
+    if not parts.scheme:  # a bare path opens a serial port
+        return urlunsplit(("serial", "", parts.path, urlencode(query), ""))
+    return urlunsplit((parts.scheme, parts.netloc, parts.path, urlencode(query), parts.fragment))
+
+
+class DevicePanel(QtWidgets.QWidget):
+    """Device choice and the connection status line."""
+
+    connectRequested = QtCore.Signal(str, dict)
+    disconnectRequested = QtCore.Signal()
+    deviceChosen = QtCore.Signal(str)  # a device was picked: the window loads its settings
+
+    def __init__(self, discover, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self._discover = discover
+        self.connected = False
+        self.device_box = QtWidgets.QComboBox()
+        self.device_box.setEditable(True)
+        self.device_box.setInsertPolicy(QtWidgets.QComboBox.NoInsert)
+        self.device_box.setMinimumContentsLength(28)
+        self.device_box.setSizeAdjustPolicy(QtWidgets.QComboBox.AdjustToMinimumContentsLengthWithIcon)
+        self.device_box.lineEdit().setPlaceholderText("port, HID device or URL (sim://, serial://, hid://, replay://)")
+        self.device_box.setToolTip("Pick a device, or type a URL such as serial:///dev/ttyUSB0?baud=115200")
+        self.device_box.activated.connect(self._picked)
+        self.refresh_button = QtWidgets.QToolButton(text="⟳")
+        self.refresh_button.setToolTip("Look for serial ports and HID devices again")
+        self.refresh_button.clicked.connect(self.refresh)
+        self.baud_box = QtWidgets.QComboBox()
+        for b in BAUDS:
+            self.baud_box.addItem(str(b), b)
+        self.baud_box.setCurrentIndex(BAUDS.index(115200))
+        self.baud_box.setToolTip("Serial baud rate")
+        self.format_box = QtWidgets.QComboBox()
+        self.format_box.addItems(FORMATS)
+        self.format_box.setToolTip("Stream format: auto recognises it from the first lines")
+        self.units_box = QtWidgets.QComboBox()
+        self.units_box.addItems(UNITS)
+        self.units_box.setToolTip("Units the board sends")
+        self.lsb_box = QtWidgets.QDoubleSpinBox()
+        self.lsb_box.setRange(1, 1e6)
+        self.lsb_box.setDecimals(0)
+        self.lsb_box.setValue(16384)
+        self.lsb_box.setSuffix(" LSB/g")
+        self.lsb_box.setToolTip("Counts per g (only for counts)")
+        self.units_box.currentTextChanged.connect(lambda u: self.lsb_box.setEnabled(u == "counts"))
+        self.lsb_box.setEnabled(False)
+        self.connect_button = QtWidgets.QPushButton("Connect")
+        self.connect_button.setToolTip("Connect / disconnect (Ctrl+K)")
+        self.connect_button.setMinimumWidth(100)
+        self.connect_button.clicked.connect(self._toggle)
+        self.status = QtWidgets.QLabel("not connected")
+        self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+
+        row = QtWidgets.QHBoxLayout()
+        row.setContentsMargins(0, 0, 0, 0)
+        row.addWidget(QtWidgets.QLabel("Device"))
+        row.addWidget(self.device_box, 3)
+        row.addWidget(self.refresh_button)
+        row.addSpacing(6)
+        row.addWidget(QtWidgets.QLabel("baud"))
+        row.addWidget(self.baud_box)
+        row.addWidget(QtWidgets.QLabel("format"))
+        row.addWidget(self.format_box)
+        row.addWidget(QtWidgets.QLabel("units"))
+        row.addWidget(self.units_box)
+        row.addWidget(self.lsb_box)
+        row.addSpacing(6)
+        row.addWidget(self.connect_button)
+        lay = QtWidgets.QVBoxLayout(self)
+        lay.setContentsMargins(6, 4, 6, 2)
+        lay.setSpacing(2)
+        lay.addLayout(row)
+        self.refresh()
+
+    # -- the list of devices -------------------------------------------------------------------
+    @QtCore.Slot()
+    def refresh(self) -> None:
+        """Rebuild the device list; the simulated board is always offered, first when alone."""
+        current = self.url()
+        try:
+            found = list(self._discover())
+        except Exception as e:  # a broken port driver must not break the window
+            found = []
+            self.status.setText(f"could not list devices: {e}")
+        self.device_box.clear()
+        for label, url in found:
+            self.device_box.addItem(label, url)
+        self.device_box.addItem("Simulated board (automatic tour)", SIM_URL)
+        if current:
+            self.set_url(current)
+
+    def url(self) -> str:
+        text = self.device_box.currentText().strip()
+        i = self.device_box.currentIndex()
+        if i >= 0 and self.device_box.itemText(i) == text and self.device_box.itemData(i):
+            return str(self.device_box.itemData(i))
+        return text
+
+    def set_url(self, url: str) -> None:
+        i = self.device_box.findData(url)
+        if i >= 0:
+            self.device_box.setCurrentIndex(i)
+        else:
+            self.device_box.setEditText(url)
+
+    @QtCore.Slot(int)
+    def _picked(self, _i: int) -> None:
+        self.deviceChosen.emit(self.url())
+
+    # -- options -------------------------------------------------------------------------------
+    def options(self) -> dict:
+        return {
+            "baud": int(self.baud_box.currentData()),
+            "format": self.format_box.currentText(),
+            "units": self.units_box.currentText(),
+            "lsb_per_g": float(self.lsb_box.value()),
+        }
+
+    def set_options(self, opts: dict) -> None:
+        if opts.get("baud") is not None:
+            i = self.baud_box.findData(int(opts["baud"]))
+            if i >= 0:
+                self.baud_box.setCurrentIndex(i)
+        if opts.get("format") in FORMATS:
+            self.format_box.setCurrentText(opts["format"])
+        if opts.get("units") in UNITS:
+            self.units_box.setCurrentText(opts["units"])
+        if opts.get("lsb_per_g"):
+            self.lsb_box.setValue(float(opts["lsb_per_g"]))
+
+    # -- connection ----------------------------------------------------------------------------
+    @QtCore.Slot()
+    def _toggle(self) -> None:
+        if self.connected:
+            self.disconnectRequested.emit()
+        else:
+            url = self.url()
+            if not url:
+                self.status.setText("type a device URL or pick a device first")
+                return
+            self.connectRequested.emit(url, self.options())
+
+    def set_connected(self, connected: bool) -> None:
+        self.connected = connected
+        self.connect_button.setText("Disconnect" if connected else "Connect")
+        for w in (self.device_box, self.baud_box, self.format_box, self.units_box, self.refresh_button):
+            w.setEnabled(not connected)
+        self.lsb_box.setEnabled(not connected and self.units_box.currentText() == "counts")
+
+    def set_status(self, text: str) -> None:
+        self.status.setText(text)

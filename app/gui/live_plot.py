@@ -1,0 +1,197 @@
+"""The live plot: ax, ay, az and |a| over the last seconds, rests shaded as they are found.
+
+Built for 1 kHz and more (PRACTICES.md, measured): width-1 pens made once, a fixed Y range
+(autorange only on request), peak downsampling with clipToView, and x = t - now so the view
+range never changes while running. One ``setData`` per curve per frame; the caller skips the
+frame when the ring has nothing new. Paused, the plot freezes on the last frame and holds the
+whole ring, so the user can scroll and zoom back in time with the mouse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from .ring import SampleRing
+
+# Colour-blind-safe (Okabe-Ito) curve colours: ax, ay, az, |a|.
+CURVE_COLOURS = ("#D55E00", "#009E73", "#0072B2", "#7F7F7F")
+CURVE_NAMES = ("ax", "ay", "az", "|a|")
+REST_BRUSH = (0, 158, 115, 45)
+STILL_BRUSH = (230, 159, 0, 45)
+
+
+class LivePlot(QtWidgets.QWidget):
+    """Scrolling plot of the newest ``window_s`` seconds of a :class:`SampleRing`."""
+
+    pausedChanged = QtCore.Signal(bool)
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None, window_s: float = 10.0):
+        super().__init__(parent)
+        self.window_s = float(window_s)
+        self.rate_hz = 200.0
+        self.paused = False
+        self.frames_drawn = 0
+        self._last_total = -1
+        self._y_range = (-1.6, 1.6)
+        self._units = "g"
+
+        self.plot = pg.PlotWidget()
+        self.plot.setBackground(None)
+        pi = self.plot.getPlotItem()
+        pi.showGrid(x=True, y=True, alpha=0.25)
+        pi.setLabel("bottom", "time", units="s")
+        pi.setLabel("left", "acceleration (g)")
+        pi.setDownsampling(auto=True, mode="peak")
+        pi.setClipToView(True)
+        pi.setMenuEnabled(False)
+        pi.hideButtons()
+        self.legend = pi.addLegend(offset=(8, 4), colCount=4, labelTextSize="9pt")
+        self.curves = []
+        for name, colour in zip(CURVE_NAMES, CURVE_COLOURS):
+            pen = pg.mkPen(colour, width=1)
+            curve = pi.plot(pen=pen, name=name, skipFiniteCheck=True)
+            self.curves.append(curve)
+        self._regions: list[pg.LinearRegionItem] = []
+        self._still_region = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*STILL_BRUSH), pen=pg.mkPen(None))
+        self._still_region.setZValue(-10)
+        self._still_region.hide()
+        pi.addItem(self._still_region)
+        self._apply_ranges()
+
+        self.pause_button = QtWidgets.QToolButton(text="Pause")
+        self.pause_button.setCheckable(True)
+        self.pause_button.setToolTip("Freeze the plot to scroll back in time (Space)")
+        self.pause_button.toggled.connect(self.set_paused)
+        self.fit_button = QtWidgets.QToolButton(text="Fit Y")
+        self.fit_button.setToolTip("Fit the vertical range to the data shown")
+        self.fit_button.clicked.connect(self.fit_y)
+        self.window_box = QtWidgets.QComboBox()
+        for s in (2, 5, 10, 30, 60):
+            self.window_box.addItem(f"{s} s", s)
+        self.window_box.setCurrentIndex(2)
+        self.window_box.setToolTip("Length of the time window shown")
+        self.window_box.currentIndexChanged.connect(lambda _i: self.set_window(self.window_box.currentData()))
+        self.info = QtWidgets.QLabel("")
+        self.info.setStyleSheet("color: palette(mid);")
+
+        bar = QtWidgets.QHBoxLayout()
+        bar.setContentsMargins(0, 0, 0, 0)
+        title = QtWidgets.QLabel("<b>Live signal</b>")
+        bar.addWidget(title)
+        bar.addSpacing(8)
+        bar.addWidget(self.info, 1)
+        bar.addWidget(self.window_box)
+        bar.addWidget(self.fit_button)
+        bar.addWidget(self.pause_button)
+        lay = QtWidgets.QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        lay.setSpacing(2)
+        lay.addLayout(bar)
+        lay.addWidget(self.plot, 1)
+
+    # -- configuration -----------------------------------------------------------------------
+    def set_units(self, units: str, one_g: float) -> None:
+        """Label and fixed Y range for samples in ``units`` where 1 g reads ``one_g``."""
+        self._units = units
+        label = {"g": "g", "m/s^2": "m/s²", "counts": "counts"}.get(units, units)
+        self.plot.getPlotItem().setLabel("left", f"acceleration ({label})")
+        self._y_range = (-1.6 * one_g, 1.6 * one_g)
+        self._apply_ranges()
+
+    def set_window(self, seconds: float) -> None:
+        self.window_s = float(seconds)
+        self._apply_ranges()
+        self._last_total = -1
+
+    def _apply_ranges(self) -> None:
+        pi = self.plot.getPlotItem()
+        pi.setYRange(*self._y_range, padding=0)
+        if not self.paused:
+            pi.setXRange(-self.window_s, 0, padding=0)
+        pi.setMouseEnabled(x=self.paused, y=self.paused)
+
+    @QtCore.Slot()
+    def fit_y(self) -> None:
+        """Autorange Y once, over what is drawn (continuous autorange costs ~25 % per frame)."""
+        ys = [c.yData for c in self.curves if c.yData is not None and len(c.yData)]
+        if not ys:
+            return
+        lo = min(float(np.nanmin(y)) for y in ys)
+        hi = max(float(np.nanmax(y)) for y in ys)
+        pad = 0.05 * max(hi - lo, 1e-6)
+        self._y_range = (lo - pad, hi + pad)
+        self.plot.getPlotItem().setYRange(*self._y_range, padding=0)
+
+    @QtCore.Slot(bool)
+    def set_paused(self, paused: bool) -> None:
+        if paused == self.paused:
+            return
+        self.paused = bool(paused)
+        if self.pause_button.isChecked() != self.paused:
+            self.pause_button.setChecked(self.paused)
+        self.pause_button.setText("Resume" if self.paused else "Pause")
+        self._apply_ranges()
+        self._last_total = -1
+        self.pausedChanged.emit(self.paused)
+
+    # -- drawing -----------------------------------------------------------------------------
+    def refresh(self, ring: SampleRing, rests: list[tuple[float, float]], still_since: float | None = None,
+                force: bool = False) -> bool:
+        """Draw the newest samples; returns False (and draws nothing) when there is nothing new.
+
+        ``rests`` are (t_start, t_end) of detected rests, ``still_since`` the start of the rest
+        being measured now (None when moving). Paused, the first call after pausing draws the
+        whole ring once and later calls do nothing.
+        """
+        total = ring.total
+        if not force and total == self._last_total:
+            return False
+        if self.paused and self._last_total >= 0 and not force:
+            return False
+        if self.paused:
+            rows, total = ring.latest()
+        else:
+            k = int(self.window_s * max(self.rate_hz, 1.0) * 1.25) + 16
+            rows, total = ring.latest(k)
+        self._last_total = total
+        if len(rows) == 0:
+            for c in self.curves:
+                c.setData([], [])
+            return True
+        now = rows[-1, 0]
+        x = rows[:, 0] - now
+        acc = rows[:, 1:4]
+        norm = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+        for i in range(3):
+            self.curves[i].setData(x, acc[:, i])
+        self.curves[3].setData(x, norm)
+        self._draw_rests(rests, now, x[0], still_since)
+        self.frames_drawn += 1
+        return True
+
+    def _draw_rests(self, rests, now: float, x_min: float, still_since: float | None) -> None:
+        visible = [(a - now, b - now) for a, b in rests if b - now >= x_min]
+        pi = self.plot.getPlotItem()
+        while len(self._regions) < len(visible):
+            reg = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*REST_BRUSH), pen=pg.mkPen(None))
+            reg.setZValue(-10)
+            pi.addItem(reg)
+            self._regions.append(reg)
+        for reg, (a, b) in zip(self._regions, visible):
+            reg.setRegion((a, b))
+            reg.show()
+        for reg in self._regions[len(visible):]:
+            reg.hide()
+        if still_since is not None and still_since <= now:
+            self._still_region.setRegion((still_since - now, 0.0))
+            self._still_region.show()
+        else:
+            self._still_region.hide()
+
+    def keyPressEvent(self, ev: QtGui.QKeyEvent) -> None:  # noqa: N802 (Qt override)
+        if ev.key() == QtCore.Qt.Key_Space:
+            self.set_paused(not self.paused)
+            return
+        super().keyPressEvent(ev)

@@ -1,0 +1,436 @@
+"""The AccelCal main window: one window, one flow — connect, watch, collect, solve, export.
+
+Layout (fits 1280x800): the device bar on top; on the left the live plot over the coverage
+sphere with guidance; on the right the calibration (solve) and poses tabs; a status line at the
+bottom with the live rate, rejected lines and connection state. The window is a view over a
+:class:`SessionController`; it holds no engine state of its own.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from .controller import SessionController
+from .coverage_model import CoverageGeometry
+from .coverage_panel import CoveragePanel
+from .device_panel import DevicePanel
+from .export_panel import ExportPanel
+from .live_plot import LivePlot
+from .poses_table import PosesTable
+from .settings import Settings
+from .solve_panel import SolvePanel, cal_one_g
+
+TURN_STEP_DEG = 15.0
+
+
+class MessageBar(QtWidgets.QFrame):
+    """A dismissable one-line message above the views: errors are sentences, never dialogs of
+    tracebacks, and never block the session."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.setObjectName("messageBar")
+        self.label = QtWidgets.QLabel("")
+        self.label.setWordWrap(True)
+        self.label.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        close = QtWidgets.QToolButton(text="✕")
+        close.setAutoRaise(True)
+        close.clicked.connect(self.hide)
+        lay = QtWidgets.QHBoxLayout(self)
+        lay.setContentsMargins(8, 3, 4, 3)
+        lay.addWidget(self.label, 1)
+        lay.addWidget(close)
+        self.hide()
+        self.history: list[tuple[str, str]] = []
+
+    def show_message(self, level: str, text: str) -> None:
+        self.history.append((level, text))
+        colours = {"error": ("#fde7e9", "#B00020"), "warning": ("#fff4e0", "#8a5300"), "info": ("#e8f1fb", "#0b4f8a")}
+        bg, fg = colours.get(level, colours["info"])
+        self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
+                           f" #messageBar QLabel {{ color: {fg}; }}")
+        self.label.setText(text)
+        self.show()
+
+
+class MainWindow(QtWidgets.QMainWindow):
+    """The application window over a controller (tests pass their own backend and settings)."""
+
+    def __init__(self, controller: SessionController, settings: Settings | None = None,
+                 allow_gl: bool = True, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.controller = controller
+        self.settings = settings or Settings()
+        self.setWindowTitle("AccelCal — accelerometer field calibration")
+        self.resize(1280, 800)
+        self.setMinimumSize(1024, 700)
+
+        backend = controller.backend
+        self.device_panel = DevicePanel(self._discover)
+        self.messages = MessageBar()
+        self.plot = LivePlot()
+        self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl)
+        self.solve_panel = SolvePanel()
+        self.poses_table = PosesTable()
+        self.export_panel = ExportPanel(backend.export_formats(), self.settings)
+
+        right = QtWidgets.QTabWidget()
+        right.addTab(self.solve_panel, "Calibration")
+        right.addTab(self.poses_table, "Poses")
+        right.addTab(self.export_panel, "Export")
+        self.tabs = right
+        left = QtWidgets.QSplitter(QtCore.Qt.Vertical)
+        left.addWidget(self.plot)
+        left.addWidget(self.coverage)
+        left.setStretchFactor(0, 5)
+        left.setStretchFactor(1, 6)
+        left.setChildrenCollapsible(False)
+        split = QtWidgets.QSplitter(QtCore.Qt.Horizontal)
+        split.addWidget(left)
+        split.addWidget(right)
+        split.setStretchFactor(0, 3)
+        split.setStretchFactor(1, 2)
+        split.setSizes([770, 510])
+        split.setChildrenCollapsible(False)
+        central = QtWidgets.QWidget()
+        lay = QtWidgets.QVBoxLayout(central)
+        lay.setContentsMargins(4, 2, 4, 0)
+        lay.setSpacing(3)
+        lay.addWidget(self.device_panel)
+        lay.addWidget(self.messages)
+        lay.addWidget(split, 1)
+        self.setCentralWidget(central)
+        self.status_label = self.device_panel.status
+        self.statusBar().addWidget(self.status_label, 1)
+        self.frame_label = QtWidgets.QLabel("")
+        self.frame_label.setStyleSheet("color: palette(mid);")
+        self.statusBar().addPermanentWidget(self.frame_label)
+
+        self._build_actions()
+        self._wire()
+        self._restore_device_settings(self.settings.last_url() or self.device_panel.url())
+        self.coverage.show_coverage(controller.coverage, np.zeros((0, 3)))
+        self.coverage.show_guidance(None, None)
+        self.coverage.guide.setText("Connect a board (Ctrl+K), or pick the simulated board to try the whole flow.")
+        self._fps_t0 = time.monotonic()
+        self._fps_frames = 0
+        self.fps = 0.0
+
+    # -- actions, menus, shortcuts ---------------------------------------------------------------
+    def _action(self, text: str, slot, shortcut=None, tip: str = "") -> QtGui.QAction:
+        act = QtGui.QAction(text, self)
+        if shortcut is not None:
+            act.setShortcut(QtGui.QKeySequence(shortcut))
+        if tip:
+            act.setStatusTip(tip)
+            act.setToolTip(tip)
+        act.triggered.connect(slot)
+        self.addAction(act)
+        return act
+
+    def _build_actions(self) -> None:
+        mb = self.menuBar()
+        file_menu = mb.addMenu("&File")
+        self.act_open = self._action("&Open session…", self.open_session_dialog, QtGui.QKeySequence.Open,
+                                     "Open a recorded session and replay it through the pipeline")
+        self.act_recover = self._action("&Recover last session…", self.offer_recovery, None,
+                                        "Open a session left by a crash")
+        self.act_export = self._action("&Export…", self.export_dialog, "Ctrl+E", "Export the calibration")
+        self.act_history = self._action("Save to device &history", self.save_history, "Ctrl+H",
+                                        "Add the calibration to this device's history")
+        self.act_quit = self._action("&Quit", self.close, QtGui.QKeySequence.Quit)
+        for a in (self.act_open, self.act_recover, None, self.act_export, self.act_history, None, self.act_quit):
+            file_menu.addSeparator() if a is None else file_menu.addAction(a)
+        dev_menu = mb.addMenu("&Device")
+        self.act_connect = self._action("&Connect / disconnect", self.toggle_connection, "Ctrl+K")
+        self.act_refresh = self._action("&Refresh device list", self.device_panel.refresh, "F5")
+        self.act_pause = self._action("&Pause plot", lambda: self.plot.set_paused(not self.plot.paused), "Space")
+        for a in (self.act_connect, self.act_refresh, self.act_pause):
+            dev_menu.addAction(a)
+        cal_menu = mb.addMenu("&Calibration")
+        self.act_solve = self._action("&Solve", self.solve, "Ctrl+R", "Solve with the chosen solver")
+        self.act_compare = self._action("&Compare gn / lm / gnls", self.compare, "Ctrl+Shift+R")
+        for a in (self.act_solve, self.act_compare):
+            cal_menu.addAction(a)
+        board_menu = mb.addMenu("&Board")
+        self.act_tour = self._action("Automatic &tour", lambda: self.set_tour(not self.coverage.tour_box.isChecked()), "T")
+        board_menu.addAction(self.act_tour)
+        self.turn_actions = []
+        for key, (yaw, pitch), name in ((QtCore.Qt.Key_Left, (-1, 0), "left"), (QtCore.Qt.Key_Right, (1, 0), "right"),
+                                        (QtCore.Qt.Key_Up, (0, -1), "forward"), (QtCore.Qt.Key_Down, (0, 1), "back")):
+            act = self._action(f"Turn {name}", lambda _=False, y=yaw, p=pitch: self.turn(y * TURN_STEP_DEG, p * TURN_STEP_DEG),
+                               key)
+            act.setEnabled(False)
+            board_menu.addAction(act)
+            self.turn_actions.append(act)
+        help_menu = mb.addMenu("&Help")
+        help_menu.addAction(self._action("&Keyboard shortcuts", self.show_shortcuts, "F1"))
+
+    def _wire(self) -> None:
+        c = self.controller
+        c.frame.connect(self.on_frame)
+        c.connectionChanged.connect(self.on_connection)
+        c.statusChanged.connect(self.status_label.setText)
+        c.message.connect(self.messages.show_message)
+        c.posesChanged.connect(self.on_poses)
+        c.guidanceChanged.connect(self.on_guidance)
+        c.solveStarted.connect(self.on_solve_started)
+        c.solved.connect(self.on_solved)
+        c.replayFinished.connect(self.on_replay_finished)
+        dp = self.device_panel
+        dp.connectRequested.connect(self.connect_device)
+        dp.disconnectRequested.connect(c.disconnect_device)
+        dp.deviceChosen.connect(self._restore_device_settings)
+        self.poses_table.enabledChanged.connect(c.set_pose_enabled)
+        self.solve_panel.solveRequested.connect(self._solve_methods)
+        self.solve_panel.gaugeChanged.connect(lambda _g: self.export_panel.set_calibration(self._export_calibration()))
+        self.coverage.tourToggled.connect(self.set_tour)
+        self.coverage.directionPicked.connect(self.point_board)
+        self.coverage.turnRequested.connect(self.turn)
+        self.export_panel.exported.connect(lambda text: self.messages.show_message("info", text))
+        self.export_panel.historyRequested.connect(self.save_history)
+
+    def _discover(self):
+        try:
+            return self.controller.backend.discover()
+        except Exception as e:
+            self.messages.show_message("warning", f"could not list serial/HID devices: {e}")
+            return []
+
+    # -- connection ------------------------------------------------------------------------------
+    def _restore_device_settings(self, url: str) -> None:
+        if not url:
+            return
+        opts = self.settings.device_options(url)
+        if opts:
+            self.device_panel.set_options(opts)
+        self.device_panel.set_url(url)
+
+    @QtCore.Slot()
+    def toggle_connection(self) -> None:
+        if self.controller.connected:
+            self.controller.disconnect_device()
+        else:
+            self.connect_device(self.device_panel.url(), self.device_panel.options())
+
+    @QtCore.Slot(str, dict)
+    def connect_device(self, url: str, options: dict | None = None) -> bool:
+        options = dict(options or self.device_panel.options())
+        self.device_panel.set_url(url)
+        ok = self.controller.connect_device(url, options)
+        if ok:
+            self.settings.set_device_options(url, options)
+        return ok
+
+    @QtCore.Slot(bool)
+    def on_connection(self, connected: bool) -> None:
+        self.device_panel.set_connected(connected)
+        conn = self.controller.connection
+        if connected and conn is not None:
+            self.messages.hide()
+            self.plot.rate_hz = conn.rate_hz
+            from .backend import one_g
+
+            self.plot.set_units(conn.units, one_g(conn.units, conn.lsb_per_g))
+            board = self.controller.sim_board()
+            self.coverage.set_sim(board is not None, None if board is None else board.tour)
+            for a in self.turn_actions:
+                a.setEnabled(board is not None)
+            self.plot.set_paused(False)
+            self.on_poses()
+            self.coverage.guide.setText("Hold the board still; rests are detected as you go.")
+        else:
+            self.coverage.set_sim(False)
+            for a in self.turn_actions:
+                a.setEnabled(False)
+            self.coverage.show_cursor(None)
+            self.coverage.show_still(None)
+
+    # -- per frame ---------------------------------------------------------------------------------
+    @QtCore.Slot()
+    def on_frame(self) -> None:
+        c = self.controller
+        conn = c.connection
+        still = None if conn is None else conn.acquisition.still_since
+        rests = [(p.t_start, p.t_end) for p in c.poses]
+        self.plot.refresh(c.ring, rests, still)
+        self.coverage.show_cursor(c.cursor_direction())
+        if conn is not None:
+            last_t = conn.acquisition.stats.last_t
+            self.coverage.show_still(None if still is None or not np.isfinite(last_t) else max(0.0, last_t - still))
+        self._fps_frames += 1
+        now = time.monotonic()
+        if now - self._fps_t0 >= 1.0:
+            self.fps = self._fps_frames / (now - self._fps_t0)
+            self._fps_t0, self._fps_frames = now, 0
+            self.frame_label.setText(f"{self.fps:.0f} fps")
+
+    @QtCore.Slot()
+    def on_poses(self) -> None:
+        c = self.controller
+        self.poses_table.set_poses(c.poses, c.residuals_by_pose(), *self._residual_units())
+        self.coverage.show_coverage(c.coverage, c.directions())
+
+    def _residual_units(self) -> tuple[float, str]:
+        cal = self.controller.best_calibration()
+        return (1000.0 / cal_one_g(cal), "mg") if cal is not None else (1000.0, "mg")
+
+    @QtCore.Slot()
+    def on_guidance(self) -> None:
+        c = self.controller
+        self.coverage.show_guidance(c.suggestion, c.predicted)
+
+    # -- solving -------------------------------------------------------------------------------------
+    @QtCore.Slot()
+    def solve(self) -> None:
+        self._solve_methods(self.solve_panel.methods())
+
+    @QtCore.Slot()
+    def compare(self) -> None:
+        self.solve_panel.set_method("compare")
+        self._solve_methods(self.solve_panel.methods())
+
+    @QtCore.Slot(list)
+    def _solve_methods(self, methods: list) -> None:
+        self.controller.solve(list(methods), self.solve_panel.gauge())
+
+    @QtCore.Slot(list)
+    def on_solve_started(self, methods: list) -> None:
+        self.solve_panel.set_busy(True, f"solving with {', '.join(methods)} on {len(self.controller.poses)} poses…")
+        self.tabs.setCurrentWidget(self.solve_panel)
+
+    @QtCore.Slot(list)
+    def on_solved(self, outcomes: list) -> None:
+        self.solve_panel.set_busy(False)
+        self.solve_panel.show_outcomes(outcomes)
+        self.on_poses()
+        self.export_panel.set_calibration(self._export_calibration())
+        failed = [o for o in outcomes if not o.ok]
+        if failed and len(failed) == len(outcomes):
+            o = failed[0]
+            self.messages.show_message("warning", f"Could not calibrate: {o.error}" + (f" — {o.advice}" if o.advice else ""))
+
+    def _export_calibration(self):
+        cal = self.controller.best_calibration()
+        if cal is None:
+            return None
+        gauge = self.solve_panel.gauge()
+        return cal if cal.model == gauge else cal.in_model(gauge)
+
+    # -- export, history ---------------------------------------------------------------------------
+    @QtCore.Slot()
+    def export_dialog(self) -> None:
+        self.tabs.setCurrentWidget(self.export_panel)
+        self.export_panel.export_dialog()
+
+    @QtCore.Slot()
+    def save_history(self) -> None:
+        cal = self._export_calibration()
+        if cal is None:
+            self.messages.show_message("warning", "Solve first: there is no calibration to save yet.")
+            return
+        try:
+            where = self.controller.backend.save_history(cal)
+        except Exception as e:
+            self.messages.show_message("error", f"Could not save to the device history: {e}")
+            return
+        self.messages.show_message("info", f"Saved to the device history: {where}")
+
+    # -- sessions ----------------------------------------------------------------------------------
+    @QtCore.Slot()
+    def open_session_dialog(self) -> None:
+        folder = self.settings.folder("sessions", str(self.controller.backend.sessions_dir))
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open a recorded session", folder,
+                                                        "Sessions (*.csv *.txt *.tsv);;All files (*)")
+        if path:
+            self.settings.set_folder("sessions", os.path.dirname(path))
+            self.replay_session(path, self._ask_speed())
+
+    def _ask_speed(self) -> float:
+        items = ["×1 (real time)", "×10", "as fast as possible"]
+        item, ok = QtWidgets.QInputDialog.getItem(self, "Replay speed", "Replay the session at", items, 1, False)
+        if not ok:
+            return 10.0
+        return {0: 1.0, 1: 10.0, 2: 0.0}[items.index(item)]
+
+    def replay_session(self, path: str, speed: float = 10.0) -> bool:
+        """Replay ``path`` through the same pipeline (``speed`` 0: as fast as possible)."""
+        self.device_panel.set_url(self.controller.backend.replay_url(path, speed))
+        return self.controller.replay_session(path, speed)
+
+    @QtCore.Slot()
+    def on_replay_finished(self) -> None:
+        self.messages.show_message("info", f"Replay finished: {len(self.controller.poses)} rests found. "
+                                           "Solve (Ctrl+R) to calibrate from them.")
+
+    @QtCore.Slot()
+    def offer_recovery(self) -> bool:
+        """Offer to open a session that a crash left open; True when one was opened."""
+        from . import session_store
+
+        crashed = session_store.crashed_sessions(self.controller.backend.sessions_dir)
+        if not crashed:
+            if self.sender() is self.act_recover:
+                self.messages.show_message("info", "No interrupted session to recover.")
+            return False
+        path = crashed[0]
+        box = QtWidgets.QMessageBox(self)
+        box.setIcon(QtWidgets.QMessageBox.Question)
+        box.setWindowTitle("Recover the last session?")
+        box.setText(f"AccelCal was closed while recording\n{path}\n\nOpen it and find its rests again?")
+        box.setStandardButtons(QtWidgets.QMessageBox.Open | QtWidgets.QMessageBox.Discard | QtWidgets.QMessageBox.Cancel)
+        answer = box.exec()
+        if answer == QtWidgets.QMessageBox.Cancel:
+            return False
+        session_store.dismiss(path)
+        if answer == QtWidgets.QMessageBox.Open:
+            return self.replay_session(str(path), 0.0)
+        return False
+
+    # -- the simulated board -------------------------------------------------------------------------
+    @QtCore.Slot(bool)
+    def set_tour(self, on: bool) -> None:
+        if self.controller.set_tour(on):
+            self.coverage.set_sim(True, on)
+
+    @QtCore.Slot(float, float)
+    def turn(self, yaw_deg: float, pitch_deg: float) -> None:
+        if self.controller.turn_board(yaw_deg, pitch_deg):
+            self.coverage.set_sim(True, False)
+
+    @QtCore.Slot(object)
+    def point_board(self, direction) -> None:
+        if self.controller.point_board(direction):
+            self.coverage.set_sim(True, False)
+
+    # -- misc ----------------------------------------------------------------------------------------
+    @QtCore.Slot()
+    def show_shortcuts(self) -> None:
+        lines = [
+            "Ctrl+K  connect / disconnect", "Ctrl+R  solve", "Ctrl+Shift+R  compare the three solvers",
+            "Ctrl+E  export", "Ctrl+H  save to device history", "Ctrl+O  open a recorded session",
+            "Space  pause / resume the plot", "T  automatic tour (simulated board)",
+            "Arrow keys  turn the simulated board", "Del  remove the selected poses", "F5  refresh devices",
+        ]
+        QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", "\n".join(lines))
+
+    def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
+        self.controller.shutdown()
+        self.settings.sync()
+        super().closeEvent(ev)
+
+
+def default_window(backend=None, settings: Settings | None = None, allow_gl: bool = True) -> MainWindow:
+    """The window over the real engine and devices (what ``accelcal gui`` shows)."""
+    from .backend import Backend
+
+    controller = SessionController(backend or Backend())
+    return MainWindow(controller, settings, allow_gl=allow_gl)
+
+
+__all__ = ["MainWindow", "MessageBar", "default_window", "Path"]

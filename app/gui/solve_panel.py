@@ -1,0 +1,245 @@
+"""The solve panel: pick gn / lm / gnls (or compare all three), see parameters +- sigma in the
+chosen gauge, the residual of each pose, the cost per iteration and the quality gates.
+
+Pure view: :meth:`SolvePanel.show_outcomes` takes :class:`SolveOutcome` objects; solving itself
+happens in the controller's worker. Numbers the data cannot determine never appear: a failed
+solve shows the engine's reason and advice instead.
+"""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from calib_engine.models import PARAM_NAMES, UPPER_PARAM_NAMES
+
+from .solve_worker import SolveOutcome
+
+SOLVERS = (("gnls", "GNLS (weighted, default)"), ("lm", "Levenberg-Marquardt"), ("gn", "Gauss-Newton"))
+COMPARE = "compare"
+GAUGES = (("symmetric", "symmetric S"), ("upper-triangular", "upper-triangular T·K (imu_tk)"))
+SOLVER_COLOURS = {"gnls": "#0072B2", "lm": "#D55E00", "gn": "#009E73"}
+
+
+def format_value_sigma(value: float, sigma: float | None, bias: bool, scale: float = 1.0) -> str:
+    """'1.00213 ± 0.00012' for scale terms, '+12.31 ± 0.40 mg'-style for biases (scale -> mg)."""
+    if bias:
+        v = value * scale
+        s = "" if sigma is None or not np.isfinite(sigma) else f" ± {sigma * scale:.2f}"
+        return f"{v:+.2f}{s}"
+    s = "" if sigma is None or not np.isfinite(sigma) else f" ± {sigma:.5f}"
+    return f"{value:.5f}{s}"
+
+
+class SolvePanel(QtWidgets.QWidget):
+    """Controls and results of the fit. Emits ``solveRequested(methods)`` and ``gaugeChanged``."""
+
+    solveRequested = QtCore.Signal(list)
+    gaugeChanged = QtCore.Signal(str)
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.outcomes: list[SolveOutcome] = []
+        self.solver_box = QtWidgets.QComboBox()
+        for key, label in SOLVERS:
+            self.solver_box.addItem(label, key)
+        self.solver_box.addItem("Compare all three", COMPARE)
+        self.solver_box.setToolTip("GNLS weights each rest by its own noise and reaches the Cramer-Rao bound")
+        self.gauge_box = QtWidgets.QComboBox()
+        for key, label in GAUGES:
+            self.gauge_box.addItem(label, key)
+        self.gauge_box.currentIndexChanged.connect(self._gauge_changed)
+        self.solve_button = QtWidgets.QPushButton("Solve")
+        self.solve_button.setToolTip("Fit the calibration to the poses used (Ctrl+R)")
+        self.solve_button.clicked.connect(self._request)
+        self.status = QtWidgets.QLabel("collect poses, then solve")
+        self.status.setWordWrap(True)
+
+        self.params = QtWidgets.QTableWidget(9, 1)
+        self.params.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
+        self.params.horizontalHeader().setSectionResizeMode(QtWidgets.QHeaderView.Stretch)
+        self.params.verticalHeader().setSectionResizeMode(QtWidgets.QHeaderView.ResizeToContents)
+        self.params.setMinimumHeight(120)
+
+        self.residual_plot = pg.PlotWidget()
+        self.residual_plot.setBackground(None)
+        rp = self.residual_plot.getPlotItem()
+        rp.setTitle("residual per pose", size="9pt")
+        rp.setLabel("left", "|a| − g", units="")
+        rp.setLabel("bottom", "pose")
+        rp.showGrid(y=True, alpha=0.25)
+        rp.setMenuEnabled(False)
+        rp.hideButtons()
+        self.residual_plot.setMinimumHeight(110)
+        self.convergence_plot = pg.PlotWidget()
+        self.convergence_plot.setBackground(None)
+        cp = self.convergence_plot.getPlotItem()
+        cp.setTitle("cost per iteration", size="9pt")
+        cp.setLogMode(y=True)
+        cp.setLabel("bottom", "iteration")
+        cp.showGrid(x=True, y=True, alpha=0.25)
+        cp.setMenuEnabled(False)
+        cp.hideButtons()
+        cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
+        self.convergence_plot.setMinimumHeight(110)
+
+        self.gates = QtWidgets.QListWidget()
+        self.gates.setWordWrap(True)
+        self.gates.setMinimumHeight(90)
+        self.verdict = QtWidgets.QLabel("")
+        self.verdict.setAlignment(QtCore.Qt.AlignCenter)
+        f = self.verdict.font()
+        f.setBold(True)
+        self.verdict.setFont(f)
+
+        top = QtWidgets.QHBoxLayout()
+        top.addWidget(QtWidgets.QLabel("<b>Solve</b>"))
+        top.addWidget(self.solver_box, 1)
+        top.addWidget(self.solve_button)
+        gauge = QtWidgets.QHBoxLayout()
+        gauge.addWidget(QtWidgets.QLabel("gauge"))
+        gauge.addWidget(self.gauge_box, 1)
+        plots = QtWidgets.QHBoxLayout()
+        plots.addWidget(self.residual_plot)
+        plots.addWidget(self.convergence_plot)
+        lay = QtWidgets.QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        lay.addLayout(top)
+        lay.addLayout(gauge)
+        lay.addWidget(self.status)
+        lay.addWidget(self.params, 3)
+        lay.addLayout(plots, 2)
+        lay.addWidget(self.verdict)
+        lay.addWidget(self.gates, 2)
+        self._show_param_names()
+
+    # -- requests ------------------------------------------------------------------------------
+    def methods(self) -> list[str]:
+        key = self.solver_box.currentData()
+        return [k for k, _ in SOLVERS] if key == COMPARE else [key]
+
+    def set_method(self, key: str) -> None:
+        self.solver_box.setCurrentIndex(max(0, self.solver_box.findData(key)))
+
+    def gauge(self) -> str:
+        return self.gauge_box.currentData()
+
+    @QtCore.Slot()
+    def _request(self) -> None:
+        self.solveRequested.emit(self.methods())
+
+    @QtCore.Slot(int)
+    def _gauge_changed(self, _i: int) -> None:
+        self._show_param_names()
+        if self.outcomes:
+            self.show_outcomes(self.outcomes)
+        self.gaugeChanged.emit(self.gauge())
+
+    def set_busy(self, busy: bool, text: str = "") -> None:
+        self.solve_button.setEnabled(not busy)
+        if text:
+            self.status.setText(text)
+
+    # -- results -------------------------------------------------------------------------------
+    def _param_names(self) -> tuple[str, ...]:
+        return PARAM_NAMES if self.gauge() == "symmetric" else UPPER_PARAM_NAMES
+
+    def _show_param_names(self) -> None:
+        names = self._param_names()
+        self.params.setVerticalHeaderLabels([n + (" (mg)" if n.startswith("b") else "") for n in names])
+
+    def show_outcomes(self, outcomes: list[SolveOutcome]) -> None:
+        """Show one or several solvers' outcomes side by side."""
+        self.outcomes = list(outcomes)
+        gauge = self.gauge()
+        names = self._param_names()
+        self.params.setColumnCount(len(outcomes))
+        self.params.setHorizontalHeaderLabels([o.method for o in outcomes])
+        self._show_param_names()
+        for c, o in enumerate(outcomes):
+            if o.ok:
+                cal = o.calibration
+                p = cal.params(gauge)
+                s = cal.sigma(gauge)
+                mg = 1000.0 / cal_one_g(cal)
+                for r, name in enumerate(names):
+                    text = format_value_sigma(p[name], s.get(name), name.startswith("b"), mg)
+                    self._set_cell(r, c, text)
+            else:
+                for r in range(9):
+                    self._set_cell(r, c, "—")
+        self._draw_residuals(outcomes)
+        self._draw_convergence(outcomes)
+        self._show_gates(outcomes)
+
+    def _set_cell(self, r: int, c: int, text: str) -> None:
+        item = QtWidgets.QTableWidgetItem(text)
+        item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
+        item.setFont(QtGui.QFontDatabase.systemFont(QtGui.QFontDatabase.FixedFont))
+        self.params.setItem(r, c, item)
+
+    def _draw_residuals(self, outcomes: list[SolveOutcome]) -> None:
+        rp = self.residual_plot.getPlotItem()
+        rp.clear()
+        good = [o for o in outcomes if o.ok and len(o.residuals)]
+        if not good:
+            return
+        width = 0.8 / len(good)
+        for j, o in enumerate(good):
+            mg = 1000.0 / cal_one_g(o.calibration)
+            x = np.arange(1, len(o.residuals) + 1) + (j - (len(good) - 1) / 2) * width
+            bars = pg.BarGraphItem(x=x, height=np.asarray(o.residuals) * mg, width=width,
+                                   brush=SOLVER_COLOURS.get(o.method, "#777"), pen=pg.mkPen(None))
+            rp.addItem(bars)
+        rp.setLabel("left", "|a| − g (mg)")
+
+    def _draw_convergence(self, outcomes: list[SolveOutcome]) -> None:
+        cp = self.convergence_plot.getPlotItem()
+        cp.clear()
+        for o in outcomes:
+            h = np.asarray([v for v in o.history if v is not None and np.isfinite(v) and v > 0], float)
+            if len(h):
+                cp.plot(np.arange(len(h)), h, pen=pg.mkPen(SOLVER_COLOURS.get(o.method, "#777"), width=1.5),
+                        symbol="o", symbolSize=5, symbolBrush=SOLVER_COLOURS.get(o.method, "#777"), name=o.method)
+
+    def _show_gates(self, outcomes: list[SolveOutcome]) -> None:
+        self.gates.clear()
+        first = next((o for o in outcomes if o.ok), None)
+        failed = [o for o in outcomes if not o.ok]
+        for o in failed:
+            item = QtWidgets.QListWidgetItem(f"✘ {o.method}: {o.error}" + (f" — {o.advice}" if o.advice else ""))
+            item.setForeground(QtGui.QColor("#B00020"))
+            self.gates.addItem(item)
+        if first is None:
+            self.verdict.setText("NO CALIBRATION")
+            self.verdict.setStyleSheet("color: #B00020;")
+            self.status.setText(html.escape(failed[0].error) if failed else "")
+            return
+        q = first.calibration.quality
+        for check in q.get("checks", []):
+            ok = bool(check.get("pass"))
+            name = check.get("name", "?")
+            if ok:
+                text = f"✔ {name}: {check.get('value', float('nan')):.4g} (limit {check.get('limit', float('nan')):.4g})"
+            else:
+                text = f"✘ {name}: {check.get('reason', '')}"
+                if check.get("advice"):
+                    text += f" — {check['advice']}"
+            item = QtWidgets.QListWidgetItem(text)
+            item.setForeground(QtGui.QColor("#1B7F3B" if ok else "#B00020"))
+            self.gates.addItem(item)
+        passed = bool(q.get("pass"))
+        self.verdict.setText(f"{first.method.upper()}: GATES PASSED" if passed else f"{first.method.upper()}: GATES FAILED")
+        self.verdict.setStyleSheet("color: #1B7F3B;" if passed else "color: #B00020;")
+        times = ", ".join(f"{o.method} {1000 * o.seconds:.0f} ms" for o in outcomes)
+        rms = q.get("rms_residual")
+        rms_txt = "" if rms is None else f"RMS residual {1000 * rms / cal_one_g(first.calibration):.2f} mg; "
+        self.status.setText(f"{rms_txt}{times}")
+
+
+def cal_one_g(cal) -> float:
+    """One g in the calibration's output units (1 for g, local gravity for m/s^2)."""
+    return float(cal.gravity) if cal.output_units == "m/s^2" else 1.0

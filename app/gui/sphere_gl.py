@@ -1,0 +1,113 @@
+"""The coverage sphere in 3D (pyqtgraph.opengl), in the sensor's own frame.
+
+The board model (its X, Y, Z axes) stays still; gravity moves around it. Triangles of a sphere
+mesh are coloured by the count of their equal-area region; accepted rests are dots on the
+surface, the live gravity direction is a red needle, the suggested next pose an orange star.
+Left-drag orbits the camera; Shift+drag (or the arrow keys, handled by the window) turns the
+simulated board. Only built after :func:`app.gui.qt.opengl_problem` said OpenGL works.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph.opengl as gl
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from . import sphere_colours as sc
+
+MESH_ROWS = 36
+MESH_COLS = 72
+
+
+class SphereView(gl.GLViewWidget):
+    """3D coverage sphere; ``turnRequested(dx_deg, dy_deg)`` on Shift+drag."""
+
+    turnRequested = QtCore.Signal(float, float)
+
+    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.geometry = geometry
+        self.setBackgroundColor((246, 247, 249))
+        self.setCameraPosition(distance=4.2, elevation=22, azimuth=35)
+        self.setMinimumSize(200, 200)
+        md = gl.MeshData.sphere(rows=MESH_ROWS, cols=MESH_COLS, radius=1.0)
+        verts, faces = md.vertexes(), md.faces()
+        centres = verts[faces].mean(axis=1)
+        self._face_region = np.asarray(geometry.region_of(centres), int)
+        self._md = md
+        self._counts: np.ndarray | None = None
+        md.setFaceColors(np.tile(sc.EMPTY, (len(faces), 1)).astype(np.float32))
+        self.mesh = gl.GLMeshItem(meshdata=md, smooth=False, drawEdges=False, glOptions="opaque")
+        self.addItem(self.mesh)
+        for curve in geometry.outline_curves:  # region borders drawn on the surface
+            self.addItem(gl.GLLinePlotItem(pos=1.002 * np.asarray(curve, float), color=(0.45, 0.47, 0.52, 1.0),
+                                           width=1, antialias=True, mode="line_strip"))
+        for axis, colour, name in ((0, (0.84, 0.37, 0.0, 1), "X"), (1, (0.0, 0.62, 0.45, 1), "Y"),
+                                   (2, (0.0, 0.45, 0.70, 1), "Z")):
+            tip = np.zeros(3)
+            tip[axis] = 1.45
+            self.addItem(gl.GLLinePlotItem(pos=np.array([np.zeros(3), tip]), color=colour, width=3, antialias=True))
+            self.addItem(gl.GLTextItem(pos=tip * 1.06, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour)))
+        board = gl.GLBoxItem(size=QtGui.QVector3D(0.9, 0.6, 0.08), color=(40, 40, 40, 255))
+        board.translate(-0.45, -0.3, -0.04)
+        self.addItem(board)
+        self.rests = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=9, color=sc.REST_MARKER, pxMode=True)
+        self.rests.setGLOptions("translucent")
+        self.addItem(self.rests)
+        self.cursor_line = gl.GLLinePlotItem(pos=np.zeros((2, 3)), color=sc.CURSOR, width=4, antialias=True)
+        self.cursor_dot = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=16, color=sc.CURSOR, pxMode=True)
+        self.guide = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=20, color=sc.GUIDE, pxMode=True)
+        for item in (self.cursor_line, self.cursor_dot, self.guide):
+            item.setGLOptions("translucent")
+            self.addItem(item)
+        self._drag_from: QtCore.QPointF | None = None
+
+    def set_counts(self, counts: np.ndarray) -> None:
+        counts = np.asarray(counts, int)
+        if self._counts is not None and np.array_equal(counts, self._counts):
+            return
+        self._counts = counts.copy()
+        colours = sc.count_colours(counts)[self._face_region].astype(np.float32)
+        self._md.setFaceColors(colours)
+        self.mesh.meshDataChanged()
+
+    def set_rests(self, directions: np.ndarray) -> None:
+        d = np.asarray(directions, float).reshape(-1, 3)
+        self.rests.setData(pos=1.03 * d)
+
+    def set_cursor(self, direction: np.ndarray | None) -> None:
+        if direction is None:
+            self.cursor_line.setData(pos=np.zeros((2, 3)))
+            self.cursor_dot.setData(pos=np.zeros((0, 3)))
+            return
+        d = np.asarray(direction, float)
+        self.cursor_line.setData(pos=np.array([np.zeros(3), 1.25 * d]))
+        self.cursor_dot.setData(pos=(1.03 * d).reshape(1, 3))
+
+    def set_guide(self, direction: np.ndarray | None) -> None:
+        pos = np.zeros((0, 3)) if direction is None else (1.05 * np.asarray(direction, float)).reshape(1, 3)
+        self.guide.setData(pos=pos)
+
+    # Shift+drag turns the board instead of orbiting the camera.
+    def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802 (Qt override)
+        if ev.modifiers() & QtCore.Qt.ShiftModifier:
+            self._drag_from = ev.position()
+            ev.accept()
+            return
+        super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802
+        if self._drag_from is not None:
+            delta = ev.position() - self._drag_from
+            self._drag_from = ev.position()
+            self.turnRequested.emit(0.5 * delta.x(), 0.5 * delta.y())
+            ev.accept()
+            return
+        super().mouseMoveEvent(ev)
+
+    def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802
+        if self._drag_from is not None:
+            self._drag_from = None
+            ev.accept()
+            return
+        super().mouseReleaseEvent(ev)

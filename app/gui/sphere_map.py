@@ -1,0 +1,117 @@
+"""The coverage map in 2D: the sphere of gravity directions in an equal-area projection.
+
+Used alone where OpenGL is not available (and beside the 3D sphere otherwise, as the
+overview). Each equal-area region is a polygon whose fill says how many accepted rests fell in
+it; rests are dots, the live gravity direction a ring, the suggested next pose a star. The
+projection and the region outlines come from ``calib_engine.coverage`` through
+:class:`app.gui.coverage_model.CoverageModel`; this module only draws. Clicking or dragging on
+the map asks to turn the simulated board towards that direction (``directionPicked``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from . import sphere_colours as sc
+
+
+class SphereMap(pg.PlotWidget):
+    """Equal-area map of region coverage, rests, the live cursor and the guidance marker."""
+
+    directionPicked = QtCore.Signal(object)  # np.ndarray (3,) unit vector, sensor frame
+
+    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.geometry = geometry
+        self.setBackground(None)
+        pi = self.getPlotItem()
+        pi.hideAxis("left")
+        pi.hideAxis("bottom")
+        pi.setMenuEnabled(False)
+        pi.hideButtons()
+        pi.setMouseEnabled(x=False, y=False)
+        vb = pi.getViewBox()
+        vb.setAspectLocked(True)
+        self._polys: list[QtWidgets.QGraphicsPolygonItem] = []
+        pen = QtGui.QPen(QtGui.QColor(120, 125, 135))
+        pen.setCosmetic(True)
+        pen.setWidthF(0.8)
+        for outline in geometry.outlines:
+            poly = QtGui.QPolygonF([QtCore.QPointF(float(x), float(y)) for x, y in outline])
+            item = QtWidgets.QGraphicsPolygonItem(poly)
+            item.setPen(pen)
+            item.setBrush(pg.mkBrush(*sc.to_qcolor_tuple(sc.EMPTY)))
+            item.setZValue(-5)
+            vb.addItem(item)
+            self._polys.append(item)
+        for text, (lx, ly) in geometry.labels:
+            label = pg.TextItem(text, color=(70, 70, 80), anchor=(0.5, 0.5))
+            label.setPos(lx, ly)
+            vb.addItem(label)
+        self.rests = pg.ScatterPlotItem(size=7, pen=pg.mkPen("w", width=1),
+                                        brush=pg.mkBrush(*sc.to_qcolor_tuple(sc.REST_MARKER)))
+        self.cursor = pg.ScatterPlotItem(size=16, symbol="o", pen=pg.mkPen(sc.to_qcolor_tuple(sc.CURSOR), width=2.5),
+                                         brush=pg.mkBrush(None))
+        self.guide = pg.ScatterPlotItem(size=20, symbol="star", pen=pg.mkPen("k", width=1),
+                                        brush=pg.mkBrush(*sc.to_qcolor_tuple(sc.GUIDE)))
+        for item in (self.rests, self.guide, self.cursor):
+            vb.addItem(item)
+        x0, x1, y0, y1 = geometry.extent
+        vb.setRange(xRange=(x0, x1), yRange=(y0, y1), padding=0.02)
+        self._counts = np.zeros(len(self._polys), int)
+        self._dragging = False
+
+    def set_counts(self, counts: np.ndarray) -> None:
+        """Fill each region by how many accepted rests it holds."""
+        counts = np.asarray(counts, int)
+        if counts.shape == self._counts.shape and np.array_equal(counts, self._counts):
+            return
+        self._counts = counts.copy()
+        for item, rgba in zip(self._polys, sc.count_colours(counts)):
+            item.setBrush(pg.mkBrush(*sc.to_qcolor_tuple(rgba)))
+
+    def set_rests(self, directions: np.ndarray) -> None:
+        d = np.asarray(directions, float).reshape(-1, 3)
+        xy = self.geometry.project(d) if len(d) else np.zeros((0, 2))
+        self.rests.setData(pos=xy)
+
+    def set_cursor(self, direction: np.ndarray | None) -> None:
+        if direction is None:
+            self.cursor.setData(pos=np.zeros((0, 2)))
+            return
+        self.cursor.setData(pos=self.geometry.project(np.asarray(direction, float).reshape(1, 3)))
+
+    def set_guide(self, direction: np.ndarray | None) -> None:
+        if direction is None:
+            self.guide.setData(pos=np.zeros((0, 2)))
+            return
+        self.guide.setData(pos=self.geometry.project(np.asarray(direction, float).reshape(1, 3)))
+
+    # -- clicking turns the simulated board ---------------------------------------------------
+    def _pick(self, ev: QtGui.QMouseEvent) -> None:
+        vb = self.getPlotItem().getViewBox()
+        p = vb.mapSceneToView(self.mapToScene(ev.position().toPoint()))
+        d = self.geometry.unproject(np.array([p.x(), p.y()]))
+        if d is not None:
+            self.directionPicked.emit(d)
+
+    def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802 (Qt override)
+        if ev.button() == QtCore.Qt.LeftButton:
+            self._dragging = True
+            self._pick(ev)
+            ev.accept()
+            return
+        super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802
+        if self._dragging:
+            self._pick(ev)
+            ev.accept()
+            return
+        super().mouseMoveEvent(ev)
+
+    def mouseReleaseEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802
+        self._dragging = False
+        super().mouseReleaseEvent(ev)
