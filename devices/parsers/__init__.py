@@ -1,0 +1,34 @@
+"""Frame parsers: bytes in, :class:`~devices.parsers.common.Parsed` sample batches out.
+
+Formats (``make_parser(name, **options)``): ``auto`` (default), ``csv``, ``plotter``,
+``motioncal``, ``binary`` for byte streams, and ``hid`` for whole HID input reports. Options:
+``units``, ``lsb_per_g``, ``columns``, ``delimiter``, ``time_unit`` (text), ``layout`` (hid).
+Parsers never raise on bad data: they count it by reason in ``parser.rejects`` and go on.
+"""
+
+from __future__ import annotations
+
+from .auto import AutoParser, build, detect_format
+from .binary import BinaryParser, crc16, encode_frame, encode_frames
+from .common import FrameParser, Parsed, Rejects
+from .hid_layout import HidLayout, HidReportParser
+from .text import CsvParser, MotionCalParser, PlotterParser
+
+FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
+
+
+def make_parser(fmt: str = "auto", **options) -> FrameParser:
+    """A fresh parser for stream format ``fmt`` (see the module docstring for the options)."""
+    options = {k: v for k, v in options.items() if v is not None}
+    if fmt == "auto":
+        return AutoParser(**options)
+    if fmt == "hid":
+        return HidReportParser(options.get("layout"), options.get("lsb_per_g"), options.get("units"))
+    return build(fmt, options)
+
+
+__all__ = [
+    "FORMATS", "AutoParser", "BinaryParser", "CsvParser", "FrameParser", "HidLayout",
+    "HidReportParser", "MotionCalParser", "Parsed", "PlotterParser", "Rejects", "crc16",
+    "detect_format", "encode_frame", "encode_frames", "make_parser",
+]

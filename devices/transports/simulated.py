@@ -1,0 +1,200 @@
+"""The simulated board as a transport: the engine's ``BoardSimulator`` paced in real time and
+encoded on the wire like a real board, so the whole parse path runs.
+
+``wire="text"`` sends a header ``t,ax,ay,az,temp`` then one line per sample (time in s from the
+board's clock, acceleration in g with 6 decimals, temperature in degC); ``wire="binary"`` sends
+AccelCal binary frames (raw int16 counts at the preset's LSB/g, temperature, microsecond
+timestamp). The orientation follows the built-in tour or is set from outside
+(``set_direction``, ``set_tour``; thread-safe, for the GUI's "turn the board"). ``count``
+makes it finite; ``faults`` (a :class:`~devices.faults.FaultInjector`) damages records on
+purpose; ``on_sent(first, t, acc, temp, damaged)`` sees exactly what was sent, in the units
+a receiver decodes (for logs and tests).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from calib_engine.simulate import PRESETS, BoardSimulator
+
+from ..faults import FaultInjector
+from ..parsers.binary import FLAG_TEMP, FLAG_TIME, OVERHEAD, PAYLOAD_LEN, TYPE_BASE, encode_frames
+from .base import Transport
+
+MIN_RATE, MAX_RATE = 10.0, 2000.0
+TEXT_HEADER = b"t,ax,ay,az,temp\n"
+
+
+class SimulatedBoard:
+    """Encoder + pacing around a BoardSimulator, independent of where the bytes go."""
+
+    def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
+                 tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
+                 on_sent=None, header: bool = True):
+        if not MIN_RATE <= float(rate) <= MAX_RATE:
+            raise ValueError(f"simulated rate must be within {MIN_RATE:g}..{MAX_RATE:g} Hz, got {rate}")
+        if preset not in PRESETS:
+            raise ValueError(f"unknown simulator preset {preset!r} (one of {', '.join(PRESETS)})")
+        if wire not in ("text", "binary"):
+            raise ValueError(f"sim wire must be text or binary, got {wire!r}")
+        self.rate = float(rate)
+        self.seed = int(seed)
+        self.preset = preset
+        self.wire = wire
+        self.count = None if count is None else int(count)
+        self.faults = faults
+        self.on_sent = on_sent
+        self.errors = PRESETS[preset]()
+        self.lsb_per_g = self.errors.lsb_per_g or 16384.0
+        self.sim = BoardSimulator(self.errors, rate_hz=self.rate, seed=self.seed, tour=tour,
+                                  units="counts" if wire == "binary" else "g")
+        self.lock = threading.Lock()
+        self.sent = 0
+        self._header_due = header and wire == "text"
+
+    @property
+    def done(self) -> bool:
+        return self.count is not None and self.sent >= self.count
+
+    def set_direction(self, v) -> None:
+        with self.lock:
+            self.sim.set_direction(np.asarray(v, float))
+
+    def set_tour(self, on: bool) -> None:
+        with self.lock:
+            self.sim.set_tour(on)
+
+    def truth(self):
+        with self.lock:
+            return self.sim.truth()
+
+    def send_header_again(self) -> None:
+        """A new reader connected: start with the header, as a board that was reset would."""
+        self._header_due = self.wire == "text"
+
+    def produce(self, n: int) -> bytes:
+        """Encode the next ``n`` samples (fewer when ``count`` runs out)."""
+        if self.count is not None:
+            n = min(n, self.count - self.sent)
+        head = b""
+        if self._header_due:
+            head, self._header_due = TEXT_HEADER, False
+        if n <= 0:
+            return head
+        with self.lock:
+            t, raw, temp = self.sim.generate(n)
+        first = self.sent
+        self.sent += n
+        if self.wire == "binary":
+            acc = np.clip(np.rint(raw), -32768, 32767)
+            tc = np.clip(np.rint(temp / 0.01), -32768, 32767) * 0.01
+            ts_us = np.rint(t * 1e6).astype(np.int64)
+            data = encode_frames(acc, tc, ts_us)
+            size = OVERHEAD + PAYLOAD_LEN[TYPE_BASE | FLAG_TEMP | FLAG_TIME]
+            records = [data[i : i + size] for i in range(0, len(data), size)] if self._faulty else None
+            sent_t = (ts_us & 0xFFFFFFFF) * 1e-6
+            sent_acc, sent_temp = acc, np.rint(tc / 0.01) * 0.01
+        else:
+            lines = [b"%.6f,%.6f,%.6f,%.6f,%.2f\n" % (t[i], raw[i, 0], raw[i, 1], raw[i, 2], temp[i]) for i in range(n)]
+            data = b"".join(lines)
+            records = lines if self._faulty else None
+            vals = np.array(data.replace(b",", b" ").split()).astype(float).reshape(n, 5) if n else np.empty((0, 5))
+            sent_t, sent_acc, sent_temp = vals[:, 0], vals[:, 1:4], vals[:, 4]
+        damaged = np.zeros(n, dtype=bool)
+        if records is not None:
+            data, damaged = self.faults.inject(records, self.wire == "binary")
+        if self.on_sent is not None:
+            self.on_sent(first, sent_t, sent_acc, sent_temp, damaged)
+        return head + data
+
+    @property
+    def _faulty(self) -> bool:
+        return self.faults is not None and self.faults.active
+
+    def parser_defaults(self) -> dict:
+        if self.wire == "binary":
+            return {"format": "binary", "units": "counts", "lsb_per_g": self.lsb_per_g}
+        return {"format": "csv", "units": "g"}
+
+    def info(self) -> dict:
+        return {"device": f"simulated {self.errors.name} ({self.preset}, seed {self.seed})",
+                "rate_hz": f"{self.rate:g}", "wire": self.wire}
+
+
+class SimTransport(Transport):
+    """A :class:`SimulatedBoard` read in real time (or as fast as asked with ``realtime=False``).
+
+    Each read waits until at least ``chunk_s`` worth of samples is due (a board's USB
+    adapter batches similarly), then returns them encoded.
+    """
+
+    kind = "bytes"
+
+    def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
+                 tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
+                 on_sent=None, realtime: bool = True, chunk_s: float = 0.01):
+        super().__init__()
+        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent)
+        self.realtime = realtime
+        self.chunk_s = float(chunk_s)
+        self._open = False
+        self._t0 = 0.0
+        self._cancel = threading.Event()
+
+    @property
+    def description(self) -> str:
+        return self.board.info()["device"]
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    def open(self) -> None:
+        self._open = True
+        self._t0 = time.monotonic() - self.board.sent / self.board.rate
+        self.finished = self.board.done
+
+    def set_direction(self, v) -> None:
+        self.board.set_direction(v)
+
+    def set_tour(self, on: bool) -> None:
+        self.board.set_tour(on)
+
+    def read(self, timeout: float) -> bytes:
+        b = self.board
+        if b.done:
+            self.finished = True
+            return b""
+        if not self.realtime:
+            return b.produce(max(1, int(b.rate * max(self.chunk_s, timeout))))
+        deadline = time.monotonic() + timeout
+        min_n = max(1, int(b.rate * self.chunk_s))
+        while True:
+            now = time.monotonic()
+            due = int((now - self._t0) * b.rate) - b.sent
+            if due >= min_n or (due > 0 and now >= deadline):
+                return b.produce(min(due, int(b.rate)))  # at most 1 s per read after a stall
+            if now >= deadline:
+                return b""
+            wait = min(deadline, self._t0 + (b.sent + min_n) / b.rate) - now
+            if self._cancel.wait(max(wait, 0.0005)):
+                self._cancel.clear()
+                return b""
+
+    def cancel_read(self) -> None:
+        self._cancel.set()
+
+    def write(self, data: bytes) -> int:
+        return len(data)  # a simulated board accepts commands and ignores them
+
+    def close(self) -> None:
+        self._open = False
+
+    def defaults(self) -> dict:
+        return self.board.parser_defaults()
+
+    def info(self) -> dict:
+        return self.board.info()
