@@ -1,0 +1,92 @@
+"""Benchmark of offline rest detection: wall time and peak memory against recording length.
+
+Target (issue 2): one hour at 1 kHz (3.6 M samples) in under 3 s and 500 MB. Recordings are
+simulated MPU-6050 sessions (``calib_engine.simulate``); the input array itself (86 MB at
+3.6 M samples) is not counted in the detector's peak, which tracemalloc measures on a second
+run (tracing slows numpy allocations a little, so time is measured on an untraced run).
+
+    accelcal bench detection [--sizes 36000,360000,3600000] [--rate 1000] [--online]
+    python -m calib_engine.bench_detection
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+from .detection import DetectorConfig, OnlineDetector, detect_offline
+from .simulate import mpu6050, simulate_recording
+
+DEFAULT_SIZES = (36_000, 360_000, 3_600_000)
+
+
+def _parse_sizes(text: str) -> list[int]:
+    try:
+        sizes = [int(float(s)) for s in text.split(",") if s.strip()]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"--sizes wants comma-separated sample counts, got {text!r}") from e
+    if not sizes or any(s < 100 for s in sizes):
+        raise argparse.ArgumentTypeError(f"--sizes wants counts of at least 100 samples, got {text!r}")
+    return sizes
+
+
+def _online_time(t: np.ndarray, acc: np.ndarray, rate: float, batch: int) -> tuple[float, int]:
+    det = OnlineDetector(DetectorConfig(), rate)
+    t0 = time.perf_counter()
+    found = 0
+    for i in range(0, len(t), batch):
+        found += len(det.feed(t[i : i + batch], acc[i : i + batch]))
+    found += len(det.finish())
+    return time.perf_counter() - t0, found
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="accelcal bench detection", description=__doc__.split("\n\n")[0])
+    p.add_argument("--sizes", type=_parse_sizes, default=list(DEFAULT_SIZES), help="sample counts, comma separated")
+    p.add_argument("--rate", type=float, default=1000.0, help="sample rate of the simulated recordings (Hz)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--online", action="store_true", help="also time the online detector fed in 33 ms batches")
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as e:
+        return int(e.code or 0)
+
+    head = f"{'samples':>10} {'hours':>6} {'sim s':>6} {'detect s':>9} {'peak MB':>8} {'true':>5} {'poses':>6} {'k':>5}"
+    if args.online:
+        head += f" {'online s':>9} {'online':>7}"
+    print(f"offline rest detection, simulated MPU-6050 at {args.rate:g} Hz (targets: 3.6 M samples < 3 s, < 500 MB)")
+    print(head)
+    print("-" * len(head))
+    for n in args.sizes:
+        t0 = time.perf_counter()
+        rec, truth = simulate_recording(mpu6050(), rate_hz=args.rate, duration_s=n / args.rate, seed=args.seed)
+        sim_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = detect_offline(rec.t, rec.acc)
+        wall = time.perf_counter() - t0
+        tracemalloc.start()
+        detect_offline(rec.t, rec.acc)
+        peak = tracemalloc.get_traced_memory()[1] / 1e6
+        tracemalloc.stop()
+        k = "-" if res.multiplier is None else f"{res.multiplier:g}"
+        line = (
+            f"{n:>10d} {n / args.rate / 3600:>6.2f} {sim_s:>6.2f} {wall:>9.3f} {peak:>8.1f} "
+            f"{len(truth.rests):>5d} {len(res.poses):>6d} {k:>5}"
+        )
+        if args.online:
+            on_s, on_n = _online_time(rec.t, rec.acc, args.rate, max(int(args.rate * 0.033), 1))
+            line += f" {on_s:>9.3f} {on_n:>7d}"
+        print(line)
+        sys.stdout.flush()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"process max RSS {rss:.0f} MB (includes the simulated recordings and Python itself)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,767 @@
+"""Static-pose (rest) detection: offline over a whole recording, and online batch by batch.
+
+Both entry points share one core, so they find the same rests on the same stream:
+
+1. ``MovingVariance``: the variance of each axis over a sliding window of ``w`` samples (odd,
+   about ``window_s``), summed over the axes (the trace of the window's covariance, which does
+   not depend on the orientation). O(n) from running sums, computed chunk by chunk with a
+   local reference so the sums keep their precision over hours of raw counts.
+2. ``NoiseFloor``: the sensor's own rest variance, estimated from the data with no assumption
+   of an initial rest: the ``floor_quantile`` (5 %) quantile of the windowed variance, refined
+   to the median of the values below 4x that (the rest population). A log-spaced histogram
+   keeps it O(1) in memory for the online detector, which re-estimates it as data arrive.
+   It never goes below the data's own quantisation (step^2 / 12 per axis).
+3. ``StillSegmenter``: PX4-like hysteresis on the windowed variance: a sample becomes still
+   when its centred window is below the threshold and moving again only above
+   ``hysteresis`` (4) times it; the rest then ends at its last window below the threshold.
+   A rest must have lasted ``min_rest_s`` (the union of its quiet windows) and rests longer
+   than ``max_rest_s`` are cut into pieces (bounded memory online). A rest's pose uses only
+   the centres of its quiet windows: the rest trimmed by half a window at each edge (plus
+   ``edge_trim_s``), so no sample of a move leaks into a pose.
+
+Offline (``detect_offline``, imu_tk-like) sweeps the threshold multiplier k over
+``multipliers`` and keeps the k whose rests fit one calibration most consistently: a
+Gauss-Newton solve of the 9-parameter model on the rest means, scored by the residual standard
+deviation sqrt(sum r^2 / (K - 9)) in g (|a| = 1 in any input units). Candidates with fewer
+than ``min_poses`` rests are not scored; scores within ``score_tolerance`` of the best count as
+equal, and then the one keeping more rests (then more samples) wins. ``OnlineDetector`` uses a
+single multiplier (``online_multiplier``, or ``multiplier``) with its adapting floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .poses import Pose, pose_from_samples
+
+# Offline work is done in chunks of this many samples (bounded memory, local precision).
+CHUNK = 1 << 16
+# Histogram of log10(windowed variance): bin width and range (any units from counts^2 to g^2).
+_LOG_BIN = 0.01
+_LOG_MIN, _LOG_MAX = -40.0, 40.0
+_NBINS = int(round((_LOG_MAX - _LOG_MIN) / _LOG_BIN))
+# The rest population lies below this many times the low quantile (refinement of the floor).
+_REST_SPREAD = 4.0
+
+
+@dataclass
+class DetectorConfig:
+    """Settings of both detectors. Times in seconds; thresholds on the windowed variance trace.
+
+    ``threshold`` (input units squared) fixes the threshold outright (no floor, no sweep);
+    ``noise_floor`` fixes the floor and keeps the multipliers; ``multiplier`` fixes k (no
+    sweep) for both detectors; otherwise offline sweeps ``multipliers`` and online uses
+    ``online_multiplier``.
+    """
+
+    window_s: float = 0.5
+    multipliers: tuple[float, ...] = (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
+    multiplier: float | None = None
+    online_multiplier: float = 5.0
+    threshold: float | None = None
+    noise_floor: float | None = None
+    hysteresis: float = 4.0
+    min_rest_s: float = 1.0
+    max_rest_s: float | None = 120.0
+    edge_trim_s: float = 0.0
+    floor_quantile: float = 0.05
+    min_poses: int = 12
+    score_tolerance: float = 0.05
+    warmup_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.window_s > 0:
+            raise ValueError(f"window_s must be > 0, got {self.window_s}")
+        if not self.multipliers or any(not k > 0 for k in self.multipliers):
+            raise ValueError(f"multipliers must be positive, got {self.multipliers}")
+        self.multipliers = tuple(float(k) for k in self.multipliers)
+        for name in ("multiplier", "threshold", "noise_floor"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ValueError(f"{name} must be > 0 when given, got {v}")
+        if not self.online_multiplier > 0:
+            raise ValueError(f"online_multiplier must be > 0, got {self.online_multiplier}")
+        if self.hysteresis < 1:
+            raise ValueError(f"hysteresis must be >= 1 (moving above hysteresis x threshold), got {self.hysteresis}")
+        if self.min_rest_s < 0 or self.edge_trim_s < 0 or self.warmup_s < 0:
+            raise ValueError("min_rest_s, edge_trim_s and warmup_s must be >= 0")
+        if self.max_rest_s is not None and self.max_rest_s < 2 * max(self.min_rest_s, self.window_s):
+            raise ValueError(
+                f"max_rest_s ({self.max_rest_s}) must be at least twice min_rest_s and window_s, or None"
+            )
+        if not 0 < self.floor_quantile < 0.5:
+            raise ValueError(f"floor_quantile must be in (0, 0.5), got {self.floor_quantile}")
+        if self.min_poses < 10:
+            raise ValueError(f"min_poses must be >= 10 to score a 9-parameter fit, got {self.min_poses}")
+
+    def window(self, rate_hz: float) -> int:
+        """Window length in samples at ``rate_hz``: odd, at least 5."""
+        w = max(int(round(self.window_s * rate_hz)), 5)
+        return w if w % 2 else w + 1
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["multipliers"] = list(self.multipliers)
+        return d
+
+
+# ---------------------------------------------------------------------------------------------
+# core 1: the windowed variance
+
+
+class MovingVariance:
+    """Windowed per-axis variance, summed over axes, of a stream pushed in any batch sizes.
+
+    Stat j (0-based, over all pushes) is the trace of the covariance of samples [j, j + w),
+    i.e. of the window centred on sample j + w // 2. Windows holding a non-finite sample give
+    +inf (moving). ``step`` tracks the smallest non-zero change per axis (the quantisation).
+    """
+
+    def __init__(self, window: int) -> None:
+        if window < 2:
+            raise ValueError(f"window must be >= 2 samples, got {window}")
+        self.window = int(window)
+        self._tail = np.zeros((0, 3))
+        self.n_in = 0
+        self.n_out = 0
+        self.step = np.full(3, np.inf)
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        """Add samples (m, 3); return the stats of every window completed by them."""
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        self.n_in += len(x)
+        if len(x) == 0:
+            return np.zeros(0)
+        out = []
+        for i in range(0, len(x), CHUNK):
+            out.append(self._push_chunk(x[i : i + CHUNK]))
+        return np.concatenate(out) if len(out) > 1 else out[0]
+
+    def _push_chunk(self, x: np.ndarray) -> np.ndarray:
+        w = self.window
+        z = np.concatenate([self._tail, x]) if len(self._tail) else x
+        self._tail = z[-(w - 1) :].copy() if w > 1 else z[:0]
+        if len(z) < w:
+            return np.zeros(0)
+        bad = ~np.all(np.isfinite(z), axis=1)
+        any_bad = bool(bad.any())
+        if any_bad:
+            z = np.where(bad[:, None], 0.0, z)
+        good = np.flatnonzero(~bad) if any_bad else None
+        ref = z[len(z) // 2] if not any_bad else (z[good[len(good) // 2]] if len(good) else np.zeros(3))
+        c = z - ref
+        d = np.abs(np.diff(c, axis=0))
+        if len(d):
+            d = np.where(d > 0, d, np.inf)
+            self.step = np.minimum(self.step, d.min(axis=0))
+        s1 = np.zeros((len(c) + 1, 3))
+        s2 = np.zeros((len(c) + 1, 3))
+        np.cumsum(c, axis=0, out=s1[1:])
+        np.cumsum(c * c, axis=0, out=s2[1:])
+        a1 = s1[w:] - s1[:-w]
+        a2 = s2[w:] - s2[:-w]
+        var = (a2 - a1 * a1 / w) / (w - 1)
+        stat = np.maximum(var, 0.0).sum(axis=1)
+        if any_bad:
+            cb = np.concatenate([[0], np.cumsum(bad)])
+            stat[(cb[w:] - cb[:-w]) > 0] = np.inf
+        self.n_out += len(stat)
+        return stat
+
+    @property
+    def quantisation_floor(self) -> float:
+        """sum over axes of step^2 / 12: the variance a still, quantised sensor can show."""
+        st = self.step[np.isfinite(self.step)]
+        return float(np.sum(st * st) / 12.0) if len(st) else 0.0
+
+
+def moving_variance(x: np.ndarray, window: int) -> np.ndarray:
+    """Windowed variance trace of samples x (n, 3): n - window + 1 values (see MovingVariance)."""
+    return MovingVariance(window).push(x)
+
+
+# ---------------------------------------------------------------------------------------------
+# core 2: the noise floor
+
+
+class NoiseFloor:
+    """The rest level of the windowed variance, from a log histogram of every value seen.
+
+    ``floor()`` = median of the values below 4x the ``quantile`` quantile (the lowest-variance
+    population: the rests), never below ``minimum``. O(1) memory; ``update`` is vectorised.
+    """
+
+    def __init__(self, quantile: float = 0.05) -> None:
+        self.quantile = float(quantile)
+        self.counts = np.zeros(_NBINS + 1, dtype=np.int64)  # bin 0 holds zeros and underflow
+        self.total = 0
+
+    def update(self, stat: np.ndarray) -> None:
+        s = np.asarray(stat, float)
+        s = s[np.isfinite(s)]
+        if not len(s):
+            return
+        with np.errstate(divide="ignore"):
+            lg = np.log10(s)
+        b = np.floor((lg - _LOG_MIN) / _LOG_BIN).astype(np.int64) + 1
+        b = np.clip(b, 0, _NBINS)
+        b[~np.isfinite(lg)] = 0
+        self.counts += np.bincount(b, minlength=_NBINS + 1)
+        self.total += len(s)
+
+    @staticmethod
+    def _value(bin_index: int) -> float:
+        if bin_index <= 0:
+            return 0.0
+        return float(10 ** (_LOG_MIN + (bin_index - 0.5) * _LOG_BIN))
+
+    def _quantile_bin(self, count: float, cum: np.ndarray) -> int:
+        return int(np.searchsorted(cum, max(count, 1), side="left"))
+
+    def floor(self, minimum: float = 0.0) -> float:
+        """The estimated rest variance (NaN before any data)."""
+        if self.total == 0:
+            return float("nan")
+        cum = np.cumsum(self.counts)
+        f0 = self._value(self._quantile_bin(self.quantile * self.total, cum))
+        if f0 > 0:
+            lim_bin = int(np.floor((np.log10(_REST_SPREAD * f0) - _LOG_MIN) / _LOG_BIN)) + 1
+            lim_bin = min(max(lim_bin, 0), _NBINS)
+            below = cum[lim_bin]
+            f = self._value(self._quantile_bin(0.5 * below, cum))
+        else:
+            f = 0.0
+        return max(f, float(minimum))
+
+
+# ---------------------------------------------------------------------------------------------
+# core 3: hysteresis segmentation
+
+
+class StillSegmenter:
+    """Still/moving hysteresis over a stream of windowed variances, in any batch sizes.
+
+    Still when stat < thr, moving again when stat > hysteresis * thr (or not finite); in
+    between the state holds, so noise and small knocks do not split a rest. A rest ends at its
+    last quiet window (stat < thr): the rising variance of a move starting is never part of it,
+    just as the start needs a quiet window. ``push`` returns the rests [j0, j1) (stat indices)
+    completed so far that lasted at least ``min_len`` samples (their quiet windows' union,
+    j1 - j0 + w - 1); a rest reaching ``max_len`` is cut there and the piece returned at once.
+    """
+
+    def __init__(self, window: int, min_len: int, max_len: int | None, hysteresis: float) -> None:
+        self.window = int(window)
+        self.min_len = int(min_len)
+        self.max_len = None if max_len is None else int(max_len)
+        self.hysteresis = float(hysteresis)
+        self.still = False
+        self.run_start = 0
+        self.last_low = -1  # global index of the latest quiet stat
+        self.next_j = 0  # global index of the next stat to process
+
+    def _keep(self, j0: int, j1: int) -> bool:
+        return j1 > j0 and (j1 - j0) + self.window - 1 >= self.min_len
+
+    def _split(self, j0: int, j1: int, runs: list[tuple[int, int]]) -> None:
+        if self.max_len is not None:
+            while j1 - j0 >= self.max_len:
+                runs.append((j0, j0 + self.max_len))
+                j0 += self.max_len
+        if self._keep(j0, j1):
+            runs.append((j0, j1))
+
+    def push(self, stat: np.ndarray, thr: float) -> list[tuple[int, int]]:
+        stat = np.asarray(stat, float)
+        m = len(stat)
+        base = self.next_j
+        runs: list[tuple[int, int]] = []
+        if m == 0:
+            return runs
+        # +1 quiet, -1 moving, 0 in between (the state holds); only the flips matter
+        ev = (stat < thr).view(np.int8) - (~(stat <= self.hysteresis * thr)).view(np.int8)
+        pos = np.flatnonzero(ev)
+        if len(pos):
+            val = ev[pos]
+            prior = np.int8(1 if self.still else -1)
+            flips = np.flatnonzero(val != np.concatenate([[prior], val[:-1]]))
+            for f in flips.tolist():
+                j = int(pos[f]) + base
+                if val[f] > 0:
+                    self.run_start = j
+                    self.still = True
+                else:
+                    # the rest ends after its last quiet window: the previous event, a quiet one
+                    quiet_end = (int(pos[f - 1]) + base if f > 0 else self.last_low) + 1
+                    self._split(self.run_start, quiet_end, runs)
+                    self.still = False
+            if self.still and val[-1] > 0:
+                self.last_low = int(pos[-1]) + base
+        self.next_j = base + m
+        if self.still and self.max_len is not None:
+            while self.last_low + 1 - self.run_start >= self.max_len:
+                runs.append((self.run_start, self.run_start + self.max_len))
+                self.run_start += self.max_len
+        return runs
+
+    def finish(self) -> list[tuple[int, int]]:
+        """Close the open run at the end of the stream."""
+        runs: list[tuple[int, int]] = []
+        if self.still:
+            self._split(self.run_start, self.last_low + 1, runs)
+            self.still = False
+        return runs
+
+
+def _sample_range(j0: int, j1: int, window: int, trim: int) -> tuple[int, int]:
+    """Pose samples of still stats [j0, j1): the centres of the quiet windows, trimmed further."""
+    h = window // 2
+    return j0 + h + trim, j1 + h - trim
+
+
+def _lengths(min_rest_s: float, max_rest_s: float | None, edge_trim_s: float, rate: float) -> tuple[int, int | None, int]:
+    """min rest, max rest and extra trim in samples."""
+    min_len = int(np.ceil(min_rest_s * rate))
+    max_len = None if max_rest_s is None else int(round(max_rest_s * rate))
+    trim = int(round(edge_trim_s * rate))
+    return min_len, max_len, trim
+
+
+# ---------------------------------------------------------------------------------------------
+# consistency score
+
+
+def consistency(means: np.ndarray) -> tuple[float, str]:
+    """How well rest means (K, 3), in any units, fit one 9-parameter calibration.
+
+    A Gauss-Newton solve with |a| = 1 (so residuals are fractions of g whatever the units);
+    the score is the residual standard deviation sqrt(sum r^2 / (K - 9)). If the solve cannot
+    run or converge (degenerate directions), the algebraic ellipsoid fit's residual stands in
+    (about twice the norm error, halved). Returns (score, method).
+    """
+    means = np.asarray(means, float)
+    k = len(means)
+    if k <= 9:
+        return float("nan"), "none"
+    from .solvers import solve
+
+    try:
+        res = solve(means, None, method="gn")
+        if res.converged and np.all(np.isfinite(res.residuals)):
+            return float(np.sqrt(np.sum(res.residuals**2) / (k - 9))), "gn"
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    centre = means.mean(axis=0)
+    spread = float(np.sqrt(np.mean(np.sum((means - centre) ** 2, axis=1)))) or 1.0
+    y = (means - centre) / spread
+    x_, y_, z_ = y.T
+    design = np.column_stack([x_ * x_, y_ * y_, z_ * z_, 2 * x_ * y_, 2 * x_ * z_, 2 * y_ * z_, 2 * x_, 2 * y_, 2 * z_])
+    coef, *_ = np.linalg.lstsq(design, np.ones(k), rcond=None)
+    r = design @ coef - 1.0
+    return float(0.5 * np.sqrt(np.sum(r * r) / (k - 9))), "ellipsoid"
+
+
+# ---------------------------------------------------------------------------------------------
+# offline
+
+
+@dataclass
+class SweepRow:
+    """One candidate multiplier of the offline sweep (for the CLI and the report)."""
+
+    multiplier: float | None
+    threshold: float
+    poses: int
+    samples: int
+    score: float | None
+    method: str
+    chosen: bool = False
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+@dataclass
+class DetectionResult:
+    """Rests found in a recording and how: the poses, the chosen multiplier and threshold, the
+    noise floor (input units squared, windowed variance trace), the window (samples) and the
+    per-multiplier table."""
+
+    poses: list[Pose]
+    multiplier: float | None
+    threshold: float
+    noise_floor: float
+    window: int
+    rate_hz: float
+    table: list[SweepRow]
+    config: DetectorConfig
+    n_samples: int
+    score: float | None = None
+    score_method: str = "none"
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def intervals(self) -> np.ndarray:
+        """(K, 2) sample ranges [start, end) of the poses."""
+        return np.array([[p.i_start, p.i_end] for p in self.poses], dtype=int).reshape(-1, 2)
+
+    def summary(self) -> dict:
+        """JSON-ready description (the calibration file's detection entry, the report)."""
+        return {
+            "poses": len(self.poses),
+            "multiplier": self.multiplier,
+            "threshold": float(self.threshold),
+            "noise_floor": float(self.noise_floor),
+            "noise_rms_per_axis": float(np.sqrt(self.noise_floor / 3)) if self.noise_floor > 0 else 0.0,
+            "window": int(self.window),
+            "window_s": float(self.window / self.rate_hz) if self.rate_hz else None,
+            "rate_hz": float(self.rate_hz),
+            "score": self.score,
+            "score_method": self.score_method,
+            "table": [r.to_dict() for r in self.table],
+            "message": self.message,
+        }
+
+    def format_table(self) -> str:
+        """The sweep as a small text table."""
+        lines = ["   k   threshold  poses  samples  score (g)", "  --  ----------  -----  -------  ---------"]
+        for r in self.table:
+            k = "  -" if r.multiplier is None else f"{r.multiplier:4.1f}"
+            sc = "      -  " if r.score is None or not np.isfinite(r.score) else f"{r.score:9.2e}"
+            mark = "  <- chosen" if r.chosen else ""
+            note = f"  ({r.note})" if r.note else ""
+            lines.append(f"{k}  {r.threshold:10.3e}  {r.poses:5d}  {r.samples:7d}  {sc}{mark}{note}")
+        return "\n".join(lines)
+
+
+def _rate(t: np.ndarray) -> float:
+    if len(t) < 2:
+        raise ValueError("rest detection needs at least two samples to know the sample rate")
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        raise ValueError(f"timestamps do not increase (median step {dt} s): cannot know the sample rate")
+    return 1.0 / dt
+
+
+def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
+    """Means of x over disjoint, sorted ranges [a, b), in one O(n) pass."""
+    if not ranges:
+        return np.zeros((0, 3))
+    flat = np.array(ranges, dtype=np.int64).ravel()
+    n = len(x)
+    tail = flat[-1] >= n
+    idx = flat[:-1] if tail else flat
+    sums = np.add.reduceat(x, idx, axis=0)[::2]
+    lens = np.array([b - a for a, b in ranges], float)
+    return sums / lens[:, None]
+
+
+def _runs_to_ranges(runs, window: int, trim: int, n: int) -> list[tuple[int, int]]:
+    out = []
+    for j0, j1 in runs:
+        a, b = _sample_range(j0, j1, window, trim)
+        b = min(b, n)
+        if b - a >= 2:
+            out.append((a, b))
+    return out
+
+
+def detect_offline(
+    t: np.ndarray,
+    acc: np.ndarray,
+    config: DetectorConfig | None = None,
+    temp: np.ndarray | None = None,
+    rate_hz: float | None = None,
+) -> DetectionResult:
+    """Find the rests of a whole recording (samples acc (n, 3) at times t) in any units.
+
+    Sweeps the multiplier unless the config fixes it or the threshold; see the module docstring.
+    """
+    cfg = config or DetectorConfig()
+    t = np.asarray(t, float)
+    x = np.asarray(acc, float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"acc must have shape (n, 3), got {x.shape}")
+    if len(t) != len(x):
+        raise ValueError(f"t has {len(t)} samples but acc has {len(x)}")
+    rate = float(rate_hz) if rate_hz else _rate(t)
+    w = cfg.window(rate)
+    min_len, max_len, trim = _lengths(cfg.min_rest_s, cfg.max_rest_s, cfg.edge_trim_s, rate)
+    n = len(x)
+    mv = MovingVariance(w)
+    stat = mv.push(x)
+    if cfg.noise_floor is not None:
+        floor = float(cfg.noise_floor)
+    else:
+        nf = NoiseFloor(cfg.floor_quantile)
+        nf.update(stat)
+        floor = nf.floor(minimum=mv.quantisation_floor)
+    if len(stat) == 0:
+        return DetectionResult([], cfg.multiplier, float("nan"), floor, w, rate, [], cfg, n,
+                               message=f"{n} samples are fewer than one detection window ({w} samples)")
+
+    if cfg.threshold is not None:
+        candidates = [(None, float(cfg.threshold))]
+    elif cfg.multiplier is not None:
+        candidates = [(float(cfg.multiplier), float(cfg.multiplier) * floor)]
+    else:
+        candidates = [(k, k * floor) for k in cfg.multipliers]
+
+    rows: list[SweepRow] = []
+    ranges_by_row: list[list[tuple[int, int]]] = []
+    for k, thr in candidates:
+        seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
+        runs = seg.push(stat, thr) + seg.finish()
+        ranges = _runs_to_ranges(runs, w, trim, n)
+        ranges_by_row.append(ranges)
+        samples = int(sum(b - a for a, b in ranges))
+        if len(candidates) == 1:
+            score, method, note = None, "none", "fixed"
+        elif len(ranges) < cfg.min_poses:
+            score, method, note = None, "none", f"fewer than {cfg.min_poses} rests"
+        else:
+            score, method = consistency(_segment_means(x, ranges))
+            note = ""
+            if not np.isfinite(score):
+                score, note = None, "not scored"
+        rows.append(SweepRow(k, thr, len(ranges), samples, score, method, note=note))
+
+    best = _choose(rows, cfg.score_tolerance)
+    rows[best].chosen = True
+    chosen = rows[best]
+    ranges = ranges_by_row[best]
+    poses = [pose_from_samples(t, x, a, b, temp) for a, b in ranges]
+    msg = ""
+    if chosen.score is None and len(candidates) > 1:
+        msg = f"no multiplier gave {cfg.min_poses} rests; kept the one with the most ({chosen.poses})"
+    return DetectionResult(
+        poses=poses,
+        multiplier=chosen.multiplier,
+        threshold=chosen.threshold,
+        noise_floor=floor,
+        window=w,
+        rate_hz=rate,
+        table=rows,
+        config=cfg,
+        n_samples=n,
+        score=chosen.score,
+        score_method=chosen.method,
+        message=msg,
+    )
+
+
+def _choose(rows: list[SweepRow], tolerance: float) -> int:
+    """Lowest score, ties (within tolerance) to more poses then more samples; unscored: most poses."""
+    scored = [i for i, r in enumerate(rows) if r.score is not None]
+    if scored:
+        best = min(rows[i].score for i in scored)
+        near = [i for i in scored if rows[i].score <= best * (1 + tolerance)]
+        return max(near, key=lambda i: (rows[i].poses, rows[i].samples, -i))
+    return max(range(len(rows)), key=lambda i: (rows[i].poses, rows[i].samples, -i))
+
+
+def detect_recording(rec, config: DetectorConfig | None = None) -> DetectionResult:
+    """``detect_offline`` on a calib_engine.recording.Recording."""
+    return detect_offline(rec.t, rec.acc, config, temp=rec.temp)
+
+
+# ---------------------------------------------------------------------------------------------
+# online
+
+
+class OnlineDetector:
+    """Rest detection fed batch by batch (the live GUI): the offline core with one multiplier.
+
+    ``feed(t, acc)`` returns the rests completed by this batch as Poses (sample indices count
+    from the first sample fed). The noise floor adapts as data arrive (after ``warmup_s``
+    worth of windows, whose decisions wait for it), unless the config fixes the threshold or
+    the floor, or ``noise_floor`` is given. ``finish()`` closes a rest still open at the end.
+    The state lags the newest sample by half a window (the window is centred).
+    """
+
+    def __init__(
+        self,
+        config: DetectorConfig | None = None,
+        rate_hz: float = 100.0,
+        noise_floor: float | None = None,
+    ) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        self.config = cfg = config or DetectorConfig()
+        self.rate_hz = float(rate_hz)
+        self.window = cfg.window(self.rate_hz)
+        self.multiplier = float(cfg.multiplier if cfg.multiplier is not None else cfg.online_multiplier)
+        min_len, max_len, self._trim = _lengths(cfg.min_rest_s, cfg.max_rest_s, cfg.edge_trim_s, self.rate_hz)
+        self._mv = MovingVariance(self.window)
+        self._seg = StillSegmenter(self.window, min_len, max_len, cfg.hysteresis)
+        self._floor_est = NoiseFloor(cfg.floor_quantile)
+        self._fixed_floor = noise_floor if noise_floor is not None else cfg.noise_floor
+        self._warmup = max(int(round(cfg.warmup_s * self.rate_hz)), 1)
+        self._pending: list[np.ndarray] = []
+        self._n_pending = 0
+        self._chunks: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        self._stat_chunks: list[tuple[int, np.ndarray]] = []
+        self._min_len, self._max_len = min_len, max_len
+        self.samples = 0
+        self.poses: list[Pose] = []
+        self.threshold = float(cfg.threshold) if cfg.threshold is not None else float("nan")
+        self.noise_floor = float(self._fixed_floor) if self._fixed_floor is not None else float("nan")
+
+    # -- state
+    @property
+    def adaptive(self) -> bool:
+        return self.config.threshold is None and self._fixed_floor is None
+
+    @property
+    def warming_up(self) -> bool:
+        return self.adaptive and (self._n_pending > 0 or self._floor_est.total < self._warmup)
+
+    @property
+    def still(self) -> bool:
+        return bool(self._seg.still)
+
+    @property
+    def state(self) -> str:
+        """'warming up', 'still' or 'moving'."""
+        if self.warming_up:
+            return "warming up"
+        return "still" if self._seg.still else "moving"
+
+    @property
+    def still_duration(self) -> float:
+        """Seconds the current rest has lasted (its quiet windows' span); 0 when moving."""
+        if not self._seg.still:
+            return 0.0
+        return (self._seg.next_j - self._seg.run_start + self.window - 1) / self.rate_hz
+
+    @property
+    def current_mean(self) -> np.ndarray | None:
+        """Mean of the current rest's pose samples so far (None when moving)."""
+        if not self._seg.still:
+            return None
+        a, b = _sample_range(self._seg.run_start, self._seg.next_j, self.window, 0)
+        seg = self._samples(a, b)
+        return None if seg is None else seg[1].mean(axis=0)
+
+    # -- feeding
+    def feed(self, t: np.ndarray, acc: np.ndarray, temp: np.ndarray | None = None) -> list[Pose]:
+        """Add a batch (times (m,), samples (m, 3), optional temperature (m,)); return new rests."""
+        t = np.asarray(t, float).reshape(-1)
+        x = np.asarray(acc, float).reshape(-1, 3)
+        if len(t) != len(x):
+            raise ValueError(f"batch has {len(t)} times but {len(x)} samples")
+        if len(x) == 0:
+            return []
+        tp = None if temp is None else np.asarray(temp, float).reshape(-1)
+        self._chunks.append((self.samples, t, x, tp))
+        self.samples += len(x)
+        stat = self._mv.push(x)
+        if len(stat):
+            self._stat_chunks.append((self._mv.n_out - len(stat), stat))
+        runs = self._process(stat, final=False)
+        return self._emit(runs)
+
+    def finish(self) -> list[Pose]:
+        """End of stream: decide what waited for the warm-up and close an open rest."""
+        runs = self._process(np.zeros(0), final=True)
+        runs += self._seg.finish()
+        return self._emit(runs)
+
+    def _process(self, stat: np.ndarray, final: bool) -> list[tuple[int, int]]:
+        if not self.adaptive:
+            if self.config.threshold is None:
+                self.threshold = self.multiplier * float(self._fixed_floor)
+            return self._seg.push(stat, self.threshold)
+        self._floor_est.update(stat)
+        if self._n_pending or self._floor_est.total < self._warmup:
+            self._pending.append(stat)
+            self._n_pending += len(stat)
+            if self._n_pending < self._warmup and not final:
+                return []
+            stat = np.concatenate(self._pending)
+            self._pending, self._n_pending = [], 0
+        if not len(stat):
+            return []
+        self.noise_floor = self._floor_est.floor(minimum=self._mv.quantisation_floor)
+        self.threshold = self.multiplier * self.noise_floor
+        return self._seg.push(stat, self.threshold)
+
+    def _samples(self, a: int, b: int):
+        """(t, x, temp) of absolute samples [a, b) from the buffer, or None if not all there."""
+        if b <= a:
+            return None
+        ts, xs, temps = [], [], []
+        have_temp = True
+        for start, t, x, tp in self._chunks:
+            end = start + len(x)
+            if end <= a or start >= b:
+                continue
+            lo, hi = max(a, start) - start, min(b, end) - start
+            ts.append(t[lo:hi])
+            xs.append(x[lo:hi])
+            if tp is None:
+                have_temp = False
+            else:
+                temps.append(tp[lo:hi])
+        if not xs:
+            return None
+        xx = np.concatenate(xs)
+        if len(xx) != b - a:
+            return None
+        return np.concatenate(ts), xx, (np.concatenate(temps) if have_temp and temps else None)
+
+    def _stats(self, j0: int, j1: int) -> np.ndarray:
+        parts = []
+        for start, st in self._stat_chunks:
+            end = start + len(st)
+            if end <= j0 or start >= j1:
+                continue
+            parts.append(st[max(j0, start) - start : min(j1, end) - start])
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _revalidate(self, runs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+        """Re-decide each finished rest with the floor known now.
+
+        Early in a stream the floor can be too high (a stream that starts with a move); by the
+        time a rest ends, its own quiet windows have pulled the floor down, and re-segmenting
+        the rest's windows at today's threshold cuts the motion off, as offline would. With an
+        unchanged threshold this returns the rest unchanged.
+        """
+        out = []
+        for j0, j1 in runs:
+            seg = StillSegmenter(self.window, self._min_len, None, self.config.hysteresis)
+            st = self._stats(j0, j1)
+            seg.next_j = j0
+            sub = seg.push(st, self.threshold) + seg.finish()
+            out.extend(sub)
+        return out
+
+    def _emit(self, runs: list[tuple[int, int]]) -> list[Pose]:
+        out = []
+        if self.adaptive and runs:
+            self.noise_floor = self._floor_est.floor(minimum=self._mv.quantisation_floor)
+            self.threshold = self.multiplier * self.noise_floor
+            runs = self._revalidate(runs)
+        for a, b in _runs_to_ranges(runs, self.window, self._trim, self.samples):
+            got = self._samples(a, b)
+            if got is None:
+                continue
+            tt, xx, tp = got
+            pose = pose_from_samples(tt, xx, 0, len(xx), tp)
+            pose.i_start, pose.i_end = a, b
+            out.append(pose)
+        self.poses.extend(out)
+        self._drop_old()
+        return out
+
+    def _drop_old(self) -> None:
+        """Forget samples no future pose can need (before the open rest or the undecided stats)."""
+        first_j = self._seg.run_start if self._seg.still else self._seg.next_j
+        keep_from = first_j + self.window // 2
+        while self._chunks and self._chunks[0][0] + len(self._chunks[0][2]) <= keep_from:
+            self._chunks.pop(0)
+        while self._stat_chunks and self._stat_chunks[0][0] + len(self._stat_chunks[0][1]) <= first_j:
+            self._stat_chunks.pop(0)
