@@ -1,0 +1,1326 @@
+"""Session files: read recordings into a ``Recording``, write them as samples arrive.
+
+Reading (``read_session``) understands the DESIGN.md session format and the common text
+layouts of real recordings (the files in ../shared/realdata):
+
+- UTF-8 text (a BOM is ignored), LF, CRLF or CR line endings;
+- optional leading ``# key: value`` metadata lines (device, url, units, lsb_per_g, rate_hz,
+  gravity, started, ...); other leading ``#`` lines are comments, except that the last one is
+  taken as the header when it names as many columns as the data have (``# time tx ty tz ...``);
+- an optional header row (recognised by a field that is not a number);
+- fields separated by commas, semicolons (then a decimal comma is accepted), tabs or runs of
+  whitespace, recognised from the first data lines unless ``delimiter`` is given.
+
+What happens to bad rows (decided here, relied on by ``record`` and ``calibrate``):
+
+- the last line of a file that does not end with a newline, when it has the wrong number of
+  fields or a field that is not a number, is the remnant of a crash: it is skipped with a
+  ``SessionWarning``; in a file accelcal wrote (``# format: accelcal.session``), whose lines
+  always end with a newline, an unterminated last line is always skipped, because its last
+  number may have been cut short. Zero bytes at the end of a file (an unclean shutdown) are
+  dropped the same way;
+- any other bad row (wrong field count, a field that is not a number, not UTF-8, a NaN or
+  infinite value in a used column) is an ``InputError`` naming the file, the line and what is
+  wrong, unless ``skip_bad_rows=True``, which skips such rows, warns with their count and
+  records the first line numbers in ``metadata["read.skipped_lines"]``;
+- blank lines and ``#`` comment lines between the data rows are ignored;
+- a time column that goes backwards is an error naming the line (ignore the column with
+  ``time_column=False`` and give ``rate_hz``).
+
+The common all-numeric case is parsed in large chunks by numpy (``np.fromstring``), with a
+per-line parser only for chunks that fail the fast check, so errors still name their line:
+about 0.5 s per million 4-column rows.
+
+The reader adds a few notes to ``Recording.metadata`` under the reserved ``read.`` prefix
+(``read.columns``, ``read.units_source``, ``read.time_source``, ``read.delimiter``,
+``read.skipped_lines``); the writers never write keys with that prefix.
+
+Writing: ``SessionWriter`` appends formatted batches while recording (a background thread
+hands them to the OS and fsyncs at least every ``flush_interval_s``, so a crash leaves a
+valid prefix); ``write_session`` writes a whole ``Recording`` atomically. Numbers are written
+with Python's shortest round-trip repr unless ``precision`` is given, so reading back gives
+the same floats.
+"""
+
+from __future__ import annotations
+
+import configparser
+import hashlib
+import math
+import os
+import re
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .atomic import write_text_atomic
+from .errors import InputError
+from .recording import STANDARD_GRAVITY, Recording
+
+FORMAT_NAME = "accelcal.session"
+READ_PREFIX = "read."  # metadata keys the reader adds; never written back
+DEFAULT_COLUMNS = ("t", "ax", "ay", "az")
+
+_CHUNK_BYTES = 1 << 23  # 8 MiB per numpy parse
+_SNIFF_LINES = 8  # data lines looked at to recognise the delimiter
+_MAX_LISTED = 5  # bad lines quoted in a message
+
+
+class SessionWarning(UserWarning):
+    """Something in a session file was skipped or assumed; the message says what and where."""
+
+
+ColumnRef = str | int
+
+# ----------------------------------------------------------------------------------------------
+# units and column names
+
+
+_UNIT_ALIASES = {
+    "g": "g",
+    "gs": "g",
+    "gee": "g",
+    "m/s^2": "m/s^2",
+    "m/s2": "m/s^2",
+    "m/s**2": "m/s^2",
+    "m/s/s": "m/s^2",
+    "ms^-2": "m/s^2",
+    "ms-2": "m/s^2",
+    "m*s^-2": "m/s^2",
+    "mps2": "m/s^2",
+    "mss": "m/s^2",
+    "m/sec^2": "m/s^2",
+    "m/sec2": "m/s^2",
+    "counts": "counts",
+    "count": "counts",
+    "lsb": "counts",
+    "raw": "counts",
+    "adc": "counts",
+    "a.u.": "counts",
+    "au": "counts",
+    "digits": "counts",
+}
+
+
+def normalize_units(text: str) -> str:
+    """Map a unit spelling ("G", "m/s2", "mps2", "LSB", "raw", ...) to "g", "m/s^2" or "counts"."""
+    key = str(text).strip().lower().replace(" ", "")
+    if key in _UNIT_ALIASES:
+        return _UNIT_ALIASES[key]
+    raise InputError(
+        f"unknown units {text!r}: use g, m/s^2 or counts (raw ADC counts; give lsb_per_g when known)"
+    )
+
+
+_TIME_SCALES = {
+    "": 1.0, "s": 1.0, "sec": 1.0, "secs": 1.0, "seconds": 1.0,
+    "ms": 1e-3, "msec": 1e-3, "millis": 1e-3,
+    "us": 1e-6, "usec": 1e-6, "micros": 1e-6, "\u00b5s": 1e-6,
+    "ns": 1e-9, "nsec": 1e-9, "nanos": 1e-9,
+}  # fmt: skip
+_TIME_BASES = (
+    "timestamp|elapsedtime|unixtime|epochtime|hosttime|sensortime|systime|seconds|second"
+    "|elapsed|epoch|stamp|time|secs|sec|ts|t"
+)
+_RE_TIME = re.compile(rf"^(?:{_TIME_BASES})(?P<scale>seconds|millis|micros|nanos|msec|usec|nsec|sec|ms|us|ns|s)?$")
+_INDEX_KEYS = frozenset(
+    "n i idx index sample samples nsample nsamples samplen sampleno samplenr samplenum samplenumber"
+    " sampleindex sampleidx seq seqno sequence counter cnt frame frameno framenumber packet packetno"
+    " row rownumber".split()
+)
+_TEMP_KEYS = frozenset(
+    "temp temperature tempc temperaturec tempdegc temperaturedegc imutemp imutemperature dietemp"
+    " sensortemp degc celsius".split()
+)
+_ACC_PRE = (
+    "accelerometer|acceleration|linearacceleration|linacc|imuaccel|imuacc|rawaccel|rawacc"
+    "|accelraw|accraw|accel|acc"
+)
+_ACC_PRE_SET = frozenset(_ACC_PRE.split("|"))
+_RE_ACC_AXIS_LAST = re.compile(
+    rf"^(?P<pre>{_ACC_PRE}|a|raw|t|)(?P<ax>[xyz])(?P<suf>raw|mean|avg|counts|mps2|ms2|g|)$"
+)
+_RE_ACC_AXIS_FIRST = re.compile(rf"^(?P<ax>[xyz])(?P<pre>{_ACC_PRE}|mean|avg|a)$")
+
+
+def _name_key(name: str) -> tuple[str, str | None]:
+    """A column name reduced to lowercase letters and digits, and any bracketed unit in it.
+
+    "acc_x [m/s^2]" -> ("accx", "m/s^2"), "x_mean (g)" -> ("xmean", "g"), "t[s]" -> ("t", "s").
+    """
+    s = name.strip().strip("\"'").lower()
+    unit = None
+    m = re.search(r"[\[(]([^\])]*)[\])]", s)
+    if m:
+        unit = m.group(1).strip()
+        s = s[: m.start()] + s[m.end() :]
+    return re.sub(r"[^a-z0-9]", "", s), unit
+
+
+def _time_scale_of(name: str) -> float | None:
+    """Seconds per unit when ``name`` names a time column ("t", "time_ms", "time (us)"), else None."""
+    key, unit = _name_key(name)
+    m = _RE_TIME.match(key)
+    if not m:
+        return None
+    scale = _TIME_SCALES.get(m.group("scale") or "", 1.0)
+    if unit is not None:
+        u = unit.lower().replace(" ", "")
+        if u in _TIME_SCALES and u:
+            scale = _TIME_SCALES[u]
+    return scale
+
+
+def _acc_triplets(names: Sequence[str], prefer_means: bool = False) -> list[tuple[int, tuple[int, int, int], str]]:
+    """Groups of three columns named like one accelerometer's x, y, z, best first.
+
+    Each entry is (rank, (ix, iy, iz), description); rank 0 is an explicit accelerometer name
+    (acc_x, accel_x, ...), then ax.., raw_x.., tx.. (as in imu_tk-style logs), plain x..; with
+    ``prefer_means`` names like x_mean come first (pose-mean tables).
+    """
+    groups: dict[tuple, dict[str, int]] = {}
+    dup: set[tuple] = set()
+    for i, name in enumerate(names):
+        key, _ = _name_key(name)
+        for form, rx in (("last", _RE_ACC_AXIS_LAST), ("first", _RE_ACC_AXIS_FIRST)):
+            m = rx.match(key)
+            if not m:
+                continue
+            gk = (form, m.group("pre"), m.groupdict().get("suf") or "")
+            axes = groups.setdefault(gk, {})
+            if m.group("ax") in axes:
+                dup.add(gk)
+            axes[m.group("ax")] = i
+    out: list[tuple[int, tuple[int, int, int], str]] = []
+    for gk, axes in groups.items():
+        if gk in dup or set(axes) != {"x", "y", "z"}:
+            continue
+        _, pre, suf = gk
+        is_mean = pre in ("mean", "avg") or suf in ("mean", "avg")
+        if prefer_means and is_mean:
+            rank = -1
+        elif is_mean:
+            rank = 5
+        elif pre in _ACC_PRE_SET:
+            rank = 0
+        else:
+            rank = {"a": 1, "raw": 2, "t": 3, "": 4}[pre]
+        idx = (axes["x"], axes["y"], axes["z"])
+        out.append((rank, idx, ", ".join(names[j] for j in idx)))
+    out.sort(key=lambda g: (g[0], g[1]))
+    unique, seen = [], set()
+    for g in out:  # "x_mean" matches as both axis-first and axis-last: one group
+        if g[1] not in seen:
+            seen.add(g[1])
+            unique.append(g)
+    return unique
+
+
+# ----------------------------------------------------------------------------------------------
+# the file layout: metadata, header, delimiter
+
+
+@dataclass
+class _Layout:
+    meta: dict[str, str]
+    meta_lines: dict[str, int]
+    names: list[str] | None  # header names, or None when the file has no header
+    header_line: int | None
+    ncols: int
+    delimiter: str | None  # None: runs of whitespace
+    decimal_comma: bool
+    numeric: list[bool]  # per column: does the first data row hold a number there
+    body_start: int  # byte offset of the first data line
+    body_line: int  # its 1-based line number
+    first_data: list[str]
+
+
+def _split(line: str, delimiter: str | None) -> list[str]:
+    """Fields of one (stripped) line; a trailing delimiter does not make an empty last field."""
+    if delimiter is None:
+        return [f.strip("\"'") for f in line.split()]
+    parts = [p.strip().strip("\"'") for p in line.split(delimiter)]
+    if len(parts) > 1 and parts[-1] == "":
+        parts.pop()
+    return parts
+
+
+def _to_float(text: str, decimal_comma: bool) -> float:
+    return float(text.replace(",", ".") if decimal_comma else text)
+
+
+def _is_number(text: str, decimal_comma: bool = False) -> bool:
+    try:
+        _to_float(text, decimal_comma)
+        return True
+    except ValueError:
+        return False
+
+
+def _delimiter_name(d: str | None) -> str:
+    return {None: "whitespace", ",": "comma", ";": "semicolon", "\t": "tab"}.get(d, repr(d))
+
+
+def _sniff_delimiter(lines: list[str]) -> str | None:
+    """The first of ; , tab found in every sample line, else None (runs of whitespace).
+
+    Semicolons come first because a semicolon file may use decimal commas. A bad row among
+    the sample lines does not change the choice; the body parser reports it by line.
+    """
+    for cand in (";", ",", "\t"):
+        if all(cand in s for s in lines):
+            return cand
+    return None
+
+
+_META_RE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_.\-/ ]*?)\s*:\s?(.*)$")
+
+
+def _decode_line(raw: bytes, path: Path, line_no: int) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: line {line_no}: not UTF-8 text (byte {e.start + 1} is 0x{raw[e.start]:02x})") from None
+
+
+def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) -> _Layout:
+    """Read the leading lines: metadata, comments, header, and the first data lines."""
+    pos = 0
+    line_no = 0
+    n = len(buf)
+
+    def next_line() -> tuple[int, int, bytes] | None:
+        nonlocal pos, line_no
+        if pos >= n:
+            return None
+        end = buf.find(b"\n", pos)
+        end = n if end < 0 else end
+        start = pos
+        pos = end + 1
+        line_no += 1
+        return line_no, start, buf[start:end]
+
+    for _ in range(skip_rows):
+        if next_line() is None:
+            break
+
+    meta: dict[str, str] = {}
+    meta_lines: dict[str, int] = {}
+    last_comment: tuple[int, str] | None = None
+    first: tuple[int, int, str] | None = None
+    while (item := next_line()) is not None:
+        ln, start, raw = item
+        s = _decode_line(raw, path, ln).strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            m = _META_RE.match(s)
+            if m:
+                meta[m.group(1).strip()] = m.group(2).strip()
+                meta_lines[m.group(1).strip()] = ln
+                last_comment = None
+            else:
+                last_comment = (ln, s[1:].strip())
+            continue
+        first = (ln, start, s)
+        break
+    if first is None:
+        raise InputError(f"{path}: no sample rows (only {line_no} line(s) of metadata, comments or blanks)")
+
+    # The first content line and a few more decide the delimiter and whether there is a header.
+    sample: list[tuple[int, int, str]] = [first]
+    while len(sample) < _SNIFF_LINES + 1 and (item := next_line()) is not None:
+        ln, start, raw = item
+        try:
+            s = raw.decode("utf-8").strip()
+        except UnicodeDecodeError:
+            break  # the body parser reports it with its line number
+        if s and not s.startswith("#"):
+            sample.append((ln, start, s))
+
+    if delimiter is None:
+        # Sniff on rows after a textual first row (the header) when there are any.
+        data_like = [s for _, _, s in sample[1:]] or [sample[0][2]]
+        delim = _sniff_delimiter(data_like[: _SNIFF_LINES])
+    else:
+        delim = None if delimiter in (" ", "whitespace", "space") else delimiter
+        if delim is not None and delim not in ("\t", ",", ";") and len(delim) != 1:
+            raise InputError(f"delimiter must be one character (or 'whitespace'), got {delimiter!r}")
+
+    first_fields = _split(sample[0][2], delim)
+    text_at = [j for j, f in enumerate(first_fields) if not _is_number(f, delim == ";")]
+    # A header has a text field where the next row has a number (a text column stays text).
+    is_header = bool(text_at)
+    if text_at and len(sample) > 1:
+        nxt = _split(sample[1][2], delim)
+        if len(nxt) == len(first_fields):
+            is_header = any(_is_number(nxt[j], delim == ";") for j in text_at)
+    names: list[str] | None = None
+    header_line: int | None = None
+    if is_header:
+        if len(sample) < 2:
+            raise InputError(f"{path}: line {sample[0][0]}: a header row but no sample rows after it")
+        names = first_fields
+        header_line = sample[0][0]
+        data = sample[1]
+    else:
+        data = sample[0]
+    data_fields = _split(data[2], delim)
+    ncols = len(data_fields)
+    decimal_comma = delim == ";" and any("," in f for f in data_fields)
+    if names is None and last_comment is not None:
+        cand = _split(last_comment[1], delim)
+        if len(cand) == ncols and not all(_is_number(f) for f in cand):
+            names, header_line = cand, last_comment[0]
+    if names is not None and len(names) != ncols:
+        raise InputError(
+            f"{path}: line {header_line}: the header names {len(names)} columns but line {data[0]} has "
+            f"{ncols} {_delimiter_name(delim)}-separated fields"
+        )
+    if names is not None:
+        names = _unique_names(names)
+    if ncols < 3:
+        raise InputError(
+            f"{path}: line {data[0]}: {ncols} {_delimiter_name(delim)}-separated field(s); a session needs at "
+            "least 3 (ax, ay, az)" + ("" if delimiter else "; pass delimiter= if the file uses another one")
+        )
+    numeric = [_is_number(f, decimal_comma) for f in data_fields]
+    return _Layout(meta, meta_lines, names, header_line, ncols, delim, decimal_comma, numeric,
+                   data[1], data[0], data_fields)  # fmt: skip
+
+
+def _unique_names(names: list[str]) -> list[str]:
+    seen: dict[str, int] = {}
+    out = []
+    for i, name in enumerate(names):
+        base = name or f"col{i}"
+        k = seen.get(base, 0)
+        seen[base] = k + 1
+        out.append(base if k == 0 else f"{base}_{k}")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the body: numbers, fast
+
+
+@dataclass
+class _Problem:
+    line: int
+    message: str
+
+
+@dataclass
+class _Body:
+    values: np.ndarray  # (n, ncols) float; NaN in text columns
+    lines: np.ndarray  # (n,) 1-based line number of each row
+    text: dict[int, list[str]]  # text columns by index
+    problems: list[_Problem] = field(default_factory=list)
+    truncated: list[_Problem] = field(default_factory=list)
+
+
+def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None) -> np.ndarray | None:
+    """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser."""
+    if delim is not None:
+        # Guards against a short row and a long row cancelling out in the value count.
+        nd = chunk.count(delim.encode())
+        if nd != nlines * (ncols - 1) and nd != nlines * ncols:
+            return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)  # numpy < 2.3 warns instead of raising
+            vals = np.fromstring(chunk.translate(table), sep=" ")
+    except (ValueError, DeprecationWarning):
+        return None
+    if vals.size != nlines * ncols:
+        return None
+    return vals.reshape(nlines, ncols)
+
+
+def _slow_chunk(chunk: bytes, line0: int, lay: _Layout, path: Path) -> tuple[list[list[float]], list[int], dict[int, list[str]], list[_Problem]]:
+    """The per-line parser: exact, names each bad line."""
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    text: dict[int, list[str]] = {j: [] for j, num in enumerate(lay.numeric) if not num}
+    problems: list[_Problem] = []
+    all_numeric = all(lay.numeric)
+    what = "numbers" if all_numeric else "fields"
+    parts = chunk.split(b"\n")
+    if chunk.endswith(b"\n"):
+        parts.pop()
+    for k, raw in enumerate(parts):
+        ln = line0 + k
+        try:
+            s = raw.decode("utf-8").strip()
+        except UnicodeDecodeError as e:
+            problems.append(_Problem(ln, f"not UTF-8 text (byte {e.start + 1} is 0x{raw[e.start]:02x})"))
+            continue
+        if not s or s.startswith("#"):
+            continue
+        fields = _split(s, lay.delimiter)
+        if len(fields) != lay.ncols:
+            problems.append(_Problem(ln, f"expected {lay.ncols} {what}, got {len(fields)} ({_quote(s)})"))
+            continue
+        row: list[float] = []
+        bad = None
+        for j, f in enumerate(fields):
+            if lay.numeric[j]:
+                try:
+                    row.append(_to_float(f, lay.decimal_comma))
+                except ValueError:
+                    bad = j
+                    break
+            else:
+                row.append(math.nan)
+        if bad is not None:
+            label = f"field {bad + 1}" + (f" ({lay.names[bad]!r})" if lay.names else "")
+            problems.append(_Problem(ln, f"{label}: {_quote(fields[bad])} is not a number"))
+            continue
+        for j in text:
+            text[j].append(fields[j])
+        rows.append(row)
+        lines.append(ln)
+    return rows, lines, text, problems
+
+
+def _quote(s: str, limit: int = 60) -> str:
+    return repr(s if len(s) <= limit else s[:limit] + "...")
+
+
+def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
+    n = len(buf)
+    delim_b = b"" if lay.delimiter is None else lay.delimiter.encode()
+    src = delim_b + b'"'
+    dst = b" " * len(src)
+    if lay.decimal_comma:
+        src, dst = src + b",", dst + b"."
+    table = bytes.maketrans(src, dst)
+    all_numeric = all(lay.numeric)
+    pieces: list[np.ndarray] = []
+    line_pieces: list[np.ndarray] = []
+    text: dict[int, list[str]] = {j: [] for j, num in enumerate(lay.numeric) if not num}
+    problems: list[_Problem] = []
+    pos, line0 = lay.body_start, lay.body_line
+    chunk_bytes = _CHUNK_BYTES if all_numeric else n
+    while pos < n:
+        cut = min(pos + chunk_bytes, n)
+        if cut < n:
+            nl = buf.find(b"\n", cut - 1)
+            cut = n if nl < 0 else nl + 1
+        chunk = buf[pos:cut]
+        newlines = chunk.count(b"\n")
+        nlines = newlines + (0 if chunk.endswith(b"\n") else 1)
+        vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter) if all_numeric else None
+        if vals is not None:
+            pieces.append(vals)
+            line_pieces.append(np.arange(line0, line0 + nlines, dtype=np.int64))
+        else:
+            rows, lines, ctext, cprob = _slow_chunk(chunk, line0, lay, path)
+            if rows:
+                pieces.append(np.asarray(rows, dtype=float).reshape(-1, lay.ncols))
+                line_pieces.append(np.asarray(lines, dtype=np.int64))
+            for j, vals_j in ctext.items():
+                text[j].extend(vals_j)
+            problems.extend(cprob)
+        line0 += newlines
+        pos = cut
+    if pieces:
+        values = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+        lines_arr = np.concatenate(line_pieces) if len(line_pieces) > 1 else line_pieces[0]
+    else:
+        values = np.empty((0, lay.ncols))
+        lines_arr = np.empty(0, dtype=np.int64)
+    return _Body(values, lines_arr, text, problems)
+
+
+# ----------------------------------------------------------------------------------------------
+# reading
+
+
+@dataclass
+class _Table:
+    path: Path
+    sha256: str
+    layout: _Layout
+    body: _Body
+    skipped: list[_Problem]
+
+
+def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: int | None,
+                skip_bad_rows: bool) -> _Table:  # fmt: skip
+    path = Path(path)
+    try:
+        buf = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, not a session file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    digest = hashlib.sha256(buf).hexdigest()
+    if buf.startswith(b"\xef\xbb\xbf"):
+        buf = buf[3:]
+    zeros = len(buf) - len(buf.rstrip(b"\x00"))
+    if zeros:
+        buf = buf.rstrip(b"\x00")
+    if b"\r" in buf:
+        buf = buf.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    if b"\x00" in buf:
+        bad_line = buf.count(b"\n", 0, buf.index(b"\x00")) + 1
+        raise InputError(f"{path}: line {bad_line}: a zero byte: this is not a text session file")
+    lay = _scan_layout(buf, path, delimiter, int(skip_rows or 0))
+    body = _parse_body(buf, lay, path)
+
+    skipped: list[_Problem] = []
+    last_line = buf.count(b"\n") + (0 if buf.endswith(b"\n") else 1)
+    unterminated = not buf.endswith(b"\n")
+    problems = body.problems
+    if unterminated and problems and problems[-1].line == last_line:
+        body.truncated.append(_Problem(last_line, f"truncated last line skipped ({problems[-1].message})"))
+        problems = problems[:-1]
+    elif (unterminated and lay.meta.get("format", "").startswith(FORMAT_NAME) and len(body.lines)
+          and body.lines[-1] == last_line):  # fmt: skip
+        body.truncated.append(_Problem(last_line, "unterminated last line of an accelcal session skipped "
+                                                  "(its last number may be cut short)"))  # fmt: skip
+        _drop_rows(body, np.array([len(body.lines) - 1]))
+    if zeros:
+        body.truncated.append(_Problem(last_line, f"{zeros} zero byte(s) at the end of the file dropped "
+                                                  "(an unclean shutdown)"))  # fmt: skip
+    if problems and not skip_bad_rows:
+        p = problems[0]
+        more = f" (and {len(problems) - 1} more bad row(s))" if len(problems) > 1 else ""
+        raise InputError(f"{path}: line {p.line}: {p.message}{more}; fix the file or pass skip_bad_rows=True "
+                         "(--skip-bad-rows) to skip bad rows")  # fmt: skip
+    skipped.extend(problems)
+    for p in body.truncated:
+        warnings.warn(f"{path}: line {p.line}: {p.message}", SessionWarning, stacklevel=3)
+    if problems:
+        listed = ", ".join(str(p.line) for p in problems[:_MAX_LISTED])
+        warnings.warn(f"{path}: skipped {len(problems)} bad row(s) (lines {listed}"
+                      f"{', ...' if len(problems) > _MAX_LISTED else ''}): first: {problems[0].message}",
+                      SessionWarning, stacklevel=3)  # fmt: skip
+    skipped.extend(body.truncated)
+    if len(body.lines) == 0:
+        raise InputError(f"{path}: no sample rows could be read" + (f" (line {skipped[0].line}: {skipped[0].message})" if skipped else ""))
+    return _Table(path, digest, lay, body, skipped)
+
+
+def _drop_rows(body: _Body, idx: np.ndarray) -> None:
+    keep = np.ones(len(body.lines), dtype=bool)
+    keep[idx] = False
+    body.values = body.values[keep]
+    body.lines = body.lines[keep]
+    for j, vals in body.text.items():
+        body.text[j] = [v for v, k in zip(vals, keep) if k]
+
+
+def _resolve_column(ref: ColumnRef, lay: _Layout, path: Path, what: str) -> int:
+    if isinstance(ref, bool):
+        raise InputError(f"{what} column must be a name or an index, got {ref!r}")
+    if isinstance(ref, (int, np.integer)):
+        i = int(ref)
+        if -lay.ncols <= i < lay.ncols:
+            return i % lay.ncols
+        raise InputError(f"{path}: {what} column index {i} is out of range: the file has {lay.ncols} columns (0..{lay.ncols - 1})")
+    ref = str(ref).strip()
+    if ref.lstrip("-").isdigit():
+        return _resolve_column(int(ref), lay, path, what)
+    if lay.names is None:
+        raise InputError(f"{path}: {what} column {ref!r} asked by name, but the file has no header row; "
+                         f"give column indices 0..{lay.ncols - 1} instead")  # fmt: skip
+    if ref in lay.names:
+        return lay.names.index(ref)
+    lowered = [n.lower() for n in lay.names]
+    if lowered.count(ref.lower()) == 1:
+        return lowered.index(ref.lower())
+    keys = [_name_key(n)[0] for n in lay.names]
+    k = _name_key(ref)[0]
+    if keys.count(k) == 1:
+        return keys.index(k)
+    raise InputError(f"{path}: no column named {ref!r} for {what}; the columns are {_list_columns(lay)}")
+
+
+def _list_columns(lay: _Layout) -> str:
+    if lay.names is None:
+        return f"{lay.ncols} unnamed columns (0..{lay.ncols - 1}); first row: {', '.join(lay.first_data)}"
+    return ", ".join(f"{i} {n!r}" for i, n in enumerate(lay.names))
+
+
+@dataclass
+class _Choice:
+    time: int | None = None
+    time_kind: str = "none"  # "time", "index" or "none"
+    time_scale: float = 1.0
+    acc: tuple[int, int, int] = (0, 1, 2)
+    temp: int | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+def _parse_columns_option(columns) -> list[ColumnRef]:
+    if isinstance(columns, str):
+        columns = [c for c in re.split(r"[,\s]+", columns) if c]
+    refs = list(columns)
+    if len(refs) not in (3, 4):
+        raise InputError(f"columns= takes 3 entries (ax, ay, az) or 4 (t, ax, ay, az), got {len(refs)}: {refs!r}")
+    return refs
+
+
+def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: float | None) -> _Choice:
+    ch = _Choice()
+    names = lay.names
+    if time_column is True:
+        time_column = None
+    refs = _parse_columns_option(columns) if columns is not None else None
+    if refs is not None and len(refs) == 4:
+        if time_column is not None and time_column is not False:
+            raise InputError("give the time column either as the first of 4 columns= entries or as time_column=, not both")
+        time_column, refs = refs[0], refs[1:]
+
+    # accelerometer columns
+    if refs is not None:
+        acc = tuple(_resolve_column(r, lay, path, "acceleration") for r in refs)
+        ch.notes.append("acceleration from columns=")
+    elif names is not None:
+        groups = _acc_triplets(names)
+        if groups and (len(groups) == 1 or groups[0][0] < groups[1][0]):
+            acc = groups[0][1]
+        elif groups:
+            tied = [g[2] for g in groups if g[0] == groups[0][0]]
+            raise InputError(f"{path}: line {lay.header_line}: several column groups look like the accelerometer "
+                             f"({'; '.join(tied)}); choose one with columns= (--columns)")  # fmt: skip
+        else:
+            rest = [i for i, n in enumerate(names) if lay.numeric[i] and _time_scale_of(n) is None
+                    and _name_key(n)[0] not in _INDEX_KEYS and _name_key(n)[0] not in _TEMP_KEYS]  # fmt: skip
+            if len(rest) == 3:
+                acc = (rest[0], rest[1], rest[2])
+                ch.notes.append("the only 3 numeric data columns taken as ax, ay, az")
+            else:
+                raise InputError(f"{path}: line {lay.header_line}: cannot tell which columns hold the accelerometer "
+                                 f"(no names like ax/acc_x/x; {len(rest)} numeric candidates); the columns are "
+                                 f"{_list_columns(lay)}; choose them with columns=(x, y, z) by name or index "
+                                 "(--columns)")  # fmt: skip
+    else:
+        if lay.ncols == 3:
+            acc = (0, 1, 2)
+        else:
+            acc = (1, 2, 3)
+            if time_column is None:
+                time_column = 0
+                ch.notes.append("no header: column 0 taken as t")
+            if lay.ncols > 4:
+                msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; columns 4-{lay.ncols - 1}"
+                       " are kept as col4... ; pass columns= (--columns) to choose others")  # fmt: skip
+                ch.notes.append(msg.split(": ", 1)[1])
+                warnings.warn(msg, SessionWarning, stacklevel=4)
+    for i in acc:
+        if not lay.numeric[i]:
+            raise InputError(f"{path}: line {lay.body_line}: column {i} ({_col_label(lay, i)}) chosen for acceleration "
+                             f"holds {lay.first_data[i]!r}, not a number; the columns are {_list_columns(lay)}")  # fmt: skip
+    if len(set(acc)) != 3:
+        raise InputError(f"{path}: the acceleration columns must be 3 different columns, got {acc}")
+    ch.acc = acc  # type: ignore[assignment]
+
+    # time column
+    if time_column is False:
+        ch.time_kind = "none"
+        ch.notes.append("time column ignored (time_column=False)")
+    elif time_column is not None:
+        ch.time = _resolve_column(time_column, lay, path, "time")
+        ch.time_kind = "time"
+        if names is not None:
+            key = _name_key(names[ch.time])[0]
+            if key in _INDEX_KEYS:
+                ch.time_kind = "index"
+            else:
+                ch.time_scale = _time_scale_of(names[ch.time]) or 1.0
+    elif names is not None:
+        for i, n in enumerate(names):
+            if i in acc or not lay.numeric[i]:
+                continue
+            scale = _time_scale_of(n)
+            if scale is not None:
+                ch.time, ch.time_kind, ch.time_scale = i, "time", scale
+                break
+        if ch.time is None:
+            for i, n in enumerate(names):
+                if i not in acc and lay.numeric[i] and _name_key(n)[0] in _INDEX_KEYS:
+                    ch.time, ch.time_kind = i, "index"
+                    break
+    if ch.time is not None:
+        if ch.time in acc:
+            raise InputError(f"{path}: column {ch.time} ({_col_label(lay, ch.time)}) cannot be both time and acceleration")
+        if not lay.numeric[ch.time]:
+            raise InputError(f"{path}: line {lay.body_line}: time column {ch.time} ({_col_label(lay, ch.time)}) holds "
+                             f"{lay.first_data[ch.time]!r}, not a number")  # fmt: skip
+    if time_scale is not None:
+        if ch.time_kind != "time":
+            raise InputError("time_scale= needs a time column")
+        ch.time_scale = float(time_scale)
+
+    # temperature
+    if names is not None:
+        for i, n in enumerate(names):
+            if i not in acc and i != ch.time and lay.numeric[i] and _name_key(n)[0] in _TEMP_KEYS:
+                ch.temp = i
+                break
+    return ch
+
+
+def _col_label(lay: _Layout, i: int) -> str:
+    """How messages name column ``i``: "'acc_x'" with a header, "column 2" without."""
+    return repr(lay.names[i]) if lay.names else f"column {i}"
+
+
+def _meta_float(lay: _Layout, key: str, path: Path) -> float | None:
+    if key not in lay.meta or lay.meta[key] == "":
+        return None
+    m = re.match(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)", lay.meta[key])
+    if not m:
+        raise InputError(f"{path}: line {lay.meta_lines[key]}: {key} {lay.meta[key]!r} is not a number")
+    return float(m.group(1))
+
+
+def _sidecar(path: Path) -> tuple[dict[str, str], str | None, str]:
+    """What the tyrex phone-logger files beside a recording say: (metadata, units, explanation).
+
+    ``record.properties`` with a [Device] section (Manufacturer, Model, OSVersion) is written by
+    the Android logger, whose accelerometer values are Android SensorManager readings in m/s^2;
+    ``description.txt`` with only a [Time] BootTime is the iOS logger's, whose values are Core
+    Motion readings in g (with the opposite sign convention). Anything else is ignored.
+    """
+    folder = path.parent
+    props, desc = folder / "record.properties", folder / "description.txt"
+    for f, kind in ((props, "android"), (desc, "ios")):
+        if not f.is_file():
+            continue
+        cp = configparser.ConfigParser()
+        try:
+            cp.read_string(f.read_text(encoding="utf-8", errors="replace"))
+        except (configparser.Error, OSError):
+            continue
+        if kind == "android" and cp.has_section("Device") and cp.has_option("Device", "OSVersion"):
+            dev = " ".join(cp.get("Device", k) for k in ("Manufacturer", "Model") if cp.has_option("Device", k))
+            meta = {"device": dev, "os": f"Android API {cp.get('Device', 'OSVersion')}"}
+            if cp.has_option("Device", "ID"):
+                meta["device_id"] = cp.get("Device", "ID")
+            if cp.has_option("Time", "StartTime"):
+                try:
+                    start = datetime.fromtimestamp(float(cp.get("Time", "StartTime")), tz=timezone.utc)
+                    meta["started"] = start.isoformat()
+                except ValueError:
+                    pass
+            return meta, "m/s^2", f"{f.name}: Android device {dev} (Android sensors report m/s^2)"
+        if kind == "ios" and cp.has_option("Time", "BootTime") and not cp.has_section("Device"):
+            meta = {"os": "iOS", "boot_time": cp.get("Time", "BootTime")}
+            return meta, "g", (f"{f.name}: iOS logger (Core Motion reports g, axes of opposite sign to "
+                               "Android's)")  # fmt: skip
+    return {}, None, ""
+
+
+_PLAUSIBLE = {"g": (0.5, 2.0), "m/s^2": (4.9, 19.6)}
+
+
+def _median_norm(acc: np.ndarray) -> float:
+    step = max(1, len(acc) // 100_000)
+    return float(np.median(np.linalg.norm(acc[::step], axis=1)))
+
+
+def _guess_units(median: float) -> str:
+    if _PLAUSIBLE["g"][0] <= median <= _PLAUSIBLE["g"][1]:
+        return "g"
+    if _PLAUSIBLE["m/s^2"][0] <= median <= _PLAUSIBLE["m/s^2"][1]:
+        return "m/s^2"
+    return "counts"
+
+
+def read_session(
+    path: str | os.PathLike,
+    *,
+    columns: Sequence[ColumnRef] | str | None = None,
+    time_column: ColumnRef | bool | None = None,
+    units: str | None = None,
+    lsb_per_g: float | None = None,
+    gravity: float | None = None,
+    delimiter: str | None = None,
+    rate_hz: float | None = None,
+    skip_rows: int | None = None,
+    skip_bad_rows: bool = False,
+    time_scale: float | None = None,
+) -> Recording:
+    """Read a session file (DESIGN.md format, or a comma/semicolon/tab/space-separated table).
+
+    - ``columns``: the accelerometer's x, y, z columns by header name or 0-based index, e.g.
+      ``("acc_x", "acc_y", "acc_z")`` or ``(1, 2, 3)``; 4 entries put the time column first.
+      Default: names like ax/acc_x/accel_x/tx/x (and a unique best group of them); with no
+      header, 3 columns are x y z and 4 or more are t x y z (extra columns kept).
+    - ``time_column``: name or index; ``False`` ignores any time column. Default: a column named
+      t/time/timestamp[_ms|_us|_ns]; else a sample index column (n_samples, samples, index)
+      giving t = index / rate_hz; else t = row / rate_hz. Times must not go backwards.
+    - ``units``: "g", "m/s^2", "counts" (spellings normalised) or "auto" (guessed from the
+      median |a|, the guess is recorded). Default: the file's ``# units:`` line, else units in
+      the header brackets, else what the tyrex phone-logger side files say, else g; when the
+      default g does not fit the data (median |a| far from 1) this is an InputError saying
+      which units the data look like, never a silent guess.
+    - ``lsb_per_g``, ``gravity`` (m/s^2), ``rate_hz``: override the file's metadata.
+    - ``delimiter``: ",", ";", "\\t" or "whitespace"; default: recognised.
+    - ``skip_rows``: leading lines to ignore before anything else (junk preambles).
+    - ``skip_bad_rows``: skip malformed rows in the middle instead of raising (see the module doc).
+    - ``time_scale``: seconds per unit of the time column, when its name does not say (ms, us, ns).
+
+    Returns a Recording with ``sha256`` of the file bytes, ``source`` the path, ``metadata`` the
+    ``# key: value`` lines plus the reader's ``read.*`` notes, ``temp`` a temperature column if
+    named so, and every other column in ``columns`` (numbers as float arrays, text as str arrays).
+    Raises InputError naming the file and the line for anything it cannot read.
+    """
+    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows)
+    lay, body, p = table.layout, table.body, table.path
+    ch = _choose_columns(lay, p, columns, time_column, time_scale)
+
+    # drop (or refuse) rows whose used values are not finite
+    used = [*ch.acc] + ([ch.time] if ch.time is not None else []) + ([ch.temp] if ch.temp is not None else [])
+    finite = np.isfinite(body.values[:, used]).all(axis=1)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
+        r = int(bad[0])
+        j = next(c for c in used if not np.isfinite(body.values[r, c]))
+        msg = f"{_col_label(lay, j)} is {float(body.values[r, j])!r} (not a finite number)"
+        if not skip_bad_rows:
+            raise InputError(f"{p}: line {int(body.lines[r])}: {msg}"
+                             + (f" (and {len(bad) - 1} more such row(s))" if len(bad) > 1 else "")
+                             + "; pass skip_bad_rows=True (--skip-bad-rows) to skip them")  # fmt: skip
+        warnings.warn(f"{p}: skipped {len(bad)} row(s) with non-finite values (first: line {int(body.lines[r])}: {msg})",
+                      SessionWarning, stacklevel=2)  # fmt: skip
+        table.skipped.extend(_Problem(int(body.lines[i]), "non-finite value") for i in bad)
+        _drop_rows(body, bad)
+        if len(body.lines) == 0:
+            raise InputError(f"{p}: no sample rows with finite values")
+    vals = body.values
+    n = len(vals)
+
+    meta = dict(lay.meta)
+    notes = {"read.delimiter": _delimiter_name(lay.delimiter),
+             "read.header": f"line {lay.header_line}" if lay.header_line else "none"}  # fmt: skip
+
+    # rate and time
+    rate = float(rate_hz) if rate_hz is not None else _meta_float(lay, "rate_hz", p)
+    if rate is not None and not (rate > 0 and math.isfinite(rate)):
+        raise InputError(f"rate_hz must be a positive number, got {rate!r}")
+    if ch.time_kind == "time":
+        t = vals[:, ch.time] * ch.time_scale if ch.time_scale != 1.0 else vals[:, ch.time].copy()
+        notes["read.time_source"] = f"{_col_label(lay, ch.time)}" + (
+            f" x {ch.time_scale:g} s" if ch.time_scale != 1.0 else " (s)")
+    else:
+        where = (f"{_col_label(lay, ch.time)} is a sample index" if ch.time_kind == "index"
+                 else "the file has no time column" if time_column is not False else "time_column=False")  # fmt: skip
+        if rate is None:
+            raise InputError(f"{p}: {where}: give the sample rate with rate_hz= (--rate-hz) "
+                             "or a '# rate_hz:' metadata line")  # fmt: skip
+        base = vals[:, ch.time] if ch.time_kind == "index" else np.arange(n, dtype=float)
+        t = base / rate
+        notes["read.time_source"] = f"{where}: t = {'index' if ch.time_kind == 'index' else 'row'} / {rate:g} Hz"
+    if n > 1:
+        dt = np.diff(t)
+        back = np.flatnonzero(dt < 0)
+        if len(back):
+            r = int(back[0]) + 1
+            before = dt[: r - 1][dt[: r - 1] > 0]
+            est = f"{1.0 / float(np.median(before)):.6g}" if len(before) else "HZ"
+            raise InputError(
+                f"{p}: line {int(body.lines[r])}: time goes backwards ({_col_label(lay, ch.time)} "
+                f"{float(vals[r, ch.time])!r} after {float(vals[r - 1, ch.time])!r}; {len(back)} such step(s)); to "
+                f"number the rows at a fixed rate instead, pass time_column=False, rate_hz={est} "
+                f"({est} Hz is the median rate before this line)"
+            )
+        if ch.time_kind == "time" and time_scale is None:
+            med = float(np.median(dt))
+            if med > 10.0:
+                raise InputError(f"{p}: time column {_col_label(lay, ch.time)} steps by {med:g} per sample: if it is "
+                                 "not in seconds, give time_scale= (e.g. 1e-3 for ms, 1e-9 for ns)")  # fmt: skip
+
+    acc = vals[:, list(ch.acc)]
+    temp = vals[:, ch.temp].copy() if ch.temp is not None else None
+
+    # units
+    side_meta, side_units, side_note = _sidecar(p)
+    for k, v in side_meta.items():
+        meta.setdefault(k, v)
+    header_units = None
+    if lay.names is not None:
+        bracket = {_name_key(lay.names[i])[1] for i in ch.acc}
+        if len(bracket) == 1 and (b := bracket.pop()):
+            try:
+                header_units = normalize_units(b)
+            except InputError:
+                header_units = None
+    file_units = None
+    if meta.get("units"):
+        try:
+            file_units = normalize_units(meta["units"])
+        except InputError as e:
+            raise InputError(f"{p}: line {lay.meta_lines.get('units', '?')}: {e}") from None
+    median = _median_norm(acc)
+    if units is not None and str(units).strip().lower() == "auto":
+        u = _guess_units(median)
+        source = f"guessed from the median |a| = {median:.4g} (units='auto')"
+    elif units is not None:
+        u = normalize_units(units)
+        source = "option"
+        stated = file_units or header_units
+        if stated and stated != u:
+            source += f" (the file says {stated})"
+            warnings.warn(f"{p}: units={u!r} given, but the file says {stated}; using {u}", SessionWarning, stacklevel=2)
+    elif file_units:
+        u, source = file_units, f"file metadata (line {lay.meta_lines['units']})"
+    elif header_units:
+        u, source = header_units, f"header (line {lay.header_line})"
+    elif side_units:
+        u, source = side_units, side_note
+    else:
+        u, source = "g", "default"
+    if source == "default" and u in _PLAUSIBLE:
+        lo, hi = _PLAUSIBLE[u]
+        if not lo <= median <= hi:
+            looks = _guess_units(median)
+            raise InputError(f"{p}: no units given and the median |a| is {median:.4g}, which is not g (the default); "
+                             f"it looks like {looks}: pass units={looks!r} (--units {looks})"
+                             + (", with lsb_per_g if known" if looks == "counts" else ""))  # fmt: skip
+    elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
+        warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning, stacklevel=2)
+    notes["read.units_source"] = source
+
+    lsb = float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p)
+    grav = float(gravity) if gravity is not None else _meta_float(lay, "gravity", p)
+    grav = STANDARD_GRAVITY if grav is None else grav
+    if not (grav > 0 and math.isfinite(grav)):
+        raise InputError(f"gravity must be a positive number of m/s^2, got {grav!r}")
+
+    # the other columns
+    extras: dict[str, np.ndarray] = {}
+    used_set = set(ch.acc) | {ch.time, ch.temp}
+    for j in range(lay.ncols):
+        if j in used_set and not (j == ch.time and ch.time_kind == "index"):
+            continue
+        name = lay.names[j] if lay.names else f"col{j}"
+        extras[name] = np.asarray(body.text[j]) if j in body.text else vals[:, j].copy()
+
+    labels = ["t", "ax", "ay", "az"]
+    picked = [ch.time if ch.time_kind == "time" else None, *ch.acc]
+    desc = ", ".join(f"{lab}={_col_label(lay, j)}" for lab, j in zip(labels, picked) if j is not None)
+    if ch.temp is not None:
+        desc += f", temp={_col_label(lay, ch.temp)}"
+    notes["read.columns"] = desc + ("; " + "; ".join(ch.notes) if ch.notes else "")
+    if table.skipped:
+        lines = sorted({q.line for q in table.skipped})
+        notes["read.skipped_lines"] = ", ".join(map(str, lines[:20])) + (", ..." if len(lines) > 20 else "")
+    meta.update(notes)
+    return Recording(t=t, acc=acc, units=u, lsb_per_g=lsb, gravity=grav, temp=temp, columns=extras,
+                     metadata=meta, source=str(p), sha256=table.sha256)  # fmt: skip
+
+
+def read_pose_means(
+    path: str | os.PathLike,
+    *,
+    columns: Sequence[ColumnRef] | str | None = None,
+    delimiter: str | None = None,
+    skip_rows: int | None = None,
+) -> np.ndarray:
+    """Read a table of static-pose mean vectors (one pose per row) as a (K, 3) array.
+
+    Columns are chosen like ``read_session``'s (names such as x_mean/ax/acc_x, or ``columns=``);
+    a headerless table must have exactly 3 columns. Units are whatever the file holds
+    (hassan2020's innalabs_*pose_means_g.csv: g). Bad rows are an InputError naming the line.
+    """
+    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=False)
+    lay, p = table.layout, table.path
+    if columns is not None:
+        refs = _parse_columns_option(columns)
+        if len(refs) != 3:
+            raise InputError("columns= for pose means takes 3 entries (x, y, z)")
+        idx = tuple(_resolve_column(r, lay, p, "pose mean") for r in refs)
+    elif lay.names is not None:
+        groups = _acc_triplets(lay.names, prefer_means=True)
+        if not groups or (len(groups) > 1 and groups[0][0] == groups[1][0]):
+            raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; the columns "
+                             f"are {_list_columns(lay)}; choose them with columns=")  # fmt: skip
+        idx = groups[0][1]
+    elif lay.ncols == 3:
+        idx = (0, 1, 2)
+    else:
+        raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with columns=")
+    means = table.body.values[:, list(idx)]
+    bad = np.flatnonzero(~np.isfinite(means).all(axis=1))
+    if len(bad):
+        raise InputError(f"{p}: line {int(table.body.lines[bad[0]])}: a pose mean that is not a finite number")
+    return np.ascontiguousarray(means)
+
+
+# ----------------------------------------------------------------------------------------------
+# writing
+
+
+def _check_name(name: str, what: str) -> str:
+    name = str(name)
+    if not name or re.search(r"[\s,;\"#]", name):
+        raise ValueError(f"{what} {name!r} must be non-empty without spaces, commas, semicolons, quotes or '#'")
+    return name
+
+
+def _metadata_text(metadata: Mapping[str, object]) -> str:
+    out = []
+    for key, value in metadata.items():
+        key = str(key).strip()
+        if key.startswith(READ_PREFIX):
+            continue
+        if not _META_RE.match(f"# {key}: x") or ":" in key:
+            raise ValueError(f"metadata key {key!r} must start with a letter and hold only letters, digits, _ . - / or spaces")
+        text = repr(value) if isinstance(value, float) else str(value)
+        if "\n" in text or "\r" in text:
+            raise ValueError(f"metadata value for {key!r} must be one line, got {text!r}")
+        out.append(f"# {key}: {text}\n")
+    return "".join(out)
+
+
+def _row_format(kinds: Sequence[str], precision: int | None) -> str:
+    """One row's %-format: t always repr (exact); numbers repr or %.{precision}g; text %s."""
+    parts = []
+    for i, kind in enumerate(kinds):
+        if kind == "text":
+            parts.append("%s")
+        elif i == 0 or precision is None:
+            parts.append("%r")
+        else:
+            parts.append(f"%.{int(precision)}g")
+    return ",".join(parts) + "\n"
+
+
+_FORMAT_ROWS = 65536
+
+
+def _format_rows(cols: list[np.ndarray], row_fmt: str) -> str:
+    """Rows as text, one %-operation per block of rows (no per-value Python formatting loop)."""
+    n = len(cols[0])
+    if all(c.dtype.kind == "f" for c in cols):
+        mat = np.column_stack(cols)
+        blocks = []
+        for a in range(0, n, _FORMAT_ROWS):
+            part = mat[a : a + _FORMAT_ROWS]
+            blocks.append((row_fmt * len(part)) % tuple(part.ravel().tolist()))
+        return "".join(blocks)
+    rows = zip(*[c.tolist() for c in cols])
+    return "".join(row_fmt % r for r in rows)
+
+
+class SessionWriter:
+    """Write a DESIGN.md session file while samples arrive.
+
+    ``SessionWriter(path, metadata, columns=("t","ax","ay","az"), flush_interval_s=0.2)``: the
+    metadata lines (``format: accelcal.session`` and ``started`` are added when missing) and the
+    header are written and fsynced at once; each ``write(t, acc, temp=None, extra=None)``
+    formats a numpy batch (vectorised, about 2 ms per 1000 rows) and queues it; a background
+    thread appends the queue to the file and fsyncs it at least every ``flush_interval_s``, so
+    a crash loses at most that much and leaves a valid prefix (a cut last line is skipped by
+    ``read_session``). The caller's thread never waits for the disk. ``close()`` (or leaving
+    the ``with`` block) writes the rest. An existing file is never overwritten unless
+    ``overwrite=True``. Columns after t, ax, ay, az are "temp" (from ``temp=``) and names
+    given in ``extra`` (a dict of (n,) arrays), each required in every batch.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        metadata: Mapping[str, object] | None = None,
+        columns: Sequence[str] = DEFAULT_COLUMNS,
+        flush_interval_s: float = 0.2,
+        *,
+        precision: int | None = None,
+        overwrite: bool = False,
+        fsync: bool = True,
+    ) -> None:
+        self.path = Path(path)
+        self.columns = tuple(_check_name(c, "column name") for c in columns)
+        if self.columns[:4] != DEFAULT_COLUMNS:
+            raise ValueError(f"columns must start with t, ax, ay, az, got {self.columns}")
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError(f"column names must be unique, got {self.columns}")
+        if not flush_interval_s > 0:
+            raise ValueError(f"flush_interval_s must be positive, got {flush_interval_s}")
+        self.flush_interval_s = float(flush_interval_s)
+        self._fsync = fsync
+        self._row_fmt = _row_format(["num"] * len(self.columns), precision)
+        meta: dict[str, object] = {"format": FORMAT_NAME}
+        meta.update({k: v for k, v in (metadata or {}).items() if not str(k).startswith(READ_PREFIX)})
+        meta.setdefault("started", datetime.now(timezone.utc).isoformat(timespec="milliseconds"))
+        head = _metadata_text(meta) + ",".join(self.columns) + "\n"
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | (os.O_TRUNC if overwrite else os.O_EXCL)
+        try:
+            self._fd: int | None = os.open(self.path, flags, 0o644)
+        except FileExistsError:
+            raise FileExistsError(f"{self.path} exists; a session is never overwritten (pass overwrite=True)") from None
+        self.rows = 0
+        self._pending: list[str] = []
+        self._lock = threading.Lock()  # guards _pending, rows, _error
+        self._io_lock = threading.Lock()  # one writer to the fd at a time
+        self._error: BaseException | None = None
+        self._closed = False
+        self._wake = threading.Event()
+        self._write_out(head.encode("utf-8"))
+        self._thread = threading.Thread(target=self._run, name=f"SessionWriter({self.path.name})", daemon=True)
+        self._thread.start()
+
+    # -- the caller's side
+
+    def write(self, t, acc, temp=None, extra: Mapping[str, object] | None = None) -> None:
+        """Queue one batch: t (n,) seconds, acc (n, 3) (or one sample: scalar t, acc (3,))."""
+        if self._closed:
+            raise ValueError(f"{self.path}: write() after close()")
+        self._raise_pending_error()
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        acc = np.asarray(acc, dtype=float)
+        if acc.ndim == 1:
+            acc = acc.reshape(1, -1)
+        if acc.ndim != 2 or acc.shape[1] != 3 or t.ndim != 1 or len(t) != len(acc):
+            raise ValueError(f"write() needs t (n,) and acc (n, 3), got {t.shape} and {acc.shape}")
+        cols = [t, acc[:, 0], acc[:, 1], acc[:, 2]]
+        extra = dict(extra or {})
+        if temp is not None:
+            if "temp" not in self.columns:
+                raise ValueError("temp given, but 'temp' is not one of this session's columns")
+            extra["temp"] = temp
+        unknown = set(extra) - set(self.columns[4:])
+        if unknown:
+            raise ValueError(f"columns {sorted(unknown)} are not in this session's columns {self.columns}")
+        for name in self.columns[4:]:
+            if name not in extra:
+                raise ValueError(f"this batch has no values for column {name!r}")
+            v = np.atleast_1d(np.asarray(extra[name], dtype=float))
+            if v.shape != t.shape:
+                raise ValueError(f"column {name!r} has shape {v.shape}, expected {t.shape}")
+            cols.append(v)
+        if len(t) == 0:
+            return
+        text = _format_rows(cols, self._row_fmt)
+        with self._lock:
+            if self._closed:
+                raise ValueError(f"{self.path}: write() after close()")
+            self._pending.append(text)
+            self.rows += len(t)
+
+    def flush(self) -> None:
+        """Hand everything queued to the OS now (and fsync it)."""
+        self._flush_pending()
+        self._raise_pending_error()
+
+    def close(self) -> None:
+        """Write what is queued, fsync and close. Safe to call twice."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._wake.set()
+        self._thread.join()
+        try:
+            self._flush_pending()
+        finally:
+            with self._io_lock:
+                if self._fd is not None:
+                    os.close(self._fd)
+                    self._fd = None
+        self._raise_pending_error()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> "SessionWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- the flusher's side
+
+    def _run(self) -> None:
+        while not self._closed:
+            self._wake.wait(self.flush_interval_s)
+            if self._closed:
+                break
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        with self._io_lock:
+            with self._lock:
+                if not self._pending or self._fd is None:
+                    return
+                data = "".join(self._pending).encode("utf-8")
+                self._pending.clear()
+            try:
+                self._write_out(data)
+            except OSError as e:
+                with self._lock:  # keep the data for a retry; report on the next call
+                    self._pending.insert(0, data.decode("utf-8"))
+                    self._error = e
+
+    def _write_out(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+        if self._fsync:
+            os.fsync(self._fd)
+
+    def _raise_pending_error(self) -> None:
+        with self._lock:
+            err, self._error = self._error, None
+        if err is not None:
+            raise OSError(f"{self.path}: writing the session failed: {err}") from err
+
+
+def write_session(path: str | os.PathLike, rec: Recording, *, precision: int | None = None) -> Path:
+    """Write a whole Recording atomically in the DESIGN.md format; read_session reads it back.
+
+    Metadata: ``format``, then the recording's own metadata (without ``read.*`` notes), with
+    ``units``, ``gravity`` and ``lsb_per_g`` taken from the Recording's fields. Columns: t, ax,
+    ay, az, temp (when present), then ``rec.columns`` (numbers, or text without delimiters).
+    """
+    meta: dict[str, object] = {"format": FORMAT_NAME}
+    meta.update({k: v for k, v in rec.metadata.items() if not k.startswith(READ_PREFIX)})
+    meta["format"] = FORMAT_NAME
+    meta["units"] = rec.units
+    meta["gravity"] = float(rec.gravity)
+    if rec.lsb_per_g is not None:
+        meta["lsb_per_g"] = float(rec.lsb_per_g)
+    else:
+        meta.pop("lsb_per_g", None)
+    names = list(DEFAULT_COLUMNS)
+    cols: list[np.ndarray] = [np.asarray(rec.t, float), *np.asarray(rec.acc, float).T]
+    kinds = ["num"] * 4
+    if rec.temp is not None:
+        names.append("temp")
+        cols.append(np.asarray(rec.temp, float))
+        kinds.append("num")
+    for name, values in rec.columns.items():
+        names.append(re.sub(r"[\s,;\"#]+", "_", str(name)).strip("_") or f"col{len(names)}")
+        v = np.asarray(values)
+        if len(v) != len(rec.t):
+            raise ValueError(f"column {name!r} has {len(v)} values for {len(rec.t)} samples")
+        if v.dtype.kind in "fiub":
+            cols.append(v.astype(float))
+            kinds.append("num")
+        else:
+            v = v.astype(str)
+            if any(re.search(r"[,\n\r\"]", s) or not s.strip() for s in v.tolist()):
+                raise ValueError(f"text column {name!r} holds empty values or commas, quotes or newlines")
+            cols.append(v)
+            kinds.append("text")
+    if len(set(names)) != len(names):
+        raise ValueError(f"column names must be unique, got {names}")
+    text = _metadata_text(meta) + ",".join(names) + "\n" + _format_rows(cols, _row_format(kinds, precision))
+    return write_text_atomic(path, text)
