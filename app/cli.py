@@ -17,6 +17,9 @@ from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, Input
 COMMAND_MODULES: tuple[str, ...] = (
     "app.cli_calibrate",
     "app.cli_bench",
+    "app.cli_export",
+    "app.cli_batch",
+    "app.cli_gui",
 )
 
 

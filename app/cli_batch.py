@@ -1,0 +1,96 @@
+"""``accelcal batch``: calibrate many recordings (files, folders, globs) or many live devices at once.
+
+Recordings run in parallel processes (``--jobs``, default 2); live device URLs (sim://, serial://,
+hid://, replay://) each get their own process, recorder, detector and solver, all recording at
+the same time (several boards on one jig turned together). Results: one folder per device under
+``--out`` (calibration.json, C header, report.html, any ``--export`` format), plus summary.csv
+and summary.html; the summary is also printed. Exit status: 0 all passed, 3 some failed a quality
+gate, 1 some could not be calibrated, 2 bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from calib_engine.errors import InputError
+
+from .cli_calibrate import _columns, add_input_options, add_solve_options, gravity_from_args, is_live, options_from_args
+
+
+def record_live(url: str, duration: float | None = None, out: str | None = None):
+    """Reader for live jobs: record from a device URL until calibratable (runs in a worker process)."""
+    from devices.live import record_until_calibratable
+
+    return record_until_calibratable(url, duration=duration, out=out)
+
+
+def read_options_from_args(args: argparse.Namespace) -> dict:
+    tcol = args.time_column
+    if tcol is not None and tcol.lstrip("-").isdigit():
+        tcol = int(tcol)
+    return {"columns": _columns(args.columns), "time_column": tcol, "units": args.units, "lsb_per_g": args.lsb_per_g,
+            "gravity": gravity_from_args(args), "delimiter": args.delimiter, "rate_hz": args.rate}
+
+
+def build_jobs(args: argparse.Namespace) -> list:
+    from calib_engine.batch import BatchJob, expand_inputs
+    from calib_engine.exporters import FORMATS
+
+    for fmt in args.export or []:
+        if fmt not in FORMATS:
+            raise InputError(f"--export {fmt!r}: unknown format; use one of {', '.join(FORMATS)}")
+    opts = options_from_args(args)
+    read_opts = read_options_from_args(args)
+    jobs = []
+    for k, source in enumerate(expand_inputs(args.inputs)):
+        if is_live(source):
+            rec_out = str(Path(args.out) / "recordings" / f"device{k + 1}.csv")
+            jobs.append(BatchJob(source, opts, {"duration": args.duration, "out": rec_out}, tuple(args.export or ()),
+                                 reader=record_live))
+        else:
+            jobs.append(BatchJob(source, opts, read_opts, tuple(args.export or ())))
+    return jobs
+
+
+def run_batch_command(args: argparse.Namespace) -> int:
+    from calib_engine.batch import Progress, run_batch
+    from calib_engine.history import History
+
+    jobs = build_jobs(args)
+    if not jobs:
+        raise InputError("no recordings or device URLs given")
+    live = sum(1 for j in jobs if j.reader is record_live)
+    workers = max(args.jobs, live) if live else args.jobs
+    if live:
+        os.makedirs(Path(args.out) / "recordings", exist_ok=True)
+        print(f"recording {live} live device(s) at once; turn them together through the orientations", file=sys.stderr)
+    history = None
+    if args.history is not None:
+        history = History(args.history or None)
+    summary = run_batch(jobs, args.out, workers=workers, progress=None if args.quiet else Progress(len(jobs)),
+                        history=history)
+    print(summary.table())
+    print(f"results in {summary.out_dir} (summary.csv, summary.html, one folder per device)")
+    if history is not None:
+        print(f"calibrations stored in the history at {history.root}")
+    return summary.exit_code
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("batch", help="calibrate many recordings or live devices in parallel, with a summary",
+                       description=__doc__.split("\n\n", 1)[1])
+    p.add_argument("inputs", nargs="+", help="session files, folders (searched recursively), glob patterns or device URLs")
+    p.add_argument("--out", required=True, help="folder for the results (one sub-folder per device)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes for recordings (default 2)")
+    p.add_argument("--export", action="append", metavar="FORMAT",
+                   help="also write this format into each device folder (repeatable): csv, imu_tk, ros-yaml, ardupilot, px4")
+    p.add_argument("--history", nargs="?", const="", default=None, metavar="DIR",
+                   help="store every calibration in the device history (default location when DIR is left out)")
+    p.add_argument("--duration", type=float, help="live devices: stop recording after this many seconds")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_input_options(p)
+    add_solve_options(p)
+    p.set_defaults(func=run_batch_command)

@@ -1,0 +1,59 @@
+"""``accelcal export``, ``accelcal history`` and ``accelcal batch`` from the command line."""
+
+from __future__ import annotations
+
+import csv
+
+from app.cli import main
+from calib_engine.calibration import Calibration
+from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from calib_engine.session_io import write_session
+from calib_engine.simulate import simulate_recording
+from tests.export_fixtures import make_calibration
+
+
+def test_export_writes_the_format_and_prints_what_it_drops(tmp_path, capsys):
+    make_calibration().save(tmp_path / "cal.json")
+    code = main(["export", str(tmp_path / "cal.json"), "--format", "ardupilot", "--out", str(tmp_path / "ap.param")])
+    err = capsys.readouterr().err
+    assert code == EXIT_OK and "INS_ACCSCAL_X" in (tmp_path / "ap.param").read_text()
+    assert "warning: ArduPilot has no cross-axis terms" in err
+
+
+def test_export_of_an_unreadable_calibration_is_bad_usage_naming_the_file(tmp_path, capsys):
+    (tmp_path / "bad.json").write_text("{not json")
+    assert main(["export", str(tmp_path / "bad.json"), "--format", "csv", "--out", str(tmp_path / "x.csv")]) == EXIT_USAGE
+    assert "bad.json: line 1" in capsys.readouterr().err
+
+
+def test_history_add_list_drift_and_at(tmp_path, capsys):
+    for created, seed in (("2026-01-05T10:00:00+00:00", 1), ("2026-02-05T10:00:00+00:00", 2)):
+        make_calibration(seed=seed, created=created).save(tmp_path / f"{seed}.json")
+    h = ["history", "--history", str(tmp_path / "h")]
+    assert main([*h, "add", str(tmp_path / "1.json"), str(tmp_path / "2.json")]) == EXIT_OK
+    assert main([*h, "list", "board-7"]) == EXIT_OK
+    assert main([*h, "drift", "board-7"]) == EXIT_OK
+    assert main([*h, "at", "board-7", "2026-01-20", "--out", str(tmp_path / "inforce.json")]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert out.count("2026-0") >= 4 and "sigma" in out
+    assert Calibration.load(tmp_path / "inforce.json").created.startswith("2026-01-05")
+    assert main([*h, "at", "board-7", "2025-12-31"]) == EXIT_USAGE
+
+
+def test_batch_command_writes_results_prints_the_table_and_exits_1_on_a_bad_file(tmp_path, capsys):
+    rec, _ = simulate_recording(seed=3)
+    rec.metadata["device"] = "bench-1"
+    write_session(tmp_path / "in" / "good.csv", rec)
+    (tmp_path / "in" / "bad.csv").write_text("t,ax,ay,az\n0,0,0,1\n")
+    code = main(["batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--quiet", "--export", "px4"])
+    out = capsys.readouterr().out
+    assert code == EXIT_FAILED
+    assert "bench-1" in out and "FAILED" in out and "1 passed" in out
+    assert (tmp_path / "out" / "bench-1" / "calibration.params").is_file()
+    with open(tmp_path / "out" / "summary.csv", newline="") as f:
+        assert {r["status"] for r in csv.DictReader(f)} == {"passed", "failed"}
+
+
+def test_batch_refuses_an_unknown_export_format(tmp_path, capsys):
+    assert main(["batch", str(tmp_path), "--out", str(tmp_path / "o"), "--export", "matlab"]) == EXIT_USAGE
+    assert "matlab" in capsys.readouterr().err
