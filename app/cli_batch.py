@@ -21,10 +21,25 @@ from .cli_calibrate import _columns, add_input_options, add_solve_options, gravi
 
 
 def record_live(url: str, duration: float | None = None, out: str | None = None):
-    """Reader for live jobs: record from a device URL until calibratable (runs in a worker process)."""
+    """Reader for live jobs: record from a device URL until calibratable (runs in a worker process).
+
+    Each device gets its own stream, online rest detector and, afterwards, its own solve. Status
+    lines go to stderr prefixed with the URL, at most every 5 s per device, so several devices
+    recording at once stay readable.
+    """
+    import time
+
     from devices.live import record_until_calibratable
 
-    return record_until_calibratable(url, duration=duration, out=out)
+    last = [0.0]
+
+    def progress(line: str) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 5.0 or line.startswith(("enough rests", "recording ended", "stopped")):
+            last[0] = now
+            print(f"[{url}] {line}", file=sys.stderr, flush=True)
+
+    return record_until_calibratable(url, duration=duration, out=out, progress=progress)
 
 
 def read_options_from_args(args: argparse.Namespace) -> dict:

@@ -57,3 +57,18 @@ def test_batch_command_writes_results_prints_the_table_and_exits_1_on_a_bad_file
 def test_batch_refuses_an_unknown_export_format(tmp_path, capsys):
     assert main(["batch", str(tmp_path), "--out", str(tmp_path / "o"), "--export", "matlab"]) == EXIT_USAGE
     assert "matlab" in capsys.readouterr().err
+
+
+def test_batch_calibrates_several_live_devices_at_once_each_with_its_own_result(tmp_path, capsys):
+    urls = []
+    for i in range(2):
+        rec, _ = simulate_recording(seed=40 + i, rate_hz=100)
+        write_session(tmp_path / f"slot{i}.csv", rec)
+        urls.append(f"replay://{tmp_path / f'slot{i}.csv'}?speed=max")
+    code = main(["batch", *urls, "--out", str(tmp_path / "out"), "--quiet"])
+    assert code == EXIT_OK
+    with open(tmp_path / "out" / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["source"] for r in rows] == urls and {r["status"] for r in rows} == {"passed"}
+    assert len({r["folder"] for r in rows}) == 2
+    assert sorted(p.name for p in (tmp_path / "out" / "recordings").iterdir()) == ["device1.csv", "device2.csv"]
