@@ -82,7 +82,8 @@ def installed(wheel, tmp_path_factory) -> Path:
                                         text=True).strip())
     # A plain path line: the dependencies become importable, but the project venv's own .pth
     # files (the editable install's finder) are not run, so only the wheel provides accelcal.
-    (site / "zz_accelcal_test_deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    deps = dict.fromkeys([sysconfig.get_path("purelib"), sysconfig.get_path("platlib")])
+    (site / "zz_accelcal_test_deps.pth").write_text("".join(f"{d}\n" for d in deps))
     p = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index",
                         "-q", str(wheel)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, f"installing the wheel failed:\n{p.stdout}\n{p.stderr}"
@@ -162,3 +163,21 @@ def test_installed_accelcal_lists_devices(installed, tmp_path):
     if r.status == "SKIP":
         pytest.skip(r.detail)
     assert r.status == "PASS", r.detail
+
+
+def test_desktop_entry_starts_the_installed_gui_command_with_the_shipped_icon():
+    entry = dict(line.split("=", 1) for line in (PROJECT / "packaging" / "accelcal.desktop").read_text().splitlines()
+                 if "=" in line)
+    import tomllib
+
+    gui_scripts = tomllib.loads((PROJECT / "pyproject.toml").read_text())["project"]["gui-scripts"]
+    assert entry["Type"] == "Application" and entry["Terminal"] == "false"
+    assert entry["Exec"].split()[0] in gui_scripts
+    assert (PROJECT / "packaging" / "icons" / f"{entry['Icon']}.svg").is_file()
+    assert (PROJECT / "packaging" / "icons" / f"{entry['Icon']}.png").is_file()
+
+
+def test_png_icon_is_a_256_pixel_square():
+    head = (PROJECT / "packaging" / "icons" / "accelcal.png").read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    assert int.from_bytes(head[16:20], "big") == int.from_bytes(head[20:24], "big") == 256
