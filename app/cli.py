@@ -16,6 +16,7 @@ from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, Input
 # Subcommand modules, in the order their commands appear in --help.
 COMMAND_MODULES: tuple[str, ...] = (
     "app.cli_calibrate",
+    "app.cli_devices",
     "app.cli_bench",
     "app.cli_export",
     "app.cli_batch",
