@@ -200,3 +200,11 @@ def test_process_already_holding_the_group_is_told_a_sandbox_blocks_it():
     text = advice_for(facts, EACCES)
     assert "sandbox" in text and "docker run --device /dev/ttyUSB0" in text
     assert "usermod" not in text
+
+
+def test_frozen_bundle_points_at_the_rules_file_it_ships(tmp_path, monkeypatch):
+    shipped = tmp_path / "udev" / permissions.RULES_NAME
+    shipped.parent.mkdir()
+    shipped.write_text(RULES.read_text())
+    monkeypatch.setattr(sys, "_MEIPASS", str(tmp_path), raising=False)
+    assert permissions.find_rules_file() == str(shipped)
