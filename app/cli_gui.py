@@ -21,6 +21,8 @@ def register(subparsers) -> None:
     p.add_argument("--after", type=float, default=20.0, metavar="S", help="seconds before the screenshot (default 20)")
     p.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800)")
     p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
+    p.add_argument("--3d", dest="sphere_3d", action="store_true",
+                   help="show the 3D sphere even where OpenGL is software-rendered (it is then slower)")
     p.add_argument("--self-check", action="store_true",
                    help="build the window offscreen, stream the simulated board for two seconds, print one line, exit")
     p.set_defaults(func=run)

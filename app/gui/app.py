@@ -78,7 +78,8 @@ def run_gui(args) -> int:
     from .main_window import default_window
 
     backend = Backend()
-    window = default_window(backend, allow_gl=not args.no_gl)
+    gl_mode = "never" if args.no_gl else ("always" if args.screenshot or args.sphere_3d else "auto")
+    window = default_window(backend, allow_gl=not args.no_gl, gl_mode=gl_mode)
     w, h = _size(args.size)
     window.resize(w, h)
     window.show()
@@ -129,7 +130,7 @@ def self_check(seconds: float = 2.0) -> int:
         samples = c.connection.acquisition.stats.samples if c.connection else 0
         frames = window.plot.frames_drawn
         poses = len(c.poses)
-        gl = "3D sphere" if window.coverage.uses_gl else f"2D map ({window.coverage.gl_problem})"
+        gl = window.coverage.view_description
         window.close()
         app.processEvents()
         passed = ok and samples > 0 and frames > 0 and not c.connected

@@ -21,18 +21,21 @@ class CoverageGeometry:
         self.outlines = coverage.region_outlines(outline_step_deg)
         self.outline_curves = coverage.region_outlines_3d(outline_step_deg)
         o = coverage.MAP_DISC_OFFSET
-        self.extent = (-o - 1.05, o + 1.05, -1.12, 1.12)
+        self.extent = (-o - 1.2, o + 1.2, -1.45, 1.2)
         marks = coverage.map_axis_markers()
-        # Disc centres and rim labels, pushed just outside the rim so they never hide a dot.
-        labels = [("+Z up", marks["+Z"]), ("−Z up", marks["-Z"])]
+        # Rim labels just outside each disc (so they never hide a dot), the disc names below.
+        labels = []
         for name, (x, y) in marks.items():
             if name in ("+Z", "-Z"):
                 continue
             axis, disc = name.split(" ")
             cx = -o if disc == "(N)" else o
-            labels.append((axis, (cx + 1.12 * (x - cx), 1.12 * y)))
+            if (disc == "(N)" and axis == "+X") or (disc == "(S)" and axis == "-X"):
+                continue  # the two discs touch there: one label for the pair would be ambiguous
+            labels.append((axis, (cx + 1.13 * (x - cx), 1.13 * y)))
+        labels.append(("+Z up half", (-o, -1.32)))
+        labels.append(("−Z up half", (o, -1.32)))
         self.labels = labels
-        self.disc_titles = (("+Z half (board face up)", (-o, 1.2)), ("−Z half (face down)", (o, 1.2)))
 
     @staticmethod
     def region_of(directions: np.ndarray) -> np.ndarray:

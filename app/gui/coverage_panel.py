@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from PySide6 import QtCore, QtWidgets
 
-from .qt import opengl_problem
+from .qt import opengl_problem, software_opengl
 from .sphere_map import SphereMap
 
 
@@ -21,22 +21,25 @@ class CoveragePanel(QtWidgets.QWidget):
     turnRequested = QtCore.Signal(float, float)
     tourToggled = QtCore.Signal(bool)
 
-    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None, allow_gl: bool = True):
+    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None, allow_gl: bool = True,
+                 gl_mode: str = "auto"):
+        """``gl_mode``: "auto" (3D where OpenGL is hardware-accelerated), "always" (3D wherever
+        OpenGL works at all, e.g. for screenshots under Xvfb) or "never" (``allow_gl=False``)."""
         super().__init__(parent)
         self.geometry = geometry
         self.sphere = None
-        self.gl_problem = opengl_problem() if allow_gl else "3D view turned off"
-        if self.gl_problem is None:
-            try:
-                from .sphere_gl import SphereView
-
-                self.sphere = SphereView(geometry)
-                self.sphere.turnRequested.connect(self.turnRequested)
-            except Exception as e:  # never crash for want of a 3D view
-                self.sphere = None
-                self.gl_problem = f"3D view failed: {e}"
+        self.gl_problem = opengl_problem() if allow_gl and gl_mode != "never" else "3D view turned off"
+        soft = software_opengl() if self.gl_problem is None else None
         self.map = SphereMap(geometry)
         self.map.directionPicked.connect(self.directionPicked)
+        self.view_button = QtWidgets.QToolButton(text="3D sphere")
+        self.view_button.setCheckable(True)
+        self.view_button.setEnabled(self.gl_problem is None)
+        self.view_button.setToolTip(
+            f"2D map only: {self.gl_problem}" if self.gl_problem else
+            (f"OpenGL is software-rendered here ({soft}): the 3D sphere slows the live plot" if soft else
+             "Show the coverage on a 3D sphere"))
+        self.view_button.toggled.connect(self.set_3d)
 
         self.headline = QtWidgets.QLabel("poses: 0 / 20 · coverage 0 %")
         f = self.headline.font()
@@ -62,51 +65,107 @@ class CoveragePanel(QtWidgets.QWidget):
         self.tour_box.setToolTip("Simulated board: follow a built-in tour of well-spread rests")
         self.tour_box.setEnabled(False)
         self.tour_box.toggled.connect(self.tourToggled)
-        hint = "arrow keys or Shift+drag on the sphere turn the simulated board" if self.sphere is not None else \
-            "arrow keys or a click on the map turn the simulated board"
-        self.hint = QtWidgets.QLabel(hint)
+        self.hint = QtWidgets.QLabel("")
         self.hint.setStyleSheet("color: palette(mid);")
         self.hint.setWordWrap(True)
 
-        info = QtWidgets.QVBoxLayout()
-        info.setSpacing(4)
-        info.addWidget(self.headline)
-        info.addWidget(self.coverage_bar)
-        if self.sphere is not None:
-            self.map.setMinimumHeight(120)
-            info.addWidget(self.map, 2)
-        info.addWidget(QtWidgets.QLabel("<b>Next pose</b>"))
-        info.addWidget(self.guide)
-        info.addWidget(self.still)
-        info.addWidget(QtWidgets.QLabel("<b>Accuracy if you stopped now</b> (1σ, Cramér-Rao)"))
-        info.addWidget(self.predicted)
-        info.addStretch(1)
-        info.addWidget(self.tour_box)
-        info.addWidget(self.hint)
+        self.info = QtWidgets.QVBoxLayout()
+        self.info.setSpacing(4)
+        head = QtWidgets.QHBoxLayout()
+        head.addWidget(self.headline, 1)
+        head.addWidget(self.view_button)
+        self.info.addLayout(head)
+        self.info.addWidget(self.coverage_bar)
+        self.small_map_slot = QtWidgets.QVBoxLayout()
+        self.info.addLayout(self.small_map_slot, 2)
+        self.info.addWidget(QtWidgets.QLabel("<b>Next pose</b>"))
+        self.info.addWidget(self.guide)
+        self.info.addWidget(self.still)
+        self.info.addWidget(QtWidgets.QLabel("<b>Accuracy if you stopped now</b> (1σ, Cramér-Rao)"))
+        self.info.addWidget(self.predicted)
+        self.info.addStretch(1)
+        self.info.addWidget(self.tour_box)
+        self.info.addWidget(self.hint)
+        self.main_slot = QtWidgets.QVBoxLayout()
         lay = QtWidgets.QHBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
-        main_view = self.sphere if self.sphere is not None else self.map
-        main_view.setMinimumSize(300, 240)
-        lay.addWidget(main_view, 3)
-        lay.addLayout(info, 2)
-        if self.gl_problem:
-            self.map.setToolTip(f"2D map shown because {self.gl_problem}")
+        lay.addLayout(self.main_slot, 3)
+        lay.addLayout(self.info, 2)
+        self.map.setMinimumSize(300, 200)
+        self.main_slot.addWidget(self.map)
+        self._last = {}
+        want_3d = self.gl_problem is None and (gl_mode == "always" or soft is None)
+        if want_3d:
+            self.view_button.setChecked(True)
+        self._update_hint()
+
+    @QtCore.Slot(bool)
+    def set_3d(self, on: bool) -> None:
+        """Show the 3D sphere (built on first use) with the 2D map beside it, or the map alone."""
+        if on and self.sphere is None:
+            if self.gl_problem is not None:
+                self.view_button.setChecked(False)
+                return
+            try:
+                from .sphere_gl import SphereView
+
+                self.sphere = SphereView(self.geometry)
+                self.sphere.turnRequested.connect(self.turnRequested)
+                self.sphere.setMinimumSize(300, 240)
+                self.main_slot.addWidget(self.sphere)
+            except Exception as e:  # never crash for want of a 3D view
+                self.sphere = None
+                self.gl_problem = f"3D view failed: {e}"
+                self.view_button.setChecked(False)
+                self.view_button.setEnabled(False)
+                return
+        if self.sphere is not None:
+            self.sphere.setVisible(on)
+            if on:
+                for key, value in self._last.items():  # catch the view up on what it missed
+                    getattr(self.sphere, key)(value)
+        if on:
+            self.main_slot.removeWidget(self.map)
+            self.small_map_slot.addWidget(self.map)
+            self.map.setMinimumSize(120, 110)
+        else:
+            self.small_map_slot.removeWidget(self.map)
+            self.main_slot.addWidget(self.map)
+            self.map.setMinimumSize(300, 200)
+        self._update_hint()
+
+    def _update_hint(self) -> None:
+        self.hint.setText("arrow keys or Shift+drag on the sphere turn the simulated board" if self.uses_gl else
+                          "arrow keys or a click on the map turn the simulated board")
 
     @property
     def uses_gl(self) -> bool:
-        return self.sphere is not None
+        return self.sphere is not None and self.view_button.isChecked()
+
+    @property
+    def view_description(self) -> str:
+        """'3D sphere (OpenGL)' or '2D map (why)', for logs and the benchmark."""
+        if self.uses_gl:
+            return "3D sphere (OpenGL)"
+        return f"2D map ({self.gl_problem or self.view_button.toolTip()})"
 
     def views(self):
-        return [v for v in (self.sphere, self.map) if v is not None]
+        return [v for v in (self.sphere, self.map) if v is not None and v.isVisibleTo(self)]
+
+    def _remember(self, key: str, value) -> None:
+        self._last[key] = value
 
     def show_coverage(self, summary, rest_directions: np.ndarray) -> None:
         self.headline.setText(f"poses: {summary.n_poses} / {summary.target} · coverage {round(100 * summary.score)} %")
         self.coverage_bar.setValue(int(round(100 * summary.score)))
+        self._remember("set_counts", summary.counts)
+        self._remember("set_rests", rest_directions)
         for v in self.views():
             v.set_counts(summary.counts)
             v.set_rests(rest_directions)
 
     def show_guidance(self, suggestion, predicted) -> None:
+        self._remember("set_guide", None if suggestion is None else suggestion.direction)
         for v in self.views():
             v.set_guide(None if suggestion is None else suggestion.direction)
         self.guide.setText("—" if suggestion is None else f"★ {suggestion.text}")
@@ -127,6 +186,7 @@ class CoveragePanel(QtWidgets.QWidget):
         self.predicted.setText("<table cellspacing='2'>" + "".join(rows) + "</table>")
 
     def show_cursor(self, direction: np.ndarray | None) -> None:
+        self._remember("set_cursor", direction)
         for v in self.views():
             v.set_cursor(direction)
 

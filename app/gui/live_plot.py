@@ -33,6 +33,7 @@ class LivePlot(QtWidgets.QWidget):
         self.rate_hz = 200.0
         self.paused = False
         self.frames_drawn = 0
+        self.last_drawn_t = float("nan")  # device time of the newest sample drawn
         self._last_total = -1
         self._y_range = (-1.6, 1.6)
         self._units = "g"
@@ -161,6 +162,7 @@ class LivePlot(QtWidgets.QWidget):
                 c.setData([], [])
             return True
         now = rows[-1, 0]
+        self.last_drawn_t = float(now)
         x = rows[:, 0] - now
         acc = rows[:, 1:4]
         norm = np.sqrt(np.einsum("ij,ij->i", acc, acc))

@@ -62,7 +62,7 @@ class MainWindow(QtWidgets.QMainWindow):
     """The application window over a controller (tests pass their own backend and settings)."""
 
     def __init__(self, controller: SessionController, settings: Settings | None = None,
-                 allow_gl: bool = True, parent: QtWidgets.QWidget | None = None):
+                 allow_gl: bool = True, parent: QtWidgets.QWidget | None = None, gl_mode: str = "auto"):
         super().__init__(parent)
         self.controller = controller
         self.settings = settings or Settings()
@@ -74,7 +74,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.device_panel = DevicePanel(self._discover)
         self.messages = MessageBar()
         self.plot = LivePlot()
-        self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl)
+        self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl, gl_mode=gl_mode)
         self.solve_panel = SolvePanel()
         self.poses_table = PosesTable()
         self.export_panel = ExportPanel(backend.export_formats(), self.settings)
@@ -311,6 +311,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.on_poses()
         self.export_panel.set_calibration(self._export_calibration())
         failed = [o for o in outcomes if not o.ok]
+        if not failed:
+            self.messages.hide()
         if failed and len(failed) == len(outcomes):
             o = failed[0]
             self.messages.show_message("warning", f"Could not calibrate: {o.error}" + (f" — {o.advice}" if o.advice else ""))
@@ -425,12 +427,13 @@ class MainWindow(QtWidgets.QMainWindow):
         super().closeEvent(ev)
 
 
-def default_window(backend=None, settings: Settings | None = None, allow_gl: bool = True) -> MainWindow:
+def default_window(backend=None, settings: Settings | None = None, allow_gl: bool = True,
+                   gl_mode: str = "auto") -> MainWindow:
     """The window over the real engine and devices (what ``accelcal gui`` shows)."""
     from .backend import Backend
 
     controller = SessionController(backend or Backend())
-    return MainWindow(controller, settings, allow_gl=allow_gl)
+    return MainWindow(controller, settings, allow_gl=allow_gl, gl_mode=gl_mode)
 
 
 __all__ = ["MainWindow", "MessageBar", "default_window", "Path"]

@@ -73,6 +73,7 @@ class SolvePanel(QtWidgets.QWidget):
         rp.showGrid(y=True, alpha=0.25)
         rp.setMenuEnabled(False)
         rp.hideButtons()
+        rp.getAxis("left").enableAutoSIPrefix(False)
         self.residual_plot.setMinimumHeight(110)
         self.convergence_plot = pg.PlotWidget()
         self.convergence_plot.setBackground(None)

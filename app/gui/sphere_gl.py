@@ -15,8 +15,9 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from . import sphere_colours as sc
 
-MESH_ROWS = 36
-MESH_COLS = 72
+MESH_ROWS = 40  # coverage.face_regions asks for rows >= 40, cols >= 80 for clean region edges
+MESH_COLS = 80
+CURSOR_STILL_COS = float(np.cos(np.radians(0.3)))
 
 
 class SphereView(gl.GLViewWidget):
@@ -28,7 +29,7 @@ class SphereView(gl.GLViewWidget):
         super().__init__(parent)
         self.geometry = geometry
         self.setBackgroundColor((246, 247, 249))
-        self.setCameraPosition(distance=4.2, elevation=22, azimuth=35)
+        self.setCameraPosition(distance=3.6, elevation=24, azimuth=40)
         self.setMinimumSize(200, 200)
         md = gl.MeshData.sphere(rows=MESH_ROWS, cols=MESH_COLS, radius=1.0)
         verts, faces = md.vertexes(), md.faces()
@@ -39,18 +40,23 @@ class SphereView(gl.GLViewWidget):
         md.setFaceColors(np.tile(sc.EMPTY, (len(faces), 1)).astype(np.float32))
         self.mesh = gl.GLMeshItem(meshdata=md, smooth=False, drawEdges=False, glOptions="opaque")
         self.addItem(self.mesh)
-        for curve in geometry.outline_curves:  # region borders drawn on the surface
-            self.addItem(gl.GLLinePlotItem(pos=1.002 * np.asarray(curve, float), color=(0.45, 0.47, 0.52, 1.0),
-                                           width=1, antialias=True, mode="line_strip"))
+        # all region borders as one line item (one draw call, not one per region)
+        segments = []
+        for curve in geometry.outline_curves:
+            c = 1.003 * np.asarray(curve, float)
+            segments.append(np.repeat(c, 2, axis=0)[1:-1])
+        borders = gl.GLLinePlotItem(pos=np.vstack(segments), color=(0.42, 0.45, 0.50, 1.0), width=1,
+                                    antialias=False, mode="lines")
+        borders.setGLOptions("opaque")  # depth-tested: borders on the far side stay hidden
+        self.addItem(borders)
         for axis, colour, name in ((0, (0.84, 0.37, 0.0, 1), "X"), (1, (0.0, 0.62, 0.45, 1), "Y"),
                                    (2, (0.0, 0.45, 0.70, 1), "Z")):
             tip = np.zeros(3)
             tip[axis] = 1.45
-            self.addItem(gl.GLLinePlotItem(pos=np.array([np.zeros(3), tip]), color=colour, width=3, antialias=True))
+            axis_line = gl.GLLinePlotItem(pos=np.array([np.zeros(3), tip]), color=colour, width=3, antialias=True)
+            axis_line.setGLOptions("opaque")
+            self.addItem(axis_line)
             self.addItem(gl.GLTextItem(pos=tip * 1.06, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour)))
-        board = gl.GLBoxItem(size=QtGui.QVector3D(0.9, 0.6, 0.08), color=(40, 40, 40, 255))
-        board.translate(-0.45, -0.3, -0.04)
-        self.addItem(board)
         self.rests = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=9, color=sc.REST_MARKER, pxMode=True)
         self.rests.setGLOptions("translucent")
         self.addItem(self.rests)
@@ -61,6 +67,7 @@ class SphereView(gl.GLViewWidget):
             item.setGLOptions("translucent")
             self.addItem(item)
         self._drag_from: QtCore.QPointF | None = None
+        self._cursor: np.ndarray | None = None
 
     def set_counts(self, counts: np.ndarray) -> None:
         counts = np.asarray(counts, int)
@@ -76,6 +83,10 @@ class SphereView(gl.GLViewWidget):
         self.rests.setData(pos=1.03 * d)
 
     def set_cursor(self, direction: np.ndarray | None) -> None:
+        """Move the live needle; a move below 0.3 degrees is not redrawn (a rest costs no GL frames)."""
+        if direction is not None and self._cursor is not None and float(np.dot(direction, self._cursor)) > CURSOR_STILL_COS:
+            return
+        self._cursor = None if direction is None else np.asarray(direction, float).copy()
         if direction is None:
             self.cursor_line.setData(pos=np.zeros((2, 3)))
             self.cursor_dot.setData(pos=np.zeros((0, 3)))
