@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
+from pathlib import Path
 
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_OK, InputError
@@ -26,6 +27,12 @@ def run_export(args: argparse.Namespace) -> int:
                                  ("append", args.append or None)) if v is not None}
     if args.device_id:
         cal.device = {**cal.device, "id": args.device_id}
+    if args.session:
+        from calib_engine.exporters.identity import with_provenance
+
+        if not Path(args.session).is_file():
+            raise InputError(f"--session {args.session}: no such file")
+        with_provenance(cal, session=args.session)
     try:
         result = export(cal, args.format, args.out, **options)
     except ExportError as e:
@@ -122,6 +129,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", required=True, choices=list(FORMATS))
     p.add_argument("--out", required=True, help="file to write")
     p.add_argument("--device-id", help="override the device id written to the export")
+    p.add_argument("--session", help="the raw session file: records its sha256 when the calibration has none")
     p.add_argument("--instance", type=int, help="ardupilot/px4: accelerometer instance (0 = first)")
     p.add_argument("--px4-device-id", type=int, help="px4: the sensor's DEVICE_ID, written as CAL_ACCn_ID")
     p.add_argument("--gravity", type=float, help="local gravity in m/s^2 for g <-> m/s^2 conversions")

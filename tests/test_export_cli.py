@@ -72,3 +72,16 @@ def test_batch_calibrates_several_live_devices_at_once_each_with_its_own_result(
     assert [r["source"] for r in rows] == urls and {r["status"] for r in rows} == {"passed"}
     assert len({r["folder"] for r in rows}) == 2
     assert sorted(p.name for p in (tmp_path / "out" / "recordings").iterdir()) == ["device1.csv", "device2.csv"]
+
+
+def test_export_records_the_raw_session_hash_when_the_calibration_has_none(tmp_path):
+    from calib_engine.exporters.identity import file_sha256
+
+    cal = make_calibration()
+    cal.source = {}
+    cal.save(tmp_path / "cal.json")
+    (tmp_path / "s.csv").write_text("t,ax,ay,az\n0,0,0,1\n")
+    assert main(["export", str(tmp_path / "cal.json"), "--format", "json", "--out", str(tmp_path / "out.json"),
+                 "--session", str(tmp_path / "s.csv"), "--device-id", "serial-0042"]) == EXIT_OK
+    out = Calibration.load(tmp_path / "out.json")
+    assert out.source["sha256"] == file_sha256(tmp_path / "s.csv") and out.device["id"] == "serial-0042"

@@ -9,7 +9,9 @@ numbers, so the file can hold no comment: the device id etc. stay in the JSON.
 Model: ``a = T K (y - b)`` (imu_tk's ``unbiasNormalize``) with T unit upper triangular (its
 "body frame" case) and K diagonal: exactly our upper-triangular gauge, nothing dropped. Units:
 b is in the raw input units (counts for the Xsens test data) and K maps them to imu_tk's output
-unit, m/s^2 (it fits |a| = g_mag, default 9.81744 m/s^2); an export in g is converted to m/s^2.
+unit, m/s^2 (``MultiPosAccResidual`` fits |a| = g_mag: 9.81 by default in ``src/calibration.cpp``,
+9.81744 as set by its test app and used for the published realdata results); an export in g
+is converted to m/s^2 with the calibration's local gravity.
 Reading infers the input units from K unless given: mean K near 1 is m/s^2 in, near g is g in,
 otherwise counts.
 """
@@ -24,7 +26,7 @@ from .units import convert
 
 SUFFIX = ".calib"
 DESCRIPTION = "imu_tk .calib (T, K, b; a = T K (y - b), output m/s^2)"
-IMU_TK_GRAVITY = 9.81744  # imu_tk's default g_mag
+IMU_TK_GRAVITY = 9.81744  # g_mag of imu_tk's test app and of the published .calib files (library default 9.81)
 
 
 def _block(rows: list[list[float]]) -> str:
