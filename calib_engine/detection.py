@@ -11,20 +11,23 @@ Both entry points share one core, so they find the same rests on the same stream
    to the median of the values below 4x that (the rest population). A log-spaced histogram
    keeps it O(1) in memory for the online detector, which re-estimates it as data arrive.
    It never goes below the data's own quantisation (step^2 / 12 per axis).
-3. ``StillSegmenter``: PX4-like hysteresis on the windowed variance: a sample becomes still
-   when its centred window is below the threshold and moving again only above
-   ``hysteresis`` (4) times it; the rest then ends at its last window below the threshold.
-   A rest must have lasted ``min_rest_s`` (the union of its quiet windows) and rests longer
-   than ``max_rest_s`` are cut into pieces (bounded memory online). A rest's pose uses only
-   the centres of its quiet windows: the rest trimmed by half a window at each edge (plus
-   ``edge_trim_s``), so no sample of a move leaks into a pose.
+3. ``StillSegmenter``: the still/moving state is PX4-like hysteresis on the windowed variance
+   (still below the threshold, moving again only above ``hysteresis`` (4) times it): that
+   is what the live view shows and its dwell counts. A rest is a run of quiet windows (below
+   the threshold): since the threshold is a multiple of the sensor's own noise, a window above
+   it inside a rest is a knock, so it splits the rest instead of entering a pose, and the
+   rising variance of a move starting never enters one. A rest must have lasted
+   ``min_rest_s`` (the union of its quiet windows); longer than ``max_rest_s`` it is cut into
+   pieces (bounded memory online). A pose uses only the centres of the quiet windows: the rest
+   trimmed by half a window at each edge (plus ``edge_trim_s``), so no sample of a move
+   leaks into a pose.
 
 Offline (``detect_offline``, imu_tk-like) sweeps the threshold multiplier k over
 ``multipliers`` and keeps the k whose rests fit one calibration most consistently: a
 Gauss-Newton solve of the 9-parameter model on the rest means, scored by the residual standard
 deviation sqrt(sum r^2 / (K - 9)) in g (|a| = 1 in any input units). Candidates with fewer
 than ``min_poses`` rests are not scored; scores within ``score_tolerance`` of the best count as
-equal, and then the one keeping more rests (then more samples) wins. ``OnlineDetector`` uses a
+equal, and then the one keeping more samples (then more rests) wins. ``OnlineDetector`` uses a
 single multiplier (``online_multiplier``, or ``multiplier``) with its adapting floor.
 """
 
@@ -191,33 +194,39 @@ class NoiseFloor:
 
     ``floor()`` = median of the values below 4x the ``quantile`` quantile (the lowest-variance
     population: the rests), never below ``minimum``. O(1) memory; ``update`` is vectorised.
+    Bins are relative to the first positive value seen, so the estimate scales exactly with
+    the data's units (g, counts, m/s^2 give the same rests).
     """
 
     def __init__(self, quantile: float = 0.05) -> None:
         self.quantile = float(quantile)
         self.counts = np.zeros(_NBINS + 1, dtype=np.int64)  # bin 0 holds zeros and underflow
         self.total = 0
+        self.ref: float | None = None
 
     def update(self, stat: np.ndarray) -> None:
         s = np.asarray(stat, float)
         s = s[np.isfinite(s)]
         if not len(s):
             return
-        with np.errstate(divide="ignore"):
-            lg = np.log10(s)
-        b = np.floor((lg - _LOG_MIN) / _LOG_BIN).astype(np.int64) + 1
-        b = np.clip(b, 0, _NBINS)
-        b[~np.isfinite(lg)] = 0
-        self.counts += np.bincount(b, minlength=_NBINS + 1)
+        pos = s[s > 0]
+        zeros = len(s) - len(pos)
+        if len(pos):
+            if self.ref is None:
+                self.ref = float(pos[0])
+            b = np.floor((np.log10(pos / self.ref) - _LOG_MIN) / _LOG_BIN).astype(np.int64) + 1
+            np.clip(b, 0, _NBINS, out=b)
+            self.counts += np.bincount(b, minlength=_NBINS + 1)
+        self.counts[0] += zeros
         self.total += len(s)
 
-    @staticmethod
-    def _value(bin_index: int) -> float:
-        if bin_index <= 0:
+    def _value(self, bin_index: int) -> float:
+        if bin_index <= 0 or self.ref is None:
             return 0.0
-        return float(10 ** (_LOG_MIN + (bin_index - 0.5) * _LOG_BIN))
+        return float(self.ref * 10 ** (_LOG_MIN + (bin_index - 0.5) * _LOG_BIN))
 
-    def _quantile_bin(self, count: float, cum: np.ndarray) -> int:
+    @staticmethod
+    def _quantile_bin(count: float, cum: np.ndarray) -> int:
         return int(np.searchsorted(cum, max(count, 1), side="left"))
 
     def floor(self, minimum: float = 0.0) -> float:
@@ -227,10 +236,9 @@ class NoiseFloor:
         cum = np.cumsum(self.counts)
         f0 = self._value(self._quantile_bin(self.quantile * self.total, cum))
         if f0 > 0:
-            lim_bin = int(np.floor((np.log10(_REST_SPREAD * f0) - _LOG_MIN) / _LOG_BIN)) + 1
+            lim_bin = int(np.floor((np.log10(_REST_SPREAD * f0 / self.ref) - _LOG_MIN) / _LOG_BIN)) + 1
             lim_bin = min(max(lim_bin, 0), _NBINS)
-            below = cum[lim_bin]
-            f = self._value(self._quantile_bin(0.5 * below, cum))
+            f = self._value(self._quantile_bin(0.5 * cum[lim_bin], cum))
         else:
             f = 0.0
         return max(f, float(minimum))
@@ -241,14 +249,16 @@ class NoiseFloor:
 
 
 class StillSegmenter:
-    """Still/moving hysteresis over a stream of windowed variances, in any batch sizes.
+    """Still/moving hysteresis and quiet runs over a stream of windowed variances, any batch sizes.
 
-    Still when stat < thr, moving again when stat > hysteresis * thr (or not finite); in
-    between the state holds, so noise and small knocks do not split a rest. A rest ends at its
-    last quiet window (stat < thr): the rising variance of a move starting is never part of it,
-    just as the start needs a quiet window. ``push`` returns the rests [j0, j1) (stat indices)
-    completed so far that lasted at least ``min_len`` samples (their quiet windows' union,
-    j1 - j0 + w - 1); a rest reaching ``max_len`` is cut there and the piece returned at once.
+    State (PX4-like): still when stat < thr, moving again only when stat > hysteresis * thr (or
+    not finite); in between it holds. ``still_since`` is where the current still state began.
+    Rests (what ``push`` returns): the runs [j0, j1) of quiet windows (stat < thr). With the
+    threshold a multiple of the sensor's own noise, a window above it inside a rest is a knock
+    or a touch, not noise, so it splits the rest rather than entering its pose; the rising
+    variance of a move starting never enters either. Runs must last ``min_len`` samples (their
+    windows' union, j1 - j0 + w - 1); a run reaching ``max_len`` is cut there and the piece
+    returned at once.
     """
 
     def __init__(self, window: int, min_len: int, max_len: int | None, hysteresis: float) -> None:
@@ -257,8 +267,9 @@ class StillSegmenter:
         self.max_len = None if max_len is None else int(max_len)
         self.hysteresis = float(hysteresis)
         self.still = False
-        self.run_start = 0
-        self.last_low = -1  # global index of the latest quiet stat
+        self.still_since = 0
+        self.quiet = False  # inside a run of quiet windows
+        self.run_start = 0  # global index where the open quiet run began
         self.next_j = 0  # global index of the next stat to process
 
     def _keep(self, j0: int, j1: int) -> bool:
@@ -279,28 +290,36 @@ class StillSegmenter:
         runs: list[tuple[int, int]] = []
         if m == 0:
             return runs
-        # +1 quiet, -1 moving, 0 in between (the state holds); only the flips matter
-        ev = (stat < thr).view(np.int8) - (~(stat <= self.hysteresis * thr)).view(np.int8)
+        low = stat < thr
+        # hysteresis state: +1 quiet, -1 moving, 0 in between (holds); only the flips matter
+        ev = low.view(np.int8) - (~(stat <= self.hysteresis * thr)).view(np.int8)
         pos = np.flatnonzero(ev)
         if len(pos):
             val = ev[pos]
             prior = np.int8(1 if self.still else -1)
             flips = np.flatnonzero(val != np.concatenate([[prior], val[:-1]]))
-            for f in flips.tolist():
-                j = int(pos[f]) + base
-                if val[f] > 0:
-                    self.run_start = j
-                    self.still = True
-                else:
-                    # the rest ends after its last quiet window: the previous event, a quiet one
-                    quiet_end = (int(pos[f - 1]) + base if f > 0 else self.last_low) + 1
-                    self._split(self.run_start, quiet_end, runs)
-                    self.still = False
-            if self.still and val[-1] > 0:
-                self.last_low = int(pos[-1]) + base
+            if len(flips):
+                last = int(flips[-1])
+                self.still = bool(val[last] > 0)
+                if self.still:
+                    self.still_since = int(pos[last]) + base
+        # quiet runs
+        d = np.diff(low.view(np.int8), prepend=np.int8(1 if self.quiet else 0))
+        starts = (np.flatnonzero(d == 1) + base).tolist()
+        ends = (np.flatnonzero(d == -1) + base).tolist()
+        si = 0
+        if self.quiet and ends:
+            self._split(self.run_start, ends[0], runs)
+            ends = ends[1:]
+        for e in ends:
+            self._split(starts[si], e, runs)
+            si += 1
+        if si < len(starts):
+            self.run_start = starts[si]
+        self.quiet = bool(low[-1])
         self.next_j = base + m
-        if self.still and self.max_len is not None:
-            while self.last_low + 1 - self.run_start >= self.max_len:
+        if self.quiet and self.max_len is not None:
+            while self.next_j - self.run_start >= self.max_len:
                 runs.append((self.run_start, self.run_start + self.max_len))
                 self.run_start += self.max_len
         return runs
@@ -308,9 +327,10 @@ class StillSegmenter:
     def finish(self) -> list[tuple[int, int]]:
         """Close the open run at the end of the stream."""
         runs: list[tuple[int, int]] = []
-        if self.still:
-            self._split(self.run_start, self.last_low + 1, runs)
-            self.still = False
+        if self.quiet:
+            self._split(self.run_start, self.next_j, runs)
+            self.quiet = False
+        self.still = False
         return runs
 
 
@@ -554,12 +574,13 @@ def detect_offline(
 
 
 def _choose(rows: list[SweepRow], tolerance: float) -> int:
-    """Lowest score, ties (within tolerance) to more poses then more samples; unscored: most poses."""
+    """Lowest score; ties (within tolerance) go to the most samples (more data, not more
+    fragments), then the most poses. Nothing scored: the most poses, then samples."""
     scored = [i for i, r in enumerate(rows) if r.score is not None]
     if scored:
         best = min(rows[i].score for i in scored)
         near = [i for i in scored if rows[i].score <= best * (1 + tolerance)]
-        return max(near, key=lambda i: (rows[i].poses, rows[i].samples, -i))
+        return max(near, key=lambda i: (rows[i].samples, rows[i].poses, -i))
     return max(range(len(rows)), key=lambda i: (rows[i].poses, rows[i].samples, -i))
 
 
@@ -635,12 +656,12 @@ class OnlineDetector:
         """Seconds the current rest has lasted (its quiet windows' span); 0 when moving."""
         if not self._seg.still:
             return 0.0
-        return (self._seg.next_j - self._seg.run_start + self.window - 1) / self.rate_hz
+        return (self._seg.next_j - self._seg.still_since + self.window - 1) / self.rate_hz
 
     @property
     def current_mean(self) -> np.ndarray | None:
-        """Mean of the current rest's pose samples so far (None when moving)."""
-        if not self._seg.still:
+        """Mean of the pose being collected (its quiet windows' centres so far), or None."""
+        if not self._seg.quiet:
             return None
         a, b = _sample_range(self._seg.run_start, self._seg.next_j, self.window, 0)
         seg = self._samples(a, b)
@@ -759,7 +780,7 @@ class OnlineDetector:
 
     def _drop_old(self) -> None:
         """Forget samples no future pose can need (before the open rest or the undecided stats)."""
-        first_j = self._seg.run_start if self._seg.still else self._seg.next_j
+        first_j = self._seg.run_start if self._seg.quiet else self._seg.next_j
         keep_from = first_j + self.window // 2
         while self._chunks and self._chunks[0][0] + len(self._chunks[0][2]) <= keep_from:
             self._chunks.pop(0)
