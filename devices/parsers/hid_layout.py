@@ -17,7 +17,10 @@ Other vendors' reports are described with a layout string of comma-separated tok
     le | be       byte order (default le)
     count:2 stride:6   several samples per report, ``stride`` bytes apart (default 1 sample)
 
-e.g. ``hid://046d:c52b?layout=id:3,ax:2,ay:4,az:6,be`` or a preset name (``accelcal``).
+e.g. ``hid://046d:c52b?layout=id:3,ax:2,ay:4,az:6,be`` or a preset name: ``accelcal``,
+``ds4`` (Sony DualShock 4 over USB, 054c:05c4/09cc: report 1, gyro at 13, accel int16 LE at
+19/21/23, about 8192 counts per g), ``dualsense`` (Sony DualSense over USB, 054c:0ce6: report 1,
+accel at 22/24/26).
 Values are scaled by ``lsb_per_g`` downstream (units "counts"); pass ``units=g`` with ``f32``
 for boards that send floats in g.
 """
@@ -30,6 +33,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .common import NOT_FINITE, SHORT_REPORT, WRONG_REPORT_ID, FrameParser, Parsed
+
+PRESETS = {
+    "ds4": "id:1,ax:19,ay:21,az:23,i16,le",
+    "dualsense": "id:1,ax:22,ay:24,az:26,i16,le",
+}
 
 _TYPES = {"i16": ("h", 2), "u16": ("H", 2), "i32": ("i", 4), "f32": ("f", 4)}
 
@@ -57,6 +65,7 @@ class HidLayout:
         """A layout from a preset name or a token string; raises ValueError naming the bad token."""
         if spec is None or spec.strip().lower() in ("", "accelcal", "default"):
             return cls()
+        spec = PRESETS.get(spec.strip().lower(), spec)
         fields: dict = {"temp": None, "ts": None, "optional_tail": False}
         for raw in spec.replace(";", ",").split(","):
             tok = raw.strip().lower()
