@@ -20,9 +20,10 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
   number may have been cut short. Zero bytes at the end of a file (an unclean shutdown) are
   dropped the same way;
 - any other bad row (wrong field count, a field that is not a number, not UTF-8, a NaN or
-  infinite value in a used column) is an ``InputError`` naming the file, the line and what is
-  wrong, unless ``skip_bad_rows=True``, which skips such rows, warns with their count and
-  records the first line numbers in ``metadata["read.skipped_lines"]``;
+  infinite t, ax, ay or az; a NaN temperature means "not measured" and is kept) is an
+  ``InputError`` naming the file, the line and what is wrong, unless ``skip_bad_rows=True``,
+  which skips such rows, warns with their count and records the first line numbers in
+  ``metadata["read.skipped_lines"]``;
 - blank lines and ``#`` comment lines between the data rows are ignored;
 - a time column that goes backwards is an error naming the line (ignore the column with
   ``time_column=False`` and give ``rate_hz``).
@@ -33,7 +34,7 @@ about 0.5 s per million 4-column rows.
 
 The reader adds a few notes to ``Recording.metadata`` under the reserved ``read.`` prefix
 (``read.columns``, ``read.units_source``, ``read.time_source``, ``read.delimiter``,
-``read.skipped_lines``); the writers never write keys with that prefix.
+``read.header``, ``read.skipped_lines``); the writers never write keys with that prefix.
 
 Writing: ``SessionWriter`` appends formatted batches while recording (a background thread
 hands them to the OS and fsyncs at least every ``flush_interval_s``, so a crash leaves a
@@ -44,13 +45,13 @@ the same floats.
 
 from __future__ import annotations
 
+import atexit
 import configparser
 import hashlib
 import math
 import os
 import re
 import threading
-import time
 import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -286,7 +287,9 @@ def _decode_line(raw: bytes, path: Path, line_no: int) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise InputError(f"{path}: line {line_no}: not UTF-8 text (byte {e.start + 1} is 0x{raw[e.start]:02x})") from None
+        raise InputError(
+            f"{path}: line {line_no}: not UTF-8 text (byte {e.start + 1} is 0x{raw[e.start]:02x})"
+        ) from None
 
 
 def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) -> _Layout:
@@ -416,13 +419,43 @@ class _Problem:
     message: str
 
 
-@dataclass
 class _Body:
-    values: np.ndarray  # (n, ncols) float; NaN in text columns
-    lines: np.ndarray  # (n,) 1-based line number of each row
-    text: dict[int, list[str]]  # text columns by index
-    problems: list[_Problem] = field(default_factory=list)
-    truncated: list[_Problem] = field(default_factory=list)
+    """Parsed rows: ``values`` (n, ncols) float (NaN in text columns), ``text`` columns by index,
+    and each row's 1-based line number (``lines``, built only when a message needs it)."""
+
+    def __init__(self, values: np.ndarray, segments: list[tuple[int, int | np.ndarray]],
+                 text: dict[int, list[str]], problems: list[_Problem], last_line: int) -> None:  # fmt: skip
+        self.values = values
+        self._segments = segments  # (rows, first line of consecutive lines | explicit line numbers)
+        self._lines: np.ndarray | None = None
+        self.text = text
+        self.problems = problems
+        self.truncated: list[_Problem] = []
+        self.last_line = last_line  # number of lines in the file
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @property
+    def lines(self) -> np.ndarray:
+        if self._lines is None:
+            parts = [np.arange(seg, seg + n, dtype=np.int64) if isinstance(seg, int) else seg
+                     for n, seg in self._segments]  # fmt: skip
+            self._lines = np.concatenate(parts) if parts else np.empty(0, dtype=np.int64)
+        return self._lines
+
+    def last_row_line(self) -> int:
+        n, seg = self._segments[-1]
+        return seg + n - 1 if isinstance(seg, int) else int(seg[-1])
+
+    def drop(self, idx: np.ndarray) -> None:
+        keep = np.ones(len(self.values), dtype=bool)
+        keep[idx] = False
+        lines = self.lines[keep]
+        self.values = self.values[keep]
+        self._segments, self._lines = [(len(lines), lines)], lines
+        for j, vals in self.text.items():
+            self.text[j] = [v for v, k in zip(vals, keep) if k]
 
 
 def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None) -> np.ndarray | None:
@@ -443,7 +476,9 @@ def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str 
     return vals.reshape(nlines, ncols)
 
 
-def _slow_chunk(chunk: bytes, line0: int, lay: _Layout, path: Path) -> tuple[list[list[float]], list[int], dict[int, list[str]], list[_Problem]]:
+def _slow_chunk(
+    chunk: bytes, line0: int, lay: _Layout, path: Path
+) -> tuple[list[list[float]], list[int], dict[int, list[str]], list[_Problem]]:
     """The per-line parser: exact, names each bad line."""
     rows: list[list[float]] = []
     lines: list[int] = []
@@ -502,8 +537,10 @@ def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
         src, dst = src + b",", dst + b"."
     table = bytes.maketrans(src, dst)
     all_numeric = all(lay.numeric)
-    pieces: list[np.ndarray] = []
-    line_pieces: list[np.ndarray] = []
+    # Rows go straight into one array sized for every remaining line (no concatenation copy).
+    values = np.empty((buf.count(b"\n", lay.body_start) + 1, lay.ncols))
+    filled = 0
+    segments: list[tuple[int, int | np.ndarray]] = []
     text: dict[int, list[str]] = {j: [] for j, num in enumerate(lay.numeric) if not num}
     problems: list[_Problem] = []
     pos, line0 = lay.body_start, lay.body_line
@@ -518,25 +555,23 @@ def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
         nlines = newlines + (0 if chunk.endswith(b"\n") else 1)
         vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter) if all_numeric else None
         if vals is not None:
-            pieces.append(vals)
-            line_pieces.append(np.arange(line0, line0 + nlines, dtype=np.int64))
+            values[filled : filled + nlines] = vals
+            filled += nlines
+            segments.append((nlines, line0))
         else:
             rows, lines, ctext, cprob = _slow_chunk(chunk, line0, lay, path)
             if rows:
-                pieces.append(np.asarray(rows, dtype=float).reshape(-1, lay.ncols))
-                line_pieces.append(np.asarray(lines, dtype=np.int64))
+                values[filled : filled + len(rows)] = rows
+                filled += len(rows)
+                segments.append((len(lines), np.asarray(lines, dtype=np.int64)))
             for j, vals_j in ctext.items():
                 text[j].extend(vals_j)
             problems.extend(cprob)
         line0 += newlines
         pos = cut
-    if pieces:
-        values = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
-        lines_arr = np.concatenate(line_pieces) if len(line_pieces) > 1 else line_pieces[0]
-    else:
-        values = np.empty((0, lay.ncols))
-        lines_arr = np.empty(0, dtype=np.int64)
-    return _Body(values, lines_arr, text, problems)
+    values = values[:filled]
+    last_line = line0 - 1 if buf.endswith(b"\n") else line0
+    return _Body(values, segments, text, problems, last_line)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -578,17 +613,17 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
     body = _parse_body(buf, lay, path)
 
     skipped: list[_Problem] = []
-    last_line = buf.count(b"\n") + (0 if buf.endswith(b"\n") else 1)
     unterminated = not buf.endswith(b"\n")
+    last_line = body.last_line
     problems = body.problems
     if unterminated and problems and problems[-1].line == last_line:
         body.truncated.append(_Problem(last_line, f"truncated last line skipped ({problems[-1].message})"))
         problems = problems[:-1]
-    elif (unterminated and lay.meta.get("format", "").startswith(FORMAT_NAME) and len(body.lines)
-          and body.lines[-1] == last_line):  # fmt: skip
+    elif (unterminated and lay.meta.get("format", "").startswith(FORMAT_NAME) and len(body)
+          and body.last_row_line() == last_line):  # fmt: skip
         body.truncated.append(_Problem(last_line, "unterminated last line of an accelcal session skipped "
                                                   "(its last number may be cut short)"))  # fmt: skip
-        _drop_rows(body, np.array([len(body.lines) - 1]))
+        body.drop(np.array([len(body) - 1]))
     if zeros:
         body.truncated.append(_Problem(last_line, f"{zeros} zero byte(s) at the end of the file dropped "
                                                   "(an unclean shutdown)"))  # fmt: skip
@@ -596,7 +631,7 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
         p = problems[0]
         more = f" (and {len(problems) - 1} more bad row(s))" if len(problems) > 1 else ""
         raise InputError(f"{path}: line {p.line}: {p.message}{more}; fix the file or pass skip_bad_rows=True "
-                         "(--skip-bad-rows) to skip bad rows")  # fmt: skip
+                         "to skip bad rows")  # fmt: skip
     skipped.extend(problems)
     for p in body.truncated:
         warnings.warn(f"{path}: line {p.line}: {p.message}", SessionWarning, stacklevel=3)
@@ -606,18 +641,10 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
                       f"{', ...' if len(problems) > _MAX_LISTED else ''}): first: {problems[0].message}",
                       SessionWarning, stacklevel=3)  # fmt: skip
     skipped.extend(body.truncated)
-    if len(body.lines) == 0:
-        raise InputError(f"{path}: no sample rows could be read" + (f" (line {skipped[0].line}: {skipped[0].message})" if skipped else ""))
+    if len(body) == 0:
+        why = f" (line {skipped[0].line}: {skipped[0].message})" if skipped else ""
+        raise InputError(f"{path}: no sample rows could be read{why}")
     return _Table(path, digest, lay, body, skipped)
-
-
-def _drop_rows(body: _Body, idx: np.ndarray) -> None:
-    keep = np.ones(len(body.lines), dtype=bool)
-    keep[idx] = False
-    body.values = body.values[keep]
-    body.lines = body.lines[keep]
-    for j, vals in body.text.items():
-        body.text[j] = [v for v, k in zip(vals, keep) if k]
 
 
 def _resolve_column(ref: ColumnRef, lay: _Layout, path: Path, what: str) -> int:
@@ -627,7 +654,9 @@ def _resolve_column(ref: ColumnRef, lay: _Layout, path: Path, what: str) -> int:
         i = int(ref)
         if -lay.ncols <= i < lay.ncols:
             return i % lay.ncols
-        raise InputError(f"{path}: {what} column index {i} is out of range: the file has {lay.ncols} columns (0..{lay.ncols - 1})")
+        raise InputError(
+            f"{path}: {what} column index {i} is out of range: the file has {lay.ncols} columns (0..{lay.ncols - 1})"
+        )
     ref = str(ref).strip()
     if ref.lstrip("-").isdigit():
         return _resolve_column(int(ref), lay, path, what)
@@ -676,10 +705,12 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
     names = lay.names
     if time_column is True:
         time_column = None
+    if isinstance(time_column, str) and time_column.strip().lower() in ("", "none", "false", "off"):
+        time_column = False
     refs = _parse_columns_option(columns) if columns is not None else None
     if refs is not None and len(refs) == 4:
         if time_column is not None and time_column is not False:
-            raise InputError("give the time column either as the first of 4 columns= entries or as time_column=, not both")
+            raise InputError("give the time column as the first of 4 columns= entries or as time_column=, not both")
         time_column, refs = refs[0], refs[1:]
 
     # accelerometer columns
@@ -714,14 +745,15 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                 time_column = 0
                 ch.notes.append("no header: column 0 taken as t")
             if lay.ncols > 4:
-                msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; columns 4-{lay.ncols - 1}"
+                msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; "
+                       f"columns 4-{lay.ncols - 1}"
                        " are kept as col4... ; pass columns= (--columns) to choose others")  # fmt: skip
                 ch.notes.append(msg.split(": ", 1)[1])
                 warnings.warn(msg, SessionWarning, stacklevel=4)
     for i in acc:
         if not lay.numeric[i]:
-            raise InputError(f"{path}: line {lay.body_line}: column {i} ({_col_label(lay, i)}) chosen for acceleration "
-                             f"holds {lay.first_data[i]!r}, not a number; the columns are {_list_columns(lay)}")  # fmt: skip
+            raise InputError(f"{path}: line {lay.body_line}: {_col_label(lay, i)} chosen for acceleration holds "
+                             f"{lay.first_data[i]!r}, not a number; the columns are {_list_columns(lay)}")  # fmt: skip
     if len(set(acc)) != 3:
         raise InputError(f"{path}: the acceleration columns must be 3 different columns, got {acc}")
     ch.acc = acc  # type: ignore[assignment]
@@ -754,9 +786,9 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                     break
     if ch.time is not None:
         if ch.time in acc:
-            raise InputError(f"{path}: column {ch.time} ({_col_label(lay, ch.time)}) cannot be both time and acceleration")
+            raise InputError(f"{path}: {_col_label(lay, ch.time)} cannot be both time and acceleration")
         if not lay.numeric[ch.time]:
-            raise InputError(f"{path}: line {lay.body_line}: time column {ch.time} ({_col_label(lay, ch.time)}) holds "
+            raise InputError(f"{path}: line {lay.body_line}: the time column {_col_label(lay, ch.time)} holds "
                              f"{lay.first_data[ch.time]!r}, not a number")  # fmt: skip
     if time_scale is not None:
         if ch.time_kind != "time":
@@ -859,7 +891,7 @@ def read_session(
       ``("acc_x", "acc_y", "acc_z")`` or ``(1, 2, 3)``; 4 entries put the time column first.
       Default: names like ax/acc_x/accel_x/tx/x (and a unique best group of them); with no
       header, 3 columns are x y z and 4 or more are t x y z (extra columns kept).
-    - ``time_column``: name or index; ``False`` ignores any time column. Default: a column named
+    - ``time_column``: name or index; ``False`` (or "none") ignores any time column. Default: a column named
       t/time/timestamp[_ms|_us|_ns]; else a sample index column (n_samples, samples, index)
       giving t = index / rate_hz; else t = row / rate_hz. Times must not go backwards.
     - ``units``: "g", "m/s^2", "counts" (spellings normalised) or "auto" (guessed from the
@@ -883,9 +915,10 @@ def read_session(
     ch = _choose_columns(lay, p, columns, time_column, time_scale)
 
     # drop (or refuse) rows whose used values are not finite
-    used = [*ch.acc] + ([ch.time] if ch.time is not None else []) + ([ch.temp] if ch.temp is not None else [])
-    finite = np.isfinite(body.values[:, used]).all(axis=1)
-    if not finite.all():
+    used = [*ch.acc] + ([ch.time] if ch.time is not None else [])  # temp may be NaN: "not measured"
+    quick = np.isfinite(body.values.sum(axis=0)[used]).all()  # a NaN or inf makes its column sum one
+    finite = None if quick else np.isfinite(body.values[:, used]).all(axis=1)
+    if finite is not None and not finite.all():
         bad = np.flatnonzero(~finite)
         r = int(bad[0])
         j = next(c for c in used if not np.isfinite(body.values[r, c]))
@@ -893,12 +926,12 @@ def read_session(
         if not skip_bad_rows:
             raise InputError(f"{p}: line {int(body.lines[r])}: {msg}"
                              + (f" (and {len(bad) - 1} more such row(s))" if len(bad) > 1 else "")
-                             + "; pass skip_bad_rows=True (--skip-bad-rows) to skip them")  # fmt: skip
-        warnings.warn(f"{p}: skipped {len(bad)} row(s) with non-finite values (first: line {int(body.lines[r])}: {msg})",
-                      SessionWarning, stacklevel=2)  # fmt: skip
+                             + "; pass skip_bad_rows=True to skip them")  # fmt: skip
+        warnings.warn(f"{p}: skipped {len(bad)} row(s) with non-finite values (first: line "
+                      f"{int(body.lines[r])}: {msg})", SessionWarning, stacklevel=2)  # fmt: skip
         table.skipped.extend(_Problem(int(body.lines[i]), "non-finite value") for i in bad)
-        _drop_rows(body, bad)
-        if len(body.lines) == 0:
+        body.drop(bad)
+        if len(body) == 0:
             raise InputError(f"{p}: no sample rows with finite values")
     vals = body.values
     n = len(vals)
@@ -919,7 +952,7 @@ def read_session(
         where = (f"{_col_label(lay, ch.time)} is a sample index" if ch.time_kind == "index"
                  else "the file has no time column" if time_column is not False else "time_column=False")  # fmt: skip
         if rate is None:
-            raise InputError(f"{p}: {where}: give the sample rate with rate_hz= (--rate-hz) "
+            raise InputError(f"{p}: {where}: give the sample rate with rate_hz= (--rate) "
                              "or a '# rate_hz:' metadata line")  # fmt: skip
         base = vals[:, ch.time] if ch.time_kind == "index" else np.arange(n, dtype=float)
         t = base / rate
@@ -935,7 +968,7 @@ def read_session(
                 f"{p}: line {int(body.lines[r])}: time goes backwards ({_col_label(lay, ch.time)} "
                 f"{float(vals[r, ch.time])!r} after {float(vals[r - 1, ch.time])!r}; {len(back)} such step(s)); to "
                 f"number the rows at a fixed rate instead, pass time_column=False, rate_hz={est} "
-                f"({est} Hz is the median rate before this line)"
+                f"(--time-column none --rate {est}; {est} Hz is the median rate before this line)"
             )
         if ch.time_kind == "time" and time_scale is None:
             med = float(np.median(dt))
@@ -974,7 +1007,8 @@ def read_session(
         stated = file_units or header_units
         if stated and stated != u:
             source += f" (the file says {stated})"
-            warnings.warn(f"{p}: units={u!r} given, but the file says {stated}; using {u}", SessionWarning, stacklevel=2)
+            warnings.warn(f"{p}: units={u!r} given, but the file says {stated}; using {u}", SessionWarning,
+                          stacklevel=2)  # fmt: skip
     elif file_units:
         u, source = file_units, f"file metadata (line {lay.meta_lines['units']})"
     elif header_units:
@@ -991,7 +1025,8 @@ def read_session(
                              f"it looks like {looks}: pass units={looks!r} (--units {looks})"
                              + (", with lsb_per_g if known" if looks == "counts" else ""))  # fmt: skip
     elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
-        warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning, stacklevel=2)
+        warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning,
+                      stacklevel=2)  # fmt: skip
     notes["read.units_source"] = source
 
     lsb = float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p)
@@ -1046,7 +1081,7 @@ def read_pose_means(
     elif lay.names is not None:
         groups = _acc_triplets(lay.names, prefer_means=True)
         if not groups or (len(groups) > 1 and groups[0][0] == groups[1][0]):
-            raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; the columns "
+            raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; columns: "
                              f"are {_list_columns(lay)}; choose them with columns=")  # fmt: skip
         idx = groups[0][1]
     elif lay.ncols == 3:
@@ -1078,7 +1113,7 @@ def _metadata_text(metadata: Mapping[str, object]) -> str:
         if key.startswith(READ_PREFIX):
             continue
         if not _META_RE.match(f"# {key}: x") or ":" in key:
-            raise ValueError(f"metadata key {key!r} must start with a letter and hold only letters, digits, _ . - / or spaces")
+            raise ValueError(f"metadata key {key!r}: start with a letter; use letters, digits, _ . - / or spaces")
         text = repr(value) if isinstance(value, float) else str(value)
         if "\n" in text or "\r" in text:
             raise ValueError(f"metadata value for {key!r} must be one line, got {text!r}")
@@ -1163,7 +1198,7 @@ class SessionWriter:
         try:
             self._fd: int | None = os.open(self.path, flags, 0o644)
         except FileExistsError:
-            raise FileExistsError(f"{self.path} exists; a session is never overwritten (pass overwrite=True)") from None
+            raise FileExistsError(f"{self.path} exists; a session is never overwritten (overwrite=True)") from None
         self.rows = 0
         self._pending: list[str] = []
         self._lock = threading.Lock()  # guards _pending, rows, _error
@@ -1174,6 +1209,7 @@ class SessionWriter:
         self._write_out(head.encode("utf-8"))
         self._thread = threading.Thread(target=self._run, name=f"SessionWriter({self.path.name})", daemon=True)
         self._thread.start()
+        atexit.register(self._flush_pending)  # an interpreter exit without close() still writes the queue
 
     # -- the caller's side
 
@@ -1226,6 +1262,7 @@ class SessionWriter:
             self._closed = True
         self._wake.set()
         self._thread.join()
+        atexit.unregister(self._flush_pending)
         try:
             self._flush_pending()
         finally:

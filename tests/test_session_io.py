@@ -300,6 +300,24 @@ def test_time_going_backwards_names_the_line_and_the_way_out(tmp_path):
     np.testing.assert_allclose(read_session(p, time_column=False, rate_hz=100).t, [0, 0.01, 0.02, 0.03])
 
 
+def test_time_column_none_ignores_the_time_column(tmp_path):
+    rec = read_session(put(tmp_path, "t,ax,ay,az\n5,0,0,1\n3,0,0,1\n"), time_column="none", rate_hz=2)
+    np.testing.assert_array_equal(rec.t, [0.0, 0.5])
+
+
+def test_skip_rows_ignores_a_junk_preamble(tmp_path):
+    p = put(tmp_path, "Exported by LoggerPro v2, see manual\nt,ax,ay,az\n0,0,0,1\n1,0,0,1\n")
+    rec = read_session(p, skip_rows=1)
+    assert len(rec) == 2 and rec.metadata["read.header"] == "line 2"
+
+
+def test_a_nan_temperature_means_not_measured_and_is_kept(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rec = read_session(put(tmp_path, "t,ax,ay,az,temp\n0,0,0,1,nan\n1,0,0,1,25\n"))
+    assert np.isnan(rec.temp[0]) and rec.temp[1] == 25
+
+
 def test_temperature_column_is_recognised(tmp_path):
     rec = read_session(put(tmp_path, "t,ax,ay,az,Temperature (C)\n0,0,0,1,21.5\n"))
     np.testing.assert_array_equal(rec.temp, [21.5])
@@ -457,7 +475,8 @@ def test_pose_means_table_reads_as_k_by_3(tmp_path):
 
 
 def test_pose_means_prefer_mean_columns_over_others(tmp_path):
-    text = "x_true (g),x_mean (g),x_std,y_true (g),y_mean (g),y_std,z_true (g),z_mean (g),z_std\n0,0.1,0.01,0,0.2,0.01,1,0.9,0.01\n"
+    text = ("x_true (g),x_mean (g),x_std,y_true (g),y_mean (g),y_std,z_true (g),z_mean (g),z_std\n"
+            "0,0.1,0.01,0,0.2,0.01,1,0.9,0.01\n")
     np.testing.assert_array_equal(read_pose_means(put(tmp_path, text)), [[0.1, 0.2, 0.9]])
 
 
@@ -617,6 +636,22 @@ CRASH_CHILD = textwrap.dedent(
     os.kill(os.getpid(), signal.SIGKILL)  # no close(), no atexit: a crash
     """
 )
+
+
+def test_a_writer_never_closed_is_flushed_at_interpreter_exit(tmp_path):
+    p = tmp_path / "unclosed.csv"
+    code = textwrap.dedent(
+        """
+        import sys
+        import numpy as np
+        from calib_engine.session_io import SessionWriter
+        w = SessionWriter(sys.argv[1], {"units": "g"}, flush_interval_s=60)
+        w.write(np.arange(10) / 100.0, np.tile([0.0, 0.0, 1.0], (10, 1)))
+        """
+    )
+    env = dict(os.environ, PYTHONPATH=str(session_io.Path(session_io.__file__).parents[1]))
+    subprocess.run([sys.executable, "-c", code, str(p)], check=True, env=env, timeout=60)
+    assert len(read_session(p)) == 10
 
 
 @pytest.mark.parametrize("pause", [0.4, 0.0])
