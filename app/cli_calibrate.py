@@ -11,6 +11,8 @@ import numpy as np
 from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
+from calib_engine.exporters.identity import with_provenance
+from calib_engine.history import History
 from calib_engine.gravity import normal_gravity
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.recording import Recording
@@ -144,7 +146,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if is_live(args.session):
         from devices.live import record_until_calibratable
 
-        rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to)
+        rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
+                                        min_poses=opts.gates.min_poses)
     else:
         if not Path(args.session).exists():
             raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
@@ -152,10 +155,14 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.gravity is None and args.latitude is None and rec.units != "m/s^2" and opts.output_units == "m/s^2":
         print(f"note: using gravity {rec.gravity} m/s^2 (pass --gravity or --latitude for your site)", file=sys.stderr)
     cal = calibrate_recording(rec, opts)
+    with_provenance(cal, device=args.device, session=None if is_live(args.session) else args.session)
     print(format_summary(cal))
     if args.out:
         cal.save(args.out)
         print(f"wrote {args.out}")
+    if args.history is not None:
+        stored = History(args.history or None).add(cal)
+        print(f"stored in the device history: {stored}")
     for spec in args.export or []:
         fmt, sep, path = spec.partition(":")
         if not sep or not path:
@@ -206,6 +213,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--export", action="append", metavar="FORMAT:PATH", help="also export, e.g. header:cal.h (repeatable)")
     p.add_argument("--duration", type=float, help="live only: stop recording after this many seconds")
     p.add_argument("--record-to", help="live only: keep the recording in this session file")
+    p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
+    p.add_argument("--history", nargs="?", const="", metavar="DIR",
+                   help="also store the calibration in the device history (default folder: $ACCELCAL_HISTORY or XDG data)")
     add_input_options(p)
     add_solve_options(p)
     p.set_defaults(func=run_calibrate)
