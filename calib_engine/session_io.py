@@ -350,7 +350,9 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     if delimiter is None:
         # Sniff on rows after a textual first row (the header) when there are any.
         data_like = [s for _, _, s in sample[1:]] or [sample[0][2]]
-        delim = _sniff_delimiter(data_like[: _SNIFF_LINES])
+        delim = _sniff_delimiter(data_like[:_SNIFF_LINES])
+        if delim is None and len(sample) > 1:  # e.g. a header and one cut-short data line
+            delim = _sniff_delimiter([sample[0][2]])
     else:
         delim = None if delimiter in (" ", "whitespace", "space") else delimiter
         if delim is not None and delim not in ("\t", ",", ";") and len(delim) != 1:
@@ -371,11 +373,16 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
             raise InputError(f"{path}: line {sample[0][0]}: a header row but no sample rows after it")
         names = first_fields
         header_line = sample[0][0]
-        data = sample[1]
+    rows = sample[1:] if is_header else sample
+    counts = [len(_split(s, delim)) for _, _, s in rows]
+    # The number of columns: the header's when some sample line agrees (or there is only one,
+    # maybe cut short), else the most common field count; one bad early row does not decide it.
+    if names is not None and (len(names) in counts or len(rows) == 1):
+        ncols = len(names)
     else:
-        data = sample[0]
+        ncols = max(counts, key=lambda c: (counts.count(c), -counts.index(c)))
+    data = next((r for r, c in zip(rows, counts) if c == ncols), rows[0])
     data_fields = _split(data[2], delim)
-    ncols = len(data_fields)
     decimal_comma = delim == ";" and any("," in f for f in data_fields)
     if names is None and last_comment is not None:
         cand = _split(last_comment[1], delim)
@@ -386,6 +393,8 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
             f"{path}: line {header_line}: the header names {len(names)} columns but line {data[0]} has "
             f"{ncols} {_delimiter_name(delim)}-separated fields"
         )
+    if len(data_fields) != ncols:
+        data_fields = (data_fields + [""] * ncols)[:ncols]  # the only data line is cut short
     if names is not None:
         names = _unique_names(names)
     if ncols < 3:
@@ -393,9 +402,9 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
             f"{path}: line {data[0]}: {ncols} {_delimiter_name(delim)}-separated field(s); a session needs at "
             "least 3 (ax, ay, az)" + ("" if delimiter else "; pass delimiter= if the file uses another one")
         )
-    numeric = [_is_number(f, decimal_comma) for f in data_fields]
+    numeric = [_is_number(f, decimal_comma) or f == "" for f in data_fields]
     return _Layout(meta, meta_lines, names, header_line, ncols, delim, decimal_comma, numeric,
-                   data[1], data[0], data_fields)  # fmt: skip
+                   rows[0][1], rows[0][0], data_fields)  # fmt: skip
 
 
 def _unique_names(names: list[str]) -> list[str]:

@@ -441,6 +441,24 @@ def test_a_truncated_last_line_is_skipped_with_a_warning(tmp_path):
     assert rec.metadata["read.skipped_lines"] == "4"
 
 
+def test_a_session_cut_in_its_first_row_has_no_rows_and_says_why(tmp_path):
+    with pytest.raises(InputError, match=r"no sample rows could be read \(line 3: truncated last line"):
+        with pytest.warns(SessionWarning):
+            read_session(put(tmp_path, "# format: accelcal.session\nt,ax,ay,az\n0.01,0.0"))
+
+
+def test_a_bad_first_row_is_named_not_taken_for_the_layout(tmp_path):
+    with pytest.raises(InputError, match="line 2: expected 4 numbers, got 2"):
+        read_session(put(tmp_path, "t ax ay az\n0 1\n0.01 0 0 1\n0.02 0 0 1\n"))
+    with pytest.raises(InputError, match="line 1: expected 4 numbers, got 2"):
+        read_session(put(tmp_path, "0 1\n0.01 0 0 1\n0.02 0 0 1\n", "noheader.txt"))
+
+
+def test_a_header_that_disagrees_with_every_row_is_named(tmp_path):
+    with pytest.raises(InputError, match="line 1: the header names 4 columns but line 2 has 5"):
+        read_session(put(tmp_path, "t,ax,ay,az\n0,0,0,1,7\n1,0,0,1,7\n"))
+
+
 def test_a_complete_unterminated_last_line_of_a_foreign_file_is_kept(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
