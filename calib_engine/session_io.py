@@ -900,9 +900,10 @@ def read_session(
       ``("acc_x", "acc_y", "acc_z")`` or ``(1, 2, 3)``; 4 entries put the time column first.
       Default: names like ax/acc_x/accel_x/tx/x (and a unique best group of them); with no
       header, 3 columns are x y z and 4 or more are t x y z (extra columns kept).
-    - ``time_column``: name or index; ``False`` (or "none") ignores any time column. Default: a column named
-      t/time/timestamp[_ms|_us|_ns]; else a sample index column (n_samples, samples, index)
-      giving t = index / rate_hz; else t = row / rate_hz. Times must not go backwards.
+    - ``time_column``: name or index; ``False`` (or "none") ignores any time column. Default: a
+      column named t/time/timestamp[_ms|_us|_ns]; else a sample index column (n_samples,
+      samples, index) giving t = index / rate_hz; else t = row / rate_hz. Times must not go
+      backwards (an InputError names the line).
     - ``units``: "g", "m/s^2", "counts" (spellings normalised) or "auto" (guessed from the
       median |a|, the guess is recorded). Default: the file's ``# units:`` line, else units in
       the header brackets, else what the tyrex phone-logger side files say, else g; when the
