@@ -104,6 +104,10 @@ class Acquisition:
                 self._stop.wait(POLL_S)
 
     def _pull_once(self) -> int:
+        events = getattr(self.stream, "events", None)
+        if events is not None:
+            for ev in events():
+                self.messages.put(ev)
         t, acc, temp = self.stream.read_new()
         n = len(t)
         if n == 0:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from calib_engine import coverage, guidance
-from calib_engine.pipeline import CalibrateOptions, calibrate_poses
+from calib_engine.pipeline import CalibrateOptions, calibrate_poses, calibrate_recording, detect
 from calib_engine.recording import STANDARD_GRAVITY
 
 from . import session_store
@@ -93,6 +93,13 @@ class Backend:
     def session_closed(self, path: str) -> None:
         session_store.mark_closed(self.sessions_dir, path)
 
+    def offline_poses(self, path: str):
+        """(Recording, rests) of a session file, found as ``accelcal calibrate`` finds them."""
+        from calib_engine.session_io import read_session
+
+        rec = read_session(path)
+        return rec, list(detect(rec, self.options("gnls")).poses)
+
     # -- coverage and guidance -----------------------------------------------------------------
     def coverage_summary(self, directions: np.ndarray):
         return coverage.summarize(directions, target=self.target_poses)
@@ -121,11 +128,20 @@ class Backend:
             kw["detector"] = self.detector_config
         return CalibrateOptions(**kw)
 
-    def solve(self, method: str, poses: list, units: str, lsb_per_g: float | None, model: str = "symmetric") -> SolveOutcome:
-        """Calibrate ``poses`` with one solver through the same pipeline as ``accelcal calibrate``."""
+    def solve(self, method: str, poses: list, units: str, lsb_per_g: float | None, model: str = "symmetric",
+              gravity: float | None = None, recording=None) -> SolveOutcome:
+        """Calibrate ``poses`` with one solver through the same pipeline as ``accelcal calibrate``.
+
+        Poses of a session file with none removed are solved by ``calibrate_recording`` on
+        that file itself, so the window and the command give the same calibration, byte for byte.
+        """
         index = [i for i, p in enumerate(poses) if p.enabled]
-        cal = calibrate_poses(poses, input_units=units, lsb_per_g=lsb_per_g, gravity=self.gravity,
-                              opts=self.options(method, model))
+        opts = self.options(method, model)
+        if recording is not None and len(index) == len(poses):
+            cal = calibrate_recording(recording, opts)
+        else:
+            cal = calibrate_poses(poses, input_units=units, lsb_per_g=lsb_per_g,
+                                  gravity=self.gravity if gravity is None else gravity, opts=opts)
         residuals = np.asarray(cal.quality.get("residuals", []), float)
         history = [float(h) for h in cal.solver.get("history", [])]
         return SolveOutcome(method=method, calibration=cal, history=history, residuals=residuals, pose_index=index)

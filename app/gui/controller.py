@@ -41,6 +41,7 @@ class Connection:
     stream: object
     session_path: str | None = None
     is_replay: bool = False
+    replay_path: str | None = None
     started: float = field(default_factory=time.monotonic)
 
 
@@ -68,6 +69,7 @@ class SessionController(QtCore.QObject):
         self.suggestion = None
         self.predicted = None
         self.last_session_path: str | None = None
+        self.recording = None  # the Recording when the poses came from a session file
         self.frames = 0
         self.frame_times: list[float] = []
         self._jobs: dict[int, SolveJob] = {}
@@ -107,8 +109,10 @@ class SessionController(QtCore.QObject):
                 writer, path = self.backend.open_session_writer(url, units, lsb, rate)
             except Exception as e:
                 self.message.emit("warning", f"This session is not being recorded: {e}")
-        self.ring = SampleRing(int(max(rate, 50.0) * RING_SECONDS))
+        self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
         self.poses = []
+        self.recording = None
+        self._units, self._lsb, self._gravity = units, lsb, self.backend.gravity
         self.outcomes = []
         detector = self.backend.make_detector(rate, units, lsb)
         acq = Acquisition(stream, self.ring, detector=detector, writer=writer)
@@ -149,8 +153,28 @@ class SessionController(QtCore.QObject):
         self.statusChanged.emit(f"disconnected ({len(self.poses)} poses{saved})")
 
     def replay_session(self, path: str, speed: float = 10.0) -> bool:
-        """Play a recorded session through the same pipeline (x``speed``, 0 = as fast as possible)."""
-        return self.connect_device(self.backend.replay_url(path, speed), {}, record=False)
+        """Play a recorded session through the same pipeline (x``speed``, 0 = as fast as possible).
+
+        The live view shows the rests the online detector finds as the file plays; when it
+        ends, the rests are found again over the whole file exactly as ``accelcal calibrate``
+        does (offline, with its threshold sweep), so solving gives the command's result.
+        """
+        ok = self.connect_device(self.backend.replay_url(path, speed), {}, record=False)
+        if ok and self.connection is not None:
+            self.connection.replay_path = str(path)
+        return ok
+
+    def _finish_replay(self, path: str) -> None:
+        try:
+            rec, poses = self.backend.offline_poses(path)
+        except Exception as e:
+            self.message.emit("error", f"Could not read {path} again after the replay: {e}")
+            return
+        live = len(self.poses)
+        self.recording = rec
+        self.load_poses(poses, rec.units, rec.lsb_per_g, rec.gravity)
+        self.statusChanged.emit(f"replay finished: {live} rests found live, {len(poses)} over the whole file")
+        self.replayFinished.emit()
 
     # -- the frame timer -----------------------------------------------------------------------
     @QtCore.Slot()
@@ -162,9 +186,10 @@ class SessionController(QtCore.QObject):
         for level, text in acq.drain_messages():
             if level == "ended":
                 self._take_poses(acq)
+                path = conn.replay_path
                 self.disconnect_device()
-                self.statusChanged.emit(f"replay finished: {len(self.poses)} poses")
-                self.replayFinished.emit()
+                if path:
+                    self._finish_replay(path)
                 return
             self.message.emit(level, text)
         if self._take_poses(acq):
@@ -197,6 +222,8 @@ class SessionController(QtCore.QObject):
         st = self.backend.stream_stats(conn.stream)
         state = st.get("state", "connected")
         rate = st.get("rate_hz")
+        if rate:
+            conn.rate_hz = float(rate)
         rej = st.get("rejected", 0)
         parts = [f"{state}", f"{conn.url}"]
         if rate is not None:
@@ -242,16 +269,19 @@ class SessionController(QtCore.QObject):
         self.guidanceChanged.emit()
 
     def units_info(self) -> dict:
+        """Units of the poses' means (and 1 g's local value) for guidance and solving."""
         conn = self.connection
-        if conn is None:
-            return {"units": getattr(self, "_units", "g"), "lsb_per_g": getattr(self, "_lsb", None)}
-        self._units, self._lsb = conn.units, conn.lsb_per_g
-        return {"units": conn.units, "lsb_per_g": conn.lsb_per_g}
+        if conn is not None and not conn.is_replay:
+            self._units, self._lsb = conn.units, conn.lsb_per_g
+        return {"units": getattr(self, "_units", "g"), "lsb_per_g": getattr(self, "_lsb", None),
+                "gravity": getattr(self, "_gravity", self.backend.gravity)}
 
-    def load_poses(self, poses: list, units: str = "g", lsb_per_g: float | None = None) -> None:
+    def load_poses(self, poses: list, units: str = "g", lsb_per_g: float | None = None,
+                   gravity: float | None = None) -> None:
         """Take poses from elsewhere (a session read offline, a test)."""
         self.poses = list(poses)
         self._units, self._lsb = units, lsb_per_g
+        self._gravity = self.backend.gravity if gravity is None else gravity
         self._update_coverage()
         self.posesChanged.emit()
 
@@ -268,7 +298,8 @@ class SessionController(QtCore.QObject):
         info = self.units_info()
         poses = [_copy_pose(p) for p in self.poses]  # the worker gets its own copies
         job_id = next(self._job_ids)
-        job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model)
+        job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model,
+                       gravity=info["gravity"], recording=self.recording)
         job.signals.finished.connect(self._on_solved)
         self._jobs[job_id] = job
         self.solveStarted.emit(list(methods))

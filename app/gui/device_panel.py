@@ -7,40 +7,14 @@ Pure view over a discovery callable (``() -> list[(label, url)]``): it never ope
 
 from __future__ import annotations
 
-from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
-
 from PySide6 import QtCore, QtWidgets
+
+from .device_source import with_options  # noqa: F401  (re-exported for callers of the panel)
 
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000, 2000000)
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
 UNITS = ("g", "m/s^2", "counts")
 SIM_URL = "sim://?seed=1&rate=200&tour=1"
-
-
-def with_options(url: str, options: dict) -> str:
-    """``url`` with the serial options (baud, format) and units merged into its query.
-
-    Only serial URLs take a baud rate; every scheme takes a format and units. Options already in
-    the URL's query win over the boxes (a typed URL says exactly what the user wants).
-    """
-    parts = urlsplit(url)
-    scheme = parts.scheme or "serial"
-    query = dict(parse_qsl(parts.query))
-    wanted = {}
-    if scheme == "serial" and options.get("baud"):
-        wanted["baud"] = str(options["baud"])
-    if scheme in ("serial", "hid") and options.get("format") and options["format"] != "auto":
-        wanted["format"] = options["format"]
-    if scheme in ("serial", "hid"):
-        if options.get("units") and options["units"] != "g":
-            wanted["units"] = options["units"]
-        if options.get("units") == "counts" and options.get("lsb_per_g"):
-            wanted["lsb_per_g"] = f"{float(options['lsb_per_g']):g}"
-    for k, v in wanted.items():
-        query.setdefault(k, v)
-    if not parts.scheme:  # a bare path opens a serial port
-        return urlunsplit(("serial", "", parts.path, urlencode(query), ""))
-    return urlunsplit((parts.scheme, parts.netloc, parts.path, urlencode(query), parts.fragment))
 
 
 class DevicePanel(QtWidgets.QWidget):

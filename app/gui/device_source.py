@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
-from urllib.parse import parse_qsl, quote, urlsplit
+from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
 import numpy as np
 
@@ -100,7 +100,13 @@ class LocalSimStream:
         return {"state": self.state, "rate_hz": self._sent / el if el > 0 else 0.0, "rejected": self.rejected}
 
 
+LOCAL_SIM_OPTIONS = ("speed", "rest")
+
+
 def _sim_from_url(url: str) -> LocalSimStream:
+    """The GUI's accelerated simulated board (``speed``: time compression, ``rest``: rest
+    length in s), for demos and tests that cannot wait a real-time tour. Other options are
+    the device layer's (``seed``, ``rate``, ``tour``, ``units``)."""
     q = dict(parse_qsl(urlsplit(url).query))
     rest = float(q["rest"]) if "rest" in q else None
     return LocalSimStream(
@@ -114,15 +120,102 @@ def _sim_from_url(url: str) -> LocalSimStream:
     )
 
 
+class DeviceStream:
+    """A ``devices.stream.SampleStream`` as the window reads it (one subscription, pulled by
+    the acquisition thread; events become status messages)."""
+
+    def __init__(self, url: str, options: dict | None = None):
+        from devices.stream import SampleStream
+
+        self.stream = SampleStream(url)
+        self.url = url
+        self._sub = self.stream.subscribe("gui")
+        self.control = None
+        board = getattr(self.stream.transport, "board", None)
+        if board is not None and hasattr(board, "sim"):
+            self.control = SimControl(board.sim, board.lock)
+        self.nominal_rate_hz = float(self.stream.spec.options.get("rate", 0) or 0) if self.stream.spec else 0.0
+        self.messages: list[tuple[str, str]] = []
+
+    def start(self) -> None:
+        self.stream.start()
+
+    def stop(self) -> None:
+        self.stream.stop()
+
+    @property
+    def units(self) -> str:
+        return self.stream.units or "g"
+
+    @property
+    def lsb_per_g(self) -> float | None:
+        return self.stream.lsb_per_g
+
+    @property
+    def finished(self) -> bool:
+        from devices.stream import FINISHED
+
+        return self.stream.state == FINISHED and self._sub.pending() == 0
+
+    def read_new(self):
+        b = self._sub.pull()
+        return b.t, b.acc, b.temp
+
+    def events(self) -> list[tuple[str, str]]:
+        out = []
+        for ev in self.stream.poll_events():
+            level = {"error": "error", "disconnected": "warning", "warning": "warning"}.get(ev.kind)
+            if level:
+                out.append((level, ev.message))
+        return out
+
+    def stats(self) -> dict:
+        st = self.stream.stats()
+        return {"state": st.state, "rate_hz": st.rate_hz, "rejected": st.rejected_total,
+                "format": st.format, "lost": self._sub.lost}
+
+
+def with_options(url: str, options: dict) -> str:
+    """``url`` with the serial options (baud, format) and units merged into its query.
+
+    Only serial URLs take a baud rate; every scheme takes a format and units. Options already in
+    the URL's query win over the boxes (a typed URL says exactly what the user wants).
+    """
+    parts = urlsplit(url)
+    scheme = parts.scheme or "serial"
+    query = dict(parse_qsl(parts.query))
+    wanted = {}
+    if scheme == "serial" and options.get("baud"):
+        wanted["baud"] = str(options["baud"])
+    if scheme in ("serial", "hid") and options.get("format") and options["format"] != "auto":
+        wanted["format"] = options["format"]
+    if scheme in ("serial", "hid"):
+        if options.get("units") and options["units"] != "g":
+            wanted["units"] = options["units"]
+        if options.get("units") == "counts" and options.get("lsb_per_g"):
+            wanted["lsb_per_g"] = f"{float(options['lsb_per_g']):g}"
+    if not any(k not in query for k in wanted):
+        return url if parts.scheme else f"serial://{url}"
+    for k, v in wanted.items():
+        query.setdefault(k, v)
+    # built by hand: urlunsplit drops the '//' of an empty authority (serial:///dev/ttyUSB0)
+    return f"{scheme}://{parts.netloc}{parts.path}?{urlencode(query)}"
+
+
 def open_stream(url: str, options: dict | None = None):
-    """Open a device URL for the window."""
-    if url.startswith("sim:"):
+    """Open a device URL for the window (the device layer's stream, or the accelerated sim)."""
+    if url.startswith("sim:") and any(k in dict(parse_qsl(urlsplit(url).query)) for k in LOCAL_SIM_OPTIONS):
         return _sim_from_url(url)
-    raise NotImplementedError(f"device layer not available for {url}")
+    return DeviceStream(with_options(url, options or {}), options)
 
 
 def stream_stats(stream) -> dict:
     return stream.stats()
+
+
+def stream_events(stream) -> list[tuple[str, str]]:
+    fn = getattr(stream, "events", None)
+    return fn() if fn else []
 
 
 def sim_control(stream):

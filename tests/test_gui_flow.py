@@ -1,0 +1,233 @@
+"""The real window driven by pytest-qt: connect, collect rests on the simulated board's tour,
+solve with each solver, export, replay a session, and the never-crash behaviours around them."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pytestqt")
+
+from PySide6 import QtCore, QtWidgets  # noqa: E402
+
+from app.gui import session_store  # noqa: E402
+from app.gui.backend import Backend  # noqa: E402
+from app.gui.main_window import default_window  # noqa: E402
+from app.gui.settings import Settings  # noqa: E402
+from calib_engine.pipeline import CalibrateOptions, calibrate_recording, detect  # noqa: E402
+from calib_engine.session_io import read_session, write_session  # noqa: E402
+from calib_engine.simulate import simulate_recording  # noqa: E402
+
+pytestmark = pytest.mark.gui
+
+# Fast and sped up: 200 Hz x10 with 1.2 s rests is about four rests per wall-clock second.
+FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
+
+
+@pytest.fixture(autouse=True)
+def no_dangling_threads(qtbot):
+    """Fail a test that leaves a QThread, a pool worker or a reader thread running."""
+    started: list[QtCore.QThread] = []
+    original = QtCore.QThread.start
+
+    def tracking_start(self, *a):
+        started.append(self)
+        return original(self, *a)
+
+    QtCore.QThread.start = tracking_start
+    before = set(threading.enumerate())
+    try:
+        yield
+    finally:
+        QtCore.QThread.start = original
+    assert QtCore.QThreadPool.globalInstance().waitForDone(5000)
+    running = [t for t in started if t.isRunning()]
+    assert not running, f"QThreads left running: {running}"
+    leftover = [t for t in threading.enumerate() if t not in before and t.is_alive()
+                and t.name.startswith(("accelcal", "SampleStream", "SessionWriter"))]
+    for t in leftover:
+        t.join(2.0)
+    leftover = [t for t in leftover if t.is_alive()]
+    assert not leftover, f"threads left running: {leftover}"
+
+
+@pytest.fixture
+def settings(tmp_path):
+    return Settings(QtCore.QSettings(str(tmp_path / "settings.ini"), QtCore.QSettings.IniFormat))
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, settings):
+    w = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
+    qtbot.addWidget(w)
+    w.show()
+    yield w
+    w.close()
+
+
+def solve_and_wait(qtbot, window, method: str, timeout: int = 15000):
+    window.solve_panel.set_method(method)
+    window.solve()
+    qtbot.waitUntil(lambda: not window.controller.solving, timeout=timeout)
+    return window.controller.outcomes
+
+
+@pytest.fixture(scope="module")
+def session_file(tmp_path_factory):
+    """A recorded session of 20 well-spread rests (what `accelcal record` would have written)."""
+    rec, _truth = simulate_recording(rate_hz=100.0, rest_s=(2.0, 3.0), motion_s=(1.0, 1.5), seed=4, n_poses=20)
+    path = tmp_path_factory.mktemp("sessions") / "recorded.csv"
+    write_session(path, rec)
+    return path
+
+
+@pytest.fixture
+def loaded(window, session_file):
+    """The window holding the rests of ``session_file`` (no streaming needed)."""
+    rec = read_session(session_file)
+    poses = detect(rec, CalibrateOptions()).poses
+    window.controller.load_poses(poses, rec.units, rec.lsb_per_g, rec.gravity)
+    return window
+
+
+def test_connecting_to_the_simulated_board_streams_and_plots(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.plot.frames_drawn > 3, timeout=5000)
+    c = window.controller
+    assert c.connection.acquisition.stats.samples > 0
+    assert window.device_panel.connect_button.text() == "Disconnect"
+    qtbot.waitUntil(lambda: "Hz" in window.status_label.text(), timeout=3000)
+    assert "lines rejected" in window.status_label.text()
+
+
+def test_automatic_tour_collects_rests_until_the_gates_pass_with_every_solver(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(window.controller.poses) >= 18, timeout=30000)
+    window.controller.disconnect_device()
+    assert window.poses_table.table.rowCount() == len(window.controller.poses)
+    assert window.controller.coverage.score > 0.8
+    for method in ("gn", "lm", "gnls"):
+        outcomes = solve_and_wait(qtbot, window, method)
+        assert [o.method for o in outcomes] == [method]
+        assert outcomes[0].ok, outcomes[0].error
+        assert outcomes[0].calibration.passed, outcomes[0].calibration.quality["checks"]
+        assert "GATES PASSED" in window.solve_panel.verdict.text()
+        assert len(outcomes[0].history) >= 2
+
+
+def test_compare_shows_the_three_solvers_side_by_side(qtbot, loaded):
+    loaded.compare()
+    qtbot.waitUntil(lambda: not loaded.controller.solving, timeout=15000)
+    assert [o.method for o in loaded.controller.outcomes] == ["gnls", "lm", "gn"]
+    table = loaded.solve_panel.params
+    assert table.columnCount() == 3
+    assert all("±" in table.item(0, c).text() for c in range(3))
+
+
+def test_export_writes_json_and_c_header_and_remembers_the_folder(qtbot, loaded, tmp_path, settings):
+    solve_and_wait(qtbot, loaded, "gnls")
+    panel = loaded.export_panel
+    out = tmp_path / "exports"
+    panel.folder.setText(str(out))
+    for name, box in panel.boxes.items():
+        box.setChecked(name in ("json", "header"))
+    results = panel.export_selected()
+    assert sorted(r.format for r in results) == ["header", "json"]
+    from calib_engine.calibration import Calibration
+
+    cal = Calibration.load(next(out.glob("*.json")))
+    np.testing.assert_allclose(cal.matrix, loaded.controller.best_calibration().matrix)
+    header = next(out.glob("*.h")).read_text()
+    assert "#ifndef" in header or "#pragma once" in header
+    assert settings.folder("export") == str(out)
+
+
+def test_replayed_session_gives_the_same_calibration_as_accelcal_calibrate(qtbot, window, session_file):
+    assert window.replay_session(str(session_file), 0.0)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    outcomes = solve_and_wait(qtbot, window, "gnls")
+    expected = calibrate_recording(read_session(session_file), CalibrateOptions(solver="gnls"))
+    got = outcomes[0].calibration
+    np.testing.assert_array_equal(got.matrix, expected.matrix)
+    np.testing.assert_array_equal(got.offset, expected.offset)
+    assert got.quality["pass"] == expected.quality["pass"]
+
+
+def test_a_removed_pose_is_left_out_of_the_fit_and_can_be_restored(qtbot, loaded):
+    n = len(loaded.controller.poses)
+    loaded.controller.set_pose_enabled(0, False)
+    outcome = solve_and_wait(qtbot, loaded, "gnls")[0]
+    assert outcome.pose_index == list(range(1, n))
+    assert loaded.poses_table.table.item(0, 6).text() == "removed"
+    loaded.controller.set_pose_enabled(0, True)
+    outcome = solve_and_wait(qtbot, loaded, "gnls")[0]
+    assert outcome.pose_index == list(range(n))
+
+
+def test_too_few_rests_give_a_reason_not_a_traceback(qtbot, window, session_file):
+    rec = read_session(session_file)
+    poses = detect(rec, CalibrateOptions()).poses[:4]
+    window.controller.load_poses(poses, rec.units)
+    outcome = solve_and_wait(qtbot, window, "gnls")[0]
+    assert not outcome.ok and outcome.error
+    text = window.messages.label.text()
+    assert window.messages.isVisible() and "Could not calibrate" in text
+    assert "Traceback" not in text and "Traceback" not in window.solve_panel.gates.item(0).text()
+
+
+def test_every_connection_autosaves_its_session(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 500, timeout=5000)
+    path = window.controller.connection.session_path
+    window.controller.disconnect_device()
+    assert session_store.crashed_sessions(window.controller.backend.sessions_dir) == []
+    rec = read_session(path)
+    assert len(rec) == window.controller.ring.total
+
+
+def test_arrow_keys_turn_the_simulated_board(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.controller.cursor_direction() is not None, timeout=5000)
+    board = window.controller.sim_board()
+    before = board.board.true_direction
+    for _ in range(4):
+        window.turn_actions[0].trigger()  # the Left-arrow action
+    assert not board.tour and not window.coverage.tour_box.isChecked()
+    qtbot.waitUntil(lambda: np.degrees(np.arccos(np.clip(board.board.true_direction @ before, -1, 1))) > 30,
+                    timeout=5000)
+    assert window.turn_actions[0].shortcut().toString() == "Left"
+
+
+def test_device_options_are_remembered_per_device(qtbot, window, tmp_path, settings):
+    window.device_panel.set_options({"baud": 9600, "format": "csv", "units": "counts", "lsb_per_g": 8192})
+    assert window.connect_device(FAST_SIM, window.device_panel.options())
+    window.controller.disconnect_device()
+    again = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
+    qtbot.addWidget(again)
+    assert again.device_panel.url() == FAST_SIM
+    assert again.device_panel.options() == {"baud": 9600, "format": "csv", "units": "counts", "lsb_per_g": 8192.0}
+    again.close()
+
+
+def test_a_session_left_open_by_a_crash_is_offered_for_recovery(qtbot, window, session_file, monkeypatch):
+    folder = window.controller.backend.sessions_dir
+    folder.mkdir(parents=True, exist_ok=True)
+    crashed = folder / "session-crashed.csv"
+    crashed.write_bytes(session_file.read_bytes())
+    (folder / "session-crashed.csv.open").write_text('{"pid": 999999999, "session": "x"}\n')
+    assert session_store.crashed_sessions(folder) == [crashed]
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: QtWidgets.QMessageBox.Open)
+    assert window.offer_recovery()
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    assert len(window.controller.poses) >= 12
+    assert session_store.crashed_sessions(folder) == []
+
+
+def test_a_device_that_cannot_be_opened_is_a_message_not_a_crash(qtbot, window, tmp_path):
+    assert not window.connect_device(f"serial://{tmp_path}/no-such-port", window.device_panel.options())
+    assert not window.controller.connected
+    assert window.messages.isVisible() and "Could not" in window.messages.label.text()
+    assert "Traceback" not in window.messages.label.text()
