@@ -57,6 +57,11 @@ class DetectorConfig:
     ``noise_floor`` fixes the floor and keeps the multipliers; ``multiplier`` fixes k (no
     sweep) for both detectors; otherwise offline sweeps ``multipliers`` and online uses
     ``online_multiplier``.
+
+    ``min_rest_s`` (1.2 s, PX4 holds 1.3 s) counts a rest from its first to its last quiet
+    window's edge, so a real pause of 1.2 s or more is kept and its pose is that minus half a
+    window at each end. Shorter pauses are mostly a hand hesitating: on the ROS recording
+    ``data1`` (mostly motion) 1.0 s would accept 20 such pauses, 1.2 s accepts 8.
     """
 
     window_s: float = 0.5
@@ -66,7 +71,7 @@ class DetectorConfig:
     threshold: float | None = None
     noise_floor: float | None = None
     hysteresis: float = 4.0
-    min_rest_s: float = 1.0
+    min_rest_s: float = 1.2
     max_rest_s: float | None = 120.0
     edge_trim_s: float = 0.0
     floor_quantile: float = 0.05
@@ -653,7 +658,7 @@ class OnlineDetector:
 
     @property
     def still_duration(self) -> float:
-        """Seconds the current rest has lasted (its quiet windows' span); 0 when moving."""
+        """Seconds the still state has lasted (its windows' span, comparable to min_rest_s); 0 when moving."""
         if not self._seg.still:
             return 0.0
         return (self._seg.next_j - self._seg.still_since + self.window - 1) / self.rate_hz

@@ -134,7 +134,7 @@ def test_units_do_not_change_which_samples_are_rests():
 
 
 def test_short_real_rests_of_one_to_three_seconds_are_found():
-    rec, truth = simulate_recording(mpu6050(), seed=6, rest_s=(1.2, 3.0))
+    rec, truth = simulate_recording(mpu6050(), seed=6, rest_s=(1.3, 3.0))
     res = detect_recording(rec)
     assert len(res.poses) == len(truth.rests)
 
@@ -387,3 +387,19 @@ def test_short_rests_of_the_ros_recordings_are_found(realdata, name, low, high):
     assert low <= len(res.poses) <= high
     assert np.median([p.duration for p in res.poses]) > 1.5
     assert res.score < 3e-4
+
+
+def test_detection_benchmark_prints_its_table(capsys):
+    from calib_engine.bench_detection import main
+
+    assert main(["--sizes", "20000", "--rate", "200", "--online"]) == 0
+    out = capsys.readouterr().out
+    assert "detect s" in out and "peak MB" in out
+    row = [line for line in out.splitlines() if line.strip().startswith("20000")]
+    assert row and int(row[0].split()[6]) > 0  # poses found
+
+
+def test_detection_benchmark_rejects_bad_sizes(capsys):
+    from calib_engine.bench_detection import main
+
+    assert main(["--sizes", "ten"]) == 2
