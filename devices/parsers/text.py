@@ -243,6 +243,8 @@ class CsvParser(_LineParser):
             try:
                 rows.append([float(t) for t in toks])
             except ValueError:
+                if self.header is not None and [t.strip() for t in toks] == self.header:
+                    continue  # the board printed its header again (e.g. after a reset)
                 if count:
                     self.rejects.add(NOT_A_NUMBER, ln)
         return np.array(rows, dtype=float).reshape(-1, ncols)
