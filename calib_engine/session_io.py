@@ -28,9 +28,11 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
 - a time column that goes backwards is an error naming the line (ignore the column with
   ``time_column=False`` and give ``rate_hz``).
 
-The common all-numeric case is parsed in large chunks by numpy (``np.fromstring``), with a
-per-line parser only for chunks that fail the fast check, so errors still name their line:
-about 0.5 s per million 4-column rows.
+The common all-numeric case is parsed in 2 MiB chunks by numpy's C parser (``np.loadtxt``,
+then ``np.fromstring`` for quoted numbers or trailing delimiters), with the exact per-line
+parser only for chunks that fail those, so errors still name their line: about 0.3 to 0.5 s
+per million 4-column rows; files with a text column (e.g. imucal's part labels) take two
+loadtxt passes (about 0.5 s per million rows).
 
 The reader adds a few notes to ``Recording.metadata`` under the reserved ``read.`` prefix
 (``read.columns``, ``read.units_source``, ``read.time_source``, ``read.delimiter``,
@@ -48,6 +50,7 @@ from __future__ import annotations
 import atexit
 import configparser
 import hashlib
+import io
 import math
 import os
 import re
@@ -68,7 +71,8 @@ FORMAT_NAME = "accelcal.session"
 READ_PREFIX = "read."  # metadata keys the reader adds; never written back
 DEFAULT_COLUMNS = ("t", "ax", "ay", "az")
 
-_CHUNK_BYTES = 1 << 23  # 8 MiB per numpy parse
+_CHUNK_BYTES = 1 << 21  # 2 MiB per numpy parse (stays in cache; larger is slower)
+_DECIMAL_COMMA = bytes.maketrans(b",", b".")
 _SNIFF_LINES = 8  # data lines looked at to recognise the delimiter
 _MAX_LISTED = 5  # bad lines quoted in a message
 
@@ -467,8 +471,24 @@ class _Body:
             self.text[j] = [v for v, k in zip(vals, keep) if k]
 
 
-def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None) -> np.ndarray | None:
-    """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser."""
+def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None,
+                decimal_comma: bool) -> np.ndarray | None:  # fmt: skip
+    """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser.
+
+    First numpy's C loadtxt (strict: every line must have ``ncols`` numbers); then, for layouts
+    it refuses (quoted numbers, a trailing delimiter), ``np.fromstring`` on the chunk with every
+    delimiter made a space, guarded by the delimiter count. Any disagreement with the line count
+    (blank or comment lines, bad rows) sends the chunk to the exact per-line parser.
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # "input contained no data" too
+            src = chunk.translate(_DECIMAL_COMMA) if decimal_comma else chunk
+            vals = np.loadtxt(io.BytesIO(src), delimiter=delim, comments=None, ndmin=2, dtype=float)
+        if vals.shape == (nlines, ncols):
+            return vals
+    except (ValueError, UserWarning, DeprecationWarning):
+        pass
     if delim is not None:
         # Guards against a short row and a long row cancelling out in the value count.
         nd = chunk.count(delim.encode())
@@ -483,6 +503,31 @@ def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str 
     if vals.size != nlines * ncols:
         return None
     return vals.reshape(nlines, ncols)
+
+
+def _fast_text_chunk(chunk: bytes, lay: _Layout, nlines: int) -> tuple[np.ndarray, dict[int, list[str]]] | None:
+    """A chunk of a file with text columns (e.g. imucal's part labels) by two C loadtxt passes,
+    or None for the per-line parser. Only for a real delimiter, whose count per chunk must be
+    exactly one less than the columns per line (loadtxt with usecols ignores extra fields)."""
+    if lay.delimiter is None or lay.decimal_comma:
+        return None
+    if chunk.count(lay.delimiter.encode()) != nlines * (lay.ncols - 1):
+        return None
+    num_cols = [j for j in range(lay.ncols) if lay.numeric[j]]
+    text_cols = [j for j in range(lay.ncols) if not lay.numeric[j]]
+    opts = dict(delimiter=lay.delimiter, comments=None, ndmin=2, quotechar='"')
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            nums = np.loadtxt(io.BytesIO(chunk), usecols=num_cols, dtype=float, **opts)
+            txt = np.loadtxt(io.BytesIO(chunk), usecols=text_cols, dtype=str, **opts)
+    except (ValueError, UserWarning, DeprecationWarning):
+        return None
+    if nums.shape != (nlines, len(num_cols)) or txt.shape != (nlines, len(text_cols)):
+        return None
+    vals = np.full((nlines, lay.ncols), np.nan)
+    vals[:, num_cols] = nums
+    return vals, {j: [v.strip() for v in txt[:, k].tolist()] for k, j in enumerate(text_cols)}
 
 
 def _slow_chunk(
@@ -553,16 +598,21 @@ def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
     text: dict[int, list[str]] = {j: [] for j, num in enumerate(lay.numeric) if not num}
     problems: list[_Problem] = []
     pos, line0 = lay.body_start, lay.body_line
-    chunk_bytes = _CHUNK_BYTES if all_numeric else n
     while pos < n:
-        cut = min(pos + chunk_bytes, n)
+        cut = min(pos + _CHUNK_BYTES, n)
         if cut < n:
             nl = buf.find(b"\n", cut - 1)
             cut = n if nl < 0 else nl + 1
         chunk = buf[pos:cut]
         newlines = chunk.count(b"\n")
         nlines = newlines + (0 if chunk.endswith(b"\n") else 1)
-        vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter) if all_numeric else None
+        vals = None
+        if all_numeric:
+            vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter, lay.decimal_comma)
+        elif (got := _fast_text_chunk(chunk, lay, nlines)) is not None:
+            vals, ctext = got
+            for j, vals_j in ctext.items():
+                text[j].extend(vals_j)
         if vals is not None:
             values[filled : filled + nlines] = vals
             filled += nlines

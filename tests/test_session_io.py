@@ -200,6 +200,22 @@ def test_a_first_row_with_a_text_column_is_data_not_a_header(tmp_path):
     assert list(rec.columns["col0"]) == ["rest", "rest", "move"]
 
 
+def test_text_columns_read_the_same_by_the_fast_and_the_line_parser(tmp_path, monkeypatch):
+    rows = "".join(f"{'x_p' if i < 30 else 'y_p'},{i},{i * 0.5},-1,2\n" for i in range(60))
+    p = put(tmp_path, "part,samples,acc_x,acc_y,acc_z\n" + rows)
+    fast = read_session(p, rate_hz=10, units="counts")
+    monkeypatch.setattr(session_io, "_fast_text_chunk", lambda *a: None)
+    slow = read_session(p, rate_hz=10, units="counts")
+    np.testing.assert_array_equal(fast.acc, slow.acc)
+    np.testing.assert_array_equal(fast.t, slow.t)
+    assert list(fast.columns["part"]) == list(slow.columns["part"]) == ["x_p"] * 30 + ["y_p"] * 30
+
+
+def test_a_bad_row_in_a_file_with_text_columns_names_its_line(tmp_path):
+    with pytest.raises(InputError, match=r"line 3: expected 5 fields, got 6"):
+        read_session(put(tmp_path, "part,samples,acc_x,acc_y,acc_z\nx,0,0,0,1\nx,1,0,0,1,9\n"), rate_hz=1)
+
+
 def test_blank_and_comment_lines_between_rows_are_ignored(tmp_path):
     rec = read_session(put(tmp_path, "t,ax,ay,az\n0,0,0,1\n\n# pose 2\n1,0,1,0\n   \n2,1,0,0\n"))
     np.testing.assert_array_equal(rec.t, [0, 1, 2])
