@@ -60,7 +60,9 @@ def main(argv: list[str] | None = None) -> int:
         window.show()
         app.processEvents()
         rss0 = _rss_mb()
-        url = f"sim://?seed=3&rate={args.rate:g}&tour=1&speed={args.speed:g}"
+        # x1: the device layer's simulated board (text frames through its parser and reader
+        # thread, as a real board); faster: the GUI's in-process accelerated board
+        url = f"sim://?seed=3&rate={args.rate:g}&tour=1" + (f"&speed={args.speed:g}" if args.speed != 1 else "")
         if not window.connect_device(url, {"units": "g"}):
             print("could not connect to the simulated board")
             return 1
@@ -70,7 +72,11 @@ def main(argv: list[str] | None = None) -> int:
 
         def on_frame() -> None:  # connected after the window's own slot: runs when the frame is drawn
             t_last = window.plot.last_drawn_t
-            if np.isfinite(t_last) and getattr(stream, "_t0", None) is not None:
+            if not np.isfinite(t_last):
+                return
+            if hasattr(stream, "stream"):  # device layer: t is on the stream's clock (arrival time)
+                lat.append(stream.stream.clock() - t_last)
+            elif getattr(stream, "_t0", None) is not None:  # accelerated sim: when it was due
                 lat.append(time.monotonic() - (stream._t0 + t_last / (stream.speed or 1.0)))
 
         c.frame.connect(on_frame)
@@ -84,14 +90,18 @@ def main(argv: list[str] | None = None) -> int:
         frames = window.plot.frames_drawn - frames0
         rss1 = _rss_mb()
         acq = c.connection.acquisition
-        produced = stream._sent
         session = c.connection.session_path
         rows, _ = c.ring.latest()
         c.disconnect_device()
-        produced = stream._sent  # includes what was drained while stopping
         rec = read_session(session)
-        dt = np.diff(rec.t)
-        gaps = int(np.sum(np.round(dt * args.rate) - 1)) if len(dt) else 0
+        if hasattr(stream, "stream"):  # every sample the simulated board sent, parsed or not
+            produced = stream.stream.transport.board.sent
+            rejected = stream.stats()["rejected"]
+            gaps = 0  # host-stamped times: gaps are judged by the count alone
+        else:
+            produced, rejected = stream._sent, 0
+            dt = np.diff(rec.t)
+            gaps = int(np.sum(np.round(dt * args.rate) - 1)) if len(dt) else 0
         window.close()
         app.processEvents()
 
@@ -106,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                                      f"max {np.nanmax(lat_ms):.0f} ms"),
         ("samples produced / processed", f"{produced:,} / {acq.stats.samples:,}"),
         ("samples in session file", f"{len(rec):,}"),
-        ("dropped samples", f"{produced - len(rec) + gaps:,} (gaps in t: {gaps})"),
+        ("dropped samples", f"{produced - len(rec) + gaps:,} (gaps in t: {gaps}, lines rejected: {rejected})"),
         ("rests found", f"{len(c.poses)}"),
         ("memory (RSS)", f"{rss0:.0f} MB after start, {rss1:.0f} MB at the end (+{rss1 - rss0:.0f} MB "
                          f"over {sim_s / 3600:.2f} h of data)"),

@@ -231,3 +231,19 @@ def test_a_device_that_cannot_be_opened_is_a_message_not_a_crash(qtbot, window, 
     assert not window.controller.connected
     assert window.messages.isVisible() and "Could not" in window.messages.label.text()
     assert "Traceback" not in window.messages.label.text()
+
+
+def test_a_paused_plot_freezes_on_the_whole_ring_for_scrolling(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.controller.ring.total > 2000, timeout=5000)
+    window.plot.set_paused(True)
+    qtbot.waitUntil(lambda: window.controller.ring.total > 4000, timeout=5000)
+    frozen = window.plot.curves[0].xData.copy()
+    drawn = window.plot.frames_drawn
+    qtbot.wait(200)
+    assert window.plot.frames_drawn == drawn  # nothing redrawn while paused
+    np.testing.assert_array_equal(window.plot.curves[0].xData, frozen)
+    assert frozen[0] < -window.plot.window_s  # the whole ring is there to scroll back to
+    assert window.plot.plot.getPlotItem().getViewBox().state["mouseEnabled"][0]
+    window.plot.set_paused(False)
+    qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=3000)

@@ -53,7 +53,10 @@ class Backend:
 
         out = []
         for d in discovery.list_devices():
-            out.append((discovery.describe(d), d.url))
+            what = d.description or d.manufacturer or d.kind
+            ids = f" [{d.ids}]" if d.ids != "-" else ""
+            hint = " — looks like an accelerometer board" if d.guess == "likely" else ""
+            out.append((f"{d.path}: {what}{ids}{hint}", d.url))
         return out
 
     def open_stream(self, url: str, options: dict):

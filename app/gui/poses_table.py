@@ -70,6 +70,7 @@ class PosesTable(QtWidgets.QWidget):
         ``unit_scale`` converts a residual to ``residual_unit`` (e.g. 1000 for g -> mg).
         """
         residuals = residuals or {}
+        grew = len(poses) > self.table.rowCount()
         self.table.setRowCount(len(poses))
         grey = self.palette().color(QtGui.QPalette.Disabled, QtGui.QPalette.Text)
         for r, p in enumerate(poses):
@@ -97,5 +98,5 @@ class PosesTable(QtWidgets.QWidget):
                 item.setForeground(grey if not p.enabled else self.palette().color(QtGui.QPalette.Text))
         used = sum(1 for p in poses if p.enabled)
         self.summary.setText(f"{used} used, {len(poses) - used} removed" if poses else "no poses yet")
-        if poses:
+        if grew:  # follow new rests, but never yank the view while the user reads old ones
             self.table.scrollToBottom()

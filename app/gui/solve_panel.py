@@ -148,9 +148,9 @@ class SolvePanel(QtWidgets.QWidget):
     def _param_names(self) -> tuple[str, ...]:
         return PARAM_NAMES if self.gauge() == "symmetric" else UPPER_PARAM_NAMES
 
-    def _show_param_names(self) -> None:
+    def _show_param_names(self, unit: str = "mg") -> None:
         names = self._param_names()
-        self.params.setVerticalHeaderLabels([n + (" (mg)" if n.startswith("b") else "") for n in names])
+        self.params.setVerticalHeaderLabels([n + (f" ({unit})" if n.startswith("b") else "") for n in names])
 
     def show_outcomes(self, outcomes: list[SolveOutcome]) -> None:
         """Show one or several solvers' outcomes side by side."""
@@ -159,13 +159,14 @@ class SolvePanel(QtWidgets.QWidget):
         names = self._param_names()
         self.params.setColumnCount(len(outcomes))
         self.params.setHorizontalHeaderLabels([o.method for o in outcomes])
-        self._show_param_names()
+        first = next((o for o in outcomes if o.ok), None)
+        self._show_param_names(bias_unit(first.calibration) if first else "mg")
         for c, o in enumerate(outcomes):
             if o.ok:
                 cal = o.calibration
                 p = cal.params(gauge)
                 s = cal.sigma(gauge)
-                mg = 1000.0 / cal_one_g(cal)
+                mg = bias_scale(cal)
                 for r, name in enumerate(names):
                     text = format_value_sigma(p[name], s.get(name), name.startswith("b"), mg)
                     self._set_cell(r, c, text)
@@ -239,6 +240,20 @@ class SolvePanel(QtWidgets.QWidget):
         rms = q.get("rms_residual")
         rms_txt = "" if rms is None else f"RMS residual {1000 * rms / cal_one_g(first.calibration):.2f} mg; "
         self.status.setText(f"{rms_txt}{times}")
+
+
+def bias_scale(cal) -> float:
+    """Factor from the bias's input units to mg (1 for counts of unknown LSB/g: shown in counts)."""
+    if cal.input_units == "g":
+        return 1000.0
+    if cal.input_units == "m/s^2":
+        g = float(cal.gravity) if cal.output_units == "m/s^2" else 9.80665
+        return 1000.0 / g
+    return 1000.0 / float(cal.lsb_per_g) if cal.lsb_per_g else 1.0
+
+
+def bias_unit(cal) -> str:
+    return "counts" if cal.input_units == "counts" and not cal.lsb_per_g else "mg"
 
 
 def cal_one_g(cal) -> float:

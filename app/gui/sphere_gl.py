@@ -28,7 +28,7 @@ class SphereView(gl.GLViewWidget):
     def __init__(self, geometry, parent: QtWidgets.QWidget | None = None):
         super().__init__(parent)
         self.geometry = geometry
-        self.setBackgroundColor((246, 247, 249))
+        self.setBackgroundColor(self.palette().color(QtGui.QPalette.Base))  # light or dark theme
         self.setCameraPosition(distance=3.6, elevation=24, azimuth=40)
         self.setMinimumSize(200, 200)
         md = gl.MeshData.sphere(rows=MESH_ROWS, cols=MESH_COLS, radius=1.0)
