@@ -87,6 +87,7 @@ class VirtualSerialPort:
         self.streaming_s = 0.0
         self.readers = 0  # reader connections seen
         self.done = threading.Event()
+        self.paused = threading.Event()  # set: the board sends nothing (and does not catch up)
 
     @property
     def path(self) -> str:
@@ -144,6 +145,10 @@ class VirtualSerialPort:
         with self._plug_lock:
             self._open_pty()
 
+    def write_raw(self, data: bytes) -> bool:
+        """Send bytes that are not samples (tests: half a frame before an unplug)."""
+        return self._write_all(data)
+
     def reader_connected(self) -> bool:
         m = self.master
         if m is None:
@@ -200,6 +205,10 @@ class VirtualSerialPort:
                 while not self._stop.is_set() and not b.done:
                     if self.wait_for_reader and not self.reader_connected():
                         break
+                    if self.paused.is_set():
+                        self._stop.wait(0.005)
+                        t0, sent0 = time.monotonic(), b.sent
+                        continue
                     now = time.monotonic()
                     if self.duration_s is not None and self.streaming_s + (now - t0) >= self.duration_s:
                         break

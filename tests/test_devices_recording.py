@@ -1,0 +1,104 @@
+"""`accelcal record` and the recorder: session files written as samples arrive, clean stops, the live hook."""
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.cli_devices import register
+from calib_engine.session_io import read_session
+from devices.live import enough_poses, live_batches, record_until_calibratable
+from devices.recorder import record
+
+
+def test_a_recording_is_a_readable_session_with_the_device_metadata(tmp_path):
+    out = tmp_path / "s.csv"
+    res = record("sim://?rate=500&wire=binary&seed=3", out, duration=1.0)
+    assert res.stopped_by == "duration" and res.samples > 400
+    rec = read_session(out)
+    assert len(rec) == res.samples
+    assert rec.units == "counts" and rec.lsb_per_g == 16384
+    assert rec.metadata["url"].startswith("sim://") and "MPU-6050" in rec.metadata["device"]
+    assert rec.temp is not None
+
+
+def test_samples_are_on_disk_while_the_recording_runs(tmp_path):
+    out = tmp_path / "s.csv"
+    stop = threading.Event()
+    t = threading.Thread(target=record, args=("sim://?rate=500", out), kwargs={"stop_event": stop})
+    t.start()
+    try:
+        time.sleep(1.2)
+        lines = [ln for ln in out.read_text().splitlines() if ln and not ln.startswith("#")]
+        assert len(lines) > 200  # header + rows flushed within a fraction of a second
+    finally:
+        stop.set()
+        t.join()
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_what_arrived(tmp_path):
+    out = tmp_path / "s.csv"
+    code = (
+        "import sys; from app.cli import main; sys.exit(main(['record', 'sim://?rate=200', '--out', %r]))" % str(out)
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while (not out.exists() or out.stat().st_size < 2000) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p.send_signal(2)  # SIGINT, as Ctrl-C
+    stdout, stderr = p.communicate(timeout=10)
+    assert p.returncode == 0, stderr
+    assert "stopped by Ctrl-C" in stdout
+    assert len(read_session(out)) > 10
+
+
+def test_a_finite_source_ends_the_recording(tmp_path):
+    res = record("sim://?rate=1000&count=250", tmp_path / "s.csv", duration=10)
+    assert res.stopped_by == "finished" and res.samples == 250
+
+
+def test_an_existing_session_is_never_overwritten(tmp_path):
+    out = tmp_path / "s.csv"
+    out.write_text("precious\n")
+    with pytest.raises(FileExistsError):
+        record("sim://?rate=100", out, duration=0.2)
+    assert out.read_text() == "precious\n"
+
+
+def test_record_cli_reports_a_bad_url_as_usage(tmp_path, capsys):
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    register(ap.add_subparsers())
+    args = ap.parse_args(["record", "sim://?colour=red", "--out", str(tmp_path / "x.csv")])
+    assert args.func(args) == 2
+    assert "unknown option 'colour'" in capsys.readouterr().err
+
+
+def test_live_batches_stop_when_the_caller_says_so():
+    seen = []
+    for batch in live_batches("sim://?rate=500", until=lambda b: sum(map(len, seen)) >= 100, duration=5):
+        seen.append(batch)
+    assert sum(map(len, seen)) >= 100
+
+
+def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
+    from calib_engine.session_io import write_session
+    from calib_engine.simulate import mpu6050, simulate_recording
+
+    rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=24)
+    write_session(tmp_path / "long.csv", rec)
+    lines = []
+    got = record_until_calibratable(f"replay://{tmp_path}/long.csv?speed=max", out=tmp_path / "live.csv",
+                                    progress=lines.append)
+    assert 0 < len(got) < len(rec)  # stopped before the end: enough rests were seen
+    assert lines[-1].startswith("enough rests")
+    assert len(read_session(tmp_path / "live.csv")) == len(got)
+
+
+def test_enough_poses_explains_what_is_missing():
+    ok, why = enough_poses([])
+    assert not ok and "no rests" in why
