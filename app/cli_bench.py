@@ -9,6 +9,7 @@ import importlib
 BENCHMARKS: dict[str, str] = {
     "solvers": "calib_engine.bench_solvers",
     "detection": "calib_engine.bench_detection",
+    "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
     "batch": "calib_engine.bench_batch",
     "gui": "app.bench_gui",

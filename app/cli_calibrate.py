@@ -27,10 +27,15 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("reading the recording")
     g.add_argument("--columns", help="the three acceleration columns, by name or 0-based index: ax,ay,az or 1,2,3")
     g.add_argument("--time-column", help="the time column by name or index (default: detected)")
-    g.add_argument("--units", choices=("g", "m/s^2", "counts"), help="units of the acceleration columns (default: from the file, else g)")
+    g.add_argument("--units", choices=("g", "m/s^2", "counts", "auto"),
+                   help="units of the acceleration columns (default: from the file, else g)")
     g.add_argument("--lsb-per-g", type=float, help="counts per g, for --units counts")
     g.add_argument("--delimiter", help="column separator (default: detected)")
     g.add_argument("--rate", type=float, help="sample rate in Hz when the file has no time column")
+    g.add_argument("--skip-rows", type=int, help="ignore this many leading lines")
+    g.add_argument("--skip-bad-rows", action="store_true",
+                   help="skip unparsable rows (counted and reported) instead of stopping at the first")
+    g.add_argument("--time-scale", type=float, help="seconds per unit of the time column (0.001 for ms)")
     grav = g.add_mutually_exclusive_group()
     grav.add_argument("--gravity", type=float, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
     grav.add_argument("--latitude", type=float, help="compute local gravity from latitude (deg) and --height")
@@ -134,6 +139,9 @@ def read_recording(path: str, args: argparse.Namespace) -> Recording:
         gravity=gravity_from_args(args),
         delimiter=args.delimiter,
         rate_hz=args.rate,
+        skip_rows=args.skip_rows,
+        skip_bad_rows=args.skip_bad_rows,
+        time_scale=args.time_scale,
     )
 
 
