@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from . import coverage, guidance
 from .errors import CalibrationError
@@ -71,6 +70,8 @@ def hemisphere_axis(directions: np.ndarray) -> tuple[np.ndarray | None, float]:
     Returns (n normalised, angular margin in radians) when all directions fit strictly inside
     one hemisphere, else (None, margin <= 0).
     """
+    from scipy.optimize import linprog  # imported here: it costs half a second of CLI start-up
+
     d = unit(directions)
     # variables: n (3), m; maximise m subject to -d_k . n + m <= 0, -1 <= n_i <= 1
     res = linprog(
