@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from importlib import metadata
 
 from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, InputError
@@ -43,7 +44,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings reach a user as one plain line, not as a source location."""
+    return f"accelcal: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.formatwarning = _format_warning
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -1,0 +1,104 @@
+"""``accelcal calibrate`` and ``accelcal apply`` as a user runs them: outputs and exit statuses."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from calib_engine.models import to_symmetric
+from calib_engine.session_io import read_session, write_session
+from calib_engine.simulate import mpu6050, simulate_recording
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    rec, truth = simulate_recording(mpu6050(), rate_hz=100, n_poses=20, seed=4)
+    path = tmp_path_factory.mktemp("cli") / "session.csv"
+    write_session(path, rec)
+    return path, truth
+
+
+def test_calibrate_prints_parameters_in_both_gauges_and_exits_0_when_gates_pass(session, tmp_path, capsys):
+    path, truth = session
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(path), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "symmetric gauge" in text and "upper-triangular gauge" in text and "+-" in text
+    assert "result: PASSED" in text
+    d = json.loads(out.read_text())
+    assert np.allclose(d["matrix"], to_symmetric(truth.matrix), atol=3e-3)  # the truth in the file's gauge
+    assert np.allclose(d["offset"], truth.offset, atol=3e-3)
+    assert d["source"]["sha256"] and d["device"]["id"]
+
+
+@pytest.mark.parametrize("solver", ["gn", "lm", "gnls"])
+def test_every_solver_is_selectable(session, tmp_path, solver):
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(session[0]), "--solver", solver, "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["solver"]["name"] == solver
+
+
+def test_a_failed_gate_exits_3_and_says_which(session, capsys):
+    assert main(["calibrate", str(session[0]), "--min-poses", "40"]) == 3
+    assert "[FAIL] poses" in capsys.readouterr().out
+
+
+def test_data_that_cannot_be_calibrated_exit_1_with_the_reason(tmp_path, capsys):
+    d = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+    rec, _ = simulate_recording(mpu6050(), directions=d, rate_hz=100, seed=2)
+    path = tmp_path / "faces.csv"
+    write_session(path, rec)
+    assert main(["calibrate", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "could not calibrate" in err and "cross-axis" in err and "what to do" in err
+
+
+def test_a_missing_file_is_bad_usage_exit_2(tmp_path, capsys):
+    assert main(["calibrate", str(tmp_path / "nope.csv")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_an_unknown_option_is_bad_usage_exit_2(session):
+    assert main(["calibrate", str(session[0]), "--solver", "newton"]) == 2
+
+
+def test_a_bad_row_is_named_by_its_line(tmp_path, capsys):
+    path = tmp_path / "bad.csv"
+    path.write_text("t,ax,ay,az\n0,0,0,1\n0.01,0,zero,1\n0.02,0,0,1\n")
+    assert main(["calibrate", str(path)]) == 2
+    assert "line 3" in capsys.readouterr().err
+
+
+def test_export_option_writes_the_c_header(session, tmp_path):
+    header = tmp_path / "cal.h"
+    assert main(["calibrate", str(session[0]), "--export", f"header:{header}"]) == 0
+    assert "static const float" in header.read_text()
+
+
+def test_apply_writes_calibrated_samples_whose_norm_at_rest_is_one_g(session, tmp_path):
+    path, truth = session
+    cal = tmp_path / "cal.json"
+    out = tmp_path / "calibrated.csv"
+    assert main(["calibrate", str(path), "--out", str(cal)]) == 0
+    assert main(["apply", str(cal), str(path), "--out", str(out)]) == 0
+    rec = read_session(out)
+    a, b = truth.rests[0]
+    assert np.linalg.norm(rec.acc[a:b].mean(axis=0)) == pytest.approx(1.0, abs=2e-3)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # the reader also warns that the option contradicts the file
+def test_apply_refuses_samples_in_other_units_than_the_calibration(session, tmp_path, capsys):
+    path, _ = session
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(path), "--out", str(cal)]) == 0
+    assert main(["apply", str(cal), str(path), "--units", "m/s^2", "--out", str(tmp_path / "o.csv")]) == 2
+    assert "expects g" in capsys.readouterr().err
+
+
+def test_output_in_m_per_s2_uses_the_gravity_from_latitude(session, tmp_path):
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(session[0]), "--output-units", "m/s^2", "--latitude", "45", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["output_units"] == "m/s^2"
+    assert d["gravity"] == pytest.approx(9.80620, abs=1e-4)
