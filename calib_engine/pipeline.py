@@ -63,6 +63,33 @@ def _rough_directions(means: np.ndarray, input_scale: float | None, nominal_offs
     return quality.unit(means - centre)
 
 
+def ready(
+    poses: list[Pose],
+    input_units: str = "g",
+    lsb_per_g: float | None = None,
+    gravity: float = STANDARD_GRAVITY,
+    nominal_offset=None,
+    min_poses: int = 12,
+) -> tuple[bool, str]:
+    """(True, why) when these rests would pass ``calibrate_poses``'s identifiability checks and
+    number at least ``min_poses``; else (False, what is missing and what pose to add).
+
+    The live recorders stop on this, so "enough rests" means exactly what the solve will accept.
+    """
+    used = [p for p in poses if p.enabled]
+    if not used:
+        return False, f"no rests yet (need {min_poses}, well spread)"
+    means, _ = stack(used)
+    directions = _rough_directions(means, _input_scale(input_units, lsb_per_g, gravity), nominal_offset)
+    try:
+        info = quality.check_identifiable(directions)
+    except CalibrationError as e:
+        return False, str(e)
+    if len(used) < min_poses:
+        return False, f"{len(used)} rests, {info['distinct_directions']} distinct directions: need {min_poses}"
+    return True, f"{len(used)} rests, {info['distinct_directions']} distinct directions, well spread"
+
+
 def calibrate_poses(
     poses: list[Pose],
     input_units: str = "g",

@@ -103,21 +103,13 @@ def record_live(
 
 
 
-def enough_poses(poses, min_poses: int = 12) -> tuple[bool, str]:
+def enough_poses(poses, min_poses: int = 12, units: str = "g", lsb_per_g: float | None = None) -> tuple[bool, str]:
     """(True, why) when ``poses`` are enough for the 9-parameter fit: at least ``min_poses``
-    rests (imu_tk asks for 12) whose directions leave nothing undetermined
-    (``calib_engine.coverage.analyse_directions``); else (False, what is still missing)."""
-    from calib_engine.coverage import analyse_directions
+    rests (imu_tk asks for 12) that pass the same identifiability checks as the solve
+    (``calib_engine.pipeline.ready``); else (False, what is still missing)."""
+    from calib_engine.pipeline import ready
 
-    if not poses:
-        return False, f"no rests yet (need {min_poses}, well spread)"
-    means = np.array([p.mean for p in poses], float)
-    analysis = analyse_directions(means)
-    if analysis.problems:
-        return False, analysis.problems[0]
-    if len(poses) < min_poses:
-        return False, f"{len(poses)} rests, {analysis.distinct} distinct: need {min_poses}"
-    return True, f"{len(poses)} rests, {analysis.distinct} distinct directions, well spread"
+    return ready(poses, units, lsb_per_g, min_poses=min_poses)
 
 
 def record_until_calibratable(
@@ -175,7 +167,7 @@ def record_until_calibratable(
                 pending.clear()
         else:
             poses.extend(detector.feed(batch.t, batch.acc))
-        ok, why = enough_poses(poses, min_poses)
+        ok, why = enough_poses(poses, min_poses, batch.units, batch.lsb_per_g)
         state["why"] = why
         if time.monotonic() >= next_line[0]:
             st = stream.stats()

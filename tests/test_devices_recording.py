@@ -89,10 +89,11 @@ def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
     from calib_engine.session_io import write_session
     from calib_engine.simulate import mpu6050, simulate_recording
 
-    rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=24)
+    rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=40)
     write_session(tmp_path / "long.csv", rec)
     lines = []
-    got = record_until_calibratable(f"replay://{tmp_path}/long.csv?speed=max", out=tmp_path / "live.csv",
+    # paced (not speed=max), so the reader cannot hand over the whole file before the check runs
+    got = record_until_calibratable(f"replay://{tmp_path}/long.csv?speed=100", out=tmp_path / "live.csv",
                                     progress=lines.append)
     assert 0 < len(got) < len(rec)  # stopped before the end: enough rests were seen
     assert lines[-1].startswith("enough rests")

@@ -135,3 +135,14 @@ def test_counts_of_unknown_scale_skip_the_scale_gate_and_say_nothing_false(rng):
     names = {c["name"] for c in cal.quality["checks"]}
     assert "scale_error" not in names
     assert cal.passed
+
+
+def test_ready_is_false_until_the_rests_pass_the_same_checks_as_the_solve(rng):
+    from calib_engine.pipeline import ready
+
+    d = spread_directions(30, rng)
+    upper = poses_for(d[d[:, 2] > 0.1], rng)
+    ok, why = ready(upper)
+    assert not ok and "hemisphere" in why
+    ok, why = ready(poses_for(d, rng))
+    assert ok and "30 rests" in why
