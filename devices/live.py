@@ -132,9 +132,17 @@ def record_until_calibratable(
     from calib_engine.detection import OnlineDetector
     from calib_engine.session_io import SessionWriter
 
+    tty = sys.stderr.isatty()
+    own_progress = progress is None
     if progress is None:
+
         def progress(line: str) -> None:
-            print(line, file=sys.stderr, flush=True)
+            # one self-overwriting line on a terminal; whole lines to a log
+            first = line.splitlines()[0] if line else ""
+            if tty:
+                print("\r" + first[:150].ljust(150), end="", file=sys.stderr, flush=True)
+            else:
+                print(first, file=sys.stderr, flush=True)
     if on_event is None:
         def on_event(ev: StreamEvent) -> None:
             if ev.kind in ("disconnected", "connected", "reconnecting", "error", "warning"):
@@ -189,6 +197,8 @@ def record_until_calibratable(
         raise DeviceError(f"could not open {source}")
     stream = holder[0]
     progress(("enough rests: " if state["done"] else "recording ended: ") + state["why"])
+    if own_progress and tty:
+        print(file=sys.stderr)  # end the self-overwriting line
     allb = Samples.concat(batches)
     meta = {k: str(v) for k, v in stream.metadata().items()}
     return Recording(allb.t, allb.acc.reshape(-1, 3), units=stream.units or "g", lsb_per_g=stream.lsb_per_g,
