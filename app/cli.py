@@ -13,6 +13,7 @@ import warnings
 from importlib import metadata
 
 from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, InputError
+from devices.errors import DeviceError
 
 # Subcommand modules, in the order their commands appear in --help.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -67,6 +68,11 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"accelcal: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except DeviceError as e:
+        from app.cli_devices import _device_error_text
+
+        print(f"accelcal: {_device_error_text(e)}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("accelcal: interrupted", file=sys.stderr)
         return 130

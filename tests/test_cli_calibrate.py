@@ -102,3 +102,9 @@ def test_output_in_m_per_s2_uses_the_gravity_from_latitude(session, tmp_path):
     d = json.loads(out.read_text())
     assert d["output_units"] == "m/s^2"
     assert d["gravity"] == pytest.approx(9.80620, abs=1e-4)
+
+
+def test_a_device_that_cannot_be_opened_exits_1_with_advice_not_a_traceback(tmp_path, capsys):
+    assert main(["calibrate", f"serial://{tmp_path}/ttyNOPE"]) == 1
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "what to do" in err and "Traceback" not in err
