@@ -21,6 +21,7 @@ import numpy as np
 from .ring import SampleRing
 
 POLL_S = 0.005
+RATE_PROBE_S = 1.0  # samples looked at before the detector is built for the measured rate
 CURSOR_SAMPLES = 0.25  # seconds of samples averaged for the live gravity cursor
 
 
@@ -40,14 +41,21 @@ class Acquisition:
     """Pull ``stream`` into ``ring``, ``writer`` and ``detector`` on a background thread.
 
     ``stream``: ``start()``, ``stop()``, ``read_new() -> (t (n,), acc (n, 3), temp (n,))``.
-    ``detector``: ``feed(t, acc) -> list[Pose]`` (and optionally ``still_since``), or None.
+    ``detector``: ``feed(t, acc) -> list[Pose]`` (and optionally ``still_since``), or None; or
+    ``detector_factory(rate_hz)`` to build it once ``RATE_PROBE_S`` of samples have shown the
+    device's real rate (a serial board's rate is not known before it streams).
     ``writer``: ``write(t, acc, temp)`` / ``close()``, or None (no session file).
     """
 
-    def __init__(self, stream, ring: SampleRing, detector=None, writer=None, on_pose=None):
+    def __init__(self, stream, ring: SampleRing, detector=None, writer=None, on_pose=None,
+                 detector_factory=None, stream_started: bool = False):
         self.stream = stream
         self.ring = ring
         self.detector = detector
+        self.detector_factory = detector_factory
+        self._stream_started = stream_started
+        self._probe: list[tuple[np.ndarray, np.ndarray]] = []
+        self.rate_hz: float | None = None
         self.writer = writer
         self.on_pose = on_pose
         self.poses: queue.SimpleQueue = queue.SimpleQueue()
@@ -63,7 +71,8 @@ class Acquisition:
 
     # -- life cycle ----------------------------------------------------------------------------
     def start(self) -> None:
-        self.stream.start()
+        if not self._stream_started:
+            self.stream.start()
         self._thread = threading.Thread(target=self._run, name="accelcal-acquisition", daemon=True)
         self._thread.start()
 
@@ -123,6 +132,14 @@ class Acquisition:
         with self._lock:
             self._cursor = acc[-k:].mean(axis=0)
             self._cursor_n = min(k, n)
+        if self.detector is None and self.detector_factory is not None:
+            self._probe.append((t, acc))
+            tt = np.concatenate([b[0] for b in self._probe])
+            if len(tt) >= 20 and tt[-1] - tt[0] >= RATE_PROBE_S:
+                self.rate_hz = (len(tt) - 1) / (tt[-1] - tt[0])
+                self.detector = self.detector_factory(self.rate_hz)
+                t, acc = tt, np.concatenate([b[1] for b in self._probe])
+                self._probe = []
         if self.detector is not None:
             for pose in self.detector.feed(t, acc):
                 self.stats.poses += 1

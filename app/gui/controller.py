@@ -99,9 +99,15 @@ class SessionController(QtCore.QObject):
             self.message.emit("error", f"Could not open {url}: {e}")
             self.statusChanged.emit(f"not connected — {e}")
             return False
-        units = getattr(stream, "units", options.get("units", "g")) or "g"
+        try:
+            stream.start()  # opens the device: its units and format are known from here on
+        except Exception as e:
+            self.message.emit("error", f"Could not open {url}: {e}")
+            self.statusChanged.emit(f"not connected — {e}")
+            return False
+        units = getattr(stream, "units", None) or options.get("units", "g") or "g"
         lsb = getattr(stream, "lsb_per_g", None) or (options.get("lsb_per_g") if units == "counts" else None)
-        rate = float(getattr(stream, "nominal_rate_hz", 0) or 200.0)
+        rate = float(getattr(stream, "nominal_rate_hz", 0) or 0) or 200.0
         is_replay = url.startswith("replay:")
         writer = path = None
         if record and not is_replay:
@@ -111,14 +117,15 @@ class SessionController(QtCore.QObject):
                 self.message.emit("warning", f"This session is not being recorded: {e}")
         self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
         self.poses = []
+        self.outcomes = []
         self.recording = None
         self._units, self._lsb, self._gravity = units, lsb, self.backend.gravity
-        self.outcomes = []
-        detector = self.backend.make_detector(rate, units, lsb)
-        acq = Acquisition(stream, self.ring, detector=detector, writer=writer)
+        acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
+                          detector_factory=lambda r, u=units, b=lsb: self.backend.make_detector(r, u, b))
         try:
             acq.start()
         except Exception as e:
+            stream.stop()
             if writer is not None:
                 writer.close()
             self.message.emit("error", f"Could not start {url}: {e}")
@@ -231,7 +238,7 @@ class SessionController(QtCore.QObject):
         parts.append(f"{conn.acquisition.stats.samples:,} samples")
         parts.append(f"{rej} lines rejected")
         if conn.session_path:
-            parts.append(f"recording to {conn.session_path}")
+            parts.append(f"recording to {_short_path(conn.session_path)}")
         return " · ".join(parts)
 
     # -- poses, coverage, guidance -------------------------------------------------------------
@@ -357,6 +364,14 @@ class SessionController(QtCore.QObject):
             return False
         board.set_tour(on)
         return True
+
+
+def _short_path(path: str) -> str:
+    """``path`` with the home folder written as ~ (status lines are read, not pasted)."""
+    import os
+
+    home = os.path.expanduser("~")
+    return "~" + path[len(home):] if home and home != "/" and path.startswith(home + os.sep) else path
 
 
 def _copy_pose(p):

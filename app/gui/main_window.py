@@ -258,8 +258,8 @@ class MainWindow(QtWidgets.QMainWindow):
         conn = c.connection
         still = None if conn is None else conn.acquisition.still_since
         rests = [(p.t_start, p.t_end) for p in c.poses]
-        if conn is not None:
-            self.plot.rate_hz = conn.rate_hz
+        if conn is not None:  # samples per second of the device's own time axis (what x spans)
+            self.plot.rate_hz = conn.acquisition.rate_hz or conn.rate_hz
         self.plot.refresh(c.ring, rests, still)
         self.coverage.show_cursor(c.cursor_direction())
         if conn is not None:

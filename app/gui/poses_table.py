@@ -56,6 +56,7 @@ class PosesTable(QtWidgets.QWidget):
         lay.setContentsMargins(4, 4, 4, 4)
         lay.addLayout(bar)
         lay.addWidget(self.table, 1)
+        self._shown: list[tuple] = []  # what each row shows, to skip unchanged rows
         QtGui.QShortcut(QtGui.QKeySequence.Delete, self.table, activated=lambda: self._set_selected(False))
 
     def _set_selected(self, enabled: bool) -> None:
@@ -87,6 +88,9 @@ class PosesTable(QtWidgets.QWidget):
                 "" if res is None or not np.isfinite(res) else f"{res * unit_scale:+.2f} {residual_unit}",
                 "yes" if p.enabled else "removed",
             )
+            key = (cells, p.enabled)
+            if r < len(self._shown) and self._shown[r] == key:
+                continue  # unchanged row: a long session re-draws only what changed
             for c, text in enumerate(cells):
                 item = self.table.item(r, c)
                 if item is None:
@@ -96,6 +100,11 @@ class PosesTable(QtWidgets.QWidget):
                 if c in (0, 1, 2, 3, 5):
                     item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
                 item.setForeground(grey if not p.enabled else self.palette().color(QtGui.QPalette.Text))
+            if r < len(self._shown):
+                self._shown[r] = key
+            else:
+                self._shown.append(key)
+        del self._shown[len(poses):]
         used = sum(1 for p in poses if p.enabled)
         self.summary.setText(f"{used} used, {len(poses) - used} removed" if poses else "no poses yet")
         if grew:  # follow new rests, but never yank the view while the user reads old ones

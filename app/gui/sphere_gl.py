@@ -29,7 +29,7 @@ class SphereView(gl.GLViewWidget):
         super().__init__(parent)
         self.geometry = geometry
         self.setBackgroundColor(self.palette().color(QtGui.QPalette.Base))  # light or dark theme
-        self.setCameraPosition(distance=3.6, elevation=24, azimuth=40)
+        self.setCameraPosition(distance=3.1, elevation=24, azimuth=40)
         self.setMinimumSize(200, 200)
         md = gl.MeshData.sphere(rows=MESH_ROWS, cols=MESH_COLS, radius=1.0)
         verts, faces = md.vertexes(), md.faces()
@@ -56,7 +56,11 @@ class SphereView(gl.GLViewWidget):
             axis_line = gl.GLLinePlotItem(pos=np.array([np.zeros(3), tip]), color=colour, width=3, antialias=True)
             axis_line.setGLOptions("opaque")
             self.addItem(axis_line)
-            self.addItem(gl.GLTextItem(pos=tip * 1.06, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour)))
+            font = QtGui.QFont()
+            font.setBold(True)
+            # 'translucent', not the default 'additive': added to a light background it vanishes
+            self.addItem(gl.GLTextItem(pos=tip * 1.08, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour),
+                                       font=font, glOptions="translucent"))
         self.rests = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=9, color=sc.REST_MARKER, pxMode=True)
         self.rests.setGLOptions("translucent")
         self.addItem(self.rests)
