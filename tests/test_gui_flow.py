@@ -247,3 +247,27 @@ def test_a_paused_plot_freezes_on_the_whole_ring_for_scrolling(qtbot, window):
     assert window.plot.plot.getPlotItem().getViewBox().state["mouseEnabled"][0]
     window.plot.set_paused(False)
     qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=3000)
+
+
+def test_the_device_layers_simulated_board_streams_and_can_be_turned(qtbot, window):
+    assert window.connect_device("sim://?seed=2&rate=500", window.device_panel.options())
+    c = window.controller
+    qtbot.waitUntil(lambda: c.connection.acquisition.stats.samples > 300, timeout=5000)
+    assert type(c.connection.stream).__name__ == "DeviceStream"  # devices.stream.SampleStream underneath
+    assert c.sim_board() is not None and c.point_board(np.array([0.0, 0.0, -1.0]))
+    qtbot.waitUntil(lambda: c.cursor_direction() is not None and c.cursor_direction()[2] < -0.9, timeout=8000)
+    qtbot.waitUntil(lambda: " Hz" in c.status_text(), timeout=3000)
+
+
+def test_save_to_history_stores_the_calibration_under_its_device(qtbot, window, tmp_path):
+    window.controller.backend.history_root = tmp_path / "history"
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
+    window.controller.disconnect_device()
+    assert solve_and_wait(qtbot, window, "gnls")[0].ok
+    window.export_panel.history_button.click()
+    saved = list((tmp_path / "history").rglob("*.json"))
+    assert len(saved) == 1 and "Saved to the device history" in window.messages.label.text()
+    from calib_engine.calibration import Calibration
+
+    assert Calibration.load(saved[0]).device["id"] == "sim"

@@ -45,6 +45,7 @@ class Backend:
     detector_config: object | None = None
     gravity: float = STANDARD_GRAVITY
     device: dict = field(default_factory=dict)
+    history_root: Path | None = None  # None: calib_engine.history's default ($ACCELCAL_HISTORY, ...)
 
     # -- devices -------------------------------------------------------------------------------
     def discover(self) -> list[tuple[str, str]]:
@@ -123,8 +124,8 @@ class Backend:
         return suggestion, predicted
 
     # -- solving (runs in the worker thread) ----------------------------------------------------
-    def options(self, method: str, model: str = "symmetric") -> CalibrateOptions:
-        kw = {"solver": method, "model": model, "device": dict(self.device)}
+    def options(self, method: str, model: str = "symmetric", device: dict | None = None) -> CalibrateOptions:
+        kw = {"solver": method, "model": model, "device": {**(device or {}), **self.device}}
         if self.gates is not None:
             kw["gates"] = self.gates
         if self.detector_config is not None:
@@ -132,14 +133,14 @@ class Backend:
         return CalibrateOptions(**kw)
 
     def solve(self, method: str, poses: list, units: str, lsb_per_g: float | None, model: str = "symmetric",
-              gravity: float | None = None, recording=None) -> SolveOutcome:
+              gravity: float | None = None, recording=None, device: dict | None = None) -> SolveOutcome:
         """Calibrate ``poses`` with one solver through the same pipeline as ``accelcal calibrate``.
 
         Poses of a session file with none removed are solved by ``calibrate_recording`` on
         that file itself, so the window and the command give the same calibration, byte for byte.
         """
         index = [i for i, p in enumerate(poses) if p.enabled]
-        opts = self.options(method, model)
+        opts = self.options(method, model, None if recording is not None else device)
         if recording is not None and len(index) == len(poses):
             cal = calibrate_recording(recording, opts)
         else:
@@ -164,9 +165,9 @@ class Backend:
 
     def save_history(self, cal) -> str | None:
         """Add ``cal`` to its device's history; returns where, or None when there is no history store."""
-        from calib_engine import history
+        from calib_engine.history import History
 
-        return str(history.add(cal))
+        return str(History(self.history_root).add(cal))
 
 
 def stamp() -> str:

@@ -70,6 +70,7 @@ class SessionController(QtCore.QObject):
         self.predicted = None
         self.last_session_path: str | None = None
         self.recording = None  # the Recording when the poses came from a session file
+        self.device: dict = {}  # what the calibration file's "device" says (the URL we read)
         self.frames = 0
         self.frame_times: list[float] = []
         self._jobs: dict[int, SolveJob] = {}
@@ -120,6 +121,9 @@ class SessionController(QtCore.QObject):
         self.outcomes = []
         self.recording = None
         self._units, self._lsb, self._gravity = units, lsb, self.backend.gravity
+        from .device_source import device_name
+
+        self.device = {"id": device_name(url), "url": url}
         acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
                           detector_factory=lambda r, u=units, b=lsb: self.backend.make_detector(r, u, b))
         try:
@@ -306,7 +310,7 @@ class SessionController(QtCore.QObject):
         poses = [_copy_pose(p) for p in self.poses]  # the worker gets its own copies
         job_id = next(self._job_ids)
         job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model,
-                       gravity=info["gravity"], recording=self.recording)
+                       gravity=info["gravity"], recording=self.recording, device=dict(self.device))
         job.signals.finished.connect(self._on_solved)
         self._jobs[job_id] = job
         self.solveStarted.emit(list(methods))

@@ -222,5 +222,14 @@ def sim_control(stream):
     return getattr(stream, "control", None)
 
 
+def device_name(url: str) -> str:
+    """A device id from its URL: 'serial:/dev/ttyUSB0', 'hid:1209:a5ca', 'sim' (no options)."""
+    parts = urlsplit(url)
+    if not parts.scheme:
+        return f"serial:{url}"
+    target = parts.netloc + parts.path
+    return f"{parts.scheme}:{target}" if target.strip("/") else parts.scheme
+
+
 def replay_url(path: str, speed: float) -> str:
     return f"replay://{quote(str(path))}?speed={'max' if speed <= 0 else f'{speed:g}'}"
