@@ -15,8 +15,9 @@ def register(subparsers) -> None:
                    help="connect to the simulated board following its automatic tour, and solve as rests come in")
     p.add_argument("--url", help="connect to this device URL at start (e.g. sim://?rate=200, serial:///dev/ttyUSB0)")
     p.add_argument("--session", metavar="FILE", help="open this recorded session and replay it")
-    p.add_argument("--speed", type=float, default=10.0,
-                   help="replay speed for --session / --demo (1 = real time, 0 = as fast as possible; default 10)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="time compression: replay of --session (1 = real time, 0 = as fast as possible; default 10), "
+                        "or the --demo board's tour (default 3)")
     p.add_argument("--screenshot", metavar="FILE", help="save a PNG of the window after --after seconds, then quit")
     p.add_argument("--after", type=float, default=20.0, metavar="S", help="seconds before the screenshot (default 20)")
     p.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800)")

@@ -84,13 +84,13 @@ def run_gui(args) -> int:
     window.resize(w, h)
     window.show()
     if args.demo or args.screenshot and not (args.url or args.session):
-        speed = max(args.speed, 0.1) if args.demo and args.speed != 10.0 else 3.0
+        speed = 3.0 if args.speed is None else max(args.speed, 0.1)
         window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"})
         DemoDriver(window)
     elif args.url:
         window.connect_device(args.url, window.device_panel.options())
     elif args.session:
-        window.replay_session(args.session, args.speed)
+        window.replay_session(args.session, 10.0 if args.speed is None else args.speed)
     else:
         QtCore.QTimer.singleShot(300, window.offer_recovery)
     if args.screenshot:

@@ -7,6 +7,8 @@ driver or PyOpenGL never crashes the window; the 2D map then shows the same data
 
 from __future__ import annotations
 
+import html
+
 import numpy as np
 from PySide6 import QtCore, QtWidgets
 
@@ -172,7 +174,7 @@ class CoveragePanel(QtWidgets.QWidget):
         if not predicted:
             self.predicted.setText("<i>no rests yet</i>")
             return
-        rows = []
+        rows, reasons = [], []
         for name in ("scale", "cross-axis", "bias"):
             g = predicted.get(name)
             if g is None:
@@ -182,8 +184,11 @@ class CoveragePanel(QtWidgets.QWidget):
                 txt = f"±{val:.2g} {g.unit}" if val < 0.1 else f"±{val:.3g} {g.unit}"
                 rows.append(f"<tr><td>{name}</td><td align='right'><b>{txt}</b></td></tr>")
             else:
-                rows.append(f"<tr><td>{name}</td><td style='color:#B00020'>unknown — {g.reason}</td></tr>")
-        self.predicted.setText("<table cellspacing='2'>" + "".join(rows) + "</table>")
+                rows.append(f"<tr><td>{name}</td><td style='color:#B00020'><b>unknown</b></td></tr>")
+                if g.reason and g.reason not in reasons:  # one reason often explains every group
+                    reasons.append(g.reason)
+        why = "".join(f"<p style='color:#B00020'>{html.escape(r)}</p>" for r in reasons)
+        self.predicted.setText("<table cellspacing='2'>" + "".join(rows) + "</table>" + why)
 
     def show_cursor(self, direction: np.ndarray | None) -> None:
         self._remember("set_cursor", direction)

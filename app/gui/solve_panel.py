@@ -63,6 +63,7 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.horizontalHeader().setSectionResizeMode(QtWidgets.QHeaderView.Stretch)
         self.params.verticalHeader().setSectionResizeMode(QtWidgets.QHeaderView.ResizeToContents)
         self.params.setMinimumHeight(120)
+        self.params.setHorizontalHeaderLabels(["(not solved yet)"])
 
         self.residual_plot = pg.PlotWidget()
         self.residual_plot.setBackground(None)
