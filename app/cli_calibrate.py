@@ -123,26 +123,30 @@ def _columns(text: str | None):
     return tuple(int(c) if c.lstrip("-").isdigit() else c for c in parts)
 
 
+def read_options(args: argparse.Namespace) -> dict:
+    """The keyword arguments of ``read_session`` that the reading options ask for (also used by batch)."""
+    tcol = args.time_column
+    if tcol is not None and tcol.lstrip("-").isdigit():
+        tcol = int(tcol)
+    return {
+        "columns": _columns(args.columns),
+        "time_column": tcol,
+        "units": args.units,
+        "lsb_per_g": args.lsb_per_g,
+        "gravity": gravity_from_args(args),
+        "delimiter": args.delimiter,
+        "rate_hz": args.rate,
+        "skip_rows": args.skip_rows,
+        "skip_bad_rows": args.skip_bad_rows,
+        "time_scale": args.time_scale,
+    }
+
+
 def read_recording(path: str, args: argparse.Namespace) -> Recording:
     """The recording at ``path`` read with the command's input options."""
     from calib_engine.session_io import read_session
 
-    tcol = args.time_column
-    if tcol is not None and tcol.lstrip("-").isdigit():
-        tcol = int(tcol)
-    return read_session(
-        path,
-        columns=_columns(args.columns),
-        time_column=tcol,
-        units=args.units,
-        lsb_per_g=args.lsb_per_g,
-        gravity=gravity_from_args(args),
-        delimiter=args.delimiter,
-        rate_hz=args.rate,
-        skip_rows=args.skip_rows,
-        skip_bad_rows=args.skip_bad_rows,
-        time_scale=args.time_scale,
-    )
+    return read_session(path, **read_options(args))
 
 
 def is_live(source: str) -> bool:
