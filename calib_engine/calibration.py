@@ -133,6 +133,17 @@ class Calibration:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "calibration") -> "Calibration":
+        try:
+            return cls._from_dict(d, where)
+        except CalibrationFileError:
+            raise
+        except KeyError as e:
+            raise CalibrationFileError(f"{where}: missing key {e.args[0]!r}") from e
+        except (ValueError, TypeError) as e:
+            raise CalibrationFileError(f"{where}: a value has the wrong type or shape ({e})") from e
+
+    @classmethod
+    def _from_dict(cls, d: dict, where: str) -> "Calibration":
         if not isinstance(d, dict):
             raise CalibrationFileError(f"{where}: top level must be a JSON object")
         if d.get("format") != FORMAT:
@@ -180,6 +191,8 @@ class Calibration:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             raise CalibrationFileError(f"{path}: cannot read: {e.strerror or e}") from e
+        except UnicodeDecodeError as e:
+            raise CalibrationFileError(f"{path}: not a text file (byte {e.start} is not UTF-8)") from e
         try:
             d = json.loads(text)
         except json.JSONDecodeError as e:

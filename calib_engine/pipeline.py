@@ -52,11 +52,11 @@ def _input_scale(units: str, lsb_per_g: float | None, gravity: float) -> float |
     return float(lsb_per_g) if lsb_per_g else None
 
 
-def _rough_directions(means: np.ndarray, input_scale: float | None, nominal_offset) -> np.ndarray:
+def _rough_directions(means: np.ndarray, counts: bool, nominal_offset) -> np.ndarray:
     """Gravity directions good enough to judge coverage before any fit (bias << 1 g)."""
     if nominal_offset is not None:
         centre = np.asarray(nominal_offset, float)
-    elif input_scale is None:  # counts of unknown offset: the middle of the range the rests span
+    elif counts:  # counts of unknown offset (an unsigned ADC sits at mid-scale): the middle of the rests
         centre = 0.5 * (means.max(axis=0) + means.min(axis=0))
     else:
         centre = np.zeros(3)
@@ -80,7 +80,7 @@ def ready(
     if not used:
         return False, f"no rests yet (need {min_poses}, well spread)"
     means, _ = stack(used)
-    directions = _rough_directions(means, _input_scale(input_units, lsb_per_g, gravity), nominal_offset)
+    directions = _rough_directions(means, input_units == "counts", nominal_offset)
     try:
         info = quality.check_identifiable(directions)
     except CalibrationError as e:
@@ -107,7 +107,7 @@ def calibrate_poses(
             "no rests found in the recording",
             advice="hold the sensor still for a few seconds in each orientation, then turn it",
         )
-    directions = _rough_directions(means, in_scale, opts.nominal_offset)
+    directions = _rough_directions(means, input_units == "counts", opts.nominal_offset)
     coverage = quality.check_identifiable(directions)
 
     output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")
@@ -115,35 +115,45 @@ def calibrate_poses(
     have_covs = bool(np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0))
     result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g)
     conditioning = quality.check_conditioning(result)
+    index = [i for i, p in enumerate(poses) if p.enabled]  # position in ``poses`` of each fitted rest
     flagged = quality.outliers(result)
     removed: list[int] = []
+    refit_note = ""
     if opts.refit_without_outliers and len(flagged):
-        removed = [int(i) for i in flagged]
         keep = np.setdiff1d(np.arange(len(used)), flagged)
-        quality.check_identifiable(directions[keep])
-        result = _solve_checked(means[keep], covs[keep] if have_covs else None, opts.solver, out_g, init=result.theta)
-        conditioning = quality.check_conditioning(result)
-        for i in removed:
-            used[i].enabled = False
-        flagged = np.zeros(0, dtype=int)
+        if len(keep) - quality.N_PARAMS < quality.MIN_DOF:
+            refit_note = (f"not refitted without the outlier rests: {len(keep)} rests would leave "
+                          f"{len(keep) - quality.N_PARAMS} degrees of freedom (at least {quality.MIN_DOF} needed)")
+        else:
+            coverage = quality.check_identifiable(directions[keep])
+            result = _solve_checked(means[keep], covs[keep] if have_covs else None, opts.solver, out_g,
+                                    init=result.theta)
+            conditioning = quality.check_conditioning(result)
+            removed = [index[int(i)] for i in flagged]
+            for i in removed:
+                poses[i].enabled = False
+            index = [index[int(i)] for i in keep]
+            flagged = np.zeros(0, dtype=int)
 
     checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset)
-    fitted = [p for p in used if p.enabled]
     matrix = to_symmetric(result.matrix) if opts.model == "symmetric" else to_upper(result.matrix)
     qual = {
-        "poses": len(fitted),
+        "poses": len(index),
         "rms_residual": result.rms,
         "chi2_dof": result.chi2_dof,
         "pass": all(c["pass"] for c in checks),
         "checks": checks,
+        "pose_index": index,
         "residuals": result.residuals.tolist(),
         "normalized_residuals": result.normalized_residuals.tolist() if have_covs else None,
-        "outliers": [int(i) for i in flagged],
+        "outliers": [index[int(i)] for i in flagged],
         "removed_outliers": removed,
         "rms_residual_before": _rms_before(means, in_scale, out_g, opts.nominal_offset),
         "identifiability": {**coverage, **conditioning},
         "gates": opts.gates.to_dict(),
     }
+    if refit_note:
+        qual["notes"] = [refit_note]
     return Calibration(
         matrix=matrix,
         offset=result.offset,

@@ -29,6 +29,10 @@ MAX_CONDITION = 1e10
 # A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
 MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
+N_PARAMS = 9
+# Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
+# meaningless: with K - 9 = 1 every residual is nearly zero by construction.
+MIN_DOF = 3
 
 AXES = ("X", "Y", "Z")
 
@@ -182,6 +186,8 @@ def outliers(result: SolveResult, limit: float = OUTLIER_SIGMA) -> np.ndarray:
     own robust scatter (1.4826 MAD of the normalised residuals) when that is larger, so that a
     generally rough noise model does not flag every pose.
     """
+    if len(result.residuals) - N_PARAMS < MIN_DOF:
+        return np.zeros(0, dtype=int)
     z = result.normalized_residuals if np.all(np.isfinite(result.sigma_r)) else result.residuals
     scale = max(1.4826 * float(np.median(np.abs(z - np.median(z)))), 1.0 if np.all(np.isfinite(result.sigma_r)) else 0.0)
     if scale == 0:

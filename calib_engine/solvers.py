@@ -251,9 +251,9 @@ def solve(
         inv = np.linalg.inv(normal)
     except np.linalg.LinAlgError:
         inv = np.full((N_PARAMS, N_PARAMS), np.nan)
-    if method == "gnls" and fixed_weights is None:
+    if method == "gnls" and fixed_weights is None and have_covs:
         cov_n = inv * (max(1.0, chi2_dof) if dof > 0 else 1.0)
-    else:
+    else:  # the noise level is not known a priori: estimate it from the fit's own scatter
         s2 = float(np.sum(w * r * r)) / dof if dof > 0 else float("nan")
         cov_n = inv * s2
 

@@ -1,6 +1,8 @@
 """The calibration JSON (DESIGN.md contract): round trip, versioning, atomic writes, clear errors."""
 
 import json
+import os
+import stat
 
 import numpy as np
 import pytest
@@ -88,12 +90,61 @@ def test_a_wrong_matrix_shape_is_refused(cal, tmp_path):
         Calibration.load(path)
 
 
-def test_save_replaces_atomically_and_leaves_no_temporary_file(cal, tmp_path):
+def test_save_leaves_no_temporary_file(cal, tmp_path):
+    cal.save(tmp_path / "cal.json")
+    assert [p.name for p in tmp_path.iterdir()] == ["cal.json"]
+
+
+def test_a_failed_save_leaves_the_old_file_intact(cal, tmp_path, monkeypatch):
     path = tmp_path / "cal.json"
     path.write_text("old")
-    cal.save(path)
-    assert json.loads(path.read_text())["format"] == "accelcal.calibration"
+    monkeypatch.setattr(os, "replace", lambda *a: (_ for _ in ()).throw(OSError(28, "No space left on device")))
+    with pytest.raises(OSError):
+        cal.save(path)
+    assert path.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["cal.json"]
+
+
+def test_a_new_file_gets_the_umask_mode_not_0600(cal, tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = cal.save(tmp_path / "cal.json")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+def test_replacing_a_file_keeps_its_mode(cal, tmp_path):
+    path = tmp_path / "cal.json"
+    path.write_text("old")
+    path.chmod(0o664)
+    cal.save(path)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o664
+
+
+def test_a_binary_file_is_refused_as_not_text(tmp_path):
+    path = tmp_path / "cal.json"
+    path.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(CalibrationFileError, match="not a text file"):
+        Calibration.load(path)
+
+
+def test_a_matrix_of_strings_is_refused_naming_the_problem(cal, tmp_path):
+    d = cal.to_dict()
+    d["matrix"] = [["a", "b", "c"]] * 3
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(CalibrationFileError, match="wrong type"):
+        Calibration.load(path)
+
+
+def test_a_pose_without_its_mean_is_refused_naming_the_key(cal, tmp_path):
+    d = cal.to_dict()
+    del d["poses"][0]["mean"]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(CalibrationFileError, match="'mean'"):
+        Calibration.load(path)
 
 
 def test_nan_values_are_written_as_null_not_invalid_json(cal, tmp_path):

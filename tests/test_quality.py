@@ -146,3 +146,39 @@ def test_ready_is_false_until_the_rests_pass_the_same_checks_as_the_solve(rng):
     assert not ok and "hemisphere" in why
     ok, why = ready(poses_for(d, rng))
     assert ok and "30 rests" in why
+
+
+def test_counts_with_known_lsb_but_no_nominal_offset_are_centred_before_judging_directions(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    for p in poses:
+        p.mean = p.mean * 16384 + 32768
+        p.mean_cov = p.mean_cov * 16384**2
+    cal = calibrate_poses(poses, input_units="counts", lsb_per_g=16384)
+    assert cal.quality["identifiability"]["distinct_directions"] == 20
+
+
+def test_outliers_are_not_flagged_with_fewer_than_three_degrees_of_freedom(rng):
+    poses = poses_for(spread_directions(11, rng), rng)
+    poses[5].mean = poses[5].mean * 1.02
+    cal = calibrate_poses(poses, opts=CalibrateOptions(gates=quality.Gates(min_poses=9)))
+    assert cal.quality["outliers"] == []
+
+
+def test_a_refit_that_would_leave_fewer_than_three_degrees_of_freedom_is_not_done_and_says_why(rng, monkeypatch):
+    poses = poses_for(spread_directions(12, rng), rng)
+    # with 3 degrees of freedom one bad rest smears over all residuals, so flag it by hand
+    monkeypatch.setattr(quality, "outliers", lambda result: np.array([5]))
+    cal = calibrate_poses(poses, opts=CalibrateOptions(refit_without_outliers=True))
+    assert cal.quality["outliers"] == [5] and cal.quality["removed_outliers"] == []
+    assert "degrees of freedom" in cal.quality["notes"][0]
+    assert all(p.enabled for p in cal.poses)
+
+
+def test_outlier_and_residual_indices_refer_to_the_poses_list_when_some_were_disabled(rng):
+    poses = poses_for(spread_directions(21, rng), rng)
+    poses[0].enabled = False
+    poses[6].mean = poses[6].mean * 1.02
+    cal = calibrate_poses(poses)
+    assert cal.quality["outliers"] == [6]
+    assert cal.quality["pose_index"] == list(range(1, 21))
+    assert len(cal.quality["residuals"]) == 20

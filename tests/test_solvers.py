@@ -135,10 +135,21 @@ def test_gnls_covariance_is_inflated_by_chi2_dof_when_the_fit_is_worse_than_the_
     assert np.allclose(result.sigma / honest.sigma, np.sqrt(result.chi2_dof / 25), rtol=0.05)
 
 
-def test_gnls_covariance_is_the_inverse_fisher_information_when_the_fit_matches_the_noise(rng):
+def test_gnls_covariance_is_the_uninflated_inverse_fisher_information_when_the_fit_is_better_than_the_noise(rng):
     d = spread_directions(30, rng)
     c = covs(30)
     means = draw_means(d, c / 25, rng)  # better than claimed: chi2/dof < 1, no inflation
     result = solve(means, c, method="gnls")
     assert result.chi2_dof < 0.5
     assert np.allclose(result.cov, np.linalg.inv(information_matrix(result.theta, means, c)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_without_pose_covariances_sigma_comes_from_the_fit_scatter_whatever_the_units(method, rng):
+    means_g = draw_means(spread_directions(20, rng), covs(20), rng)
+    lsb = 16384.0
+    r_g = solve(means_g, None, method=method)
+    r_counts = solve(means_g * lsb, None, method=method)
+    r_gn = solve(means_g, None, method="gn")
+    assert np.allclose(r_counts.sigma[:6] * lsb, r_g.sigma[:6], rtol=1e-6)
+    assert np.allclose(r_g.sigma, r_gn.sigma, rtol=0.05)
