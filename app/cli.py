@@ -73,6 +73,10 @@ def main(argv: list[str] | None = None) -> int:
 
         print(f"accelcal: {_device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
+    except OSError as e:  # a file or folder the command could not write or read
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"accelcal: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("accelcal: interrupted", file=sys.stderr)
         return 130

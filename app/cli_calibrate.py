@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 import sys
 from pathlib import Path
 
@@ -150,24 +152,66 @@ def read_recording(path: str, args: argparse.Namespace) -> Recording:
 
 
 def is_live(source: str) -> bool:
-    return source.startswith(LIVE_SCHEMES)
+    """A device URL, or a bare path to a character device (a serial port, DESIGN.md)."""
+    if source.startswith(LIVE_SCHEMES):
+        return True
+    try:
+        return stat.S_ISCHR(os.stat(source).st_mode)
+    except OSError:
+        return False
+
+
+def parse_exports(specs: list[str] | None) -> list[tuple[str, str]]:
+    """``FORMAT:PATH`` specs checked before any work is done, so a typo costs no recording."""
+    from calib_engine.exporters import FORMATS
+
+    out = []
+    for spec in specs or []:
+        fmt, sep, path = spec.partition(":")
+        if not sep or not path:
+            raise InputError(f"--export {spec!r}: use FORMAT:PATH, e.g. header:accel_cal.h")
+        if fmt not in FORMATS:
+            raise InputError(f"--export {spec!r}: unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
+        out.append((fmt, path))
+    return out
+
+
+def _pose_means_calibration(args: argparse.Namespace, opts: CalibrateOptions):
+    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets."""
+    from calib_engine.pipeline import calibrate_poses
+    from calib_engine.poses import poses_from_means
+    from calib_engine.recording import STANDARD_GRAVITY
+    from calib_engine.session_io import read_pose_means
+
+    means = read_pose_means(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
+                            skip_rows=args.skip_rows)
+    units = args.units if args.units not in (None, "auto") else "g"
+    gravity = gravity_from_args(args) or STANDARD_GRAVITY
+    cal = calibrate_poses(poses_from_means(means), input_units=units, lsb_per_g=args.lsb_per_g,
+                          gravity=gravity, opts=opts)
+    cal.extra["input"] = "pose means (no per-rest noise: every rest weighted alike)"
+    return cal
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
     opts = options_from_args(args)
-    if is_live(args.session):
+    exports = parse_exports(args.export)
+    live = is_live(args.session)
+    if live:
         from devices.live import record_until_calibratable
 
+        if args.record_to and Path(args.record_to).exists() and not args.overwrite:
+            raise InputError(f"--record-to {args.record_to}: the file exists (pass --overwrite to replace it)")
         rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
                                         min_poses=opts.gates.min_poses)
+    elif not Path(args.session).exists():
+        raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
+    if args.means:
+        cal = _pose_means_calibration(args, opts)
     else:
-        if not Path(args.session).exists():
-            raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
-        rec = read_recording(args.session, args)
-    if args.gravity is None and args.latitude is None and rec.units != "m/s^2" and opts.output_units == "m/s^2":
-        print(f"note: using gravity {rec.gravity} m/s^2 (pass --gravity or --latitude for your site)", file=sys.stderr)
-    cal = calibrate_recording(rec, opts)
-    with_provenance(cal, device=args.device, session=None if is_live(args.session) else args.session)
+        rec = rec if live else read_recording(args.session, args)
+        cal = calibrate_recording(rec, opts)
+    with_provenance(cal, device=args.device, session=None if live else args.session)
     print(format_summary(cal))
     if args.out:
         cal.save(args.out)
@@ -175,21 +219,29 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.history is not None:
         stored = History(args.history or None).add(cal)
         print(f"stored in the device history: {stored}")
-    for spec in args.export or []:
-        fmt, sep, path = spec.partition(":")
-        if not sep or not path:
-            raise InputError(f"--export {spec!r}: use FORMAT:PATH, e.g. header:accel_cal.h")
-        from calib_engine.exporters import export
+    from calib_engine.exporters import export
 
+    for fmt, path in exports:
         for warning in export(cal, fmt, path) or []:
             print(f"warning: {warning}", file=sys.stderr)
         print(f"wrote {path} ({fmt})")
     return EXIT_OK if cal.passed else EXIT_GATE
 
 
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def run_apply(args: argparse.Namespace) -> int:
     from calib_engine.session_io import write_session
 
+    if _same_file(args.session, args.out):
+        raise InputError(f"--out {args.out} is the raw session itself: write the calibrated samples to another file")
+    if Path(args.out).exists() and not args.overwrite:
+        raise InputError(f"--out {args.out}: the file exists (pass --overwrite to replace it)")
     try:
         cal = Calibration.load(args.calibration)
     except CalibrationFileError as e:
@@ -206,6 +258,7 @@ def run_apply(args: argparse.Namespace) -> int:
         units=cal.output_units,
         gravity=rec.gravity,
         temp=rec.temp,
+        columns=rec.columns,
         metadata={**rec.metadata, "units": cal.output_units, "calibration": str(args.calibration),
                   "calibrated_from": str(args.session)},
     )
@@ -225,6 +278,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--export", action="append", metavar="FORMAT:PATH", help="also export, e.g. header:cal.h (repeatable)")
     p.add_argument("--duration", type=float, help="live only: stop recording after this many seconds")
     p.add_argument("--record-to", help="live only: keep the recording in this session file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --record-to file")
+    p.add_argument("--means", action="store_true",
+                   help="SESSION is a table of pose means (one rest per row, e.g. a published pose set), not samples")
     p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
                    help="also store the calibration in the device history (default folder: $ACCELCAL_HISTORY or XDG data)")
@@ -236,5 +292,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     a.add_argument("calibration", help="calibration JSON")
     a.add_argument("session", help="session file with raw samples")
     a.add_argument("--out", required=True, help="calibrated session file to write")
+    a.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     add_input_options(a)
     a.set_defaults(func=run_apply)

@@ -195,11 +195,28 @@ def outliers(result: SolveResult, limit: float = OUTLIER_SIGMA) -> np.ndarray:
     return np.flatnonzero(np.abs(z) > limit * scale)
 
 
+# How each gate's value and limit read to a person: (factor, unit) applied to the stored numbers
+# (fractions and g), which stay in those base units in the file.
+GATE_DISPLAY: dict[str, tuple[float, str]] = {
+    "poses": (1.0, ""),
+    "scale_error": (100.0, "%"),
+    "cross_axis": (100.0, "%"),
+    "bias": (1000.0, "mg"),
+    "rms_residual": (1000.0, "mg"),
+    "sigma_scale": (100.0, "%"),
+    "sigma_bias": (1000.0, "mg"),
+    "chi2_dof": (1.0, ""),
+}
+
+
 def _check(name: str, value: float, limit: float, ok: bool, reason: str, advice: str) -> dict:
+    factor, unit = GATE_DISPLAY[name]
     return {
         "name": name,
         "value": float(value),
         "limit": float(limit),
+        "unit": unit,
+        "display": f"{value * factor:.4g}{' ' + unit if unit else ''} (limit {limit * factor:.4g}{' ' + unit if unit else ''})",
         "pass": bool(ok),
         "reason": "" if ok else reason,
         "advice": "" if ok else advice,
@@ -236,8 +253,12 @@ def evaluate_gates(
                              "check the input units / lsb_per_g, or the part is damaged"))
     cross = np.array([s[0, 1] / np.sqrt(diag[0] * diag[1]), s[0, 2] / np.sqrt(diag[0] * diag[2]), s[1, 2] / np.sqrt(diag[1] * diag[2])])
     worst = int(np.argmax(np.abs(cross)))
+    cross_sigma = result.sigma[3 + worst] / np.sqrt(diag[[0, 0, 1]][worst] * diag[[1, 2, 2]][worst])
+    poorly_known = cross_sigma > abs(cross[worst]) / 3
     checks.append(_check("cross_axis", abs(cross[worst]), gates.max_cross_axis, abs(cross[worst]) <= gates.max_cross_axis,
-                         f"cross-axis term {PARAM_NAMES[3 + worst]} is {100 * cross[worst]:.2f} % of the scale",
+                         f"cross-axis term {PARAM_NAMES[3 + worst]} is {100 * cross[worst]:.2f} % of the scale"
+                         + (f" +- {100 * cross_sigma:.2f} %: poorly determined" if poorly_known else ""),
+                         "add rests tilted between the axes to pin it down" if poorly_known else
                          "check that the sensor is mounted square and the axes are wired as declared"))
     bias_g = np.abs(s @ (b - off)) / output_g
     worst = int(np.argmax(bias_g))

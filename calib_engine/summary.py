@@ -16,6 +16,17 @@ def _pm(value: float, sigma: float | None) -> str:
     return f"{value: .8g} +- {sigma:.2g}"
 
 
+def _rest(cal: Calibration, q: dict, i: int) -> str:
+    """'rest 6 (t 31.2-34.0 s, 4.8 sigma)' for the pose at index i of cal.poses (numbered from 1)."""
+    p = cal.poses[i]
+    text = f"rest {i + 1} (t {p.t_start:.1f}-{p.t_end:.1f} s"
+    z = q.get("normalized_residuals")
+    index = q.get("pose_index", [])
+    if z and i in index:
+        text += f", {abs(z[index.index(i)]):.1f} sigma"
+    return text + ")"
+
+
 def format_summary(cal: Calibration) -> str:
     """Multi-line human summary of a calibration and its quality."""
     q = cal.quality
@@ -57,14 +68,17 @@ def format_summary(cal: Calibration) -> str:
     if chi2 is not None and np.isfinite(chi2):
         lines.append(f"chi2/dof: {chi2:.3g}")
     if q.get("outliers"):
-        lines.append(f"outlier rests (|residual| > 4 sigma): {', '.join(str(i) for i in q['outliers'])}"
-                     " — rerun with --refit-without-outliers to drop them")
+        lines.append("outlier rests (|residual| > 4 sigma): " + "; ".join(_rest(cal, q, i) for i in q["outliers"])
+                     + " — rerun with --refit-without-outliers to drop them")
     if q.get("removed_outliers"):
-        lines.append(f"removed outlier rests: {', '.join(str(i) for i in q['removed_outliers'])}")
+        lines.append("removed outlier rests: " + "; ".join(_rest(cal, q, i) for i in q["removed_outliers"]))
+    for note in q.get("notes", []):
+        lines.append(f"note: {note}")
     lines.append("quality gates:")
     for c in q.get("checks", []):
         mark = "pass" if c["pass"] else "FAIL"
-        text = f"  [{mark}] {c['name']}: {c['value']:.4g} (limit {c['limit']:.4g})"
+        shown = c.get("display") or f"{c['value']:.4g} (limit {c['limit']:.4g})"
+        text = f"  [{mark}] {c['name']}: {shown}"
         if not c["pass"]:
             text += f": {c['reason']}; {c['advice']}"
         lines.append(text)

@@ -108,3 +108,58 @@ def test_a_device_that_cannot_be_opened_exits_1_with_advice_not_a_traceback(tmp_
     assert main(["calibrate", f"serial://{tmp_path}/ttyNOPE"]) == 1
     err = capsys.readouterr().err
     assert "does not exist" in err and "what to do" in err and "Traceback" not in err
+
+
+def test_apply_refuses_to_overwrite_the_raw_session(session, tmp_path, capsys):
+    path, _ = session
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(path), "--out", str(cal)]) == 0
+    before = path.read_bytes()
+    assert main(["apply", str(cal), str(path), "--out", str(path)]) == 2
+    assert "raw session itself" in capsys.readouterr().err
+    assert path.read_bytes() == before
+
+
+def test_apply_refuses_an_existing_output_unless_told_to_overwrite(session, tmp_path):
+    path, _ = session
+    cal, out = tmp_path / "cal.json", tmp_path / "out.csv"
+    out.write_text("keep me")
+    assert main(["calibrate", str(path), "--out", str(cal)]) == 0
+    assert main(["apply", str(cal), str(path), "--out", str(out)]) == 2
+    assert out.read_text() == "keep me"
+    assert main(["apply", str(cal), str(path), "--out", str(out), "--overwrite"]) == 0
+
+
+def test_apply_keeps_the_extra_columns_of_the_session(tmp_path):
+    rec, _ = simulate_recording(mpu6050(), rate_hz=100, n_poses=16, seed=5)
+    rec.columns["gx"] = np.arange(len(rec), dtype=float)
+    raw, cal, out = tmp_path / "raw.csv", tmp_path / "cal.json", tmp_path / "out.csv"
+    write_session(raw, rec)
+    assert main(["calibrate", str(raw), "--out", str(cal)]) == 0
+    assert main(["apply", str(cal), str(raw), "--out", str(out)]) == 0
+    assert np.array_equal(read_session(out).columns["gx"], rec.columns["gx"])
+
+
+def test_an_unknown_export_format_is_refused_before_any_work(session, tmp_path, capsys):
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(session[0]), "--out", str(out), "--export", "matlab:x.m"]) == 2
+    assert "unknown format 'matlab'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_pose_means_table_calibrates_with_means(realdata, capsys):
+    assert main(["calibrate", str(realdata / "hassan2020/innalabs_24pose_means_g.csv"), "--means", "--solver", "lm",
+                 "--min-poses", "12"]) in (0, 3)
+    out = capsys.readouterr().out
+    assert "rests found: 24" in out and "sx =  1.0075165" in out
+
+
+def test_a_character_device_path_is_treated_as_a_serial_port():
+    from app.cli_calibrate import is_live
+
+    assert is_live("/dev/null") and not is_live(__file__) and is_live("sim://?seed=1")
+
+
+def test_an_unwritable_output_is_exit_1_naming_the_path(session, tmp_path, capsys):
+    assert main(["calibrate", str(session[0]), "--out", "/proc/nope/cal.json"]) == 1
+    assert "/proc/nope" in capsys.readouterr().err
