@@ -17,7 +17,7 @@ from pathlib import Path
 
 from calib_engine.errors import InputError
 
-from .cli_calibrate import _columns, add_input_options, add_solve_options, gravity_from_args, is_live, options_from_args
+from .cli_calibrate import add_input_options, add_solve_options, is_live, options_from_args, read_options
 
 
 def record_live(url: str, duration: float | None = None, out: str | None = None):
@@ -42,14 +42,6 @@ def record_live(url: str, duration: float | None = None, out: str | None = None)
     return record_until_calibratable(url, duration=duration, out=out, progress=progress)
 
 
-def read_options_from_args(args: argparse.Namespace) -> dict:
-    tcol = args.time_column
-    if tcol is not None and tcol.lstrip("-").isdigit():
-        tcol = int(tcol)
-    return {"columns": _columns(args.columns), "time_column": tcol, "units": args.units, "lsb_per_g": args.lsb_per_g,
-            "gravity": gravity_from_args(args), "delimiter": args.delimiter, "rate_hz": args.rate}
-
-
 def build_jobs(args: argparse.Namespace) -> list:
     from calib_engine.batch import BatchJob, expand_inputs
     from calib_engine.exporters import FORMATS
@@ -58,7 +50,7 @@ def build_jobs(args: argparse.Namespace) -> list:
         if fmt not in FORMATS:
             raise InputError(f"--export {fmt!r}: unknown format; use one of {', '.join(FORMATS)}")
     opts = options_from_args(args)
-    read_opts = read_options_from_args(args)
+    read_opts = read_options(args)  # the same mapping as `calibrate`, so every input option works here too
     jobs = []
     for k, source in enumerate(expand_inputs(args.inputs)):
         if is_live(source):

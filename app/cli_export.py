@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
+from calib_engine.atomic import write_bytes_atomic
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_OK, InputError
 
@@ -114,7 +114,7 @@ def run_history_at(args: argparse.Namespace) -> int:
         raise InputError(f"device {args.device!r} has no {which} at or before {args.date}")
     print(f"{e.created.isoformat()}\t{'passed' if e.passed else 'FAILED gates'}\t{e.path}")
     if args.out:
-        shutil.copyfile(e.path, args.out)
+        write_bytes_atomic(args.out, Path(e.path).read_bytes())  # a reader never sees half a copy
         print(f"wrote {args.out}")
     return EXIT_OK
 

@@ -85,3 +85,39 @@ def test_export_records_the_raw_session_hash_when_the_calibration_has_none(tmp_p
                  "--session", str(tmp_path / "s.csv"), "--device-id", "serial-0042"]) == EXIT_OK
     out = Calibration.load(tmp_path / "out.json")
     assert out.source["sha256"] == file_sha256(tmp_path / "s.csv") and out.device["id"] == "serial-0042"
+
+
+def test_history_at_out_is_written_atomically_so_a_failed_write_keeps_the_old_file(tmp_path, monkeypatch, capsys):
+    import calib_engine.atomic
+
+    make_calibration(created="2026-01-05T10:00:00+00:00").save(tmp_path / "1.json")
+    h = ["history", "--history", str(tmp_path / "h")]
+    assert main([*h, "add", str(tmp_path / "1.json")]) == EXIT_OK
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    (out_dir / "inforce.json").write_text("the previous file")
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(calib_engine.atomic.os, "replace", disk_full)
+    assert main([*h, "at", "board-7", "2026-01-20", "--out", str(out_dir / "inforce.json")]) == EXIT_FAILED
+    assert "No space left on device" in capsys.readouterr().err
+    assert (out_dir / "inforce.json").read_text() == "the previous file"
+    assert [p.name for p in out_dir.iterdir()] == ["inforce.json"]  # no temporary file left behind
+
+
+def test_batch_honours_skip_bad_rows_like_calibrate(tmp_path, capsys):
+    rec, _ = simulate_recording(seed=3)
+    rec.metadata["device"] = "bench-2"
+    lines = write_session(tmp_path / "good.csv", rec).read_text().splitlines()
+    header_end = next(i for i, line in enumerate(lines) if not line.startswith("#")) + 1
+    lines[header_end + 300] = lines[header_end + 300].split(",")[0] + ",0.1,oops,0.9"
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "one_bad_row.csv").write_text("\n".join(lines) + "\n")
+    args = ["batch", str(tmp_path / "in"), "--quiet", "--jobs", "1"]
+    assert main([*args, "--out", str(tmp_path / "strict")]) == EXIT_FAILED
+    capsys.readouterr()
+    assert main([*args, "--out", str(tmp_path / "skipping"), "--skip-bad-rows"]) == EXIT_OK
+    assert "bench-2" in capsys.readouterr().out
+    assert (tmp_path / "skipping" / "bench-2" / "calibration.json").is_file()
