@@ -105,8 +105,7 @@ def test_wheel_contains_the_example_firmware(wheel_names):
     firmware = PROJECT / "devices" / "firmware"
     files = sorted(p.relative_to(PROJECT).as_posix() for p in firmware.rglob("*")
                    if p.is_file() and "__pycache__" not in p.parts)
-    if not files:
-        pytest.skip("devices/firmware/ has no files yet (the devices helper writes the example firmware)")
+    assert any(f.endswith((".ino", ".c")) for f in files), f"no example firmware source in devices/firmware/: {files}"
     missing = [f for f in files if f not in wheel_names]
     assert not missing, f"firmware files missing from the wheel (check [tool.setuptools.package-data]): {missing}"
 
