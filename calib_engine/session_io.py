@@ -26,7 +26,17 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
   ``metadata["read.skipped_lines"]``;
 - blank lines and ``#`` comment lines between the data rows are ignored;
 - a time column that goes backwards is an error naming the line (ignore the column with
-  ``time_column=False`` and give ``rate_hz``).
+  ``time_column=False`` and give ``rate_hz``; on the command line ``--time-column none --rate R``);
+  so is one that repeats its value in more than 1 % of the steps (a clock coarser than the
+  sample interval, e.g. whole seconds: detection could not know the rate); rarer repeats are
+  kept with a ``SessionWarning``;
+- a file with no time column that looks like a table of pose means (at most 500 rows whose
+  consecutive rows point in clearly different directions, or columns named ``*mean*``) is an
+  error pointing to ``read_pose_means`` / ``accelcal calibrate --means`` rather than asking for
+  a sample rate.
+
+Messages name the command-line option first and the keyword argument in brackets
+(``--skip-bad-rows (skip_bad_rows=True)``): the technician reads them from ``accelcal``.
 
 The common all-numeric case is parsed in 2 MiB chunks by numpy's C parser (``np.loadtxt``,
 then ``np.fromstring`` for quoted numbers or trailing delimiters), with the exact per-line
@@ -75,6 +85,7 @@ _CHUNK_BYTES = 1 << 21  # 2 MiB per numpy parse (stays in cache; larger is slowe
 _DECIMAL_COMMA = bytes.maketrans(b",", b".")
 _SNIFF_LINES = 8  # data lines looked at to recognise the delimiter
 _MAX_LISTED = 5  # bad lines quoted in a message
+_MAX_REPEATED_TIME = 0.01  # more zero time steps than this fraction: the time column is too coarse
 
 
 class SessionWarning(UserWarning):
@@ -119,7 +130,7 @@ def normalize_units(text: str) -> str:
     if key in _UNIT_ALIASES:
         return _UNIT_ALIASES[key]
     raise InputError(
-        f"unknown units {text!r}: use g, m/s^2 or counts (raw ADC counts; give lsb_per_g when known)"
+        f"unknown units {text!r}: use g, m/s^2 or counts (raw ADC counts; give --lsb-per-g (lsb_per_g=) when known)"
     )
 
 
@@ -360,7 +371,7 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     else:
         delim = None if delimiter in (" ", "whitespace", "space") else delimiter
         if delim is not None and delim not in ("\t", ",", ";") and len(delim) != 1:
-            raise InputError(f"delimiter must be one character (or 'whitespace'), got {delimiter!r}")
+            raise InputError(f"--delimiter (delimiter=) must be one character (or 'whitespace'), got {delimiter!r}")
 
     first_fields = _split(sample[0][2], delim)
     text_at = [j for j, f in enumerate(first_fields) if not _is_number(f, delim == ";")]
@@ -404,7 +415,7 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     if ncols < 3:
         raise InputError(
             f"{path}: line {data[0]}: {ncols} {_delimiter_name(delim)}-separated field(s); a session needs at "
-            "least 3 (ax, ay, az)" + ("" if delimiter else "; pass delimiter= if the file uses another one")
+            "least 3 (ax, ay, az)" + ("" if delimiter else "; pass --delimiter (delimiter=) if the file uses another one")
         )
     numeric = [_is_number(f, decimal_comma) or f == "" for f in data_fields]
     return _Layout(meta, meta_lines, names, header_line, ncols, delim, decimal_comma, numeric,
@@ -689,8 +700,8 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
     if problems and not skip_bad_rows:
         p = problems[0]
         more = f" (and {len(problems) - 1} more bad row(s))" if len(problems) > 1 else ""
-        raise InputError(f"{path}: line {p.line}: {p.message}{more}; fix the file or pass skip_bad_rows=True "
-                         "to skip bad rows")  # fmt: skip
+        raise InputError(f"{path}: line {p.line}: {p.message}{more}; fix the file or pass --skip-bad-rows "
+                         "(skip_bad_rows=True) to skip bad rows")  # fmt: skip
     skipped.extend(problems)
     for p in body.truncated:
         warnings.warn(f"{path}: line {p.line}: {p.message}", SessionWarning, stacklevel=3)
@@ -721,7 +732,7 @@ def _resolve_column(ref: ColumnRef, lay: _Layout, path: Path, what: str) -> int:
         return _resolve_column(int(ref), lay, path, what)
     if lay.names is None:
         raise InputError(f"{path}: {what} column {ref!r} asked by name, but the file has no header row; "
-                         f"give column indices 0..{lay.ncols - 1} instead")  # fmt: skip
+                         f"give column indices 0..{lay.ncols - 1} instead (e.g. --columns 1,2,3)")  # fmt: skip
     if ref in lay.names:
         return lay.names.index(ref)
     lowered = [n.lower() for n in lay.names]
@@ -755,7 +766,7 @@ def _parse_columns_option(columns) -> list[ColumnRef]:
         columns = [c for c in re.split(r"[,\s]+", columns) if c]
     refs = list(columns)
     if len(refs) not in (3, 4):
-        raise InputError(f"columns= takes 3 entries (ax, ay, az) or 4 (t, ax, ay, az), got {len(refs)}: {refs!r}")
+        raise InputError(f"--columns (columns=) takes 3 entries (ax,ay,az) or 4 (t,ax,ay,az), got {len(refs)}: {refs!r}")
     return refs
 
 
@@ -769,7 +780,8 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
     refs = _parse_columns_option(columns) if columns is not None else None
     if refs is not None and len(refs) == 4:
         if time_column is not None and time_column is not False:
-            raise InputError("give the time column as the first of 4 columns= entries or as time_column=, not both")
+            raise InputError("give the time column as the first of 4 --columns entries or as --time-column (columns=, "
+                             "time_column=), not both")
         time_column, refs = refs[0], refs[1:]
 
     # accelerometer columns
@@ -783,7 +795,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
         elif groups:
             tied = [g[2] for g in groups if g[0] == groups[0][0]]
             raise InputError(f"{path}: line {lay.header_line}: several column groups look like the accelerometer "
-                             f"({'; '.join(tied)}); choose one with columns= (--columns)")  # fmt: skip
+                             f"({'; '.join(tied)}); choose one with --columns (columns=)")  # fmt: skip
         else:
             rest = [i for i, n in enumerate(names) if lay.numeric[i] and _time_scale_of(n) is None
                     and _name_key(n)[0] not in _INDEX_KEYS and _name_key(n)[0] not in _TEMP_KEYS]  # fmt: skip
@@ -793,8 +805,8 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
             else:
                 raise InputError(f"{path}: line {lay.header_line}: cannot tell which columns hold the accelerometer "
                                  f"(no names like ax/acc_x/x; {len(rest)} numeric candidates); the columns are "
-                                 f"{_list_columns(lay)}; choose them with columns=(x, y, z) by name or index "
-                                 "(--columns)")  # fmt: skip
+                                 f"{_list_columns(lay)}; choose them with --columns x,y,z by name or index "
+                                 "(columns=)")  # fmt: skip
     else:
         if lay.ncols == 3:
             acc = (0, 1, 2)
@@ -806,7 +818,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
             if lay.ncols > 4:
                 msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; "
                        f"columns 4-{lay.ncols - 1}"
-                       " are kept as col4... ; pass columns= (--columns) to choose others")  # fmt: skip
+                       " are kept as col4... ; pass --columns (columns=) to choose others")  # fmt: skip
                 ch.notes.append(msg.split(": ", 1)[1])
                 warnings.warn(msg, SessionWarning, stacklevel=4)
     for i in acc:
@@ -851,7 +863,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                              f"{lay.first_data[ch.time]!r}, not a number")  # fmt: skip
     if time_scale is not None:
         if ch.time_kind != "time":
-            raise InputError("time_scale= needs a time column")
+            raise InputError("--time-scale (time_scale=) needs a time column; the file has none (or it was ignored)")
         ch.time_scale = float(time_scale)
 
     # temperature
@@ -930,6 +942,31 @@ def _guess_units(median: float) -> str:
     return "counts"
 
 
+_POSE_TABLE_MAX_ROWS = 500  # a pose-means table holds one row per orientation: tens, not thousands
+_POSE_TABLE_MIN_JUMP = 0.1  # median |a_i - a_(i-1)| / median |a| between rows of such a table
+
+
+def _looks_like_pose_means(lay: _Layout, ch: _Choice, acc: np.ndarray) -> bool:
+    """Whether a file without a time column is a table of static-pose means rather than samples.
+
+    Why: such tables (hassan2020's innalabs_*pose_means_g.csv, willward20's *_six_position_data)
+    are read by ``read_pose_means`` (``accelcal calibrate --means``); telling their user to give a
+    sample rate would mislead. The test: few rows, and either acceleration columns named as means
+    (x_mean) or consecutive rows pointing in clearly different directions (samples of a resting or
+    slowly turned sensor change by noise from one row to the next; pose means change by the pose).
+    """
+    n = len(acc)
+    if not 2 <= n <= _POSE_TABLE_MAX_ROWS:
+        return False
+    if lay.names is not None and all("mean" in lay.names[i].lower() for i in ch.acc):
+        return True
+    scale = _median_norm(acc)
+    if not scale > 0:
+        return False
+    jump = float(np.median(np.linalg.norm(np.diff(acc, axis=0), axis=1))) / scale
+    return jump > _POSE_TABLE_MIN_JUMP
+
+
 def read_session(
     path: str | os.PathLike,
     *,
@@ -986,7 +1023,7 @@ def read_session(
         if not skip_bad_rows:
             raise InputError(f"{p}: line {int(body.lines[r])}: {msg}"
                              + (f" (and {len(bad) - 1} more such row(s))" if len(bad) > 1 else "")
-                             + "; pass skip_bad_rows=True to skip them")  # fmt: skip
+                             + "; pass --skip-bad-rows (skip_bad_rows=True) to skip them")  # fmt: skip
         warnings.warn(f"{p}: skipped {len(bad)} row(s) with non-finite values (first: line "
                       f"{int(body.lines[r])}: {msg})", SessionWarning, stacklevel=2)  # fmt: skip
         table.skipped.extend(_Problem(int(body.lines[i]), "non-finite value") for i in bad)
@@ -1003,16 +1040,21 @@ def read_session(
     # rate and time
     rate = float(rate_hz) if rate_hz is not None else _meta_float(lay, "rate_hz", p)
     if rate is not None and not (rate > 0 and math.isfinite(rate)):
-        raise InputError(f"rate_hz must be a positive number, got {rate!r}")
+        raise InputError(f"--rate (rate_hz=) must be a positive number of Hz, got {rate!r}")
     if ch.time_kind == "time":
         t = vals[:, ch.time] * ch.time_scale if ch.time_scale != 1.0 else vals[:, ch.time].copy()
         notes["read.time_source"] = f"{_col_label(lay, ch.time)}" + (
             f" x {ch.time_scale:g} s" if ch.time_scale != 1.0 else " (s)")
     else:
         where = (f"{_col_label(lay, ch.time)} is a sample index" if ch.time_kind == "index"
-                 else "the file has no time column" if time_column is not False else "time_column=False")  # fmt: skip
+                 else "the file has no time column" if time_column is not False
+                 else "--time-column none (time_column=False)")  # fmt: skip
         if rate is None:
-            raise InputError(f"{p}: {where}: give the sample rate with rate_hz= (--rate) "
+            if ch.time_kind == "none" and _looks_like_pose_means(lay, ch, vals[:, list(ch.acc)]):
+                raise InputError(f"{p}: this looks like a table of pose means ({n} rows), not samples: use "
+                                 f"`accelcal calibrate --means {p}` (read_pose_means); if it really holds "
+                                 "samples, give the sample rate with --rate HZ (rate_hz=)")  # fmt: skip
+            raise InputError(f"{p}: {where}: give the sample rate with --rate HZ (rate_hz=) "
                              "or a '# rate_hz:' metadata line")  # fmt: skip
         base = vals[:, ch.time] if ch.time_kind == "index" else np.arange(n, dtype=float)
         t = base / rate
@@ -1027,14 +1069,37 @@ def read_session(
             raise InputError(
                 f"{p}: line {int(body.lines[r])}: time goes backwards ({_col_label(lay, ch.time)} "
                 f"{float(vals[r, ch.time])!r} after {float(vals[r - 1, ch.time])!r}; {len(back)} such step(s)); to "
-                f"number the rows at a fixed rate instead, pass time_column=False, rate_hz={est} "
-                f"(--time-column none --rate {est}; {est} Hz is the median rate before this line)"
+                f"number the rows at a fixed rate instead, pass --time-column none --rate {est} "
+                f"(time_column=False, rate_hz={est}; {est} Hz is the median rate before this line)"
             )
+        same = np.flatnonzero(dt == 0)
+        if len(same) > _MAX_REPEATED_TIME * (n - 1):
+            r = int(same[0]) + 1
+            ticks = np.flatnonzero(dt > 0) + 1  # rows where the clock moves on
+            if len(ticks) >= 2 and t[ticks[-1]] > t[ticks[0]]:
+                rows, span = int(ticks[-1] - ticks[0]), float(t[ticks[-1]] - t[ticks[0]])
+            else:
+                rows, span = n - 1, float(t[-1] - t[0])
+            est = f"{rows / span:.6g}" if span > 0 else "HZ"
+            why = (f"{est} Hz: {rows} rows in {span:g} s of the clock" if span > 0
+                   else "give the rate the sensor was sampled at")  # fmt: skip
+            raise InputError(
+                f"{p}: line {int(body.lines[r])}: time does not increase ({_col_label(lay, ch.time)} "
+                f"{float(vals[r, ch.time])!r} again; {len(same)} of {n - 1} steps are zero: the time column is "
+                f"coarser than the sample interval, e.g. whole seconds); to number the rows at a fixed rate "
+                f"instead, pass --time-column none --rate {est} (time_column=False, rate_hz={est}; {why})"
+            )
+        if len(same):
+            listed = ", ".join(str(int(body.lines[i + 1])) for i in same[:_MAX_LISTED])
+            warnings.warn(f"{p}: {len(same)} repeated time value(s) in {_col_label(lay, ch.time)} (lines {listed}"
+                          f"{', ...' if len(same) > _MAX_LISTED else ''}); kept", SessionWarning,
+                          stacklevel=2)  # fmt: skip
         if ch.time_kind == "time" and time_scale is None:
             med = float(np.median(dt))
             if med > 10.0:
                 raise InputError(f"{p}: time column {_col_label(lay, ch.time)} steps by {med:g} per sample: if it is "
-                                 "not in seconds, give time_scale= (e.g. 1e-3 for ms, 1e-9 for ns)")  # fmt: skip
+                                 "not in seconds, give --time-scale (time_scale=): 0.001 for ms, 1e-6 for us, "
+                                 "1e-9 for ns")  # fmt: skip
 
     acc = vals[:, list(ch.acc)]
     temp = vals[:, ch.temp].copy() if ch.temp is not None else None
@@ -1067,7 +1132,7 @@ def read_session(
         stated = file_units or header_units
         if stated and stated != u:
             source += f" (the file says {stated})"
-            warnings.warn(f"{p}: units={u!r} given, but the file says {stated}; using {u}", SessionWarning,
+            warnings.warn(f"{p}: --units {u} given, but the file says {stated}; using {u}", SessionWarning,
                           stacklevel=2)  # fmt: skip
     elif file_units:
         u, source = file_units, f"file metadata (line {lay.meta_lines['units']})"
@@ -1082,8 +1147,8 @@ def read_session(
         if not lo <= median <= hi:
             looks = _guess_units(median)
             raise InputError(f"{p}: no units given and the median |a| is {median:.4g}, which is not g (the default); "
-                             f"it looks like {looks}: pass units={looks!r} (--units {looks})"
-                             + (", with lsb_per_g if known" if looks == "counts" else ""))  # fmt: skip
+                             f"it looks like {looks}: pass --units {looks} (units={looks!r})"
+                             + (", with --lsb-per-g (lsb_per_g=) if known" if looks == "counts" else ""))  # fmt: skip
     elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
         warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning,
                       stacklevel=2)  # fmt: skip
@@ -1093,7 +1158,7 @@ def read_session(
     grav = float(gravity) if gravity is not None else _meta_float(lay, "gravity", p)
     grav = STANDARD_GRAVITY if grav is None else grav
     if not (grav > 0 and math.isfinite(grav)):
-        raise InputError(f"gravity must be a positive number of m/s^2, got {grav!r}")
+        raise InputError(f"--gravity (gravity=) must be a positive number of m/s^2, got {grav!r}")
 
     # the other columns
     extras: dict[str, np.ndarray] = {}
@@ -1136,18 +1201,18 @@ def read_pose_means(
     if columns is not None:
         refs = _parse_columns_option(columns)
         if len(refs) != 3:
-            raise InputError("columns= for pose means takes 3 entries (x, y, z)")
+            raise InputError("--columns (columns=) for pose means takes 3 entries (x,y,z)")
         idx = tuple(_resolve_column(r, lay, p, "pose mean") for r in refs)
     elif lay.names is not None:
         groups = _acc_triplets(lay.names, prefer_means=True)
         if not groups or (len(groups) > 1 and groups[0][0] == groups[1][0]):
-            raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; columns: "
-                             f"are {_list_columns(lay)}; choose them with columns=")  # fmt: skip
+            raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; the "
+                             f"columns are {_list_columns(lay)}; choose them with --columns x,y,z (columns=)")  # fmt: skip
         idx = groups[0][1]
     elif lay.ncols == 3:
         idx = (0, 1, 2)
     else:
-        raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with columns=")
+        raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with --columns x,y,z (columns=)")
     means = table.body.values[:, list(idx)]
     bad = np.flatnonzero(~np.isfinite(means).all(axis=1))
     if len(bad):
@@ -1258,7 +1323,7 @@ class SessionWriter:
         try:
             self._fd: int | None = os.open(self.path, flags, 0o644)
         except FileExistsError:
-            raise FileExistsError(f"{self.path} exists; a session is never overwritten (overwrite=True)") from None
+            raise FileExistsError(f"{self.path} exists; a session is never overwritten: choose another file or pass --overwrite (overwrite=True)") from None
         self.rows = 0
         self._pending: list[str] = []
         self._lock = threading.Lock()  # guards _pending, rows, _error

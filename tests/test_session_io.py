@@ -154,6 +154,34 @@ def test_trailing_delimiter_does_not_add_a_column(tmp_path):
     assert rec.acc.shape == (2, 3) and rec.columns == {}
 
 
+def _pose_directions(k: int) -> np.ndarray:
+    rng = np.random.default_rng(k)
+    d = rng.normal(size=(k, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def test_a_table_of_pose_means_is_named_as_such_instead_of_asking_for_a_rate(tmp_path):
+    rows = "".join(f"{x:.6f},{y:.6f},{z:.6f}\n" for x, y, z in _pose_directions(24))
+    p = put(tmp_path, "ax,ay,az\n" + rows)
+    with pytest.raises(InputError, match=r"looks like a table of pose means \(24 rows\), not samples: use "
+                                         r"`accelcal calibrate --means .*s\.csv`"):
+        read_session(p)
+
+
+def test_columns_named_as_means_mark_a_pose_table_even_when_rows_barely_change(tmp_path):
+    p = put(tmp_path, "x_mean,y_mean,z_mean\n" + "0,0,1\n0,0,1.001\n0.001,0,1\n")
+    with pytest.raises(InputError, match=r"table of pose means \(3 rows\)"):
+        read_session(p)
+
+
+def test_a_short_sample_file_without_time_still_asks_for_the_rate(tmp_path):
+    rng = np.random.default_rng(5)
+    acc = np.array([0.0, 0.0, 1.0]) + 0.003 * rng.normal(size=(300, 3))  # a resting sensor's noise
+    p = put(tmp_path, "ax,ay,az\n" + "".join(f"{x:.5f},{y:.5f},{z:.5f}\n" for x, y, z in acc))
+    with pytest.raises(InputError, match=r"the file has no time column: give the sample rate with --rate HZ"):
+        read_session(p)
+
+
 def test_headerless_four_columns_are_t_x_y_z(tmp_path):
     rec = read_session(put(tmp_path, "0.5 0.1 0.2 0.9\n0.6 0.1 0.2 0.95\n"))
     np.testing.assert_array_equal(rec.t, [0.5, 0.6])
@@ -162,7 +190,7 @@ def test_headerless_four_columns_are_t_x_y_z(tmp_path):
 
 def test_headerless_three_columns_are_x_y_z_and_need_a_rate(tmp_path):
     p = put(tmp_path, "0.1 0.2 0.9\n0.1 0.2 0.95\n0.1 0.2 0.97\n")
-    with pytest.raises(InputError, match="no time column: give the sample rate with rate_hz="):
+    with pytest.raises(InputError, match=r"no time column: give the sample rate with --rate HZ \(rate_hz=\)"):
         read_session(p)
     rec = read_session(p, rate_hz=50)
     np.testing.assert_allclose(rec.t, [0.0, 0.02, 0.04])
@@ -255,7 +283,7 @@ def test_a_sample_index_column_gives_t_from_the_rate(tmp_path):
     p = put(tmp_path, "sample,ax,ay,az\n10,0,0,1\n11,0,0,1\n13,0,0,1\n")
     rec = read_session(p, rate_hz=10)
     np.testing.assert_allclose(rec.t, [1.0, 1.1, 1.3])
-    with pytest.raises(InputError, match="'sample' is a sample index: give the sample rate with rate_hz="):
+    with pytest.raises(InputError, match=r"'sample' is a sample index: give the sample rate with --rate HZ \(rate_hz=\)"):
         read_session(p)
 
 
@@ -304,16 +332,34 @@ def test_time_unit_in_brackets_is_used(tmp_path):
 
 def test_an_implausible_time_step_asks_for_time_scale(tmp_path):
     p = put(tmp_path, "timestamp,ax,ay,az\n1000000000,0,0,1\n1005000000,0,0,1\n")
-    with pytest.raises(InputError, match="time_scale="):
+    with pytest.raises(InputError, match=r"give --time-scale \(time_scale=\): 0.001 for ms"):
         read_session(p)
     np.testing.assert_allclose(read_session(p, time_scale=1e-9).t, [1.0, 1.005])
 
 
 def test_time_going_backwards_names_the_line_and_the_way_out(tmp_path):
     p = put(tmp_path, "t,ax,ay,az\n0,0,0,1\n0.01,0,0,1\n0.02,0,0,1\n0.005,0,0,1\n")
-    with pytest.raises(InputError, match=r"line 5: time goes backwards.*time_column=False, rate_hz=100"):
+    with pytest.raises(InputError, match=r"line 5: time goes backwards.*--time-column none --rate 100 \(time_column=False, rate_hz=100"):
         read_session(p)
     np.testing.assert_allclose(read_session(p, time_column=False, rate_hz=100).t, [0, 0.01, 0.02, 0.03])
+
+
+def test_a_time_column_in_whole_seconds_is_an_error_naming_the_line_and_the_rate(tmp_path):
+    rows = "".join(f"{i // 100},0,0,1\n" for i in range(350))  # 100 Hz samples stamped in whole seconds
+    p = put(tmp_path, "t,ax,ay,az\n" + rows)
+    with pytest.raises(InputError, match=r"line 3: time does not increase \('t' 0.0 again; 346 of 349 steps are zero"
+                                         r".*--time-column none --rate 100 \(time_column=False, rate_hz=100"):
+        read_session(p)
+    assert read_session(p, time_column="none", rate_hz=100).rate_hz == pytest.approx(100)
+
+
+def test_a_rare_repeated_time_value_is_kept_with_a_warning_naming_its_line(tmp_path):
+    t = np.arange(200) * 0.01
+    t[50] = t[49]
+    p = put(tmp_path, "t,ax,ay,az\n" + "".join(f"{v!r},0,0,1\n" for v in t.tolist()))
+    with pytest.warns(SessionWarning, match=r"1 repeated time value\(s\) in 't' \(lines 52\); kept"):
+        rec = read_session(p)
+    assert len(rec) == 200
 
 
 def test_time_column_none_ignores_the_time_column(tmp_path):
@@ -349,12 +395,12 @@ def test_units_in_header_brackets_are_used(tmp_path):
 
 
 def test_default_g_refuses_data_that_look_like_m_per_s2(tmp_path):
-    with pytest.raises(InputError, match=r"median \|a\| is 9.8.*looks like m/s\^2: pass units='m/s\^2'"):
+    with pytest.raises(InputError, match=r"median \|a\| is 9.8.*looks like m/s\^2: pass --units m/s\^2 \(units='m/s\^2'\)"):
         read_session(put(tmp_path, "t,ax,ay,az\n0,0,0,9.8\n1,0,0,9.81\n"))
 
 
 def test_default_g_refuses_data_that_look_like_counts(tmp_path):
-    with pytest.raises(InputError, match=r"looks like counts: pass units='counts'.*lsb_per_g"):
+    with pytest.raises(InputError, match=r"looks like counts: pass --units counts \(units='counts'\).*--lsb-per-g"):
         read_session(put(tmp_path, "t,ax,ay,az\n0,33000,33100,36400\n"))
 
 
@@ -397,7 +443,7 @@ def test_a_short_row_in_the_middle_names_its_line(tmp_path):
 
 def test_a_non_number_in_the_middle_names_line_and_column(tmp_path):
     text = "t,ax,ay,az\n0,0,0,1\n0.01,0,oops,1\n0.02,0,0,1\n"
-    with pytest.raises(InputError, match=r"line 3: field 3 \('ay'\): 'oops' is not a number.*skip_bad_rows=True"):
+    with pytest.raises(InputError, match=r"line 3: field 3 \('ay'\): 'oops' is not a number.*--skip-bad-rows \(skip_bad_rows=True\)"):
         read_session(put(tmp_path, text))
 
 
@@ -422,7 +468,8 @@ def test_non_utf8_bytes_name_their_line(tmp_path):
 
 def test_nan_in_a_used_column_names_its_line(tmp_path):
     p = put(tmp_path, "t,ax,ay,az\n0,0,0,1\n1,nan,0,1\n2,0,0,1\n")
-    with pytest.raises(InputError, match=r"line 3: 'ax' is nan \(not a finite number\)"):
+    with pytest.raises(InputError, match=r"line 3: 'ax' is nan \(not a finite number\).*pass --skip-bad-rows "
+                                         r"\(skip_bad_rows=True\)"):
         read_session(p)
     with pytest.warns(SessionWarning, match="non-finite"):
         assert len(read_session(p, skip_bad_rows=True)) == 2
@@ -786,7 +833,7 @@ def test_changhyeonkim_commented_header_names_acc_gyro_mag_quaternion(realdata):
 @pytest.mark.realdata
 def test_imucal_ferraris_session_needs_its_rate(realdata):
     p = realdata / "imucal/example_ferraris_session.csv"
-    with pytest.raises(InputError, match="'n_samples' is a sample index: give the sample rate with rate_hz="):
+    with pytest.raises(InputError, match=r"'n_samples' is a sample index: give the sample rate with --rate HZ \(rate_hz=\)"):
         read_session(p, units="m/s^2")
     rec = read_session(p, units="m/s^2", rate_hz=102.4)
     np.testing.assert_allclose(rec.t[:3], [0.0, 1 / 102.4, 2 / 102.4])
@@ -810,8 +857,22 @@ def test_hassan_phone_samples_need_units_and_a_rate(realdata):
     p = realdata / "hassan2020/lis3dh_phone_raw_mps2.csv"
     with pytest.raises(InputError, match="looks like m/s\\^2"):
         read_session(p, rate_hz=100)
-    with pytest.raises(InputError, match="rate_hz="):
+    with pytest.raises(InputError, match=r"the file has no time column: give the sample rate with --rate HZ"):
         read_session(p, units="m/s^2")
+
+
+@pytest.mark.realdata
+def test_innalabs_pose_means_given_as_a_session_point_to_calibrate_means(realdata):
+    p = realdata / "hassan2020/innalabs_24pose_means_g.csv"
+    with pytest.raises(InputError, match=r"looks like a table of pose means \(24 rows\), not samples: use "
+                                         r"`accelcal calibrate --means "):
+        read_session(p)
+
+
+@pytest.mark.realdata
+def test_willward_six_position_table_given_as_a_session_points_to_calibrate_means(realdata):
+    with pytest.raises(InputError, match=r"table of pose means \(6 rows\)"):
+        read_session(realdata / "willward20_mpu9250/final_trial_six_position_data.csv")
 
 
 @pytest.mark.realdata
