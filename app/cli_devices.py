@@ -40,10 +40,16 @@ def _sigterm_as_interrupt() -> None:
 # -- record -------------------------------------------------------------------------------
 
 def run_record(args: argparse.Namespace) -> int:
+    from calib_engine.progress import ProgressLine
     from devices.errors import DeviceError, DeviceURLError
-    from devices.recorder import record
+    from devices.recorder import check_out, record
     from devices.stream import SampleStream
 
+    try:
+        check_out(args.out, args.overwrite)  # before the device is opened
+    except FileExistsError as e:
+        print(f"accelcal record: {e}", file=sys.stderr)
+        return EXIT_USAGE
     overrides = {"format": args.format, "baud": args.baud, "units": args.units, "lsb_per_g": args.lsb_per_g,
                  "columns": args.columns, "delimiter": args.delimiter, "time_unit": args.time_unit,
                  "layout": args.layout, "spy": args.spy}
@@ -57,39 +63,38 @@ def run_record(args: argparse.Namespace) -> int:
     except DeviceError as e:
         print(f"accelcal record: {_device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
-    tty = sys.stderr.isatty() and not args.quiet
+    line = ProgressLine(sys.stderr)
 
     def progress(st) -> None:
-        if args.quiet:
-            return
-        line = f"recording {args.out}: {st.elapsed_s:6.1f} s, {st.summary()}"
-        if tty:
-            print("\r" + line.ljust(100), end="", file=sys.stderr, flush=True)
-        else:
-            print(line, file=sys.stderr, flush=True)
+        if not args.quiet:
+            # a log gets a line when the stream's state changes, else every 5 s
+            line.update(f"recording {args.out}: {st.elapsed_s:6.1f} s, {st.summary()}", key=stream.state)
 
     def on_event(ev) -> None:
         if ev.kind in ("connected",) and "reconnected" not in ev.message:
             return
         if not args.quiet or ev.kind in ("error", "disconnected"):
-            print(("\n" if tty else "") + f"[{ev.kind}] {ev.message}", file=sys.stderr, flush=True)
+            line.note(f"[{ev.kind}] {ev.message}")
 
     _sigterm_as_interrupt()
     print(f"recording {stream.transport.description} to {args.out}"
           + (f" for {args.duration:g} s" if args.duration else " (Ctrl-C to stop)"), file=sys.stderr, flush=True)
     try:
         result = record(stream, args.out, duration=args.duration, max_samples=args.samples,
-                        progress=progress, progress_interval=0.5 if tty else 2.0, on_event=on_event,
+                        progress=progress, progress_interval=0.5, on_event=on_event,
                         overwrite=args.overwrite)
-    except FileExistsError as e:
-        stream.stop()
+    except FileExistsError as e:  # created by someone else since the check above
+        line.done()
         print(f"accelcal record: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as e:
+        line.done()
+        print(f"accelcal record: cannot write the session file {args.out}: {e.strerror or e}", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         stream.stop()
+    line.done()
     st = result.stats
-    if tty:
-        print(file=sys.stderr)
     why = {"duration": "duration reached", "samples": "sample count reached", "finished": "end of data",
            "disconnected": "device disconnected", "error": "read error", "interrupt": "stopped by Ctrl-C",
            "stopped": "stopped"}[result.stopped_by]
@@ -99,6 +104,10 @@ def run_record(args: argparse.Namespace) -> int:
     for reason, n in sorted(st.rejected.items(), key=lambda kv: -kv[1]):
         ex = st.rejected_examples.get(reason)
         print(f"  {n} x {reason}" + (f", e.g. {ex!r}" if ex else ""))
+    if result.lost:
+        print(f"accelcal record: warning: {result.lost} samples were dropped: the recorder fell behind the device "
+              f"and they are not in {result.path} (a slow disk or an overloaded machine?)", file=sys.stderr)
+        return EXIT_FAILED
     if result.stopped_by == "error":
         return EXIT_FAILED
     if result.samples == 0:
@@ -222,7 +231,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--wire", choices=("text", "binary"), default="text", help="wire format (default text)")
     s.add_argument("--no-tour", action="store_true", help="rest in one orientation instead of the built-in tour")
     s.add_argument("--count", type=int, help="send this many samples, then stop")
-    s.add_argument("--duration", type=float, help="stream for this many seconds")
+    s.add_argument("--duration", type=float,
+                   help="stop this many seconds (wall time) after starting, whether or not a reader has the "
+                        "--pty port open (a pty sends nothing while no reader holds it)")
     s.add_argument("--faults", help="damage on purpose: garbage=P,cut=P,crc=P (probability per sample)")
     s.add_argument("--log", help="write every sample sent (and whether it was damaged) to this CSV")
     s.set_defaults(func=run_sim)

@@ -32,6 +32,7 @@ from typing import Callable, TextIO
 
 from .atomic import write_text_atomic
 from .errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE, CalibrationError
+from .progress import ProgressLine
 from .report import SummaryRow, failure_report, summary_page
 
 RECORDING_SUFFIXES = (".csv", ".txt", ".tsv", ".dat", ".mat", ".log")
@@ -163,7 +164,9 @@ class Progress:
     def __init__(self, total: int, stream: TextIO | None = None, width: int = 28):
         self.total, self.width = total, width
         self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        # every job's line differs, so a log still gets one per job
+        self.line = ProgressLine(self.stream, min_interval_s=0.0)
+        self.tty = self.line.tty
         self.done = 0
         self.counts = {"passed": 0, "gate_failed": 0, "failed": 0}
         self.t0 = time.perf_counter()
@@ -178,13 +181,10 @@ class Progress:
         c = self.counts
         line = (f"[{bar:<{self.width}}] {self.done}/{self.total}  passed {c['passed']}  gate {c['gate_failed']}  "
                 f"failed {c['failed']}  eta {eta:.0f} s  {result.status}: {Path(result.source).name}")
-        if self.tty:
-            self.stream.write("\r" + line[:160].ljust(160))
-            if self.done == self.total:
-                self.stream.write("\n")
+        if self.done >= self.total:
+            self.line.done(line)
         else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+            self.line.update(line)
 
 
 @dataclass

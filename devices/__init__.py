@@ -12,7 +12,7 @@ Where things are:
 - ``devices.stream``: ``SampleStream`` (reader thread + ring buffer + subscriptions + stats +
   events): the API the GUI and CLI consume; its module docstring is the reference.
 - ``devices.recorder.record``: a stream into a session file; ``devices.live``: ``live_batches``,
-  ``record_live``, ``record_until_calibratable`` (for ``accelcal calibrate URL``).
+  ``record_until_calibratable`` and its stop rule ``enough_poses`` (for ``accelcal calibrate URL``).
 - ``devices.virtual_port``: the simulated board on a pty (``accelcal sim --pty``), ``SentLog``.
 - ``devices.discovery``: ``list_devices()`` for ``accelcal devices``.
 - ``devices.testing``: ``FakeHid``; ``devices.faults``: ``FaultInjector``.

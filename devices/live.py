@@ -3,29 +3,34 @@ a stop condition, so the caller (the lead's ``app.cli_calibrate``) can detect re
 
 ::
 
-    from devices.live import live_batches, record_live
+    from devices.live import live_batches, record_until_calibratable
 
-    for batch in live_batches("sim://?rate=200", duration=120, until=enough_poses):
+    for batch in live_batches("sim://?rate=200", duration=120, until=my_stop_rule):
         detector.feed(batch.t, batch.acc)          # Samples: t, acc (n,3), temp, units, lsb_per_g
 
-    rec = record_live("serial:///dev/ttyACM0", duration=60, until=enough_poses)  # -> Recording
+    rec = record_until_calibratable("serial:///dev/ttyACM0", duration=600, out="s.csv")  # -> Recording
 
 ``until(batch) -> bool`` is called after each batch is yielded; True stops. The stream is
 closed when the loop ends for any reason (including ``break`` and Ctrl-C). A device error
 (the reader thread failed) raises :class:`~devices.errors.DeviceError`; a disconnect without
 reconnection, or the end of a finite source, just ends the iteration.
+
+``record_until_calibratable`` stops on :func:`enough_poses`, which is
+``calib_engine.pipeline.ready``: the same rest count, units, gravity, nominal offset and
+identifiability checks as the solve that follows, so "enough" means the solve will accept it.
+Its status line says which orientation to hold next (``calib_engine.guidance.next_pose``).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 
-
-from calib_engine.recording import Recording
+from calib_engine.recording import STANDARD_GRAVITY, Recording
 
 from .errors import DeviceError
 from .samples import Samples
@@ -80,36 +85,45 @@ def live_batches(
                 on_event(ev)
 
 
-def record_live(
-    source: str | SampleStream,
-    *,
-    until: Callable[[Samples], bool] | None = None,
-    duration: float | None = None,
-    on_event: Callable[[StreamEvent], None] | None = None,
-    **stream_options,
-) -> Recording:
-    """Collect :func:`live_batches` into a :class:`Recording` (units and lsb_per_g from the stream)."""
-    holder: list[SampleStream] = []
-    batches = list(live_batches(source, until=until, duration=duration, on_event=on_event,
-                                stream_out=holder, **stream_options))
-    stream = holder[0]
-    allb = Samples.concat(batches)
-    units = stream.units or "g"
-    temp = allb.temp if allb.has_temp else None
-    meta = {k: str(v) for k, v in stream.metadata().items()}
-    return Recording(allb.t, allb.acc.reshape(-1, 3), units=units, lsb_per_g=stream.lsb_per_g, temp=temp,
-                     metadata=meta, source=stream.url)
-
-
-
-
-def enough_poses(poses, min_poses: int = 12, units: str = "g", lsb_per_g: float | None = None) -> tuple[bool, str]:
+def enough_poses(
+    poses,
+    min_poses: int = 12,
+    units: str = "g",
+    lsb_per_g: float | None = None,
+    nominal_offset=None,
+    gravity: float | None = None,
+) -> tuple[bool, str]:
     """(True, why) when ``poses`` are enough for the 9-parameter fit: at least ``min_poses``
     rests (imu_tk asks for 12) that pass the same identifiability checks as the solve
-    (``calib_engine.pipeline.ready``); else (False, what is still missing)."""
+    (``calib_engine.pipeline.ready``, given the same units, lsb_per_g, gravity (None: standard
+    gravity) and nominal offset); else (False, what is still missing)."""
     from calib_engine.pipeline import ready
 
-    return ready(poses, units, lsb_per_g, min_poses=min_poses)
+    g = STANDARD_GRAVITY if gravity is None else float(gravity)
+    try:
+        return ready(poses, units, lsb_per_g, g, nominal_offset, min_poses)
+    except ValueError as e:  # e.g. a lone rest in counts centred on itself has no direction yet
+        n = sum(1 for p in poses if p.enabled)
+        return False, f"{n} rests: need {min_poses}, well spread ({e})"
+
+
+def next_pose_text(poses, units: str = "g", nominal_offset=None) -> str:
+    """The orientation to hold next, in words ("Turn it upside down: -Z up"), from the rests so
+    far: their directions centred as the solve's coverage check centres them
+    (``calib_engine.pipeline._rough_directions``), then ``calib_engine.guidance.next_pose``
+    (D-optimal). About 3 ms: call it when a rest arrives, not on every batch."""
+    from calib_engine import guidance, pipeline
+    from calib_engine.poses import stack
+
+    used = [p for p in poses if p.enabled]
+    directions = np.zeros((0, 3))
+    if used:
+        means, _ = stack(used)
+        try:
+            directions = pipeline._rough_directions(means, units == "counts", nominal_offset)
+        except ValueError:  # counts centred on the rests' own midpoint: a lone rest has no direction yet
+            pass
+    return guidance.next_pose(directions).description
 
 
 def record_until_calibratable(
@@ -117,88 +131,114 @@ def record_until_calibratable(
     *,
     duration: float | None = None,
     out: str | Path | None = None,
+    overwrite: bool = False,
     min_poses: int = 12,
+    nominal_offset=None,
+    gravity: float | None = None,
+    detector=None,
     progress: Callable[[str], None] | None = None,
     on_event: Callable[[StreamEvent], None] | None = None,
     **stream_options,
 ) -> Recording:
-    """Record live until the rests seen are enough to calibrate (:func:`enough_poses`), or for
-    ``duration`` s, or until Ctrl-C; return the Recording (written to session ``out`` as it
-    arrives when given). Rests are found by ``calib_engine.detection.OnlineDetector`` once
-    the first second has measured the sample rate. ``progress`` receives a status line about
-    twice a second (default: printed to stderr)."""
-    import sys
+    """Record live until the rests seen are enough to calibrate (:func:`enough_poses` with
+    ``min_poses``, ``nominal_offset`` and ``gravity``: pass the solve's), or for ``duration`` s,
+    or until Ctrl-C; return the Recording (written to session ``out`` as it arrives when given).
 
+    ``out`` is checked before the device is opened: FileExistsError naming it when it exists
+    and not ``overwrite``. Rests are found by ``calib_engine.detection.OnlineDetector`` with
+    ``detector`` (a ``DetectorConfig``; None: its defaults) once the first second has measured
+    the sample rate. ``progress`` receives a status line about twice a second ending with the
+    orientation to hold next (default: one ``calib_engine.progress.ProgressLine`` on stderr:
+    in place on a terminal; in a log, a line when the status changes or every 5 s).
+    """
     from calib_engine.detection import OnlineDetector
+    from calib_engine.progress import ProgressLine
     from calib_engine.session_io import SessionWriter
 
-    tty = sys.stderr.isatty()
-    own_progress = progress is None
-    if progress is None:
+    from .recorder import check_out, open_session_writer, write_batch
 
-        def progress(line: str) -> None:
-            # one self-overwriting line on a terminal; whole lines to a log
-            first = line.splitlines()[0] if line else ""
-            if tty:
-                print("\r" + first[:150].ljust(150), end="", file=sys.stderr, flush=True)
-            else:
-                print(first, file=sys.stderr, flush=True)
+    if out is not None:
+        check_out(out, overwrite)
+    line: ProgressLine | None = None
+    if progress is None:
+        line = ProgressLine()
+        status_key: list[str] = [""]
+
+        def progress(text: str) -> None:
+            line.update(text, key=status_key[0])
     if on_event is None:
         def on_event(ev: StreamEvent) -> None:
             if ev.kind in ("disconnected", "connected", "reconnecting", "error", "warning"):
-                print(f"[{ev.kind}] {ev.message}", file=sys.stderr, flush=True)
+                msg = f"[{ev.kind}] {ev.message}"
+                if line is not None:
+                    line.note(msg)
+                else:
+                    print(msg, file=sys.stderr, flush=True)
     holder: list[SampleStream] = []
     batches: list[Samples] = []
     pending: list[Samples] = []
-    detector: OnlineDetector | None = None
+    online: OnlineDetector | None = None
     poses: list = []
     writer: SessionWriter | None = None
-    state = {"done": False, "why": ""}
+    state = {"done": False, "why": "", "next": "", "counted": -1}
     next_line = [time.monotonic() + 0.5]
 
     def until(batch: Samples) -> bool:
-        nonlocal detector, writer
+        nonlocal online, writer
         stream = holder[0]
         if out is not None and writer is None:
-            meta = {k: v for k, v in stream.metadata().items()}
-            cols = ("t", "ax", "ay", "az", "temp") if batch.has_temp else ("t", "ax", "ay", "az")
-            writer = SessionWriter(out, meta, cols)
+            writer = open_session_writer(out, stream, batch, overwrite=overwrite)
         if writer is not None:
-            writer.write(batch.t, batch.acc, batch.temp if "temp" in writer.columns else None)
-        if detector is None:
+            write_batch(writer, batch)
+        if online is None:
             pending.append(batch)
             got = Samples.concat(pending)
             if len(got) >= 2 and got.t[-1] - got.t[0] >= 1.0:
                 rate = (len(got) - 1) / (got.t[-1] - got.t[0])
-                detector = OnlineDetector(rate_hz=rate)
-                poses.extend(detector.feed(got.t, got.acc))
+                online = OnlineDetector(detector, rate_hz=rate)
+                poses.extend(online.feed(got.t, got.acc))
                 pending.clear()
         else:
-            poses.extend(detector.feed(batch.t, batch.acc))
-        ok, why = enough_poses(poses, min_poses, batch.units, batch.lsb_per_g)
-        state["why"] = why
+            poses.extend(online.feed(batch.t, batch.acc))
+        if len(poses) != state["counted"]:  # a new rest: judge and guide again (not every batch)
+            state["counted"] = len(poses)
+            ok, why = enough_poses(poses, min_poses, batch.units, batch.lsb_per_g, nominal_offset, gravity)
+            state["done"], state["why"] = ok, why
+            state["next"] = "" if ok else next_pose_text(poses, batch.units, nominal_offset)
         if time.monotonic() >= next_line[0]:
             st = stream.stats()
-            progress(f"{st.summary()}; {detector.state if detector else 'measuring rate'}; {why}")
+            # the next pose before the (long) reason, so a narrow terminal still shows it
+            n_rests = sum(1 for p in poses if p.enabled)
+            status = f"{online.state if online else 'measuring rate'}; {n_rests} rests"
+            if state["next"]:
+                status += f"; next: {state['next']}"
+            status += f"; {state['why'].splitlines()[0] if state['why'] else ''}"
+            if line is not None:
+                status_key[0] = status
+            progress(f"{st.summary()}; {status}")
             next_line[0] = time.monotonic() + 0.5
-        state["done"] = ok
-        return ok
+        return state["done"]
 
     try:
         for batch in live_batches(source, until=until, duration=duration, on_event=on_event,
                                   stream_out=holder, **stream_options):
             batches.append(batch)
     except KeyboardInterrupt:
-        progress("stopped by Ctrl-C: calibrating with what was recorded")
+        if line is not None:
+            line.note("stopped by Ctrl-C: calibrating with what was recorded")
+        else:
+            progress("stopped by Ctrl-C: calibrating with what was recorded")
     finally:
         if writer is not None:
             writer.close()
     if not holder:
         raise DeviceError(f"could not open {source}")
     stream = holder[0]
-    progress(("enough rests: " if state["done"] else "recording ended: ") + state["why"])
-    if own_progress and tty:
-        print(file=sys.stderr)  # end the self-overwriting line
+    final = ("enough rests: " if state["done"] else "recording ended: ") + state["why"]
+    if line is not None:
+        line.done(final)
+    else:
+        progress(final)
     allb = Samples.concat(batches)
     meta = {k: str(v) for k, v in stream.metadata().items()}
     return Recording(allb.t, allb.acc.reshape(-1, 3), units=stream.units or "g", lsb_per_g=stream.lsb_per_g,

@@ -37,8 +37,36 @@ class RecordResult:
     lost: int = 0  # samples the recorder itself fell too far behind to save (should be 0)
 
 
-def _columns_for(batch: Samples) -> tuple[str, ...]:
+def session_columns(batch: Samples) -> tuple[str, ...]:
+    """The session columns for a stream whose first batch is ``batch`` (temp when it has one)."""
     return ("t", "ax", "ay", "az", "temp") if batch.has_temp else ("t", "ax", "ay", "az")
+
+
+def check_out(out: str | Path, overwrite: bool = False) -> None:
+    """FileExistsError naming ``out`` when it exists and ``overwrite`` is off: called before the
+    device is opened, so a wrong ``--out`` fails at once instead of after the stream started."""
+    if not overwrite and (Path(out).exists() or Path(out).is_symlink()):
+        raise FileExistsError(f"{out} exists: a session is never overwritten (use --overwrite to replace it)")
+
+
+def open_session_writer(
+    out: str | Path,
+    stream: SampleStream,
+    first: Samples,
+    metadata: dict | None = None,
+    flush_interval_s: float = 0.2,
+    overwrite: bool = False,
+) -> SessionWriter:
+    """A SessionWriter for ``stream``'s samples: the stream's metadata (url, device, units,
+    lsb_per_g, format) plus ``metadata``, columns from the first batch."""
+    meta = {k: v for k, v in stream.metadata().items()}
+    meta.update(metadata or {})
+    return SessionWriter(out, meta, session_columns(first), flush_interval_s, overwrite=overwrite)
+
+
+def write_batch(writer: SessionWriter, batch: Samples) -> None:
+    """Append ``batch`` (its temperature when the session has that column)."""
+    writer.write(batch.t, batch.acc, batch.temp if "temp" in writer.columns else None)
 
 
 def record(
@@ -56,7 +84,9 @@ def record(
     overwrite: bool = False,
     **stream_options,
 ) -> RecordResult:
-    """Record ``source`` (a device URL, or a stream, started or not) into session file ``out``."""
+    """Record ``source`` (a device URL, or a stream, started or not) into session file ``out``
+    (FileExistsError before the device is opened when ``out`` exists and not ``overwrite``)."""
+    check_out(out, overwrite)
     own = not isinstance(source, SampleStream)
     stream = SampleStream(source, **stream_options) if own else source
     if not stream.running and stream.state == "idle":
@@ -70,9 +100,7 @@ def record(
     stopped_by = "stopped"
 
     def open_writer(batch: Samples) -> SessionWriter:
-        meta = {k: v for k, v in stream.metadata().items()}
-        meta.update(metadata or {})
-        return SessionWriter(out, meta, _columns_for(batch), flush_interval_s, overwrite=overwrite)
+        return open_session_writer(out, stream, batch, metadata, flush_interval_s, overwrite)
 
     def write(batch: Samples) -> None:
         nonlocal writer, written
@@ -84,10 +112,7 @@ def record(
             return
         if writer is None:
             writer = open_writer(batch)
-        temp = None
-        if "temp" in writer.columns:
-            temp = batch.temp
-        writer.write(batch.t, batch.acc, temp)
+        write_batch(writer, batch)
         written += len(batch)
 
     try:

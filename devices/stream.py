@@ -220,9 +220,13 @@ class SampleStream:
             raise RuntimeError("stream already started")
         self.transport.open()
         if self.parser is None:
-            self.parser = make_parser_for(self.spec, self.transport) if self.spec else None
-            if self.parser is None:
-                raise ValueError("a stream built from a transport needs a parser")
+            try:
+                self.parser = make_parser_for(self.spec, self.transport) if self.spec else None
+                if self.parser is None:
+                    raise ValueError("a stream built from a transport needs a parser")
+            except BaseException:
+                self.transport.close()  # a bad format option must not leave the port open
+                raise
         self._t0 = time.monotonic()
         self._state = CONNECTED
         self._event("connected", f"opened {self.transport.description}")

@@ -8,6 +8,8 @@ a reader is connected (a pty holds ~20 KB unread and pyserial flushes input on o
 streaming into an unopened port would only lose samples), starting ``settle_s`` after the
 reader opens the port and with a fresh header, like a board reset by the port opening.
 When ``board.count`` samples are sent it waits for the reader to let go (or ``linger_s``).
+``duration_s`` is wall time from ``start()``: the port then stops whether or not anyone ever
+opened it (``streaming_s`` says how long it actually streamed to a reader).
 
 ``link`` makes a stable symlink to the slave (``/tmp/ttyACCEL``); ``unplug()`` and
 ``replug()`` close the pty and open a new one behind the same link: a USB cable pulled and
@@ -84,7 +86,8 @@ class VirtualSerialPort:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._plug_lock = threading.Lock()
-        self.streaming_s = 0.0
+        self._deadline: float | None = None  # monotonic time the port stops (from duration_s)
+        self.streaming_s = 0.0  # seconds streamed to a reader (duration_s counts wall time instead)
         self.readers = 0  # reader connections seen
         self.done = threading.Event()
         self.paused = threading.Event()  # set: the board sends nothing (and does not catch up)
@@ -100,6 +103,7 @@ class VirtualSerialPort:
         tty.setraw(master)
         self.slave_path = os.ttyname(slave)
         os.close(slave)  # so POLLHUP on the master says "nobody has the port open"
+        os.set_blocking(master, False)  # a reader that never reads must not hang the board past its duration
         self.master = master
         if self.link:
             tmp = self.link.with_name(self.link.name + ".tmp")
@@ -169,7 +173,9 @@ class VirtualSerialPort:
                 return False
             try:
                 n = os.write(m, view)
-            except BlockingIOError:
+            except BlockingIOError:  # the reader's buffer is full
+                if self._deadline is not None and time.monotonic() >= self._deadline:
+                    return False
                 time.sleep(0.001)
                 continue
             except OSError as e:
@@ -181,10 +187,11 @@ class VirtualSerialPort:
 
     def _run(self) -> None:
         b = self.board
-        done_at = time.monotonic()
+        done_at = started = time.monotonic()
+        deadline = self._deadline = None if self.duration_s is None else started + self.duration_s
         try:
             while not self._stop.is_set():
-                if self.duration_s is not None and self.streaming_s >= self.duration_s:
+                if deadline is not None and time.monotonic() >= deadline:
                     break
                 if self.wait_for_reader and not self.reader_connected():
                     if b.done and self.readers:
@@ -210,14 +217,15 @@ class VirtualSerialPort:
                         t0, sent0 = time.monotonic(), b.sent
                         continue
                     now = time.monotonic()
-                    if self.duration_s is not None and self.streaming_s + (now - t0) >= self.duration_s:
+                    if deadline is not None and now >= deadline:
                         break
                     due = int((now - t0) * b.rate) - (b.sent - sent0)
                     if due > 0:
                         if not self._write_all(b.produce(min(due, int(b.rate)))):
                             break
                     nxt = t0 + (b.sent - sent0 + max(1, int(b.rate * self.chunk_s))) / b.rate
-                    self._stop.wait(max(0.0005, nxt - time.monotonic()))
+                    wait = max(0.0005, nxt - time.monotonic())
+                    self._stop.wait(wait if deadline is None else min(wait, max(0.0, deadline - time.monotonic())))
                 self.streaming_s += time.monotonic() - t0
                 done_at = time.monotonic()
         finally:
