@@ -203,7 +203,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
         if args.record_to and Path(args.record_to).exists() and not args.overwrite:
             raise InputError(f"--record-to {args.record_to}: the file exists (pass --overwrite to replace it)")
         rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
-                                        min_poses=opts.gates.min_poses)
+                                        overwrite=args.overwrite, min_poses=opts.gates.min_poses,
+                                        nominal_offset=opts.nominal_offset, gravity=gravity_from_args(args),
+                                        detector=opts.detector)
     elif not Path(args.session).exists():
         raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
     if args.means:
