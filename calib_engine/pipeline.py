@@ -14,6 +14,7 @@ import numpy as np
 
 from . import quality
 from .calibration import Calibration
+from .detection import DetectionResult, DetectorConfig, detect_offline
 from .errors import CalibrationError
 from .models import to_symmetric, to_upper
 from .poses import Pose, stack
@@ -31,7 +32,7 @@ class CalibrateOptions:
     gates: quality.Gates = field(default_factory=quality.Gates)
     refit_without_outliers: bool = False
     nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
-    detector: object | None = None  # calib_engine.detection config; None: its defaults
+    detector: DetectorConfig | None = None  # None: the detector's defaults
     device: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -202,13 +203,9 @@ def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal
     return float(np.sqrt(np.mean((norms - out_g) ** 2)))
 
 
-def detect(rec: Recording, opts: CalibrateOptions):
-    """Offline rest detection with the options' detector configuration."""
-    from .detection import detect_offline
-
-    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp) if opts.detector else detect_offline(
-        rec.t, rec.acc, temp=rec.temp
-    )
+def detect(rec: Recording, opts: CalibrateOptions) -> DetectionResult:
+    """Offline rest detection with the options' detector configuration (None: its defaults)."""
+    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp)
 
 
 def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) -> Calibration:
@@ -220,23 +217,10 @@ def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) ->
     try:
         cal = calibrate_poses(detection.poses, rec.units, rec.lsb_per_g, rec.gravity, opts)
     except CalibrationError as e:
-        e.details.setdefault("detection", detection_summary(detection))
+        e.details.setdefault("detection", detection.summary())
         raise
     cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
-    cal.extra["detection"] = detection_summary(detection)
+    cal.extra["detection"] = detection.summary()
     if not cal.device and rec.metadata.get("device"):
         cal.device = {"id": rec.metadata["device"]}
     return cal
-
-
-def detection_summary(detection) -> dict:
-    keys = ("multiplier", "threshold", "noise_floor", "window")
-    return {k: _plain(getattr(detection, k)) for k in keys if hasattr(detection, k)}
-
-
-def _plain(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
