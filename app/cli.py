@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from importlib import metadata
@@ -73,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
 
         print(f"accelcal: {_device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): not an error to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as e:  # a file or folder the command could not write or read
         where = f"{e.filename}: " if e.filename else ""
         print(f"accelcal: {where}{e.strerror or e}", file=sys.stderr)
