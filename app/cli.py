@@ -70,9 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"accelcal: {e}", file=sys.stderr)
         return EXIT_USAGE
     except DeviceError as e:
-        from app.cli_devices import _device_error_text
+        from app.permissions import device_error_text
 
-        print(f"accelcal: {_device_error_text(e)}", file=sys.stderr)
+        print(f"accelcal: {device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): not an error to report
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

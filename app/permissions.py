@@ -330,3 +330,16 @@ def explain_permission_error(path: str, exc: OSError) -> str:
         return advice_for(inspect_node(path), exc)
     except Exception:  # the advice must never hide the original error
         return f"Cannot open {path}: {exc}"
+
+
+def device_error_text(err: BaseException) -> str:
+    """A device layer error as the user should read it: its own message, or, for a permission
+    problem with a known node, the exact fix for this machine (group, udev rule, sandbox)."""
+    text = str(err)
+    path = getattr(err, "path", None)
+    os_err = getattr(err, "os_error", None)
+    if getattr(err, "kind", None) != "permission" or not path or os_err is None:
+        return text
+    if not isinstance(os_err, OSError) or getattr(os_err, "errno", None) is None:
+        os_err = OSError(13, str(os_err))
+    return explain_permission_error(str(path), os_err)

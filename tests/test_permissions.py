@@ -208,3 +208,25 @@ def test_frozen_bundle_points_at_the_rules_file_it_ships(tmp_path, monkeypatch):
     shipped.write_text(RULES.read_text())
     monkeypatch.setattr(sys, "_MEIPASS", str(tmp_path), raising=False)
     assert permissions.find_rules_file() == str(shipped)
+
+
+def test_device_error_text_gives_the_fix_for_a_permission_error(tmp_path):
+    from app.permissions import device_error_text
+    from devices.errors import DeviceError
+
+    node = tmp_path / "ttyUSB0"
+    node.write_text("")
+    node.chmod(0o600)
+    err = DeviceError("permission denied", advice="join the group")
+    err.kind, err.path, err.os_error = "permission", str(node), OSError(13, "Permission denied")
+    assert device_error_text(err) != str(err)
+    assert str(node) in device_error_text(err)
+
+
+def test_device_error_text_keeps_other_messages():
+    from app.permissions import device_error_text
+    from devices.errors import DeviceError
+
+    err = DeviceError("serial port /dev/ttyX does not exist", advice="check the cable")
+    err.kind, err.path = "missing", "/dev/ttyX"
+    assert device_error_text(err) == str(err)

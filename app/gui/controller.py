@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6 import QtCore
 
+from app.permissions import device_error_text
 from calib_engine.errors import CalibrationError
 
 from .acquisition import Acquisition
@@ -103,8 +104,9 @@ class SessionController(QtCore.QObject):
         try:
             stream.start()  # opens the device: its units and format are known from here on
         except Exception as e:
-            self.message.emit("error", f"Could not open {url}: {e}")
-            self.statusChanged.emit(f"not connected — {e}")
+            text = device_error_text(e)  # a permission problem gets this machine's exact fix
+            self.message.emit("error", f"Could not open {url}: {text}")
+            self.statusChanged.emit(f"not connected — {text.splitlines()[0]}")
             return False
         units = getattr(stream, "units", None) or options.get("units", "g") or "g"
         lsb = getattr(stream, "lsb_per_g", None) or (options.get("lsb_per_g") if units == "counts" else None)
