@@ -8,6 +8,9 @@ import signal
 import sys
 import threading
 import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
 
 from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
@@ -30,11 +33,21 @@ def _device_error_text(err) -> str:
     return text
 
 
-def _sigterm_as_interrupt() -> None:
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum, frame):  # noqa: ARG001
-            raise KeyboardInterrupt
-        signal.signal(signal.SIGTERM, handler)
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """While recording, SIGTERM stops cleanly like Ctrl-C; the previous handler comes back after
+    (a process that calls ``run`` in-process, or forks workers later, keeps its own)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 # -- record -------------------------------------------------------------------------------
@@ -76,20 +89,20 @@ def run_record(args: argparse.Namespace) -> int:
         if not args.quiet or ev.kind in ("error", "disconnected"):
             line.note(f"[{ev.kind}] {ev.message}")
 
-    _sigterm_as_interrupt()
     print(f"recording {stream.transport.description} to {args.out}"
           + (f" for {args.duration:g} s" if args.duration else " (Ctrl-C to stop)"), file=sys.stderr, flush=True)
     try:
-        result = record(stream, args.out, duration=args.duration, max_samples=args.samples,
-                        progress=progress, progress_interval=0.5, on_event=on_event,
-                        overwrite=args.overwrite)
-    except FileExistsError as e:  # created by someone else since the check above
-        line.done()
-        print(f"accelcal record: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        with _sigterm_as_interrupt():
+            result = record(stream, args.out, duration=args.duration, max_samples=args.samples,
+                            progress=progress, progress_interval=0.5, on_event=on_event,
+                            overwrite=args.overwrite)
     except OSError as e:
         line.done()
-        print(f"accelcal record: cannot write the session file {args.out}: {e.strerror or e}", file=sys.stderr)
+        if isinstance(e, FileExistsError) and Path(args.out).exists() and not args.overwrite:
+            print(f"accelcal record: {e}", file=sys.stderr)  # created by someone else since the check above
+            return EXIT_USAGE
+        where = f" ({e.filename})" if getattr(e, "filename", None) and str(e.filename) != str(args.out) else ""
+        print(f"accelcal record: cannot write the session file {args.out}: {e.strerror or e}{where}", file=sys.stderr)
         return EXIT_FAILED
     finally:
         stream.stop()
@@ -131,31 +144,31 @@ def run_sim(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as e:
         print(f"accelcal sim: {e}", file=sys.stderr)
         return EXIT_USAGE
-    _sigterm_as_interrupt()
     try:
-        if args.pty:
-            port = VirtualSerialPort(board, link=args.link, duration_s=args.duration).start()
-            print(port.path, flush=True)
-            hint = f"accelcal record {port.path} --out session.csv"
-            if args.wire == "binary":
-                hint += f" --lsb-per-g {board.lsb_per_g:g}"
-            print(f"simulated {board.errors.name} at {args.rate:g} Hz ({args.wire}) on {port.path}; "
-                  f"try: {hint}   (Ctrl-C to stop)", file=sys.stderr, flush=True)
-            try:
-                while not port.done.wait(0.2):
-                    pass
-            finally:
-                port.stop()
-            print(f"sent {board.sent} samples", file=sys.stderr)
-        else:
-            out = sys.stdout.buffer
-            t0 = time.monotonic()
-            while not board.done and (args.duration is None or time.monotonic() - t0 < args.duration):
-                due = int((time.monotonic() - t0) * board.rate) - board.sent
-                if due > 0:
-                    out.write(board.produce(due))
-                    out.flush()
-                time.sleep(max(0.001, min(0.01, 1.0 / board.rate)))
+        with _sigterm_as_interrupt():
+            if args.pty:
+                port = VirtualSerialPort(board, link=args.link, duration_s=args.duration).start()
+                print(port.path, flush=True)
+                hint = f"accelcal record {port.path} --out session.csv"
+                if args.wire == "binary":
+                    hint += f" --lsb-per-g {board.lsb_per_g:g}"
+                print(f"simulated {board.errors.name} at {args.rate:g} Hz ({args.wire}) on {port.path}; "
+                      f"try: {hint}   (Ctrl-C to stop)", file=sys.stderr, flush=True)
+                try:
+                    while not port.done.wait(0.2):
+                        pass
+                finally:
+                    port.stop()
+                print(f"sent {board.sent} samples", file=sys.stderr)
+            else:
+                out = sys.stdout.buffer
+                t0 = time.monotonic()
+                while not board.done and (args.duration is None or time.monotonic() - t0 < args.duration):
+                    due = int((time.monotonic() - t0) * board.rate) - board.sent
+                    if due > 0:
+                        out.write(board.produce(due))
+                        out.flush()
+                    time.sleep(max(0.001, min(0.01, 1.0 / board.rate)))
     except KeyboardInterrupt:
         print(f"\nstopped: sent {board.sent} samples", file=sys.stderr)
     except BrokenPipeError:

@@ -103,3 +103,58 @@ def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
 def test_enough_poses_explains_what_is_missing():
     ok, why = enough_poses([])
     assert not ok and "no rests" in why
+
+
+def _record_cli(argv):
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    register(ap.add_subparsers())
+    args = ap.parse_args(["record", *argv])
+    return args.func(args)
+
+
+def test_record_cli_refuses_an_existing_out_before_opening_the_device(tmp_path, capsys, monkeypatch):
+    import devices.stream
+
+    out = tmp_path / "s.csv"
+    out.write_text("precious\n")
+    monkeypatch.setattr(devices.stream, "SampleStream", lambda *a, **k: pytest.fail("device opened"))
+    assert _record_cli(["sim://?rate=100", "--out", str(out), "--duration", "0.2"]) == 2
+    err = capsys.readouterr().err
+    assert str(out) in err and "--overwrite" in err
+    assert out.read_text() == "precious\n"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs /proc")
+def test_record_cli_names_an_unwritable_out_and_exits_1(capsys):
+    assert _record_cli(["sim://?rate=100", "--out", "/proc/x.csv", "--duration", "0.2", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write the session file /proc/x.csv" in err and "Traceback" not in err
+
+
+def test_record_cli_warns_and_exits_1_when_the_recorder_dropped_samples(tmp_path, capsys, monkeypatch):
+    import dataclasses
+
+    import devices.recorder
+
+    real = devices.recorder.record
+    monkeypatch.setattr(devices.recorder, "record", lambda *a, **k: dataclasses.replace(real(*a, **k), lost=37))
+    assert _record_cli(["sim://?rate=200", "--out", str(tmp_path / "s.csv"), "--duration", "0.3", "-q"]) == 1
+    assert "warning: 37 samples were dropped" in capsys.readouterr().err
+
+
+def test_record_cli_progress_in_a_log_is_a_whole_line_not_carriage_returns(tmp_path, capsys):
+    assert _record_cli(["sim://?rate=200", "--out", str(tmp_path / "s.csv"), "--duration", "1.2"]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    progress = [ln for ln in err.splitlines() if ln.startswith(f"recording {tmp_path}")]
+    assert 1 <= len(progress) <= 2  # a line when the state changes (and at the end), not every 0.5 s
+
+
+def test_record_cli_puts_back_the_callers_sigterm_handler(tmp_path):
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert _record_cli(["sim://?rate=200", "--out", str(tmp_path / "s.csv"), "--duration", "0.2", "-q"]) == 0
+    assert signal.getsignal(signal.SIGTERM) is before  # forked workers later must still die on SIGTERM

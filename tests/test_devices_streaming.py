@@ -277,3 +277,50 @@ def test_pull_returns_quickly_with_nothing_new():
     assert len(s.subscribe().pull(timeout=0.2)) == 0  # not started: no wait
     assert time.monotonic() - t0 < 0.1
     _ = os  # (os is used by other tests' fixtures)
+
+
+def test_a_bad_format_option_closes_the_port_it_opened():
+    s = SampleStream("sim://?format=hid")  # the format only fails once the transport is open
+    with pytest.raises(DeviceURLError, match="format=hid"):
+        s.start()
+    assert not s.transport.is_open
+
+
+def test_a_pty_port_with_no_reader_stops_at_its_duration_of_wall_time():
+    from devices.transports.simulated import SimulatedBoard
+    from devices.virtual_port import VirtualSerialPort
+
+    t0 = time.monotonic()
+    port = VirtualSerialPort(SimulatedBoard(rate=200), duration_s=0.4).start()
+    try:
+        assert port.done.wait(3), "nobody opened the port and it never stopped"
+        assert time.monotonic() - t0 < 1.5
+        assert port.readers == 0 and port.board.sent == 0
+    finally:
+        port.stop()
+
+
+def test_a_pty_port_whose_reader_never_reads_still_stops_at_its_duration():
+    from devices.transports.simulated import SimulatedBoard
+    from devices.virtual_port import VirtualSerialPort
+
+    port = VirtualSerialPort(SimulatedBoard(rate=2000), duration_s=1.0, settle_s=0.0).start()
+    fd = os.open(port.path, os.O_RDWR | os.O_NOCTTY)  # opened, never read: the pty fills up
+    try:
+        assert port.done.wait(4), "the board blocked on a full pty past its duration"
+        assert port.readers == 1 and port.board.sent > 0
+    finally:
+        os.close(fd)
+        port.stop()
+
+
+def test_accelcal_sim_pty_duration_ends_the_sim_even_if_nobody_connects():
+    import subprocess
+    import sys
+
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-m", "app", "sim", "--pty", "--duration", "0.5"], capture_output=True,
+                       text=True, timeout=20)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("/dev/") and "sent 0 samples" in p.stderr
+    assert time.monotonic() - t0 < 10
