@@ -60,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         window.show()
         app.processEvents()
         rss0 = _rss_mb()
-        # x1: the device layer's simulated board (text frames through its parser and reader
-        # thread, as a real board); faster: the GUI's in-process accelerated board
+        # the device layer's simulated board (text frames through its parser and reader thread,
+        # as a real board), time-compressed by --speed
         url = f"sim://?seed=3&rate={args.rate:g}&tour=1" + (f"&speed={args.speed:g}" if args.speed != 1 else "")
         if not window.connect_device(url, {"units": "g"}):
             print("could not connect to the simulated board")
@@ -74,10 +74,11 @@ def main(argv: list[str] | None = None) -> int:
             t_last = window.plot.last_drawn_t
             if not np.isfinite(t_last):
                 return
-            if hasattr(stream, "stream"):  # device layer: t is on the stream's clock (arrival time)
-                lat.append(stream.stream.clock() - t_last)
-            elif getattr(stream, "_t0", None) is not None:  # accelerated sim: when it was due
-                lat.append(time.monotonic() - (stream._t0 + t_last / (stream.speed or 1.0)))
+            # t is board time anchored at the stream clock when the first sample arrived
+            # (devices.timing): sped up, board time runs `speed` times faster than that clock
+            anchor = stream.stream._stamper._dev_anchor
+            h0 = anchor[1] if anchor is not None else 0.0
+            lat.append(stream.stream.clock() - (h0 + (t_last - h0) / args.speed))
 
         c.frame.connect(on_frame)
         cpu0, wall0 = time.thread_time(), time.monotonic()
@@ -94,14 +95,10 @@ def main(argv: list[str] | None = None) -> int:
         rows, _ = c.ring.latest()
         c.disconnect_device()
         rec = read_session(session)
-        if hasattr(stream, "stream"):  # every sample the simulated board sent, parsed or not
-            produced = stream.stream.transport.board.sent
-            rejected = stream.stats()["rejected"]
-            gaps = 0  # host-stamped times: gaps are judged by the count alone
-        else:
-            produced, rejected = stream._sent, 0
-            dt = np.diff(rec.t)
-            gaps = int(np.sum(np.round(dt * args.rate) - 1)) if len(dt) else 0
+        produced = stream.stream.transport.board.sent  # every sample the board sent, parsed or not
+        rejected = stream.stats()["rejected"]
+        dt = np.diff(rec.t)  # the board's own timestamps: a missing sample is a gap in t
+        gaps = int(np.sum(np.round(dt * args.rate) - 1)) if len(dt) else 0
         window.close()
         app.processEvents()
 

@@ -7,6 +7,7 @@
     loop://  spy:///dev/ttyUSB0  socket://host:port   pyserial URLs are serial ports too
     hid://VID:PID[/serial]?layout=...                 a USB HID board (hex ids: hid://1209:a5ca)
     sim://?seed=1&rate=200                            the simulated board
+    sim://?seed=1&rate=200&speed=3&rest=2.5           ... 3x faster than real time, 2.5-3.25 s rests
     replay://path/session.csv?speed=10                a session file played back (speed=max: no pacing)
 
 Options common to all: ``format`` (auto, csv, plotter, motioncal, binary), ``units``
@@ -16,7 +17,10 @@ serial: ``baud``, ``bytesize``, ``parity`` (N/E/O), ``stopbits``, ``rtscts``, ``
 ``dsrdtr``, ``exclusive``, ``spy`` (a file: dump all traffic there). hid: ``layout``
 (see ``devices.parsers.hid_layout``), ``report_size``. sim: ``seed``, ``rate`` (10-2000 Hz),
 ``preset`` (mpu6050, low-noise, noisy), ``wire`` (text, binary), ``tour`` (1/0), ``count``,
-``faults`` (``garbage=P;cut=P;crc=P``). replay: ``speed`` (1 = real time; max or 0 = as fast as
+``faults`` (``garbage=P;cut=P;crc=P``), ``speed`` (time compression: the board's clock runs
+``speed`` times faster than the wall clock, timestamps keep the nominal spacing; default 1;
+max = as fast as the reader takes them), ``rest`` (the tour's rest length in s: rests last
+rest..1.3*rest, moves 0.6-1 s when rest < 2, else 1-2 s; default rests 2-5 s). replay: ``speed`` (1 = real time; max or 0 = as fast as
 possible), ``loop`` (1/0). Query options that are not ours stay in a pyserial URL
 (``loop://?logging=debug``).
 """
@@ -34,7 +38,7 @@ COMMON = {"format", "units", "lsb_per_g", "columns", "delimiter", "time_unit", "
 SCHEME_OPTIONS = {
     "serial": {"baud", "bytesize", "parity", "stopbits", "rtscts", "xonxoff", "dsrdtr", "exclusive", "spy"},
     "hid": {"layout", "report_size"},
-    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults"},
+    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults", "speed", "rest"},
     "replay": {"speed", "loop"},
 }
 PYSERIAL_SCHEMES = {"loop", "spy", "socket", "rfc2217", "hwgrep", "alt", "cp2110"}
@@ -81,7 +85,12 @@ def _typed(key: str, value: str):
             return math.inf
         v = _number(key, value, float)
         if not v > 0:
-            raise DeviceURLError(f"replay speed={value!r} must be positive (or max)")
+            raise DeviceURLError(f"speed={value!r} must be positive (or max)")
+        return v
+    if key == "rest":
+        v = _number(key, value, float)
+        if not 0 < v < math.inf:
+            raise DeviceURLError(f"rest={value!r} must be a positive number of seconds")
         return v
     if key in ("rtscts", "xonxoff", "dsrdtr", "exclusive", "tour", "reconnect", "loop"):
         return _bool(key, value)
@@ -189,7 +198,7 @@ def open_transport(spec: DeviceSpec, *, hid_module=None, serial_module=None, on_
             faults = FaultInjector.parse(o.get("faults", "").replace(";", ","), seed=o.get("seed", 1))
             return SimTransport(rate=o.get("rate", 200.0), seed=o.get("seed", 1), preset=o.get("preset", "mpu6050"),
                                 wire=o.get("wire", "text"), tour=o.get("tour", True), count=o.get("count"),
-                                faults=faults, on_sent=on_sent)
+                                faults=faults, on_sent=on_sent, speed=o.get("speed", 1.0), rest=o.get("rest"))
         except ValueError as e:
             raise DeviceURLError(f"sim URL {spec.url!r}: {e}") from None
     if spec.scheme == "replay":

@@ -3,10 +3,11 @@
 
 ``VirtualSerialPort(board)`` opens a pty pair (raw mode), closes its own copy of the slave so
 it can tell when a reader is connected (the master reports POLLHUP while nobody holds the
-slave open), and streams from its own thread: samples are generated in real time only while
-a reader is connected (a pty holds ~20 KB unread and pyserial flushes input on open, so
-streaming into an unopened port would only lose samples), starting ``settle_s`` after the
-reader opens the port and with a fresh header, like a board reset by the port opening.
+slave open), and streams from its own thread: samples are generated in real time (``board.speed``
+times faster with a time-compressed board) only while a reader is connected (a pty holds ~20 KB
+unread and pyserial flushes input on open, so streaming into an unopened port would only lose
+samples), starting ``settle_s`` after the reader opens the port and with a fresh header,
+like a board reset by the port opening.
 When ``board.count`` samples are sent it waits for the reader to let go (or ``linger_s``).
 ``duration_s`` is wall time from ``start()``: the port then stops whether or not anyone ever
 opened it (``streaming_s`` says how long it actually streamed to a reader).
@@ -219,11 +220,16 @@ class VirtualSerialPort:
                     now = time.monotonic()
                     if deadline is not None and now >= deadline:
                         break
-                    due = int((now - t0) * b.rate) - (b.sent - sent0)
-                    if due > 0:
-                        if not self._write_all(b.produce(min(due, int(b.rate)))):
+                    rate = b.wall_rate  # rate * speed samples per wall second
+                    if rate == float("inf"):  # unpaced: as fast as the reader drains the pty
+                        if not self._write_all(b.produce(max(1, int(b.rate * self.chunk_s)))):
                             break
-                    nxt = t0 + (b.sent - sent0 + max(1, int(b.rate * self.chunk_s))) / b.rate
+                        continue
+                    due = int((now - t0) * rate) - (b.sent - sent0)
+                    if due > 0:
+                        if not self._write_all(b.produce(min(due, max(1, int(rate))))):
+                            break
+                    nxt = t0 + (b.sent - sent0 + max(1, int(rate * self.chunk_s))) / rate
                     wait = max(0.0005, nxt - time.monotonic())
                     self._stop.wait(wait if deadline is None else min(wait, max(0.0, deadline - time.monotonic())))
                 self.streaming_s += time.monotonic() - t0

@@ -9,12 +9,11 @@ board, the handle that turns it. This is the only module that knows the device l
 from __future__ import annotations
 
 import threading
-import time
 from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
 import numpy as np
 
-from calib_engine.simulate import BoardSimulator
+from calib_engine.simulate import BoardSimulator  # type of the simulated board SimControl turns
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, deg: float) -> np.ndarray:
@@ -57,72 +56,11 @@ class SimControl:
         self.point(d)
 
 
-class LocalSimStream:
-    """The simulated board in real time (x ``speed``): samples due by the wall clock, on demand."""
-
-    def __init__(self, rate_hz: float = 200.0, seed: int = 1, tour: bool = True, speed: float = 1.0,
-                 rest_s=(2.0, 4.0), motion_s=(1.0, 2.0), units: str = "g"):
-        self.board = BoardSimulator(rate_hz=rate_hz, seed=seed, tour=tour, units=units, rest_s=rest_s,
-                                    motion_s=motion_s)
-        self.units = units
-        self.lsb_per_g = self.board.errors.lsb_per_g if units == "counts" else None
-        self.nominal_rate_hz = float(rate_hz)
-        self.speed = float(speed)
-        self.finished = False
-        self.lock = threading.Lock()
-        self.control = SimControl(self.board, self.lock)
-        self._t0: float | None = None
-        self._sent = 0
-        self.rejected = 0
-        self.state = "closed"
-
-    def start(self) -> None:
-        self._t0 = time.monotonic()
-        self.state = "streaming"
-
-    def stop(self) -> None:
-        self.state = "closed"
-
-    def read_new(self):
-        if self._t0 is None or self.state != "streaming":
-            return np.zeros(0), np.zeros((0, 3)), np.zeros(0)
-        due = int((time.monotonic() - self._t0) * self.nominal_rate_hz * self.speed)
-        n = min(due - self._sent, int(self.nominal_rate_hz * self.speed))  # at most 1 s of data per call
-        if n <= 0:
-            return np.zeros(0), np.zeros((0, 3)), np.zeros(0)
-        with self.lock:
-            t, acc, temp = self.board.generate(n)
-        self._sent += n
-        return t, acc, temp
-
-    def stats(self) -> dict:
-        el = time.monotonic() - self._t0 if self._t0 else 0.0
-        return {"state": self.state, "rate_hz": self._sent / el if el > 0 else 0.0, "rejected": self.rejected}
-
-
-LOCAL_SIM_OPTIONS = ("speed", "rest")
-
-
-def _sim_from_url(url: str) -> LocalSimStream:
-    """The GUI's accelerated simulated board (``speed``: time compression, ``rest``: rest
-    length in s), for demos and tests that cannot wait a real-time tour. Other options are
-    the device layer's (``seed``, ``rate``, ``tour``, ``units``)."""
-    q = dict(parse_qsl(urlsplit(url).query))
-    rest = float(q["rest"]) if "rest" in q else None
-    return LocalSimStream(
-        rate_hz=float(q.get("rate", 200)),
-        seed=int(q.get("seed", 1)),
-        tour=q.get("tour", "1") not in ("0", "false", "no"),
-        speed=float(q.get("speed", 1)),
-        rest_s=(rest, rest * 1.3) if rest else (2.0, 4.0),
-        motion_s=(0.6, 1.0) if rest and rest < 2 else (1.0, 2.0),
-        units=q.get("units", "g"),
-    )
-
-
 class DeviceStream:
     """A ``devices.stream.SampleStream`` as the window reads it (one subscription, pulled by
-    the acquisition thread; events become status messages)."""
+    the acquisition thread; events become status messages). Every device URL comes through
+    here, the simulated board too (``sim://?speed=10&rest=1.2`` is the device layer's
+    time-compressed board, for demos and tests that cannot wait a real-time tour)."""
 
     def __init__(self, url: str, options: dict | None = None):
         from devices.stream import SampleStream
@@ -134,7 +72,8 @@ class DeviceStream:
         board = getattr(self.stream.transport, "board", None)
         if board is not None and hasattr(board, "sim"):
             self.control = SimControl(board.sim, board.lock)
-        self.nominal_rate_hz = float(self.stream.spec.options.get("rate", 0) or 0) if self.stream.spec else 0.0
+        rate = getattr(board, "rate", None) or (self.stream.spec.options.get("rate", 0) if self.stream.spec else 0)
+        self.nominal_rate_hz = float(rate or 0)
         self.messages: list[tuple[str, str]] = []
 
     def start(self) -> None:
@@ -203,9 +142,7 @@ def with_options(url: str, options: dict) -> str:
 
 
 def open_stream(url: str, options: dict | None = None):
-    """Open a device URL for the window (the device layer's stream, or the accelerated sim)."""
-    if url.startswith("sim:") and any(k in dict(parse_qsl(urlsplit(url).query)) for k in LOCAL_SIM_OPTIONS):
-        return _sim_from_url(url)
+    """Open a device URL for the window: the device layer's stream, whatever the scheme."""
     return DeviceStream(with_options(url, options or {}), options)
 
 

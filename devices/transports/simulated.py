@@ -1,5 +1,5 @@
-"""The simulated board as a transport: the engine's ``BoardSimulator`` paced in real time and
-encoded on the wire like a real board, so the whole parse path runs.
+"""The simulated board as a transport: the engine's ``BoardSimulator`` paced in real time (or
+time-compressed) and encoded on the wire like a real board, so the whole parse path runs.
 
 ``wire="text"`` sends a header ``t,ax,ay,az,temp`` then one line per sample (time in s from the
 board's clock, acceleration in g with 6 decimals, temperature in degC); ``wire="binary"`` sends
@@ -9,10 +9,20 @@ timestamp). The orientation follows the built-in tour or is set from outside
 makes it finite; ``faults`` (a :class:`~devices.faults.FaultInjector`) damages records on
 purpose; ``on_sent(first, t, acc, temp, damaged)`` sees exactly what was sent, in the units
 a receiver decodes (for logs and tests).
+
+``speed`` compresses time: the board's clock runs ``speed`` times faster than the wall clock,
+so ``rate * speed`` samples arrive per wall second while their timestamps keep the nominal
+``1/rate`` spacing (board time, what a detector and a session file see); ``speed=inf``
+(``sim://?speed=max``) hands samples over as fast as the reader takes them. ``rest`` sets the
+tour's rest length in seconds (each rest lasts ``rest`` to ``1.3 * rest``; below 2 s the moves
+shorten to 0.6-1 s so short rests still alternate with clear motion); without it the engine's
+defaults hold (rests 2-5 s, moves 1-2.5 s). Demos and tests use both to run a whole tour in
+seconds through the same transport -> parser -> stream path as a real board.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -26,6 +36,7 @@ from .base import Transport
 
 MIN_RATE, MAX_RATE = 10.0, 2000.0
 TEXT_HEADER = b"t,ax,ay,az,temp\n"
+UNPACED_BATCH = 256  # samples per read when unpaced: large enough that per-read overhead is small
 
 
 class SimulatedBoard:
@@ -33,14 +44,20 @@ class SimulatedBoard:
 
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
-                 on_sent=None, header: bool = True):
+                 on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None):
         if not MIN_RATE <= float(rate) <= MAX_RATE:
             raise ValueError(f"simulated rate must be within {MIN_RATE:g}..{MAX_RATE:g} Hz, got {rate}")
         if preset not in PRESETS:
             raise ValueError(f"unknown simulator preset {preset!r} (one of {', '.join(PRESETS)})")
         if wire not in ("text", "binary"):
             raise ValueError(f"sim wire must be text or binary, got {wire!r}")
+        if not float(speed) > 0:
+            raise ValueError(f"sim speed must be positive (or max), got {speed}")
+        if rest is not None and not 0 < float(rest) < math.inf:
+            raise ValueError(f"sim rest must be a positive number of seconds, got {rest}")
         self.rate = float(rate)
+        self.speed = float(speed)
+        self.rest = None if rest is None else float(rest)
         self.seed = int(seed)
         self.preset = preset
         self.wire = wire
@@ -49,11 +66,20 @@ class SimulatedBoard:
         self.on_sent = on_sent
         self.errors = PRESETS[preset]()
         self.lsb_per_g = self.errors.lsb_per_g or 16384.0
+        durations = {} if self.rest is None else {
+            "rest_s": (self.rest, 1.3 * self.rest),
+            "motion_s": (0.6, 1.0) if self.rest < 2 else (1.0, 2.0),
+        }
         self.sim = BoardSimulator(self.errors, rate_hz=self.rate, seed=self.seed, tour=tour,
-                                  units="counts" if wire == "binary" else "g")
+                                  units="counts" if wire == "binary" else "g", **durations)
         self.lock = threading.Lock()
         self.sent = 0
         self._header_due = header and wire == "text"
+
+    @property
+    def wall_rate(self) -> float:
+        """Samples due per wall-clock second: ``rate * speed`` (inf: unpaced)."""
+        return self.rate * self.speed
 
     @property
     def done(self) -> bool:
@@ -120,25 +146,32 @@ class SimulatedBoard:
         return {"format": "csv", "units": "g"}
 
     def info(self) -> dict:
-        return {"device": f"simulated {self.errors.name} ({self.preset}, seed {self.seed})",
-                "rate_hz": f"{self.rate:g}", "wire": self.wire}
+        out = {"device": f"simulated {self.errors.name} ({self.preset}, seed {self.seed})",
+               "rate_hz": f"{self.rate:g}", "wire": self.wire}
+        if self.speed != 1:
+            out["speed"] = "max" if math.isinf(self.speed) else f"{self.speed:g}"
+        if self.rest is not None:
+            out["rest_s"] = f"{self.rest:g}"
+        return out
 
 
 class SimTransport(Transport):
-    """A :class:`SimulatedBoard` read in real time (or as fast as asked with ``realtime=False``).
+    """A :class:`SimulatedBoard` read in real time, ``speed`` times faster, or unpaced
+    (``speed=inf`` or ``realtime=False``: each read returns the next batch at once).
 
-    Each read waits until at least ``chunk_s`` worth of samples is due (a board's USB
-    adapter batches similarly), then returns them encoded.
+    Each paced read waits until at least ``chunk_s`` of wall time worth of samples is due (a
+    board's USB adapter batches similarly), then returns them encoded.
     """
 
     kind = "bytes"
 
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
-                 on_sent=None, realtime: bool = True, chunk_s: float = 0.01):
+                 on_sent=None, realtime: bool = True, chunk_s: float = 0.01, speed: float = 1.0,
+                 rest: float | None = None):
         super().__init__()
-        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent)
-        self.realtime = realtime
+        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest)
+        self.realtime = realtime and not math.isinf(self.board.speed)
         self.chunk_s = float(chunk_s)
         self._open = False
         self._t0 = 0.0
@@ -154,7 +187,8 @@ class SimTransport(Transport):
 
     def open(self) -> None:
         self._open = True
-        self._t0 = time.monotonic() - self.board.sent / self.board.rate
+        # the wall time sample 0 was due: a reopened board carries on where it left off
+        self._t0 = time.monotonic() - (self.board.sent / self.board.wall_rate if self.realtime else 0.0)
         self.finished = self.board.done
 
     def set_direction(self, v) -> None:
@@ -169,17 +203,18 @@ class SimTransport(Transport):
             self.finished = True
             return b""
         if not self.realtime:
-            return b.produce(max(1, int(b.rate * max(self.chunk_s, timeout))))
+            return b.produce(max(UNPACED_BATCH, int(b.rate * max(self.chunk_s, timeout))))
+        rate = b.wall_rate  # samples per wall second
         deadline = time.monotonic() + timeout
-        min_n = max(1, int(b.rate * self.chunk_s))
+        min_n = max(1, int(rate * self.chunk_s))
         while True:
             now = time.monotonic()
-            due = int((now - self._t0) * b.rate) - b.sent
+            due = int((now - self._t0) * rate) - b.sent
             if due >= min_n or (due > 0 and now >= deadline):
-                return b.produce(min(due, int(b.rate)))  # at most 1 s per read after a stall
+                return b.produce(min(due, max(min_n, int(rate))))  # at most 1 wall s per read after a stall
             if now >= deadline:
                 return b""
-            wait = min(deadline, self._t0 + (b.sent + min_n) / b.rate) - now
+            wait = min(deadline, self._t0 + (b.sent + min_n) / rate) - now
             if self._cancel.wait(max(wait, 0.0005)):
                 self._cancel.clear()
                 return b""
