@@ -39,7 +39,7 @@ def test_pyserial_urls_keep_their_own_options_and_give_us_ours():
 
 
 @pytest.mark.parametrize("url, words", [
-    ("sim://?speed=3", "unknown option 'speed'"),
+    ("sim://?sped=3", "unknown option 'sped'"),
     ("serial:///dev/x?baud=fast", "not a whole number"),
     ("hid://12345", "VID:PID"),
     ("ftp://x", "unknown device URL scheme"),
