@@ -53,11 +53,16 @@ def _input_scale(units: str, lsb_per_g: float | None, gravity: float) -> float |
     return float(lsb_per_g) if lsb_per_g else None
 
 
-def _rough_directions(means: np.ndarray, counts: bool, nominal_offset) -> np.ndarray:
-    """Gravity directions good enough to judge coverage before any fit (bias << 1 g)."""
+def rough_directions(means: np.ndarray, counts: bool, nominal_offset=None) -> np.ndarray:
+    """Gravity directions of rest means (K, 3), good enough to judge coverage before any fit.
+
+    Readings in g or m/s^2 are taken as they are (bias << 1 g). Counts are centred on the
+    nominal offset when given, else on the middle of the range the rests span (an unsigned ADC
+    sits at mid-scale); a single rest has no range, so it is taken as it is.
+    """
     if nominal_offset is not None:
         centre = np.asarray(nominal_offset, float)
-    elif counts:  # counts of unknown offset (an unsigned ADC sits at mid-scale): the middle of the rests
+    elif counts and len(means) > 1:
         centre = 0.5 * (means.max(axis=0) + means.min(axis=0))
     else:
         centre = np.zeros(3)
@@ -81,7 +86,7 @@ def ready(
     if not used:
         return False, f"no rests yet (need {min_poses}, well spread)"
     means, _ = stack(used)
-    directions = _rough_directions(means, input_units == "counts", nominal_offset)
+    directions = rough_directions(means, input_units == "counts", nominal_offset)
     try:
         info = quality.check_identifiable(directions)
     except CalibrationError as e:
@@ -108,7 +113,7 @@ def calibrate_poses(
             "no rests found in the recording",
             advice="hold the sensor still for a few seconds in each orientation, then turn it",
         )
-    directions = _rough_directions(means, input_units == "counts", opts.nominal_offset)
+    directions = rough_directions(means, input_units == "counts", opts.nominal_offset)
     coverage = quality.check_identifiable(directions)
 
     output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")

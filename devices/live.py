@@ -110,7 +110,7 @@ def enough_poses(
 def next_pose_text(poses, units: str = "g", nominal_offset=None) -> str:
     """The orientation to hold next, in words ("Turn it upside down: -Z up"), from the rests so
     far: their directions centred as the solve's coverage check centres them
-    (``calib_engine.pipeline._rough_directions``), then ``calib_engine.guidance.next_pose``
+    (``calib_engine.pipeline.rough_directions``), then ``calib_engine.guidance.next_pose``
     (D-optimal). About 3 ms: call it when a rest arrives, not on every batch."""
     from calib_engine import guidance, pipeline
     from calib_engine.poses import stack
@@ -120,7 +120,7 @@ def next_pose_text(poses, units: str = "g", nominal_offset=None) -> str:
     if used:
         means, _ = stack(used)
         try:
-            directions = pipeline._rough_directions(means, units == "counts", nominal_offset)
+            directions = pipeline.rough_directions(means, units == "counts", nominal_offset)
         except ValueError:  # counts centred on the rests' own midpoint: a lone rest has no direction yet
             pass
     return guidance.next_pose(directions).description

@@ -182,3 +182,11 @@ def test_outlier_and_residual_indices_refer_to_the_poses_list_when_some_were_dis
     assert cal.quality["outliers"] == [6]
     assert cal.quality["pose_index"] == list(range(1, 21))
     assert len(cal.quality["residuals"]) == 20
+
+
+def test_ready_with_a_single_rest_in_counts_says_what_is_missing():
+    from calib_engine.pipeline import ready
+    from calib_engine.poses import poses_from_means
+
+    ok, why = ready(poses_from_means(np.array([[32768.0, 32768.0, 49152.0]])), "counts")
+    assert not ok and "distinct directions" in why
