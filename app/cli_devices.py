@@ -140,7 +140,8 @@ def run_sim(args: argparse.Namespace) -> int:
         faults = FaultInjector.parse(args.faults, seed=args.seed)
         log = SentLog(args.log) if args.log else None
         board = SimulatedBoard(rate=args.rate, seed=args.seed, preset=args.preset, wire=args.wire,
-                               tour=not args.no_tour, count=args.count, faults=faults, on_sent=log)
+                               tour=not args.no_tour, count=args.count, faults=faults, on_sent=log,
+                               speed=args.speed, rest=args.rest)
     except (ValueError, OSError) as e:
         print(f"accelcal sim: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -244,6 +245,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--wire", choices=("text", "binary"), default="text", help="wire format (default text)")
     s.add_argument("--no-tour", action="store_true", help="rest in one orientation instead of the built-in tour")
     s.add_argument("--count", type=int, help="send this many samples, then stop")
+    s.add_argument("--speed", type=float, default=1.0,
+                   help="run the board's clock this many times faster than real time (timestamps keep the rate)")
+    s.add_argument("--rest", type=float, help="length of each rest of the tour, seconds")
     s.add_argument("--duration", type=float,
                    help="stop this many seconds (wall time) after starting, whether or not a reader has the "
                         "--pty port open (a pty sends nothing while no reader holds it)")

@@ -100,3 +100,11 @@ def test_a_sped_up_board_can_still_be_turned_from_outside():
         acc = sub.pull(timeout=0.1).acc
     mean = acc.mean(axis=0)
     assert mean[1] > 0.9 and abs(mean[0]) < 0.1 and abs(mean[2]) < 0.1, mean
+
+
+def test_accelcal_sim_takes_speed_and_rest(capsys):
+    from app.cli import main
+
+    assert main(["sim", "--speed", "50", "--rest", "1", "--rate", "100", "--count", "20"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line and line[0].isdigit()]
+    assert len(rows) == 20 and rows[-1].startswith("0.19")
