@@ -12,28 +12,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
+from app.permissions import device_error_text
 from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
 
 
-def _device_error_text(err) -> str:
-    """The device layer's message, with the app's detailed permission advice when it applies."""
-    text = str(err)
-    if getattr(err, "kind", None) == "permission" and getattr(err, "path", None) and getattr(err, "os_error", None):
-        try:
-            from app.permissions import explain_permission_error
-
-            os_err = err.os_error if isinstance(err.os_error, OSError) else OSError(13, str(err.os_error))
-            if getattr(os_err, "errno", None) is None:
-                os_err = OSError(13, str(err.os_error))
-            return explain_permission_error(str(err.path), os_err)
-        except Exception:  # noqa: BLE001 - the short advice is still right
-            pass
-    return text
-
-
-@contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """While recording, SIGTERM stops cleanly like Ctrl-C; the previous handler comes back after
     (a process that calls ``run`` in-process, or forks workers later, keeps its own)."""
@@ -74,7 +58,7 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"accelcal record: {e}", file=sys.stderr)
         return EXIT_USAGE
     except DeviceError as e:
-        print(f"accelcal record: {_device_error_text(e)}", file=sys.stderr)
+        print(f"accelcal record: {device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
     line = ProgressLine(sys.stderr)
 
