@@ -18,6 +18,7 @@ from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
 
 
+@contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """While recording, SIGTERM stops cleanly like Ctrl-C; the previous handler comes back after
     (a process that calls ``run`` in-process, or forks workers later, keeps its own)."""
