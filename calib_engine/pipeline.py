@@ -81,6 +81,8 @@ def ready(
     number at least ``min_poses``; else (False, what is missing and what pose to add).
 
     The live recorders stop on this, so "enough rests" means exactly what the solve will accept.
+    It takes calibrate_poses's own arguments so callers pass the same ones to both; today's
+    checks use only the units and the nominal offset.
     """
     used = [p for p in poses if p.enabled]
     if not used:
