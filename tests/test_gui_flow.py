@@ -271,3 +271,38 @@ def test_save_to_history_stores_the_calibration_under_its_device(qtbot, window, 
     from calib_engine.calibration import Calibration
 
     assert Calibration.load(saved[0]).device["id"] == "sim"
+
+
+def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot, window):
+    """Units come from the parser's detection at the first batch, not from a guess at connect."""
+    from devices.virtual_port import VirtualSerialPort
+
+    rec, _truth = simulate_recording(rate_hz=100.0, rest_s=(2.0, 3.0), motion_s=(1.0, 1.5), seed=5, n_poses=12,
+                                     units="m/s^2")
+    data = b"t,ax,ay,az\n" + b"".join(b"%.4f,%.5f,%.5f,%.5f\n" % (t, *a) for t, a in zip(rec.t, rec.acc))
+    port = VirtualSerialPort(None).open()
+
+    def feed():
+        while not port.reader_connected() and port.master is not None:
+            threading.Event().wait(0.01)
+        port.write_raw(data)
+
+    feeder = threading.Thread(target=feed, name="test-feeder", daemon=True)
+    feeder.start()
+    try:
+        assert window.connect_device(port.path, {})
+        c = window.controller
+        qtbot.waitUntil(lambda: len(c.poses) >= 8, timeout=20000)
+        assert c.connection.units == "m/s^2"
+        assert window.plot._units == "m/s^2"
+        path = c.connection.session_path
+        c.disconnect_device()
+    finally:
+        port.stop()
+        feeder.join(2)
+    saved = read_session(path)
+    assert saved.units == "m/s^2"
+    assert np.median(np.linalg.norm(saved.acc, axis=1)) > 9
+    outcomes = solve_and_wait(qtbot, window, "gnls")
+    assert outcomes[0].ok, outcomes[0].error
+    assert outcomes[0].calibration.input_units == "m/s^2"

@@ -87,10 +87,14 @@ class Backend:
         return OnlineDetector(self.detector_config, rate_hz) if self.detector_config is not None else OnlineDetector(
             rate_hz=rate_hz)
 
-    def open_session_writer(self, url: str, units: str, lsb_per_g: float | None, rate_hz: float):
-        """A session writer for this connection and its path; the recovery marker is set."""
+    def open_session_writer(self, url: str, stream):
+        """A session writer for this connection and its path; the recovery marker is set.
+
+        The file's header is written at the first batch, from the device layer's metadata
+        (units and LSB/g as the parser detected them, the transport, the stream format)."""
         path = session_store.new_session_path(self.sessions_dir)
-        writer = session_store.open_writer(path, url, units, lsb_per_g, rate_hz)
+        meta = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        writer = session_store.StreamSessionWriter(path, getattr(stream, "stream", stream), meta)
         session_store.mark_open(self.sessions_dir, path)
         return writer, str(path)
 

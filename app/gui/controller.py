@@ -41,6 +41,7 @@ class Connection:
     acquisition: Acquisition
     stream: object
     session_path: str | None = None
+    units_known: bool = False  # units/lsb_per_g re-read from the stream once its first batch arrived
     is_replay: bool = False
     replay_path: str | None = None
     started: float = field(default_factory=time.monotonic)
@@ -58,6 +59,7 @@ class SessionController(QtCore.QObject):
     solveStarted = QtCore.Signal(list)
     solved = QtCore.Signal(list)  # list[SolveOutcome]
     replayFinished = QtCore.Signal()
+    unitsChanged = QtCore.Signal(str)  # the stream's units, once its first batch showed them
 
     def __init__(self, backend, parent: QtCore.QObject | None = None, frame_ms: int = FRAME_MS):
         super().__init__(parent)
@@ -108,14 +110,16 @@ class SessionController(QtCore.QObject):
             self.message.emit("error", f"Could not open {url}: {text}")
             self.statusChanged.emit(f"not connected — {text.splitlines()[0]}")
             return False
-        units = getattr(stream, "units", None) or options.get("units", "g") or "g"
-        lsb = getattr(stream, "lsb_per_g", None) or (options.get("lsb_per_g") if units == "counts" else None)
+        # The parser detects units (g, m/s^2, counts) and LSB/g from the first records, so these
+        # are provisional until the first batch arrives (_confirm_units), as devices.recorder does.
+        units = options.get("units") or "g"
+        lsb = options.get("lsb_per_g") if units == "counts" else None
         rate = float(getattr(stream, "nominal_rate_hz", 0) or 0) or 200.0
         is_replay = url.startswith("replay:")
         writer = path = None
         if record and not is_replay:
             try:
-                writer, path = self.backend.open_session_writer(url, units, lsb, rate)
+                writer, path = self.backend.open_session_writer(url, stream)
             except Exception as e:
                 self.message.emit("warning", f"This session is not being recorded: {e}")
         self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
@@ -127,7 +131,8 @@ class SessionController(QtCore.QObject):
 
         self.device = {"id": device_name(url), "url": url}
         acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
-                          detector_factory=lambda r, u=units, b=lsb: self.backend.make_detector(r, u, b))
+                          detector_factory=lambda r, s=stream, u=units, b=lsb: self.backend.make_detector(
+                              r, getattr(s, "units", None) or u, getattr(s, "lsb_per_g", None) or b))
         try:
             acq.start()
         except Exception as e:
@@ -152,6 +157,8 @@ class SessionController(QtCore.QObject):
         conn = self.connection
         if conn is None:
             return
+        if not conn.units_known and conn.acquisition.stats.samples > 0:
+            self._confirm_units(conn)
         self.connection = None
         self.timer.stop()
         try:
@@ -205,6 +212,8 @@ class SessionController(QtCore.QObject):
                     self._finish_replay(path)
                 return
             self.message.emit(level, text)
+        if not conn.units_known and acq.stats.samples > 0:
+            self._confirm_units(conn)
         if self._take_poses(acq):
             self.posesChanged.emit()
         now = time.monotonic()
@@ -219,6 +228,18 @@ class SessionController(QtCore.QObject):
             if len(self.frame_times) > 600:
                 del self.frame_times[:300]
             self.frame.emit()
+
+    def _confirm_units(self, conn: Connection) -> None:
+        """Take the units and LSB/g the parser detected, now that samples have arrived."""
+        conn.units_known = True
+        units = getattr(conn.stream, "units", None) or conn.units
+        lsb = getattr(conn.stream, "lsb_per_g", None) or (conn.lsb_per_g if units == "counts" else None)
+        if (units, lsb) == (conn.units, conn.lsb_per_g):
+            return
+        conn.units, conn.lsb_per_g = units, lsb
+        self._units, self._lsb = units, lsb
+        self.unitsChanged.emit(units)
+        self._update_coverage()
 
     def _take_poses(self, acq: Acquisition) -> bool:
         new = acq.drain_poses()

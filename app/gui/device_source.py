@@ -83,8 +83,9 @@ class DeviceStream:
         self.stream.stop()
 
     @property
-    def units(self) -> str:
-        return self.stream.units or "g"
+    def units(self) -> str | None:
+        """The parser's units (None until it has seen the device's first records)."""
+        return self.stream.units
 
     @property
     def lsb_per_g(self) -> float | None:

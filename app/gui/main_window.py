@@ -175,6 +175,7 @@ class MainWindow(QtWidgets.QMainWindow):
         c = self.controller
         c.frame.connect(self.on_frame)
         c.connectionChanged.connect(self.on_connection)
+        c.unitsChanged.connect(self.on_units)
         c.statusChanged.connect(self.status_label.setText)
         c.message.connect(self.messages.show_message)
         c.posesChanged.connect(self.on_poses)
@@ -226,6 +227,15 @@ class MainWindow(QtWidgets.QMainWindow):
         if ok:
             self.settings.set_device_options(url, options)
         return ok
+
+    @QtCore.Slot(str)
+    def on_units(self, units: str) -> None:
+        """The stream's first batch showed its units: rescale the plot's axis to them."""
+        conn = self.controller.connection
+        if conn is not None:
+            from .backend import one_g
+
+            self.plot.set_units(conn.units, one_g(conn.units, conn.lsb_per_g))
 
     @QtCore.Slot(bool)
     def on_connection(self, connected: bool) -> None:

@@ -41,45 +41,43 @@ def new_session_path(folder: Path) -> Path:
     return path
 
 
-def open_writer(path: Path, url: str, units: str, lsb_per_g: float | None, rate_hz: float):
-    """The engine's streaming session writer for a live connection (DESIGN.md session format)."""
-    meta = {"url": url, "units": units, "rate_hz": f"{rate_hz:g}",
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "device": url.split("?")[0]}
-    if lsb_per_g:
-        meta["lsb_per_g"] = f"{lsb_per_g:g}"
-    return LazySessionWriter(path, meta)
+class StreamSessionWriter:
+    """The device layer's session writer (``devices.recorder``) for a live connection, opened at
+    the first batch: only then has the parser detected the stream's units (g, m/s^2 or counts)
+    and LSB/g, so the header carries the device's metadata as ``accelcal record`` writes it, and a
+    ``temp`` column exactly when that batch has a temperature. A connection that never delivered
+    a sample still leaves a valid (empty) session naming where it came from."""
 
-
-class LazySessionWriter:
-    """``calib_engine.session_io.SessionWriter`` opened at the first batch, with a ``temp``
-    column exactly when that batch carries a temperature (NaN-only temperatures are dropped).
-    The file exists from the start: an empty session is still a valid, recoverable file."""
-
-    def __init__(self, path: Path, metadata: dict):
+    def __init__(self, path: Path, stream, metadata: dict):
         self.path = Path(path)
-        self.metadata = metadata
+        self.stream = stream  # a devices.stream.SampleStream
+        self.metadata = dict(metadata)
         self._writer = None
-        self._with_temp = False
-        self.path.parent.mkdir(parents=True, exist_ok=True)
 
-    def write(self, t, acc, temp=None) -> None:
+    def _batch(self, t, acc, temp):
         import numpy as np
 
-        if self._writer is None:
-            from calib_engine.session_io import SessionWriter
+        from devices.samples import Samples
 
-            self._with_temp = temp is not None and bool(np.isfinite(np.asarray(temp, float)).any())
-            cols = ("t", "ax", "ay", "az", "temp") if self._with_temp else ("t", "ax", "ay", "az")
-            self._writer = SessionWriter(self.path, metadata=self.metadata, columns=cols)
-        if self._with_temp:
-            tt = np.asarray(temp, float) if temp is not None else np.full(len(t), np.nan)
-            self._writer.write(t, acc, temp=tt)
-        else:
-            self._writer.write(t, acc)
+        t = np.asarray(t, float)
+        tt = np.full(len(t), np.nan) if temp is None else np.asarray(temp, float)
+        return Samples(t, np.asarray(acc, float).reshape(-1, 3), tt, self.stream.units or "g", self.stream.lsb_per_g)
+
+    def write(self, t, acc, temp=None) -> None:
+        from devices.recorder import open_session_writer, write_batch
+
+        batch = self._batch(t, acc, temp)
+        if self._writer is None:
+            self._writer = open_session_writer(self.path, self.stream, batch, self.metadata)
+        write_batch(self._writer, batch)
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
+        if self._writer is None:
+            from devices.recorder import open_session_writer
+            from devices.samples import Samples
+
+            self._writer = open_session_writer(self.path, self.stream, Samples.empty(), self.metadata)
+        self._writer.close()
 
 
 def _marker(path: Path) -> Path:
