@@ -306,3 +306,24 @@ def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot,
     outcomes = solve_and_wait(qtbot, window, "gnls")
     assert outcomes[0].ok, outcomes[0].error
     assert outcomes[0].calibration.input_units == "m/s^2"
+
+
+def test_a_solve_started_before_new_poses_arrived_is_dropped_not_shown(qtbot, loaded, session_file):
+    c = loaded.controller
+    real_solve, release = c.backend.solve, threading.Event()
+
+    def slow_solve(*a, **kw):
+        release.wait(10)
+        return real_solve(*a, **kw)
+
+    c.backend.solve = slow_solve
+    loaded.solve_panel.set_method("gnls")
+    loaded.solve()
+    assert c.solving
+    rec = read_session(session_file)
+    c.load_poses(detect(rec, CalibrateOptions()).poses[:5], rec.units, rec.lsb_per_g, rec.gravity)  # another session
+    release.set()
+    qtbot.waitUntil(lambda: not c.solving, timeout=15000)
+    assert c.outcomes == []
+    assert "GATES PASSED" not in loaded.solve_panel.verdict.text()
+    assert loaded.solve_panel.solve_button.isEnabled()

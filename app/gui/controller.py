@@ -59,6 +59,7 @@ class SessionController(QtCore.QObject):
     solveStarted = QtCore.Signal(list)
     solved = QtCore.Signal(list)  # list[SolveOutcome]
     replayFinished = QtCore.Signal()
+    solveDropped = QtCore.Signal()  # a solve of an earlier session finished: its result was dropped
     unitsChanged = QtCore.Signal(str)  # the stream's units, once its first batch showed them
 
     def __init__(self, backend, parent: QtCore.QObject | None = None, frame_ms: int = FRAME_MS):
@@ -77,6 +78,8 @@ class SessionController(QtCore.QObject):
         self.frames = 0
         self.frame_times: list[float] = []
         self._jobs: dict[int, SolveJob] = {}
+        self._job_generation: dict[int, int] = {}  # job id -> the session generation it solved
+        self.generation = 0  # bumped whenever the poses are replaced by another session's
         self._job_ids = itertools.count(1)
         self._pool = QtCore.QThreadPool(self)
         self._pool.setMaxThreadCount(1)
@@ -123,6 +126,7 @@ class SessionController(QtCore.QObject):
             except Exception as e:
                 self.message.emit("warning", f"This session is not being recorded: {e}")
         self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
+        self.generation += 1
         self.poses = []
         self.outcomes = []
         self.recording = None
@@ -313,6 +317,7 @@ class SessionController(QtCore.QObject):
     def load_poses(self, poses: list, units: str = "g", lsb_per_g: float | None = None,
                    gravity: float | None = None) -> None:
         """Take poses from elsewhere (a session read offline, a test)."""
+        self.generation += 1
         self.poses = list(poses)
         self._units, self._lsb = units, lsb_per_g
         self._gravity = self.backend.gravity if gravity is None else gravity
@@ -336,6 +341,7 @@ class SessionController(QtCore.QObject):
                        gravity=info["gravity"], recording=self.recording, device=dict(self.device))
         job.signals.finished.connect(self._on_solved)
         self._jobs[job_id] = job
+        self._job_generation[job_id] = self.generation
         self.solveStarted.emit(list(methods))
         self._pool.start(job)
         return job_id
@@ -343,6 +349,12 @@ class SessionController(QtCore.QObject):
     @QtCore.Slot(int, object)
     def _on_solved(self, job_id: int, outcomes: list) -> None:
         self._jobs.pop(job_id, None)
+        if self._job_generation.pop(job_id, self.generation) != self.generation:
+            # solved poses the user has since replaced (a new connection, a loaded session)
+            self.message.emit("info", "A solve of the previous session finished after it was replaced: "
+                                      "its result was dropped.")
+            self.solveDropped.emit()
+            return
         self.outcomes = list(outcomes)
         self.solved.emit(self.outcomes)
 

@@ -182,6 +182,7 @@ class MainWindow(QtWidgets.QMainWindow):
         c.guidanceChanged.connect(self.on_guidance)
         c.solveStarted.connect(self.on_solve_started)
         c.solved.connect(self.on_solved)
+        c.solveDropped.connect(self.on_solve_dropped)
         c.replayFinished.connect(self.on_replay_finished)
         dp = self.device_panel
         dp.connectRequested.connect(self.connect_device)
@@ -315,6 +316,11 @@ class MainWindow(QtWidgets.QMainWindow):
     def on_solve_started(self, methods: list) -> None:
         self.solve_panel.set_busy(True, f"solving with {', '.join(methods)} on {len(self.controller.poses)} poses…")
         self.tabs.setCurrentWidget(self.solve_panel)
+
+    @QtCore.Slot()
+    def on_solve_dropped(self) -> None:
+        if not self.controller.solving:
+            self.solve_panel.set_busy(False, "the previous session's solve was dropped")
 
     @QtCore.Slot(list)
     def on_solved(self, outcomes: list) -> None:
