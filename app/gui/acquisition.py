@@ -91,6 +91,14 @@ class Acquisition:
             if self.writer is not None:
                 self.writer.close()
 
+    def _drop_writer(self) -> None:
+        """Stop writing the session file after an error (closing it keeps what was written)."""
+        writer, self.writer = self.writer, None
+        try:
+            writer.close()
+        except Exception:
+            pass
+
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
@@ -125,8 +133,13 @@ class Acquisition:
         acc = np.asarray(acc, float).reshape(-1, 3)
         t = np.asarray(t, float)
         if self.writer is not None:
-            self.writer.write(t, acc, temp)
-            self.stats.written += n
+            try:
+                self.writer.write(t, acc, temp)
+                self.stats.written += n
+            except Exception as e:  # a full disk or a pulled USB stick: keep streaming, say it once
+                self.stats.errors += 1
+                self.messages.put(("warning", f"not recording any more: {e}"))
+                self._drop_writer()
         self.ring.push(np.column_stack([t, acc]))
         k = max(1, int(CURSOR_SAMPLES * max(self._rate_guess(t), 1.0)))
         with self._lock:
