@@ -47,3 +47,15 @@ def test_the_gui_benchmark_prints_its_table_with_no_dropped_samples(capsys):
     for metric in ("frame rate", "GUI-thread CPU", "sample-to-screen latency", "dropped samples", "memory (RSS)"):
         assert metric in out
     assert [line for line in out.splitlines() if line.startswith("dropped samples")][0].split()[2] == "0"
+
+
+@pytest.mark.gui
+def test_a_screenshot_that_cannot_be_saved_exits_1_with_a_message(tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    proc = run_python("from app.cli import main; raise SystemExit(main(['gui', '--no-gl', '--after', '0.3', "
+                      f"'--screenshot', {str(blocked / 'shot.png')!r}]))",
+                      QT_QPA_PLATFORM="offscreen", HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path),
+                      ACCELCAL_SESSIONS_DIR=str(tmp_path / "sessions"))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "screenshot FAILED" in proc.stderr and "shot.png" in proc.stderr

@@ -95,10 +95,17 @@ def run_gui(args) -> int:
         QtCore.QTimer.singleShot(300, window.offer_recovery)
     if args.screenshot:
         def shoot() -> None:
-            ok = save_screenshot(window, args.screenshot)
-            print(f"screenshot {'saved to' if ok else 'FAILED:'} {args.screenshot}")
-            window.close()
-            app.exit(0 if ok else 1)
+            ok = False
+            try:
+                ok = save_screenshot(window, args.screenshot)
+                print(f"screenshot {'saved to' if ok else 'FAILED:'} {args.screenshot}")
+            except Exception as e:  # an exception in a timer slot would leave the app running
+                print(f"screenshot FAILED: {args.screenshot}: {e}", file=sys.stderr)
+            finally:
+                try:
+                    window.close()
+                finally:
+                    app.exit(0 if ok else 1)
 
         QtCore.QTimer.singleShot(int(args.after * 1000), shoot)
     return int(app.exec())
