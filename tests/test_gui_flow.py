@@ -327,3 +327,25 @@ def test_a_solve_started_before_new_poses_arrived_is_dropped_not_shown(qtbot, lo
     assert c.outcomes == []
     assert "GATES PASSED" not in loaded.solve_panel.verdict.text()
     assert loaded.solve_panel.solve_button.isEnabled()
+
+
+def test_residual_bars_are_numbered_by_their_pose_and_gates_read_as_the_engine_displays(qtbot, loaded):
+    n = len(loaded.controller.poses)
+    loaded.controller.set_pose_enabled(2, False)
+    outcome = solve_and_wait(qtbot, loaded, "gnls")[0]
+    bars = [i for i in loaded.solve_panel.residual_plot.getPlotItem().items if hasattr(i, "opts") and "x" in i.opts]
+    x = np.asarray(bars[0].opts["x"], float)
+    np.testing.assert_allclose(x, [i + 1 for i in range(n) if i != 2])  # pose 3 was removed: no bar 3
+    checks = outcome.calibration.quality["checks"]
+    shown = [loaded.solve_panel.gates.item(i).text() for i in range(loaded.solve_panel.gates.count())]
+    for check in (c for c in checks if c["pass"]):
+        assert f"✔ {check['name']}: {check['display']}" in shown
+
+
+def test_a_solve_error_is_shown_as_plain_text_not_escaped_markup(qtbot, window, session_file):
+    rec = read_session(session_file)
+    window.controller.load_poses(detect(rec, CalibrateOptions()).poses[:3], rec.units, rec.lsb_per_g, rec.gravity)
+    solve_and_wait(qtbot, window, "gnls")
+    window.solve_panel.show_outcomes([type(o)(**{**o.__dict__, "error": "condition > 1e6 & <limit>"})
+                                      for o in window.controller.outcomes])
+    assert window.solve_panel.status.text() == "condition > 1e6 & <limit>"

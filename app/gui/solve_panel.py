@@ -8,7 +8,6 @@ solve shows the engine's reason and advice instead.
 
 from __future__ import annotations
 
-import html
 
 import numpy as np
 import pyqtgraph as pg
@@ -56,6 +55,7 @@ class SolvePanel(QtWidgets.QWidget):
         self.solve_button.setToolTip("Fit the calibration to the poses used (Ctrl+R)")
         self.solve_button.clicked.connect(self._request)
         self.status = QtWidgets.QLabel("collect poses, then solve")
+        self.status.setTextFormat(QtCore.Qt.PlainText)  # errors quote limits like "> 5": never markup
         self.status.setWordWrap(True)
 
         self.params = QtWidgets.QTableWidget(9, 1)
@@ -193,7 +193,9 @@ class SolvePanel(QtWidgets.QWidget):
         width = 0.8 / len(good)
         for j, o in enumerate(good):
             mg = 1000.0 / cal_one_g(o.calibration)
-            x = np.arange(1, len(o.residuals) + 1) + (j - (len(good) - 1) / 2) * width
+            # bar k belongs to pose pose_index[k] of the list (numbered from 1 as in the poses table)
+            index = o.calibration.quality.get("pose_index") or o.pose_index or range(len(o.residuals))
+            x = np.asarray(index, float)[: len(o.residuals)] + 1 + (j - (len(good) - 1) / 2) * width
             bars = pg.BarGraphItem(x=x, height=np.asarray(o.residuals) * mg, width=width,
                                    brush=SOLVER_COLOURS.get(o.method, "#777"), pen=pg.mkPen(None))
             rp.addItem(bars)
@@ -219,14 +221,15 @@ class SolvePanel(QtWidgets.QWidget):
         if first is None:
             self.verdict.setText("NO CALIBRATION")
             self.verdict.setStyleSheet("color: #B00020;")
-            self.status.setText(html.escape(failed[0].error) if failed else "")
+            self.status.setText(failed[0].error if failed else "")
             return
         q = first.calibration.quality
         for check in q.get("checks", []):
             ok = bool(check.get("pass"))
             name = check.get("name", "?")
             if ok:
-                text = f"✔ {name}: {check.get('value', float('nan')):.4g} (limit {check.get('limit', float('nan')):.4g})"
+                shown = check.get("display") or f"{check.get('value', float('nan')):.4g} (limit {check.get('limit', float('nan')):.4g})"
+                text = f"✔ {name}: {shown}"
             else:
                 text = f"✘ {name}: {check.get('reason', '')}"
                 if check.get("advice"):
