@@ -349,3 +349,16 @@ def test_a_solve_error_is_shown_as_plain_text_not_escaped_markup(qtbot, window, 
     window.solve_panel.show_outcomes([type(o)(**{**o.__dict__, "error": "condition > 1e6 & <limit>"})
                                       for o in window.controller.outcomes])
     assert window.solve_panel.status.text() == "condition > 1e6 & <limit>"
+
+
+def test_gravity_directions_of_an_unsigned_adc_are_centred_before_normalising(qtbot, window):
+    from calib_engine.poses import poses_from_means
+
+    truth = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    means = 32768.0 + 16384.0 * truth  # a 16-bit unsigned ADC: zero g reads mid-scale
+    window.controller.load_poses(poses_from_means(means), "counts", None)
+    np.testing.assert_allclose(window.controller.directions(), truth, atol=1e-12)
+    from app.gui.poses_table import describe_direction
+
+    shown = [window.poses_table.table.item(r, 4).text() for r in range(len(truth))]
+    assert shown == [describe_direction(d) for d in truth]

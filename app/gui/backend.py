@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from calib_engine import coverage, guidance
-from calib_engine.pipeline import CalibrateOptions, calibrate_poses, calibrate_recording, detect
+from calib_engine.pipeline import CalibrateOptions, calibrate_poses, calibrate_recording, detect, rough_directions
 from calib_engine.recording import STANDARD_GRAVITY
 
 from . import session_store
@@ -117,7 +117,12 @@ class Backend:
         used = [p for p in poses if p.enabled]
         g1 = one_g(units_info.get("units", "g"), units_info.get("lsb_per_g"), self.gravity)
         if used:
-            means = np.array([p.mean for p in used], float) / g1
+            raw = np.array([p.mean for p in used], float)
+            counts = units_info.get("units") == "counts"
+            # directions as the engine judges coverage (counts of an unsigned ADC: centred first)
+            means = rough_directions(raw, counts, nominal_offset=None)
+            if counts and not units_info.get("lsb_per_g") and len(raw) > 1:
+                g1 = float(np.median(np.linalg.norm(raw - 0.5 * (raw.max(axis=0) + raw.min(axis=0)), axis=1))) or 1.0
             covs = np.array([p.mean_cov for p in used], float) / (g1 * g1)
             ok = np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0)
             covs = covs if ok else None

@@ -21,6 +21,7 @@ from PySide6 import QtCore
 
 from app.permissions import device_error_text
 from calib_engine.errors import CalibrationError
+from calib_engine.pipeline import rough_directions
 
 from .acquisition import Acquisition
 from .ring import SampleRing
@@ -274,12 +275,13 @@ class SessionController(QtCore.QObject):
 
     # -- poses, coverage, guidance -------------------------------------------------------------
     def directions(self, enabled_only: bool = True) -> np.ndarray:
-        """Unit gravity directions (sensor frame) of the poses, from their raw means."""
+        """Unit gravity directions (sensor frame) of the poses, from their raw means as the engine
+        judges coverage (counts centred on the middle of their range: an unsigned ADC's zero)."""
         ps = [p for p in self.poses if p.enabled or not enabled_only]
         if not ps:
             return np.zeros((0, 3))
         m = np.array([p.mean for p in ps], float)
-        return m / np.linalg.norm(m, axis=1)[:, None]
+        return rough_directions(m, self.units_info()["units"] == "counts", nominal_offset=None)
 
     def cursor_direction(self) -> np.ndarray | None:
         if self.connection is None:

@@ -286,7 +286,8 @@ class MainWindow(QtWidgets.QMainWindow):
     @QtCore.Slot()
     def on_poses(self) -> None:
         c = self.controller
-        self.poses_table.set_poses(c.poses, c.residuals_by_pose(), *self._residual_units())
+        self.poses_table.set_poses(c.poses, c.residuals_by_pose(), *self._residual_units(),
+                                   directions=c.directions(enabled_only=False))
         self.coverage.show_coverage(c.coverage, c.directions())
 
     def _residual_units(self) -> tuple[float, str]:

@@ -65,19 +65,24 @@ class PosesTable(QtWidgets.QWidget):
             self.enabledChanged.emit(r, enabled)
 
     def set_poses(self, poses, residuals: dict[int, float] | None = None, unit_scale: float = 1.0,
-                  residual_unit: str = "mg") -> None:
+                  residual_unit: str = "mg", directions=None) -> None:
         """Show ``poses`` (calib_engine Pose objects); ``residuals`` by pose index, in input units.
 
-        ``unit_scale`` converts a residual to ``residual_unit`` (e.g. 1000 for g -> mg).
+        ``unit_scale`` converts a residual to ``residual_unit`` (e.g. 1000 for g -> mg);
+        ``directions`` (one unit vector per pose, as the controller derives them) say where
+        gravity pointed (without them: each raw mean normalised, right for g and m/s^2 only).
         """
         residuals = residuals or {}
         grew = len(poses) > self.table.rowCount()
         self.table.setRowCount(len(poses))
         grey = self.palette().color(QtGui.QPalette.Disabled, QtGui.QPalette.Text)
         for r, p in enumerate(poses):
-            m = np.asarray(p.mean, float)
-            n = np.linalg.norm(m)
-            d = m / n if n > 0 else m
+            if directions is not None:
+                d = np.asarray(directions[r], float)
+            else:
+                m = np.asarray(p.mean, float)
+                n = np.linalg.norm(m)
+                d = m / n if n > 0 else m
             res = residuals.get(r)
             cells = (
                 str(r + 1),
