@@ -127,8 +127,9 @@ class SimulatedBoard:
             lines = [b"%.6f,%.6f,%.6f,%.6f,%.2f\n" % (t[i], raw[i, 0], raw[i, 1], raw[i, 2], temp[i]) for i in range(n)]
             data = b"".join(lines)
             records = lines if self._faulty else None
-            vals = np.array(data.replace(b",", b" ").split()).astype(float).reshape(n, 5) if n else np.empty((0, 5))
-            sent_t, sent_acc, sent_temp = vals[:, 0], vals[:, 1:4], vals[:, 4]
+            if self.on_sent is not None or records is not None:  # what a receiver decodes: only when asked
+                vals = np.array(data.replace(b",", b" ").split()).astype(float).reshape(n, 5) if n else np.empty((0, 5))
+                sent_t, sent_acc, sent_temp = vals[:, 0], vals[:, 1:4], vals[:, 4]
         damaged = np.zeros(n, dtype=bool)
         if records is not None:
             data, damaged = self.faults.inject(records, self.wire == "binary")
