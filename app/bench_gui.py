@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--3d", dest="sphere_3d", action="store_true",
                     help="show the 3D sphere even on software OpenGL (llvmpipe under Xvfb)")
     args = ap.parse_args(argv)
+    if not args.speed > 0 or args.speed == float("inf"):
+        ap.error(f"--speed must be a positive number, got {args.speed:g}")
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")

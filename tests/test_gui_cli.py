@@ -59,3 +59,12 @@ def test_a_screenshot_that_cannot_be_saved_exits_1_with_a_message(tmp_path):
                       ACCELCAL_SESSIONS_DIR=str(tmp_path / "sessions"))
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "screenshot FAILED" in proc.stderr and "shot.png" in proc.stderr
+
+
+def test_the_gui_benchmark_refuses_a_speed_of_zero(capsys):
+    from app import bench_gui
+
+    with pytest.raises(SystemExit) as e:
+        bench_gui.main(["--speed", "0"])
+    assert e.value.code == 2
+    assert "--speed must be a positive number" in capsys.readouterr().err
