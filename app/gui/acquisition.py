@@ -47,7 +47,7 @@ class Acquisition:
     ``writer``: ``write(t, acc, temp)`` / ``close()``, or None (no session file).
     """
 
-    def __init__(self, stream, ring: SampleRing, detector=None, writer=None, on_pose=None,
+    def __init__(self, stream, ring: SampleRing, detector=None, writer=None,
                  detector_factory=None, stream_started: bool = False):
         self.stream = stream
         self.ring = ring
@@ -57,7 +57,6 @@ class Acquisition:
         self._probe: list[tuple[np.ndarray, np.ndarray]] = []
         self.rate_hz: float | None = None
         self.writer = writer
-        self.on_pose = on_pose
         self.poses: queue.SimpleQueue = queue.SimpleQueue()
         self.messages: queue.SimpleQueue = queue.SimpleQueue()
         self.stats = AcquisitionStats()
@@ -67,7 +66,6 @@ class Acquisition:
         self._cursor_n = 0
         self._lock = threading.Lock()
         self.still_since: float | None = None
-        self.ended = False  # the stream reported its end (replay finished)
 
     # -- life cycle ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -115,7 +113,6 @@ class Acquisition:
                 break
             if n == 0:
                 if getattr(self.stream, "finished", False):
-                    self.ended = True
                     self.messages.put(("ended", "end of the recording"))
                     break
                 self._stop.wait(POLL_S)
@@ -157,8 +154,6 @@ class Acquisition:
             for pose in self.detector.feed(t, acc):
                 self.stats.poses += 1
                 self.poses.put(pose)
-                if self.on_pose is not None:
-                    self.on_pose(pose)
             self.still_since = _still_since(self.detector, t[-1])
         self.stats.samples += n
         self.stats.last_t = float(t[-1])

@@ -6,7 +6,6 @@ the device layer's APIs. No Qt here: it is plain Python, testable on its own.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -179,8 +178,4 @@ class Backend:
         return str(History(self.history_root).add(cal))
 
 
-def stamp() -> str:
-    return time.strftime("%Y%m%d-%H%M%S")
-
-
-__all__ = ["Backend", "one_g", "stamp", "os"]
+__all__ = ["Backend", "one_g"]

@@ -20,7 +20,6 @@ import numpy as np
 from PySide6 import QtCore
 
 from app.permissions import device_error_text
-from calib_engine.errors import CalibrationError
 from calib_engine.pipeline import rough_directions
 
 from .acquisition import Acquisition
@@ -77,7 +76,6 @@ class SessionController(QtCore.QObject):
         self.recording = None  # the Recording when the poses came from a session file
         self.device: dict = {}  # what the calibration file's "device" says (the URL we read)
         self.frames = 0
-        self.frame_times: list[float] = []
         self._jobs: dict[int, SolveJob] = {}
         self._job_generation: dict[int, int] = {}  # job id -> the session generation it solved
         self.generation = 0  # bumped whenever the poses are replaced by another session's
@@ -229,9 +227,6 @@ class SessionController(QtCore.QObject):
         if total != self._last_total:
             self._last_total = total
             self.frames += 1
-            self.frame_times.append(now)
-            if len(self.frame_times) > 600:
-                del self.frame_times[:300]
             self.frame.emit()
 
     def _confirm_units(self, conn: Connection) -> None:
@@ -421,4 +416,4 @@ def _copy_pose(p):
     return replace(p)
 
 
-__all__ = ["SessionController", "Connection", "CalibrationError"]
+__all__ = ["SessionController", "Connection"]

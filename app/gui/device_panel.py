@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtWidgets
 
-from .device_source import with_options  # noqa: F401  (re-exported for callers of the panel)
 
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000, 2000000)
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")

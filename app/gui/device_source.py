@@ -62,7 +62,7 @@ class DeviceStream:
     here, the simulated board too (``sim://?speed=10&rest=1.2`` is the device layer's
     time-compressed board, for demos and tests that cannot wait a real-time tour)."""
 
-    def __init__(self, url: str, options: dict | None = None):
+    def __init__(self, url: str):
         from devices.stream import SampleStream
 
         self.stream = SampleStream(url)
@@ -74,7 +74,6 @@ class DeviceStream:
             self.control = SimControl(board.sim, board.lock)
         rate = getattr(board, "rate", None) or (self.stream.spec.options.get("rate", 0) if self.stream.spec else 0)
         self.nominal_rate_hz = float(rate or 0)
-        self.messages: list[tuple[str, str]] = []
 
     def start(self) -> None:
         self.stream.start()
@@ -144,16 +143,11 @@ def with_options(url: str, options: dict) -> str:
 
 def open_stream(url: str, options: dict | None = None):
     """Open a device URL for the window: the device layer's stream, whatever the scheme."""
-    return DeviceStream(with_options(url, options or {}), options)
+    return DeviceStream(with_options(url, options or {}))
 
 
 def stream_stats(stream) -> dict:
     return stream.stats()
-
-
-def stream_events(stream) -> list[tuple[str, str]]:
-    fn = getattr(stream, "events", None)
-    return fn() if fn else []
 
 
 def sim_control(stream):

@@ -25,7 +25,6 @@ STILL_BRUSH = (230, 159, 0, 45)
 class LivePlot(QtWidgets.QWidget):
     """Scrolling plot of the newest ``window_s`` seconds of a :class:`SampleRing`."""
 
-    pausedChanged = QtCore.Signal(bool)
 
     def __init__(self, parent: QtWidgets.QWidget | None = None, window_s: float = 10.0):
         super().__init__(parent)
@@ -135,7 +134,6 @@ class LivePlot(QtWidgets.QWidget):
         self.pause_button.setText("Resume" if self.paused else "Pause")
         self._apply_ranges()
         self._last_total = -1
-        self.pausedChanged.emit(self.paused)
 
     # -- drawing -----------------------------------------------------------------------------
     def refresh(self, ring: SampleRing, rests: list[tuple[float, float]], still_since: float | None = None,

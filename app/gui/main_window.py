@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
@@ -455,4 +454,4 @@ def default_window(backend=None, settings: Settings | None = None, allow_gl: boo
     return MainWindow(controller, settings, allow_gl=allow_gl, gl_mode=gl_mode)
 
 
-__all__ = ["MainWindow", "MessageBar", "default_window", "Path"]
+__all__ = ["MainWindow", "MessageBar", "default_window"]

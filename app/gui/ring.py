@@ -67,8 +67,3 @@ class SampleRing:
             k = self._count if k is None else max(0, min(int(k), self._count))
             end = self._head + self.capacity
             return self._buf[end - k : end].copy(), self._total
-
-    def clear(self) -> None:
-        with self._lock:
-            self._head = 0
-            self._count = 0

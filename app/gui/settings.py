@@ -53,11 +53,5 @@ class Settings:
     def set_folder(self, purpose: str, folder: str) -> None:
         self.q.setValue(f"folders/{purpose}", folder)
 
-    def value(self, key: str, default=None):
-        return self.q.value(key, default)
-
-    def set_value(self, key: str, value) -> None:
-        self.q.setValue(key, value)
-
     def sync(self) -> None:
         self.q.sync()
