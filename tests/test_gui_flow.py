@@ -362,3 +362,14 @@ def test_gravity_directions_of_an_unsigned_adc_are_centred_before_normalising(qt
 
     shown = [window.poses_table.table.item(r, 4).text() for r in range(len(truth))]
     assert shown == [describe_direction(d) for d in truth]
+
+
+def test_the_status_shows_the_boards_own_rate_and_still_only_while_connected(qtbot, window):
+    assert window.connect_device(FAST_SIM, {"units": "g"})  # 200 Hz board, sped up x10
+    c = window.controller
+    qtbot.waitUntil(lambda: c.connection.acquisition.rate_hz is not None, timeout=5000)
+    qtbot.waitUntil(lambda: " Hz" in c.status_text() and "arriving" in c.status_text(), timeout=5000)
+    assert "200 Hz (arriving x" in c.status_text()
+    qtbot.waitUntil(lambda: window.coverage.still.text() != "", timeout=5000)
+    c.disconnect_device()
+    assert window.coverage.still.text() == ""

@@ -255,13 +255,21 @@ class SessionController(QtCore.QObject):
             return "not connected"
         st = self.backend.stream_stats(conn.stream)
         state = st.get("state", "connected")
-        rate = st.get("rate_hz")
+        # the device's own rate (its timestamps); a sped-up simulated board or a fast replay
+        # delivers faster than that, which is said separately rather than passed off as the rate
+        arriving = st.get("rate_hz")
+        rate = conn.acquisition.rate_hz
         if rate:
             conn.rate_hz = float(rate)
         rej = st.get("rejected", 0)
         parts = [f"{state}", f"{conn.url}"]
-        if rate is not None:
-            parts.append(f"{rate:.0f} Hz")
+        if rate:
+            text = f"{rate:.0f} Hz"
+            if arriving and arriving > 1.5 * rate:
+                text += f" (arriving x{arriving / rate:.0f})"
+            parts.append(text)
+        elif arriving is not None:
+            parts.append(f"{arriving:.0f} samples/s")
         parts.append(f"{conn.acquisition.stats.samples:,} samples")
         parts.append(f"{rej} lines rejected")
         if conn.session_path:

@@ -195,7 +195,11 @@ class CoveragePanel(QtWidgets.QWidget):
         for v in self.views():
             v.set_cursor(direction)
 
-    def show_still(self, seconds: float | None) -> None:
+    def show_still(self, seconds: float | None, connected: bool = True) -> None:
+        """"holding still: N s" or "moving" while a device streams; nothing when none is connected."""
+        if not connected:
+            self.still.setText("")
+            return
         self.still.setText("moving" if seconds is None else f"holding still: {seconds:.1f} s")
 
     def set_sim(self, is_sim: bool, tour: bool | None = None) -> None:

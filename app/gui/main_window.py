@@ -259,7 +259,7 @@ class MainWindow(QtWidgets.QMainWindow):
             for a in self.turn_actions:
                 a.setEnabled(False)
             self.coverage.show_cursor(None)
-            self.coverage.show_still(None)
+            self.coverage.show_still(None, connected=False)
 
     # -- per frame ---------------------------------------------------------------------------------
     @QtCore.Slot()
