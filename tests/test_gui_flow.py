@@ -373,3 +373,19 @@ def test_the_status_shows_the_boards_own_rate_and_still_only_while_connected(qtb
     qtbot.waitUntil(lambda: window.coverage.still.text() != "", timeout=5000)
     c.disconnect_device()
     assert window.coverage.still.text() == ""
+
+
+def test_the_end_of_a_replay_rereads_the_file_off_the_gui_thread(qtbot, window, session_file, monkeypatch):
+    import threading
+
+    seen = {}
+    real = window.controller.backend.offline_poses
+
+    def spy(path):
+        seen["thread"] = threading.current_thread()
+        return real(path)
+
+    monkeypatch.setattr(window.controller.backend, "offline_poses", spy)
+    assert window.replay_session(str(session_file), 0.0)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    assert seen["thread"] is not threading.main_thread()

@@ -24,7 +24,7 @@ from calib_engine.pipeline import rough_directions
 
 from .acquisition import Acquisition
 from .ring import SampleRing
-from .solve_worker import SolveJob, SolveOutcome
+from .solve_worker import CallJob, SolveJob, SolveOutcome
 
 FRAME_MS = 33
 RING_SECONDS = 120.0
@@ -76,7 +76,8 @@ class SessionController(QtCore.QObject):
         self.recording = None  # the Recording when the poses came from a session file
         self.device: dict = {}  # what the calibration file's "device" says (the URL we read)
         self.frames = 0
-        self._jobs: dict[int, SolveJob] = {}
+        self._jobs: dict[int, SolveJob | CallJob] = {}
+        self._replay_paths: dict[int, str] = {}  # job id -> the replayed file it re-reads
         self._job_generation: dict[int, int] = {}  # job id -> the session generation it solved
         self.generation = 0  # bumped whenever the poses are replaced by another session's
         self._job_ids = itertools.count(1)
@@ -188,11 +189,28 @@ class SessionController(QtCore.QObject):
         return ok
 
     def _finish_replay(self, path: str) -> None:
-        try:
-            rec, poses = self.backend.offline_poses(path)
-        except Exception as e:
-            self.message.emit("error", f"Could not read {path} again after the replay: {e}")
+        """Find the rests over the whole file as ``accelcal calibrate`` does, off the GUI thread
+        (an hour at 1 kHz takes seconds to read)."""
+        job_id = next(self._job_ids)
+        job = CallJob(job_id, self.backend.offline_poses, path)
+        job.signals.finished.connect(self._on_replay_read)
+        self._jobs[job_id] = job
+        self._job_generation[job_id] = self.generation
+        self._replay_paths[job_id] = path
+        self.statusChanged.emit(f"replay finished: finding the rests over the whole of {path}")
+        self._pool.start(job)
+
+    @QtCore.Slot(int, object)
+    def _on_replay_read(self, job_id: int, result: tuple) -> None:
+        self._jobs.pop(job_id, None)
+        path = self._replay_paths.pop(job_id, "")
+        if self._job_generation.pop(job_id, self.generation) != self.generation:
+            return  # the user has moved on to another session meanwhile
+        value, error = result
+        if error is not None:
+            self.message.emit("error", f"Could not read {path} again after the replay: {error}")
             return
+        rec, poses = value
         live = len(self.poses)
         self.recording = rec
         self.load_poses(poses, rec.units, rec.lsb_per_g, rec.gravity)
@@ -332,7 +350,7 @@ class SessionController(QtCore.QObject):
     # -- solving -------------------------------------------------------------------------------
     @property
     def solving(self) -> bool:
-        return bool(self._jobs)
+        return any(isinstance(job, SolveJob) for job in self._jobs.values())
 
     def solve(self, methods: list[str], model: str = "symmetric") -> int | None:
         """Start solving with each method off the GUI thread; the result arrives as ``solved``."""

@@ -74,3 +74,26 @@ class SolveJob(QtCore.QRunnable):
     def run(self) -> None:  # runs in a QThreadPool thread
         outcomes = [solve_outcome(m, self.solve_fn, *self.args, **self.kwargs) for m in self.methods]
         self.signals.finished.emit(self.job_id, outcomes)
+
+
+class CallJob(QtCore.QRunnable):
+    """Run one engine call off the GUI thread (e.g. re-reading a whole session file).
+
+    Emits ``signals.finished(job_id, (result, None))``, or ``(None, message)`` when it failed.
+    """
+
+    def __init__(self, job_id: int, fn, *args, **kwargs):
+        super().__init__()
+        self.setAutoDelete(False)  # the controller holds the job until its result arrives
+        self.job_id = job_id
+        self.fn = fn
+        self.args = args
+        self.kwargs = kwargs
+        self.signals = _Signals()
+
+    def run(self) -> None:  # runs in a QThreadPool thread
+        try:
+            result = (self.fn(*self.args, **self.kwargs), None)
+        except Exception as e:  # a bad file is a sentence for the user
+            result = (None, str(e))
+        self.signals.finished.emit(self.job_id, result)
