@@ -10,14 +10,15 @@ number (stream losses + plot-ring overwrites the GUI never needed are not drops)
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
-import traceback
 from dataclasses import dataclass
 
 import numpy as np
 
+from .logfile import LOGGER, log_path
 from .ring import SampleRing
 
 POLL_S = 0.005
@@ -108,8 +109,8 @@ class Acquisition:
                 n = self._pull_once()
             except Exception as e:  # report, keep the recording, stop reading
                 self.stats.errors += 1
-                traceback.print_exc()
-                self.messages.put(("error", f"reading stopped: {e}"))
+                logging.getLogger(LOGGER).exception("device reading stopped")
+                self.messages.put(("error", f"reading stopped: {e} (details in {log_path()})"))
                 break
             if n == 0:
                 if getattr(self.stream, "finished", False):

@@ -75,6 +75,9 @@ def run_gui(args) -> int:
         return self_check()
     app = application()
     from .backend import Backend
+    from .logfile import start_logging
+
+    start_logging()
     from .main_window import default_window
 
     backend = Backend()

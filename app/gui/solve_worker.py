@@ -7,14 +7,16 @@ would run in the worker thread, PRACTICES.md). Errors come back as text, never a
 
 from __future__ import annotations
 
+import logging
 import time
-import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 from PySide6 import QtCore
 
 from calib_engine.errors import CalibrationError
+
+from .logfile import LOGGER, log_path
 
 
 @dataclass
@@ -47,9 +49,9 @@ def solve_outcome(method: str, solve_fn, *args, **kwargs) -> SolveOutcome:
     except CalibrationError as e:
         out = SolveOutcome(method=method, error=e.reason, advice=e.advice)
     except Exception as e:  # an engine bug must reach the user as a sentence, and the log in full
-        traceback.print_exc()
+        logging.getLogger(LOGGER).exception("solve with %s failed", method)
         out = SolveOutcome(method=method, error=f"{type(e).__name__}: {e}",
-                           advice="this is a bug in AccelCal; the terminal or log has the details")
+                           advice=f"this is a bug in AccelCal; the details are in {log_path()}")
     out.seconds = time.perf_counter() - t0
     return out
 
