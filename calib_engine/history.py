@@ -33,14 +33,11 @@ from .calibration import Calibration, CalibrationFileError
 from .exporters.identity import device_id, file_slug, with_provenance
 from .exporters.units import convert
 from .models import PARAM_NAMES
+from .paths import user_path
 
 
 def default_root() -> Path:
-    env = os.environ.get("ACCELCAL_HISTORY")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(base) / "accelcal" / "history"
+    return user_path("data", "history", "ACCELCAL_HISTORY")
 
 
 def parse_date(text: str | _dt.datetime | _dt.date, end_of_day: bool = True) -> _dt.datetime:

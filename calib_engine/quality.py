@@ -20,7 +20,7 @@ import numpy as np
 from . import coverage, guidance
 from .errors import CalibrationError
 from .models import PARAM_NAMES, theta_to_sb
-from .solvers import SolveResult
+from .solvers import N_PARAMS, SolveResult
 
 DISTINCT_ANGLE_DEG = 10.0  # directions closer than this count as one
 BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"
@@ -29,7 +29,6 @@ MAX_CONDITION = 1e10
 # A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
 MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
-N_PARAMS = 9
 # Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
 # meaningless: with K - 9 = 1 every residual is nearly zero by construction.
 MIN_DOF = 3

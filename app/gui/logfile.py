@@ -8,18 +8,15 @@ from __future__ import annotations
 
 import logging
 import logging.handlers
-import os
 from pathlib import Path
+
+from calib_engine.paths import user_path
 
 LOGGER = "accelcal"
 
 
 def log_path() -> Path:
-    env = os.environ.get("ACCELCAL_LOG")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(base) / "accelcal" / "accelcal-gui.log"
+    return user_path("state", "accelcal-gui.log", "ACCELCAL_LOG")
 
 
 def start_logging() -> Path | None:

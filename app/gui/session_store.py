@@ -16,16 +16,13 @@ import time
 from pathlib import Path
 
 from calib_engine.atomic import write_text_atomic
+from calib_engine.paths import user_path
 
 MARKER_SUFFIX = ".open"
 
 
 def default_sessions_dir() -> Path:
-    env = os.environ.get("ACCELCAL_SESSIONS_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
-    return Path(base) / "accelcal" / "sessions"
+    return user_path("data", "sessions", "ACCELCAL_SESSIONS_DIR")
 
 
 def new_session_path(folder: Path) -> Path:
