@@ -43,7 +43,7 @@ def record_live(url: str, duration: float | None = None, out: str | None = None)
 
 
 def build_jobs(args: argparse.Namespace) -> list:
-    from calib_engine.batch import BatchJob, expand_inputs
+    from calib_engine.production.batch import BatchJob, expand_inputs
     from calib_engine.exporters import FORMATS
 
     for fmt in args.export or []:
@@ -63,8 +63,8 @@ def build_jobs(args: argparse.Namespace) -> list:
 
 
 def run_batch_command(args: argparse.Namespace) -> int:
-    from calib_engine.batch import Progress, run_batch
-    from calib_engine.history import History
+    from calib_engine.production.batch import Progress, run_batch
+    from calib_engine.production.history import History
 
     jobs = build_jobs(args)
     if not jobs:

@@ -11,7 +11,7 @@ BENCHMARKS: dict[str, str] = {
     "detection": "calib_engine.bench_detection",
     "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
-    "batch": "calib_engine.bench_batch",
+    "batch": "calib_engine.production.bench_batch",
     "gui": "app.bench_gui",
 }
 

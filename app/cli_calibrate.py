@@ -14,12 +14,12 @@ from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
-from calib_engine.history import History
+from calib_engine.production.history import History
 from calib_engine.gravity import normal_gravity
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
-from calib_engine.summary import format_summary
+from calib_engine.production.summary import format_summary
 
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 

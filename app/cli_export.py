@@ -44,7 +44,7 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def _history(args: argparse.Namespace):
-    from calib_engine.history import History
+    from calib_engine.production.history import History
 
     return History(args.history)
 

@@ -8,11 +8,11 @@ import os
 import numpy as np
 import pytest
 
-from calib_engine.batch import BatchJob, Progress, expand_inputs, run_batch
+from calib_engine.production.batch import BatchJob, Progress, expand_inputs, run_batch
 from calib_engine.calibration import Calibration
 from calib_engine.errors import EXIT_FAILED, EXIT_GATE, EXIT_OK
 from calib_engine.exporters.identity import file_sha256
-from calib_engine.history import History
+from calib_engine.production.history import History
 from calib_engine.pipeline import CalibrateOptions
 from calib_engine.quality import Gates
 from calib_engine.session_io import read_session, write_session

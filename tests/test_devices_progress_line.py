@@ -83,7 +83,7 @@ def test_in_a_log_only_the_first_line_of_a_status_is_written():
 
 
 def test_the_batch_progress_bar_redraws_in_place_on_a_terminal_and_ends_the_line():
-    from calib_engine.batch import JobResult, Progress
+    from calib_engine.production.batch import JobResult, Progress
 
     class Tty(io.StringIO):
         def isatty(self) -> bool:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from calib_engine.history import History, default_root, parse_date
+from calib_engine.production.history import History, default_root, parse_date
 from tests.export_fixtures import make_calibration, true_theta
 
 

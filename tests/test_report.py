@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from calib_engine.report import SummaryRow, device_report, failure_report, pose_residuals, summary_page
+from calib_engine.production.report import SummaryRow, device_report, failure_report, pose_residuals, summary_page
 from tests.export_fixtures import make_calibration
 
 

@@ -44,7 +44,7 @@ class Backend:
     detector_config: object | None = None
     gravity: float = STANDARD_GRAVITY
     device: dict = field(default_factory=dict)
-    history_root: Path | None = None  # None: calib_engine.history's default ($ACCELCAL_HISTORY, ...)
+    history_root: Path | None = None  # None: calib_engine.production.history's default ($ACCELCAL_HISTORY, ...)
 
     # -- devices -------------------------------------------------------------------------------
     def discover(self) -> list[tuple[str, str]]:
@@ -173,7 +173,7 @@ class Backend:
 
     def save_history(self, cal) -> str | None:
         """Add ``cal`` to its device's history; returns where, or None when there is no history store."""
-        from calib_engine.history import History
+        from calib_engine.production.history import History
 
         return str(History(self.history_root).add(cal))
 

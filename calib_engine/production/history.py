@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration import Calibration, CalibrationFileError
-from .exporters.identity import device_id, file_slug, with_provenance
-from .exporters.units import convert
-from .models import PARAM_NAMES
-from .paths import user_path
+from ..calibration import Calibration, CalibrationFileError
+from ..exporters.identity import device_id, file_slug, with_provenance
+from ..exporters.units import convert
+from ..models import PARAM_NAMES
+from ..paths import user_path
 
 
 def default_root() -> Path:

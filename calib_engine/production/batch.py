@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, TextIO
 
-from .atomic import write_text_atomic
-from .errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE, CalibrationError
-from .progress import ProgressLine
+from ..atomic import write_text_atomic
+from ..errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE, CalibrationError
+from ..progress import ProgressLine
 from .report import SummaryRow, failure_report, summary_page
 
 RECORDING_SUFFIXES = (".csv", ".txt", ".tsv", ".dat", ".mat", ".log")
@@ -115,15 +115,15 @@ def run_job(job: BatchJob) -> JobResult:
 
 
 def _run_job(job: BatchJob, t0: float) -> JobResult:
-    from .exporters import render
-    from .exporters.identity import c_identifier, device_id, with_provenance
-    from .pipeline import CalibrateOptions, calibrate_recording
+    from ..exporters import render
+    from ..exporters.identity import c_identifier, device_id, with_provenance
+    from ..pipeline import CalibrateOptions, calibrate_recording
     from .report import device_report
 
     if job.reader is None and "://" not in job.source and not os.path.exists(job.source):
         raise FileNotFoundError(f"{job.source}: no such file or directory")
     if job.reader is None:
-        from .session_io import read_session
+        from ..session_io import read_session
 
         reader = read_session
     else:
@@ -140,7 +140,7 @@ def _run_job(job: BatchJob, t0: float) -> JobResult:
     files[f"{c_identifier(dev)}.h"] = header
     warnings += w
     for fmt in job.exports:
-        from .exporters import get_format
+        from ..exporters import get_format
 
         text, w = render(cal, fmt)
         files[f"calibration{get_format(fmt).suffix}" if fmt != "json" else "calibration.json"] = text
@@ -235,7 +235,7 @@ def summary_csv(rows: list[SummaryRow]) -> str:
 
 
 def _unique_folder(device: str, source: str, used: set[str]) -> str:
-    from .exporters.identity import file_slug
+    from ..exporters.identity import file_slug
 
     name = file_slug(device)
     if name in used:  # another recording of the same id: tell them apart by where they came from
@@ -254,7 +254,7 @@ def _write_result(res: JobResult, out_dir: Path, used: set[str], history) -> Sum
     for name, text in res.files.items():
         write_text_atomic(out_dir / folder / name, text)
     if history is not None and res.calibration is not None:
-        from .calibration import Calibration
+        from ..calibration import Calibration
 
         history.add(Calibration.from_dict(res.calibration))
     return SummaryRow(source=res.source, device=res.device, status=res.status, reason=res.reason, advice=res.advice,

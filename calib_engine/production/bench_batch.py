@@ -18,8 +18,8 @@ from pathlib import Path
 
 
 def _make_sessions(folder: Path, n: int, minutes: float, rate: float) -> list[str]:
-    from .session_io import write_session
-    from .simulate import simulate_recording
+    from ..session_io import write_session
+    from ..simulate import simulate_recording
 
     paths = []
     for i in range(n):
@@ -30,10 +30,10 @@ def _make_sessions(folder: Path, n: int, minutes: float, rate: float) -> list[st
 
 
 def _stages(path: str) -> list[tuple[str, float]]:
-    from .exporters import render
-    from .pipeline import CalibrateOptions, calibrate_recording
+    from ..exporters import render
+    from ..pipeline import CalibrateOptions, calibrate_recording
     from .report import device_report
-    from .session_io import read_session
+    from ..session_io import read_session
 
     t0 = time.perf_counter()
     rec = read_session(path)
