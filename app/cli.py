@@ -22,7 +22,9 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.cli_devices",
     "app.cli_bench",
     "app.cli_export",
+    "app.cli_history",
     "app.cli_batch",
+    "app.cli_certificate",
     "app.cli_gui",
 )
 

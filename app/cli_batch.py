@@ -4,7 +4,8 @@ Recordings run in parallel processes (``--jobs``, default 2); live device URLs (
 hid://, replay://) each get their own process, recorder, detector and solver, all recording at
 the same time (several boards on one jig turned together). Results: one folder per device under
 ``--out`` (calibration.json, C header, report.html, any ``--export`` format), plus summary.csv
-and summary.html; the summary is also printed. Exit status: 0 all passed, 3 some failed a quality
+and summary.html; each calibrated board also gets its certificate (certificate.pdf and
+certificate.html). The summary is also printed. Exit status: 0 all passed, 3 some failed a quality
 gate, 1 some could not be calibrated, 2 bad usage.
 """
 
@@ -18,6 +19,7 @@ from pathlib import Path
 from calib_engine.errors import InputError
 
 from .cli_calibrate import add_input_options, add_solve_options, is_live, options_from_args, read_options
+from .cli_history import add_store_options
 
 
 def record_live(url: str, duration: float | None = None, out: str | None = None):
@@ -64,7 +66,8 @@ def build_jobs(args: argparse.Namespace) -> list:
 
 def run_batch_command(args: argparse.Namespace) -> int:
     from calib_engine.production.batch import Progress, run_batch
-    from calib_engine.production.history import History
+
+    from .cli_history import store_from_args
 
     jobs = build_jobs(args)
     if not jobs:
@@ -74,15 +77,23 @@ def run_batch_command(args: argparse.Namespace) -> int:
     if live:
         os.makedirs(Path(args.out) / "recordings", exist_ok=True)
         print(f"recording {live} live device(s) at once; turn them together through the orientations", file=sys.stderr)
-    history = None
-    if args.history is not None:
-        history = History(args.history or None)
-    summary = run_batch(jobs, args.out, workers=workers, progress=None if args.quiet else Progress(len(jobs)),
-                        history=history)
+    pdf_writer = None
+    if not args.no_pdf:
+        from .certificate_pdf import write_pdf as pdf_writer
+    history = store_from_args(args)
+    try:
+        summary = run_batch(jobs, args.out, workers=workers, progress=None if args.quiet else Progress(len(jobs)),
+                            history=history, pdf_writer=pdf_writer, station=args.station, operator=args.operator)
+    finally:
+        if history is not None:
+            history.close()
     print(summary.table())
-    print(f"results in {summary.out_dir} (summary.csv, summary.html, one folder per device)")
+    if summary.summary_error:
+        print(f"accelcal: {summary.summary_error}", file=sys.stderr)
+    else:
+        print(f"results in {summary.out_dir} (summary.csv, summary.html, one folder per device)")
     if history is not None:
-        print(f"calibrations stored in the history at {history.root}")
+        print(f"calibrations stored in the record store {history.where}")
     return summary.exit_code
 
 
@@ -95,9 +106,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--export", action="append", metavar="FORMAT",
                    help="also write this format into each device folder (repeatable): csv, imu_tk, ros-yaml, ardupilot, px4")
     p.add_argument("--history", nargs="?", const="", default=None, metavar="DIR",
-                   help="store every calibration in the device history (default location when DIR is left out)")
+                   help="store every calibration in the record store (--store, else $ACCELCAL_STORE, else the "
+                   "per-user accelcal.db; DIR: the folder of an accelcal.db)")
+    p.add_argument("--no-pdf", action="store_true", help="write each board's certificate as HTML only")
     p.add_argument("--duration", type=float, help="live devices: stop recording after this many seconds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_store_options(p)
     add_input_options(p)
     add_solve_options(p)
     p.set_defaults(func=run_batch_command)

@@ -14,7 +14,6 @@ from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
-from calib_engine.production.history import History
 from calib_engine.gravity import normal_gravity
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.recording import Recording
@@ -218,9 +217,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.out:
         cal.save(args.out)
         print(f"wrote {args.out}")
-    if args.history is not None:
-        stored = History(args.history or None).add(cal)
-        print(f"stored in the device history: {stored}")
+    from .cli_history import record_calibration
+
+    stored = record_calibration(cal, args, kept=args.out)  # after the file: a store failure loses nothing
+    if stored:
+        print(stored)
     from calib_engine.exporters import export
 
     for fmt, path in exports:
@@ -285,7 +286,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="SESSION is a table of pose means (one rest per row, e.g. a published pose set), not samples")
     p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
-                   help="also store the calibration in the device history (default folder: $ACCELCAL_HISTORY or XDG data)")
+                   help="also store the calibration in the record store (--store, else $ACCELCAL_STORE, else the "
+                   "per-user accelcal.db; DIR: the folder of an accelcal.db)")
+    from .cli_history import add_store_options
+
+    add_store_options(p)
     add_input_options(p)
     add_solve_options(p)
     p.set_defaults(func=run_calibrate)

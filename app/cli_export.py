@@ -1,4 +1,4 @@
-"""``accelcal export`` (a calibration JSON to any format) and ``accelcal history`` (per-device store)."""
+"""``accelcal export``: a calibration JSON to any format (``accelcal history`` is in app.cli_history)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from calib_engine.atomic import write_bytes_atomic
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_OK, InputError
 
@@ -43,82 +42,6 @@ def run_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _history(args: argparse.Namespace):
-    from calib_engine.production.history import History
-
-    return History(args.history)
-
-
-def run_history_add(args: argparse.Namespace) -> int:
-    h = _history(args)
-    for path in args.calibrations:
-        stored = h.add(_load(path), device=args.device)
-        print(f"stored {path} as {stored}")
-    return EXIT_OK
-
-
-def run_history_devices(args: argparse.Namespace) -> int:
-    h = _history(args)
-    devices = h.devices()
-    if not devices:
-        print(f"no calibrations stored under {h.root}")
-    for d in devices:
-        entries = h.entries(d)
-        print(f"{d}\t{len(entries)} calibration(s), latest {entries[-1].created.isoformat()}")
-    return EXIT_OK
-
-
-def _entries_or_fail(h, device: str):
-    entries = h.entries(device)
-    if not entries:
-        known = ", ".join(h.devices()) or "none"
-        raise InputError(f"no calibrations of device {device!r} under {h.root} (devices: {known})")
-    return entries
-
-
-def run_history_list(args: argparse.Namespace) -> int:
-    h = _history(args)
-    print("created\tpass\tposes\trms_residual\tfile")
-    for e in _entries_or_fail(h, args.device):
-        q = e.load().quality
-        print(f"{e.created.isoformat()}\t{'yes' if e.passed else 'NO'}\t{q.get('poses', '')}\t{q.get('rms_residual', '')}\t{e.path}")
-    return EXIT_OK
-
-
-def run_history_drift(args: argparse.Namespace) -> int:
-    h = _history(args)
-    if len(_entries_or_fail(h, args.device)) < 2:
-        print(f"{args.device}: only one calibration, no drift yet")
-        return EXIT_OK
-    for d in h.drift(args.device):
-        head = f"{d.before.created.date()} -> {d.after.created.date()} ({d.days:.1f} days, units {d.units[0]} -> {d.units[1]})"
-        if d.z is None:
-            print(f"{head}: no covariances, changes only")
-        else:
-            print(f"{head}: largest change {d.max_abs_z:.2f} sigma, Mahalanobis {d.mahalanobis:.2f} (9 dof), p = {d.p_value:.3g}")
-        for name, delta in d.delta.items():
-            z = "" if d.z is None else f"  ({d.z[name]:+.2f} sigma)"
-            print(f"    {name:4s} {delta:+.6g}{z}")
-    return EXIT_OK
-
-
-def run_history_at(args: argparse.Namespace) -> int:
-    h = _history(args)
-    _entries_or_fail(h, args.device)
-    try:
-        e = h.in_force(args.device, args.date, passed_only=not args.any)
-    except ValueError as err:
-        raise InputError(str(err)) from None
-    if e is None:
-        which = "calibration" if args.any else "passed calibration"
-        raise InputError(f"device {args.device!r} has no {which} at or before {args.date}")
-    print(f"{e.created.isoformat()}\t{'passed' if e.passed else 'FAILED gates'}\t{e.path}")
-    if args.out:
-        write_bytes_atomic(args.out, Path(e.path).read_bytes())  # a reader never sees half a copy
-        print(f"wrote {args.out}")
-    return EXIT_OK
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     from calib_engine.exporters import FORMATS
 
@@ -136,25 +59,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lsb-per-g", type=float, help="counts per g, when a counts calibration must become m/s^2")
     p.add_argument("--append", action="store_true", help="csv: add a row to an existing file")
     p.set_defaults(func=run_export)
-
-    h = sub.add_parser("history", help="per-device calibration history: store, list, drift, in force at a date")
-    h.add_argument("--history", metavar="DIR", help="history folder (default $ACCELCAL_HISTORY or the XDG data dir)")
-    hs = h.add_subparsers(dest="history_command", metavar="ACTION", required=True)
-    a = hs.add_parser("add", help="store calibration JSON files under their device id")
-    a.add_argument("calibrations", nargs="+")
-    a.add_argument("--device", help="device id to store under (default: the file's device id)")
-    a.set_defaults(func=run_history_add)
-    d = hs.add_parser("devices", help="list the devices with stored calibrations")
-    d.set_defaults(func=run_history_devices)
-    ls = hs.add_parser("list", help="a device's calibrations, oldest first")
-    ls.add_argument("device")
-    ls.set_defaults(func=run_history_list)
-    dr = hs.add_parser("drift", help="changes between consecutive calibrations, in sigma units")
-    dr.add_argument("device")
-    dr.set_defaults(func=run_history_drift)
-    at = hs.add_parser("at", help="the calibration in force at a date (latest passed one at or before it)")
-    at.add_argument("device")
-    at.add_argument("date", help="ISO 8601 date or date-time; a bare date means the end of that day (UTC)")
-    at.add_argument("--any", action="store_true", help="also consider calibrations that failed their gates")
-    at.add_argument("--out", help="copy that calibration JSON here")
-    at.set_defaults(func=run_history_at)

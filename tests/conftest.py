@@ -24,3 +24,6 @@ def realdata() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+from tests.pg_server import pg_server, pg_url  # noqa: E402,F401  (the real PostgreSQL for the store tests)

@@ -12,7 +12,7 @@ from calib_engine.production.batch import BatchJob, Progress, expand_inputs, run
 from calib_engine.calibration import Calibration
 from calib_engine.errors import EXIT_FAILED, EXIT_GATE, EXIT_OK
 from calib_engine.exporters.identity import file_sha256
-from calib_engine.production.history import History
+from calib_engine.production.store import open_store
 from calib_engine.pipeline import CalibrateOptions
 from calib_engine.quality import Gates
 from calib_engine.session_io import read_session, write_session
@@ -55,8 +55,8 @@ def batch(sessions, tmp_path_factory):
     order = ["board-0", "broken", "board-1", "few", "missing", "board-2"]
     jobs = [BatchJob(str(p[k])) for k in order]
     jobs.append(BatchJob(str(p["board-1"]), CalibrateOptions(gates=Gates(max_rms_residual_g=1e-7)), device="strict-board"))
-    history = History(out / "history")
-    return run_batch(jobs, out / "results", workers=2, history=history), order + ["strict"], out, p
+    with open_store(out / "history") as history:
+        return run_batch(jobs, out / "results", workers=2, history=history), order + ["strict"], out, p
 
 
 def test_each_recording_gets_the_right_verdict(batch):
@@ -96,7 +96,7 @@ def test_passed_folders_hold_json_header_and_report_with_device_id_and_session_h
     summary, order, out, p = batch
     row = summary.rows[order.index("board-1")]
     folder = out / "results" / row.folder
-    assert sorted(f.name for f in folder.iterdir()) == ["board_1.h", "calibration.json", "report.html"]
+    assert sorted(f.name for f in folder.iterdir()) == ["board_1.h", "calibration.json", "certificate.html", "report.html"]
     cal = Calibration.load(folder / "calibration.json")
     assert cal.device["id"] == "board-1" and cal.input_units == "counts"
     assert cal.source["sha256"] == file_sha256(p["board-1"])
@@ -132,9 +132,9 @@ def test_exit_status_is_3_when_all_calibrated_but_a_gate_failed_and_0_when_all_p
     assert (gate.exit_code, ok.exit_code) == (EXIT_GATE, EXIT_OK)
 
 
-def test_calibrations_go_into_the_device_history(batch):
+def test_calibrations_go_into_the_record_store(batch):
     _, _, out, _ = batch
-    h = History(out / "history")
+    h = open_store(out / "history")
     assert {"board-0", "board-1", "board-2", "strict-board"} <= set(h.devices())
     assert h.in_force("strict-board") is None and h.in_force("strict-board", passed_only=False) is not None
 

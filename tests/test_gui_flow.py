@@ -266,11 +266,11 @@ def test_save_to_history_stores_the_calibration_under_its_device(qtbot, window, 
     window.controller.disconnect_device()
     assert solve_and_wait(qtbot, window, "gnls")[0].ok
     window.export_panel.history_button.click()
-    saved = list((tmp_path / "history").rglob("*.json"))
-    assert len(saved) == 1 and "Saved to the device history" in window.messages.label.text()
-    from calib_engine.calibration import Calibration
+    from calib_engine.production.store import open_store
 
-    assert Calibration.load(saved[0]).device["id"] == "sim"
+    saved = open_store(tmp_path / "history").entries("sim")  # the record store in that folder
+    assert len(saved) == 1 and "Saved to the device history" in window.messages.label.text()
+    assert saved[0].load().device["id"] == "sim"
 
 
 def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot, window):

@@ -44,7 +44,7 @@ class Backend:
     detector_config: object | None = None
     gravity: float = STANDARD_GRAVITY
     device: dict = field(default_factory=dict)
-    history_root: Path | None = None  # None: calib_engine.production.history's default ($ACCELCAL_HISTORY, ...)
+    history_root: Path | None = None  # the record store (a URL or folder); None: $ACCELCAL_STORE, else the per-user accelcal.db
 
     # -- devices -------------------------------------------------------------------------------
     def discover(self) -> list[tuple[str, str]]:
@@ -173,9 +173,10 @@ class Backend:
 
     def save_history(self, cal) -> str | None:
         """Add ``cal`` to its device's history; returns where, or None when there is no history store."""
-        from calib_engine.production.history import History
+        from calib_engine.production.store import open_store
 
-        return str(History(self.history_root).add(cal))
+        with open_store(self.history_root) as store:
+            return f"record {store.add(cal).id} in {store.where}"
 
 
 __all__ = ["Backend", "one_g"]

@@ -2,15 +2,16 @@
 
 ``expand_inputs`` turns files, folders and glob patterns into a list of recordings (an input that
 matches nothing stays in the list, so its row says so instead of vanishing). ``run_batch`` runs one
-``BatchJob`` per recording in a ``ProcessPoolExecutor`` (2 workers by default): each job reads the
-recording (``session_io.read_session``, or a given reader such as a live-device recorder), calls
-``pipeline.calibrate_recording`` and renders its files (calibration JSON, C header, HTML report,
-any extra export). The parent writes each result folder atomically as soon as its job finishes,
-so an interrupted batch keeps everything finished so far, then writes ``summary.csv`` and
-``summary.html``. A job that fails becomes a row with the CalibrationError's reason and advice
-(or the reader's message naming the file and line); a worker process that dies (a crash, the
-OOM killer) breaks the pool, so its unfinished jobs are rerun one per fresh process and only the
-one that kills its process again is reported as such. Nothing stops the other jobs.
+``BatchJob`` per recording, each in a process of its own, ``workers`` (2 by default) at a time:
+each job reads the recording (``session_io.read_session``, or a given reader such as a
+live-device recorder), calls ``pipeline.calibrate_recording`` and renders its files (calibration
+JSON, C header, HTML report and certificate, any extra export). The parent writes each result
+folder atomically as soon as its job finishes, so an interrupted batch keeps everything finished
+so far, then writes ``summary.csv`` and ``summary.html``. A job that fails becomes a row with the
+CalibrationError's reason and advice (or the reader's message naming the file and line); a
+worker that dies (a crash, the OOM killer, a kill) costs only its own row, and the rest go on in
+parallel; a result that cannot be written (a name too long, a full disk, a read-only folder) or
+stored is that row's failure. Workers die with the batch process, so killing it leaves none behind.
 
 Exit status (``BatchSummary.exit_code``): 0 every recording passed; 3 all calibrated but some
 failed a quality gate; 1 some could not be calibrated; 2 nothing to do.
@@ -21,11 +22,12 @@ from __future__ import annotations
 import csv
 import glob
 import io
+import multiprocessing
+import multiprocessing.connection as mp_connection
 import os
 import sys
+import threading
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, TextIO
@@ -193,11 +195,14 @@ class BatchSummary:
     out_dir: Path
     seconds: float
     results: list[JobResult] = field(default_factory=list)
+    summary_error: str | None = None  # why summary.csv/summary.html could not be written
 
     @property
     def exit_code(self) -> int:
         if not self.rows:
             return EXIT_USAGE
+        if self.summary_error:
+            return EXIT_FAILED
         if any(r.status == "failed" for r in self.rows):
             return EXIT_FAILED
         if any(r.status == "gate_failed" for r in self.rows):
@@ -249,28 +254,157 @@ def _unique_folder(device: str, source: str, used: set[str]) -> str:
     return name
 
 
-def _write_result(res: JobResult, out_dir: Path, used: set[str], history) -> SummaryRow:
-    folder = _unique_folder(res.device, res.source, used)
-    for name, text in res.files.items():
-        write_text_atomic(out_dir / folder / name, text)
-    if history is not None and res.calibration is not None:
-        from ..calibration import Calibration
+@dataclass
+class ResultWriter:
+    """What the parent does with each finished job: its folder, its record, its certificate.
 
-        history.add(Calibration.from_dict(res.calibration))
-    return SummaryRow(source=res.source, device=res.device, status=res.status, reason=res.reason, advice=res.advice,
-                      poses=res.poses, rms_residual=res.rms_residual, units=res.units, folder=folder,
-                      seconds=res.seconds, failed_gates=res.failed_gates)
+    ``history``: a record store (``store.Store``) or None. ``pdf_writer(html, path)``: renders
+    the certificate as PDF (the CLI passes Qt's, from app/); None writes the HTML only.
+    """
 
+    out_dir: Path
+    history: object = None
+    pdf_writer: Callable[[str, Path], object] | None = None
+    station: str | None = None
+    operator: str | None = None
+    used: set[str] = field(default_factory=set)
 
-def _isolated(job: BatchJob) -> JobResult:
-    """Rerun one job in a fresh process of its own (after a worker died)."""
-    with ProcessPoolExecutor(max_workers=1) as pool:
+    def write(self, res: JobResult) -> SummaryRow:
+        """Write one result. A write or store error becomes this row's failure (named, with the
+        file), never the batch's: the next board is written all the same."""
+        folder = _unique_folder(res.device, res.source, self.used)
+        status, reason, advice = res.status, res.reason, res.advice
+        problems: list[str] = []
         try:
-            return pool.submit(run_job, job).result()
-        except BrokenProcessPool:
-            dev = job.device or _device_guess(job.source)
-            reason = "the worker process calibrating this recording died (crash or out of memory)"
-            return JobResult(job.source, "failed", dev, {"report.html": failure_report(dev, job.source, reason)}, reason=reason)
+            for name, text in res.files.items():
+                write_text_atomic(self.out_dir / folder / name, text)
+        except OSError as e:
+            problems.append(f"could not write its results: {_os_error_text(e)}")
+        if res.calibration is not None and not problems:
+            problems += self._record_and_certify(res, self.out_dir / folder, folder)
+        if problems:
+            status = "failed"
+            reason = "; ".join([*problems, *([reason] if reason else [])])
+            advice = advice or "free space or fix the folder's permissions, then run the batch again for this board"
+        return SummaryRow(source=res.source, device=res.device, status=status, reason=reason, advice=advice,
+                          poses=res.poses, rms_residual=res.rms_residual, units=res.units, folder=folder,
+                          seconds=res.seconds, failed_gates=res.failed_gates)
+
+    def _record_and_certify(self, res: JobResult, path: Path, folder: str) -> list[str]:
+        from ..calibration import Calibration
+        from .certificate import certificate_html, info_from_calibration, info_from_record
+
+        cal = Calibration.from_dict(res.calibration)
+        problems, info = [], None
+        if self.history is not None:
+            try:
+                info = info_from_record(self.history.add(cal, station=self.station, operator=self.operator))
+            except OSError as e:  # store.StoreError: unreachable server, full disk, ...
+                problems.append(f"not stored in the record store ({e}); its calibration.json is in {folder}")
+        if info is None:
+            info = info_from_calibration(cal, self.station, self.operator)
+        html = certificate_html(cal, info)
+        try:
+            write_text_atomic(path / "certificate.html", html)
+            if self.pdf_writer is not None:
+                self.pdf_writer(html, path / "certificate.pdf")
+        except OSError as e:
+            problems.append(f"could not write its certificate: {_os_error_text(e)}")
+        return problems
+
+
+def _os_error_text(e: OSError) -> str:
+    where = f"{e.filename}: " if e.filename else ""
+    return f"{where}{e.strerror or e}"
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker when the batch process goes away, however it ends (even SIGKILL)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
+
+    def watch() -> None:  # everywhere else: notice the re-parenting
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _worker(job: BatchJob, conn, parent: int) -> None:
+    _die_with_parent(parent)
+    conn.send(run_job(job))
+    conn.close()
+
+
+def _died(job: BatchJob, exitcode: int | None) -> JobResult:
+    import signal
+
+    if exitcode is not None and exitcode < 0:
+        try:
+            how = f"killed by signal {-exitcode} ({signal.Signals(-exitcode).name})"
+        except ValueError:
+            how = f"killed by signal {-exitcode}"
+    else:
+        how = f"exit status {exitcode}"
+    dev = job.device or _device_guess(job.source)
+    reason = f"the worker process calibrating this recording died ({how}: a crash, the OOM killer or a kill)"
+    return JobResult(job.source, "failed", dev, {"report.html": failure_report(dev, job.source, reason)}, reason=reason,
+                     advice="run the batch again for this recording; if it dies again, report the file")
+
+
+def run_jobs(jobs: list[BatchJob], workers: int, on_result: Callable[[int, JobResult], None]) -> None:
+    """Run each job in a process of its own, ``workers`` at a time, calling ``on_result(i, result)``
+    in this process as each finishes.
+
+    One process per job (not a pool) so a worker that dies is known exactly, costs only its own
+    job, and the others keep running ``workers`` at a time. Workers end with this process
+    (``_die_with_parent``); on any exception here (Ctrl-C) the running ones are killed first.
+    """
+    ctx = multiprocessing.get_context()
+    todo = list(enumerate(jobs))[::-1]
+    running: dict[int, tuple[BatchJob, object, object]] = {}  # i -> (job, process, connection)
+    try:
+        while todo or running:
+            while todo and len(running) < max(1, workers):
+                i, job = todo.pop()
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_worker, args=(job, send, os.getpid()), name=f"accelcal-batch-{i}", daemon=True)
+                proc.start()
+                send.close()  # ours: so a dead worker reads as end-of-file
+                running[i] = (job, proc, recv)
+            mp_connection.wait([c for _, _, c in running.values()] + [p.sentinel for _, p, _ in running.values()])
+            for i, (job, proc, conn) in list(running.items()):
+                result = None
+                if conn.poll():
+                    try:
+                        result = conn.recv()
+                    except (EOFError, OSError):
+                        result = False  # it died without a result
+                elif proc.is_alive():
+                    continue
+                if not result:
+                    proc.join()
+                    result = _died(job, proc.exitcode)
+                else:
+                    proc.join(timeout=10)
+                conn.close()
+                del running[i]
+                on_result(i, result)
+    finally:
+        for _, proc, conn in running.values():
+            proc.kill()
+        for _, proc, conn in running.values():
+            proc.join()
+            conn.close()
 
 
 def run_batch(
@@ -279,40 +413,37 @@ def run_batch(
     workers: int = 2,
     progress: Progress | None = None,
     history=None,
+    pdf_writer: Callable[[str, Path], object] | None = None,
+    station: str | None = None,
+    operator: str | None = None,
 ) -> BatchSummary:
-    """Run every job (``workers`` processes), write the result folders and the summary files."""
+    """Run every job (``workers`` processes), write the result folders and the summary files.
+
+    Each calibrated board also gets ``certificate.html`` (and ``certificate.pdf`` through
+    ``pdf_writer``) and, with ``history`` (a record store), a record (see ``ResultWriter``). The
+    summary is written even when rows failed to write; when it cannot be written,
+    ``summary_error`` says why and the exit status is 1.
+    """
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    used: set[str] = set()
+    writer = ResultWriter(out, history, pdf_writer, station, operator)
     rows_by_index: dict[int, SummaryRow] = {}
     results: dict[int, JobResult] = {}
-    crashed: list[int] = []
 
     def finish(i: int, res: JobResult) -> None:
         results[i] = res
-        rows_by_index[i] = _write_result(res, out, used, history)
+        rows_by_index[i] = writer.write(res)
         if progress is not None:
             progress.update(res)
 
     if jobs:
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs)))) as pool:
-            futures: dict[Future, int] = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-            pending = set(futures)
-            from concurrent.futures import FIRST_COMPLETED, wait
-
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    i = futures[f]
-                    try:
-                        finish(i, f.result())
-                    except BrokenProcessPool:
-                        crashed.append(i)
-        for i in sorted(crashed):
-            finish(i, _isolated(jobs[i]))
+        run_jobs(jobs, min(workers, len(jobs)), finish)
     rows = [rows_by_index[i] for i in range(len(jobs))]
     summary = BatchSummary(rows, out, time.perf_counter() - t0, [results[i] for i in range(len(jobs))])
-    write_text_atomic(out / "summary.csv", summary_csv(rows))
-    write_text_atomic(out / "summary.html", summary_page(rows))
+    try:
+        write_text_atomic(out / "summary.csv", summary_csv(rows))
+        write_text_atomic(out / "summary.html", summary_page(rows))
+    except OSError as e:
+        summary.summary_error = f"could not write the summary: {_os_error_text(e)}"
     return summary

@@ -1,17 +1,10 @@
-"""Device history: every calibration of a device, by date; drift between them; the one in force.
+"""Device history over the record store: dates, drift between calibrations, legacy JSON folders.
 
-Storage: a folder per device holding one versioned calibration JSON per calibration,
-``<root>/<device slug>/<created, UTC, YYYYmmddTHHMMSSZ>-<content hash>.json``. Chosen over SQLite
-because (1) each entry *is* the calibration file every other tool reads (exporters, ``apply``,
-imucal-style "closest calibration" lookups) with nothing to export; (2) a technician can browse,
-copy, archive, diff or commit it to git, and a board's folder can be filed with the board;
-(3) every write is a write-then-rename of a new file, so concurrent batch workers or a crash can
-never corrupt earlier entries (SQLite is unsafe on the network shares production benches often
-use); (4) the volume is tens of calibrations per device, so listing a folder is instant. The
-content hash in the name makes adding the same calibration twice a no-op.
-
-Root: ``root`` argument, else ``$ACCELCAL_HISTORY``, else ``$XDG_DATA_HOME/accelcal/history``
-(``~/.local/share/accelcal/history`` when XDG_DATA_HOME is unset).
+The calibrations themselves live in the record store (``store.py``: SQLite or PostgreSQL).
+Here are the pure parts both back ends share: ISO 8601 dates as aware UTC datetimes, the drift
+between two calibrations, and reading the JSON folders earlier versions kept
+(``<root>/<device slug>/<created>-<hash>.json``), which ``accelcal history import`` moves into
+the store.
 
 Drift between consecutive calibrations is the change of the symmetric-gauge parameters; with
 both covariances, each change is also given in sigma units, z_i = d_i / sqrt(s1_i^2 + s2_i^2),
@@ -22,22 +15,20 @@ says the sensor changed by more than the two calibrations' uncertainty explains.
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
 from ..calibration import Calibration, CalibrationFileError
-from ..exporters.identity import device_id, file_slug, with_provenance
 from ..exporters.units import convert
 from ..models import PARAM_NAMES
 from ..paths import user_path
 
-
-def default_root() -> Path:
-    return user_path("data", "history", "ACCELCAL_HISTORY")
+if TYPE_CHECKING:
+    from .store import Record
 
 
 def parse_date(text: str | _dt.datetime | _dt.date, end_of_day: bool = True) -> _dt.datetime:
@@ -61,23 +52,12 @@ def parse_date(text: str | _dt.datetime | _dt.date, end_of_day: bool = True) -> 
     return d.astimezone(_dt.timezone.utc)
 
 
-@dataclass(frozen=True)
-class Entry:
-    device: str
-    created: _dt.datetime
-    path: Path
-    passed: bool
-
-    def load(self) -> Calibration:
-        return Calibration.load(self.path)
-
-
 @dataclass
 class Drift:
     """Change from calibration ``before`` to ``after`` (symmetric gauge, ``before``'s units)."""
 
-    before: Entry
-    after: Entry
+    before: "Record"  # store.Record (anything with .created and .load())
+    after: "Record"
     days: float
     delta: dict[str, float]
     z: dict[str, float] | None  # delta in sigma units, None without covariances
@@ -90,62 +70,24 @@ class Drift:
         return None if self.z is None else max(abs(v) for v in self.z.values())
 
 
-class History:
-    def __init__(self, root: str | os.PathLike | None = None):
-        self.root = Path(root) if root is not None else default_root()
-
-    def folder(self, device: str) -> Path:
-        return self.root / file_slug(device)
-
-    def add(self, cal: Calibration, device: str | None = None) -> Path:
-        """Store ``cal`` under its device id (or ``device``); returns the file. Idempotent."""
-        cal = with_provenance(Calibration.from_dict(cal.to_dict()), device=device)
-        dev = device_id(cal)
-        text = cal.to_json()
-        created = parse_date(cal.created, end_of_day=False)
-        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()[:10]
-        path = self.folder(dev) / f"{created.strftime('%Y%m%dT%H%M%SZ')}-{digest}.json"
-        if not path.exists():
-            cal.save(path)
-        return path
-
-    def devices(self) -> list[str]:
-        if not self.root.is_dir():
-            return []
-        out = []
-        for folder in sorted(p for p in self.root.iterdir() if p.is_dir()):
-            files = sorted(folder.glob("*.json"))
-            if files:
-                try:
-                    out.append(device_id(Calibration.load(files[-1])))
-                except CalibrationFileError:
-                    out.append(folder.name)
-        return out
-
-    def entries(self, device: str) -> list[Entry]:
-        """The device's calibrations, oldest first. Unreadable files are skipped with a note."""
-        folder = self.folder(device)
-        if not folder.is_dir():
-            return []
-        out = []
-        for path in folder.glob("*.json"):
-            cal = Calibration.load(path)
-            out.append(Entry(device_id(cal), parse_date(cal.created, end_of_day=False), path, cal.passed))
-        return sorted(out, key=lambda e: (e.created, e.path.name))
-
-    def in_force(self, device: str, at: str | _dt.datetime | _dt.date | None = None, passed_only: bool = True) -> Entry | None:
-        """The latest calibration made at or before ``at`` (default now); by default only passed ones."""
-        when = parse_date(at) if at is not None else _dt.datetime.now(_dt.timezone.utc)
-        cands = [e for e in self.entries(device) if e.created <= when and (e.passed or not passed_only)]
-        return cands[-1] if cands else None
-
-    def drift(self, device: str) -> list[Drift]:
-        """Drift between each pair of consecutive calibrations of the device."""
-        entries = self.entries(device)
-        return [drift_between(a, b) for a, b in zip(entries, entries[1:])]
+def legacy_root() -> Path:
+    """Where earlier versions kept the JSON history: ``$ACCELCAL_HISTORY`` or XDG data ``history``."""
+    return user_path("data", "history", "ACCELCAL_HISTORY")
 
 
-def drift_between(before: Entry, after: Entry) -> Drift:
+def read_legacy_folder(root: str | os.PathLike) -> Iterator[tuple[Path, Calibration | CalibrationFileError]]:
+    """Every ``*.json`` under ``root`` (a history folder, a device folder or any folder of
+    calibration files), oldest name first, each with its validated calibration or the error
+    that names why it cannot be read."""
+    for path in sorted(Path(root).rglob("*.json")):
+        try:
+            yield path, Calibration.load(path)
+        except CalibrationFileError as e:
+            yield path, e
+
+
+def drift_between(before: Record, after: Record) -> Drift:
+    """The change from ``before`` to ``after`` (``after`` converted to ``before``'s units)."""
     from scipy.stats import chi2
 
     c1, c2 = before.load(), after.load()

@@ -1,0 +1,207 @@
+"""The calibration certificate of one board, as HTML (the PDF is this HTML printed by Qt in app/).
+
+What a quality department files with a board: who and what (board id and serial, station,
+operator, date, record number), the conditions (gravity value and where it came from), the
+model and solver, every parameter with its standard uncertainty u (1 sigma, from the solver's
+covariance) and its expanded uncertainty U = k u with coverage factor k = 2 (about 95 % for a
+normal distribution, GUM JCGM 100:2008 section 6), the quality gates, the verification residuals
+when the board was verified, the verdict, and for traceability the raw session's sha256 and where
+the session is kept. The HTML keeps to what Qt's rich text (QTextDocument) renders: tables with
+border attributes, no scripts, no flex layout; every text from any input is escaped.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+from ..calibration import Calibration
+from ..exporters.identity import device_id
+from ..recording import STANDARD_GRAVITY
+
+COVERAGE_FACTOR = 2.0
+
+
+@dataclass(frozen=True)
+class CertificateInfo:
+    """Where the certificate's who/when/where come from: a stored record, or a batch row."""
+
+    device: str
+    serial: str | None = None
+    station: str | None = None
+    operator: str | None = None
+    record_id: int | None = None
+    session_sha256: str | None = None
+    session_location: str | None = None
+    verification: Mapping | None = None
+
+
+def info_from_record(record) -> CertificateInfo:
+    """The certificate's details from a ``store.Record``."""
+    return CertificateInfo(device=record.device, serial=record.serial, station=record.station,
+                           operator=record.operator, record_id=record.id, session_sha256=record.session_sha256,
+                           session_location=record.session_location, verification=record.verification)
+
+
+def info_from_calibration(cal: Calibration, station: str | None = None, operator: str | None = None) -> CertificateInfo:
+    src = cal.source if isinstance(cal.source, dict) else {}
+    dev = cal.device if isinstance(cal.device, dict) else {}
+    serial = dev.get("serial")
+    return CertificateInfo(device=device_id(cal), serial=None if serial is None else str(serial), station=station,
+                           operator=operator, session_sha256=src.get("sha256"),
+                           session_location=None if src.get("file") is None else str(src.get("file")))
+
+
+def _e(x) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(v, digits: int = 6) -> str:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{f:.{digits}g}" if math.isfinite(f) else "-"
+
+
+def gravity_text(cal: Calibration) -> tuple[str, str]:
+    """(value, source) of the gravity the calibration's output is scaled to."""
+    given = cal.extra.get("gravity") if isinstance(cal.extra, dict) else None
+    if isinstance(given, dict) and "value" in given:  # recorded by the pipeline, when it does
+        return f"{_num(given['value'], 7)} m/s^2", str(given.get("source", "recorded with the calibration"))
+    if cal.output_units == "m/s^2":
+        if abs(cal.gravity - STANDARD_GRAVITY) < 1e-9:
+            return f"{cal.gravity:.5f} m/s^2", "standard gravity (no local value was given)"
+        return f"{_num(cal.gravity, 7)} m/s^2", "local gravity given for the session (--gravity, --latitude or the session file)"
+    return "1 g (output in g)", "the output unit itself: at rest |a| = 1 g, whatever the local gravity"
+
+
+def _param_unit(name: str, cal: Calibration) -> str:
+    if name.startswith("b"):
+        return cal.input_units
+    return f"{cal.output_units} per {cal.input_units}"
+
+
+def _table(head: tuple[str, ...], rows: list[tuple], numeric_from: int = 1) -> str:
+    out = ['<table border="1" cellspacing="0" cellpadding="4" width="100%">',
+           "<tr>" + "".join(f'<th align="left" bgcolor="#eeeeee">{_e(h)}</th>' for h in head) + "</tr>"]
+    for r in rows:
+        cells = []
+        for i, c in enumerate(r):
+            align = ' align="right"' if i >= numeric_from else ""
+            cells.append(f"<td{align}>{c}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def parameter_rows(cal: Calibration) -> list[tuple[str, float, float | None, float | None, str]]:
+    """(name, value, u, U = k u, unit) for every parameter of the calibration's model."""
+    params, sigma = cal.params(), cal.sigma()
+    rows = []
+    for name, value in params.items():
+        u = sigma.get(name)
+        rows.append((name, value, u, None if u is None else COVERAGE_FACTOR * u, _param_unit(name, cal)))
+    return rows
+
+
+def _residual_rows(verification: Mapping) -> list[tuple]:
+    rows = []
+    for k, r in enumerate(verification.get("residuals") or [], start=1):
+        if isinstance(r, Mapping):
+            res, sig = r.get("residual"), r.get("sigma")
+            label = r.get("pose", k)
+        else:
+            res, sig, label = r, None, k
+        try:
+            z = abs(float(res)) / float(sig) if sig else None
+        except (TypeError, ValueError, ZeroDivisionError):
+            z = None
+        rows.append((_e(label), _num(res), _num(sig), "-" if z is None else f"{z:.2f}"))
+    return rows
+
+
+def verdict(cal: Calibration, verification: Mapping | None) -> bool:
+    """Passed: every gate passed and, when the board was verified, the verification too."""
+    return cal.passed and (verification is None or bool(verification.get("passed", False)))
+
+
+def certificate_html(cal: Calibration, info: CertificateInfo | None = None) -> str:
+    """The certificate as a self-contained HTML page."""
+    info = info or info_from_calibration(cal)
+    ver = info.verification
+    ok = verdict(cal, ver)
+    g_value, g_source = gravity_text(cal)
+    s = cal.solver or {}
+    q = cal.quality or {}
+    issued = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    ident = [
+        ("Board id", info.device), ("Serial number", info.serial or "not given"),
+        ("Station", info.station or "not given"), ("Operator", info.operator or "not given"),
+        ("Calibrated", cal.created or "not given"),
+        ("Record", "not stored" if info.record_id is None else f"record {info.record_id} of the record store"),
+    ]
+    cond = [
+        ("Gravity", g_value), ("Gravity source", g_source),
+        ("Model", f"{cal.model}: a = M (raw - b), raw in {cal.input_units}, a in {cal.output_units}"),
+        ("Solver", f"{s.get('name', '?')}, {s.get('iterations', '?')} iterations, "
+                   f"{'converged' if s.get('converged') else 'NOT converged'}"),
+        ("Rests used", q.get("poses", len(cal.poses))),
+        ("RMS of |a| - g", f"{_num(q.get('rms_residual'), 4)} {cal.output_units}"),
+    ]
+
+    def kv(items):
+        return _table(("", ""), [(f"<b>{_e(k)}</b>", _e(v)) for k, v in items], numeric_from=99)
+
+    prm = [(_e(n), _num(v, 8), _num(u, 3), _num(U, 3), _e(unit)) for n, v, u, U, unit in parameter_rows(cal)]
+    if cal.covariance is None:
+        unc_note = "<p>No covariance was stored with this calibration: its uncertainties are unknown.</p>"
+    else:
+        unc_note = (f"<p>u: standard uncertainty (1 sigma, from the fit's covariance). U = k u, expanded uncertainty "
+                    f"with coverage factor k = {COVERAGE_FACTOR:g} (about 95 %).</p>")
+    gates = []
+    for c in q.get("checks", []):
+        if not isinstance(c, Mapping):
+            continue
+        shown = c.get("display") or f"{_num(c.get('value'), 4)} (limit {_num(c.get('limit'), 4)})"
+        gates.append((_e(c.get("name", "?")), _e(shown), "pass" if c.get("pass") else "<b>FAIL</b>"))
+    parts = [
+        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>Calibration certificate {_e(info.device)}</title></head><body>",
+        "<h1>Accelerometer calibration certificate</h1>",
+        f'<p><font size="+2"><b>{"PASS" if ok else "FAIL"}</b></font> &nbsp; board {_e(info.device)}'
+        + (f", serial {_e(info.serial)}" if info.serial else "") + "</p>",
+        "<h2>Board and calibration</h2>", kv(ident),
+        "<h2>Conditions and method</h2>", kv(cond),
+        "<h2>Parameters</h2>",
+        _table(("parameter", "value", "u (k=1)", f"U (k={COVERAGE_FACTOR:g})", "unit"), prm),
+        unc_note,
+        "<h2>Quality gates</h2>",
+        _table(("gate", "value (limit)", "result"), gates) if gates else "<p>No gates were recorded.</p>",
+        "<h2>Verification</h2>",
+    ]
+    if ver is None:
+        parts.append("<p>Not verified: no rests of the board's corrected output were checked after calibration.</p>")
+    else:
+        rows = _residual_rows(ver)
+        units = ver.get("units", cal.output_units)
+        parts.append(f"<p>{'Passed' if ver.get('passed') else '<b>FAILED</b>'}: {len(rows)} rest(s) of the corrected "
+                     f"output, residual |a| - g in {_e(units)}"
+                     + (f", verified {_e(ver.get('verified_at'))}" if ver.get("verified_at") else "") + ".</p>")
+        if rows:
+            parts.append(_table(("rest", "residual", "sigma", "|residual|/sigma"), rows))
+    parts += [
+        "<h2>Result</h2>",
+        f"<p><b>{'PASS' if ok else 'FAIL'}</b>: "
+        + ("every quality gate passed" if cal.passed else "a quality gate failed")
+        + ("" if ver is None else ("; verification passed" if ver.get("passed") else "; verification FAILED")) + ".</p>",
+        "<h2>Traceability</h2>",
+        kv([("Session sha256", info.session_sha256 or "not recorded"),
+            ("Session kept at", info.session_location or "not recorded")]),
+        f"<p><small>Issued by AccelCal, {issued}.</small></p>",
+        "</body></html>",
+    ]
+    return "\n".join(parts) + "\n"

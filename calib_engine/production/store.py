@@ -1,0 +1,566 @@
+"""The record store: every calibration of every board, shared by stations, SQLite or PostgreSQL.
+
+One table, the same on both back ends (``SCHEMA`` below): a row per calibration holding the
+calibration JSON document exactly as written, the device id and serial, station, operator, the
+calibration's created time (ISO text and integer microseconds since the epoch, which is what
+dates are compared on), pass/fail, the raw session's sha256 and where the session is kept, the
+verification result (nullable JSON text, attached later by ``accelcal verify``), which record it
+superseded (for a passed one: the device's passed calibration just before it in time, kept
+right when records arrive out of date order) and when it was stored. Documents are
+TEXT, not PostgreSQL ``jsonb``, so both back ends hold byte-identical documents and a damaged
+one is reported by us rather than refused or rewritten by the driver.
+
+Choosing the store (``open_store``): a URL (``--store``), else ``$ACCELCAL_STORE``, else the
+embedded default, SQLite file ``accelcal.db`` in the per-user data folder
+(``$ACCELCAL_DB`` or ``$XDG_DATA_HOME/accelcal/accelcal.db``). URL forms (DESIGN.md):
+``sqlite:////absolute/path.db`` (``sqlite:///relative.db``), a libpq URL
+``postgresql://user@host:port/db`` (a unix socket: ``?host=/socket/dir``), or a plain path: a
+``.db``/``.sqlite`` file, else a folder that gets ``accelcal.db`` (what ``--history DIR`` meant).
+
+Behaviour both back ends share, and why:
+- Every write is one transaction (SQLite ``BEGIN IMMEDIATE``, so writers queue on the busy
+  timeout instead of failing; PostgreSQL with a per-device advisory lock, so "which record
+  superseded which" is computed once per device at a time). A writer killed mid-way leaves no
+  row. Adding the same document twice returns the first record (its sha256 is unique).
+- SQLite runs in WAL mode: readers never block the writer, and 40 concurrent writer processes
+  queue rather than lose anything.
+- Reading never fails on one bad row: a document that is not valid JSON, fails calibration
+  validation (``Calibration.from_dict``) or has a newer ``record_version`` is skipped, and the
+  listing's ``skipped`` says which record and why.
+- PostgreSQL connections are re-opened once when the server went away (a restart between two
+  calibrations); an unreachable server is a ``StoreError`` naming the URL (without password).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import getpass
+import hashlib
+import json
+import os
+import socket
+import sqlite3
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+from urllib.parse import unquote, urlsplit
+
+from ..calibration import Calibration, CalibrationFileError
+from ..errors import InputError
+from ..exporters.identity import device_id, with_provenance
+from ..paths import user_path
+from .history import Drift, drift_between, parse_date, read_legacy_folder
+
+SCHEMA_VERSION = 1  # the table layout; a store made by a newer AccelCal is read, never written
+RECORD_VERSION = 1  # the meaning of a row; newer rows are skipped when listing
+TABLE = "calibration_records"
+
+
+class StoreError(OSError):
+    """The store could not be opened, reached or written; the message says which and what to do."""
+
+
+def _schema(identity: str) -> list[str]:
+    return [
+        "CREATE TABLE IF NOT EXISTS accelcal_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+        f"""CREATE TABLE IF NOT EXISTS {TABLE} (
+            id {identity},
+            record_version INTEGER NOT NULL,
+            device TEXT NOT NULL,
+            serial TEXT,
+            station TEXT,
+            operator TEXT,
+            created TEXT NOT NULL,
+            created_us BIGINT NOT NULL,
+            passed INTEGER NOT NULL,
+            document TEXT NOT NULL,
+            digest TEXT NOT NULL UNIQUE,
+            session_sha256 TEXT,
+            session_location TEXT,
+            verification TEXT,
+            verified_at TEXT,
+            supersedes BIGINT REFERENCES {TABLE} (id),
+            stored_at TEXT NOT NULL
+        )""",
+        f"CREATE INDEX IF NOT EXISTS {TABLE}_device_created ON {TABLE} (device, created_us)",
+    ]
+
+
+COLUMNS = ("id", "record_version", "device", "serial", "station", "operator", "created", "created_us", "passed",
+           "document", "session_sha256", "session_location", "verification", "verified_at", "supersedes", "stored_at")
+_SELECT = f"SELECT {', '.join(COLUMNS)} FROM {TABLE}"
+
+
+@dataclass(frozen=True)
+class Record:
+    """One stored calibration (its document already validated)."""
+
+    id: int
+    device: str
+    serial: str | None
+    station: str | None
+    operator: str | None
+    created: _dt.datetime
+    passed: bool
+    session_sha256: str | None
+    session_location: str | None
+    verification: dict | None
+    verified_at: str | None
+    supersedes: int | None
+    stored_at: str
+    calibration: Calibration = field(repr=False, compare=False)
+
+    def load(self) -> Calibration:
+        """The calibration (a fresh copy, safe to modify)."""
+        return Calibration.from_dict(self.calibration.to_dict(), where=f"record {self.id}")
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A row that could not be read: which one and why (it stays in the store untouched)."""
+
+    id: int
+    device: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"record {self.id} of {self.device!r} skipped: {self.reason}"
+
+
+class Listing(list):
+    """Records, plus ``skipped``: the rows that could not be read."""
+
+    def __init__(self, records: Iterable[Record] = (), skipped: Iterable[Skipped] = ()):
+        super().__init__(records)
+        self.skipped: list[Skipped] = list(skipped)
+
+
+def _us(d: _dt.datetime) -> int:
+    return int((d - _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)) // _dt.timedelta(microseconds=1))
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
+
+
+def default_station() -> str:
+    return os.environ.get("ACCELCAL_STATION") or socket.gethostname()
+
+
+def default_operator() -> str:
+    if os.environ.get("ACCELCAL_OPERATOR"):
+        return os.environ["ACCELCAL_OPERATOR"]
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no passwd entry (containers)
+        return "unknown"
+
+
+def default_sqlite_path() -> Path:
+    return user_path("data", "accelcal.db", "ACCELCAL_DB")
+
+
+def resolve_url(url: str | os.PathLike | None = None) -> str:
+    """The store URL for ``url`` (see the module docstring); InputError for an unknown scheme."""
+    if url is None or str(url) == "":
+        url = os.environ.get("ACCELCAL_STORE") or ""
+    if str(url) == "":
+        return "sqlite:///" + str(default_sqlite_path())
+    text = os.fspath(url)
+    if "://" not in text:
+        p = Path(text).expanduser()
+        if not (p.suffix.lower() in (".db", ".sqlite", ".sqlite3") or p.is_file()):
+            p = p / "accelcal.db"
+        return "sqlite:///" + str(p.absolute())
+    scheme = text.split("://", 1)[0].lower()
+    if scheme in ("sqlite", "postgresql", "postgres"):
+        return text
+    raise InputError(f"store URL {text!r}: unknown scheme {scheme!r}; use sqlite:////ABSOLUTE/PATH.db or "
+                     "postgresql://user@host:port/db (a unix socket: ?host=/socket/dir)")
+
+
+def display_url(url: str) -> str:
+    """``url`` without its password, for messages."""
+    parts = urlsplit(url)
+    if parts.password:
+        netloc = parts.netloc.replace(":" + parts.password + "@", ":***@")
+        return parts._replace(netloc=netloc).geturl()
+    return url
+
+
+# ------------------------------------------------------------------------------ back ends
+
+
+class _SQLite:
+    """stdlib sqlite3 in autocommit mode; transactions are explicit BEGIN IMMEDIATE ... COMMIT."""
+
+    name = "sqlite"
+    identity = "INTEGER PRIMARY KEY AUTOINCREMENT"
+    begin = "BEGIN IMMEDIATE"
+    busy_timeout_s = 60.0
+
+    def __init__(self, url: str):
+        path = url.split("://", 1)[1]
+        if path.startswith("/"):
+            path = path[1:]  # sqlite:///rel.db -> rel.db, sqlite:////abs.db -> /abs.db
+        self.path = Path(unquote(path.split("?", 1)[0]))
+        self.url = url
+        self.lost_connection_errors: tuple[type[BaseException], ...] = ()
+
+    def connect(self):
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
+        except (OSError, sqlite3.Error) as e:
+            raise StoreError(f"record store {self.path}: cannot open: {e}") from e
+        deadline = time.monotonic() + self.busy_timeout_s
+        while True:  # the first switch to WAL needs the file to itself for an instant
+            try:
+                conn.execute("PRAGMA journal_mode=WAL")
+                break
+            except sqlite3.OperationalError as e:
+                if "locked" not in str(e) and "busy" not in str(e) or time.monotonic() > deadline:
+                    conn.close()
+                    raise StoreError(f"record store {self.path}: {e}") from e
+                time.sleep(0.05)
+        conn.execute("PRAGMA foreign_keys=ON")
+        return conn
+
+    def sql(self, text: str) -> str:
+        return text
+
+    def lock_device(self, conn, device: str) -> None:
+        pass  # BEGIN IMMEDIATE already holds the one write lock
+
+    def lock_schema(self, conn) -> None:
+        pass
+
+    def errors(self) -> tuple[type[BaseException], ...]:
+        return (sqlite3.Error,)
+
+    def broken(self, conn) -> bool:
+        return False
+
+
+class _Postgres:
+    """psycopg 3 in autocommit mode; transactions are explicit BEGIN ... COMMIT."""
+
+    name = "postgresql"
+    identity = "BIGINT GENERATED BY DEFAULT AS IDENTITY PRIMARY KEY"
+    begin = "BEGIN"
+    connect_timeout_s = 5
+
+    def __init__(self, url: str):
+        try:
+            import psycopg
+        except ImportError:
+            raise StoreError(f"record store {display_url(url)}: PostgreSQL needs psycopg 3; "
+                             "install it with: pip install 'accelcal[postgres]'") from None
+        self.psycopg = psycopg
+        self.url = url if not url.startswith("postgres://") else "postgresql://" + url.split("://", 1)[1]
+
+    def connect(self):
+        try:
+            return self.psycopg.connect(self.url, autocommit=True, connect_timeout=self.connect_timeout_s)
+        except self.psycopg.Error as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise StoreError(f"record store {display_url(self.url)}: cannot reach the PostgreSQL server ({first}); "
+                             "check that it runs and the URL (host, port or ?host=/socket/dir, user, database)") from e
+
+    def sql(self, text: str) -> str:
+        return text.replace("?", "%s")
+
+    def lock_device(self, conn, device: str) -> None:
+        conn.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (device,))
+
+    def lock_schema(self, conn) -> None:
+        conn.execute("SELECT pg_advisory_xact_lock(74414)")  # concurrent CREATE IF NOT EXISTS can collide
+
+    def errors(self) -> tuple[type[BaseException], ...]:
+        return (self.psycopg.Error,)
+
+    def broken(self, conn) -> bool:
+        return bool(conn.closed or conn.broken)
+
+
+# ---------------------------------------------------------------------------------- store
+
+
+class Store:
+    """A record store (``open_store`` picks the back end from a URL)."""
+
+    def __init__(self, url: str | os.PathLike | None = None):
+        self.url = resolve_url(url)
+        scheme = self.url.split("://", 1)[0].lower()
+        self.backend = _SQLite(self.url) if scheme == "sqlite" else _Postgres(self.url)
+        self._conn = None
+        self._schema_checked = False
+
+    def __repr__(self) -> str:
+        return f"Store({display_url(self.url)!r})"
+
+    @property
+    def where(self) -> str:
+        """What to tell a user: the SQLite file, or the PostgreSQL URL without a password."""
+        return str(self.backend.path) if isinstance(self.backend, _SQLite) else display_url(self.url)
+
+    def close(self) -> None:
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except Exception:  # closing a dead connection: nothing left to do
+                pass
+            self._conn = None
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- connection and transactions
+
+    def _connection(self):
+        if self._conn is None:
+            self._conn = self.backend.connect()
+            if not self._schema_checked:
+                self._ensure_schema(self._conn)
+                self._schema_checked = True
+        return self._conn
+
+    def _run(self, fn: Callable[[Any], Any]) -> Any:
+        """``fn(connection)``; when the connection was lost (a server restart), once more on a new one."""
+        for attempt in (1, 2):
+            conn = self._connection()
+            try:
+                return fn(conn)
+            except self.backend.errors() as e:
+                if self.backend.broken(conn) and attempt == 1:
+                    self.close()
+                    continue
+                if self.backend.broken(conn):
+                    self.close()
+                raise StoreError(f"record store {self.where}: {str(e).strip() or type(e).__name__}") from e
+        raise AssertionError("unreachable")
+
+    def _write(self, conn, fn: Callable[[Any], Any]) -> Any:
+        """``fn(conn)`` inside one transaction: all of it or nothing."""
+        conn.execute(self.backend.begin)
+        try:
+            out = fn(conn)
+            self._commit(conn)
+            return out
+        except BaseException:
+            if not self.backend.broken(conn):
+                try:
+                    conn.execute("ROLLBACK")
+                except self.backend.errors():
+                    pass
+            raise
+
+    def _commit(self, conn) -> None:
+        conn.execute("COMMIT")
+
+    def _q(self, conn, sql: str, params: tuple = ()):
+        return conn.execute(self.backend.sql(sql), params)
+
+    def _ensure_schema(self, conn) -> None:
+        def create(c):
+            self.backend.lock_schema(c)
+            for stmt in _schema(self.backend.identity):
+                c.execute(stmt)
+            self._q(c, "INSERT INTO accelcal_meta (key, value) VALUES (?, ?) ON CONFLICT (key) DO NOTHING",
+                    ("schema_version", str(SCHEMA_VERSION)))
+
+        try:
+            self._write(conn, create)
+            row = self._q(conn, "SELECT value FROM accelcal_meta WHERE key = ?", ("schema_version",)).fetchone()
+        except self.backend.errors() as e:
+            self._conn = None
+            conn.close()
+            raise StoreError(f"record store {self.where}: cannot set up its tables: {str(e).strip()}") from e
+        self.schema_version = int(row[0]) if row else SCHEMA_VERSION
+
+    def _check_writable(self) -> None:
+        self._connection()
+        if self.schema_version > SCHEMA_VERSION:
+            raise StoreError(f"record store {self.where}: made by a newer AccelCal (schema {self.schema_version}, "
+                             f"this one writes {SCHEMA_VERSION}); upgrade AccelCal to add records")
+
+    # -- writing
+
+    def add(self, cal: Calibration, device: str | None = None, station: str | None = None,
+            operator: str | None = None, session_location: str | None = None) -> Record:
+        """Store ``cal`` (validated first) under its device id, or ``device``. Idempotent."""
+        cal = with_provenance(Calibration.from_dict(cal.to_dict()), device=device)
+        if not cal.created:
+            cal.created = _now()
+        created = parse_date(cal.created, end_of_day=False)
+        dev = device_id(cal)
+        document = cal.to_json()
+        digest = hashlib.sha256(document.encode("utf-8")).hexdigest()
+        serial = cal.device.get("serial") if isinstance(cal.device, dict) else None
+        src = cal.source if isinstance(cal.source, dict) else {}
+        if session_location is None and src.get("file"):
+            f = Path(str(src["file"]))
+            session_location = str(f.absolute()) if f.exists() else str(f)
+        row = (RECORD_VERSION, dev, None if serial is None else str(serial), station or default_station(),
+               operator or default_operator(), created.isoformat(timespec="microseconds"), _us(created),
+               int(cal.passed), document, digest, src.get("sha256"), session_location, _now())
+        self._check_writable()
+
+        def insert(conn):
+            self.backend.lock_device(conn, dev)
+            old = self._q(conn, f"SELECT id FROM {TABLE} WHERE digest = ?", (digest,)).fetchone()
+            if old:
+                return old[0]
+            prev = None
+            if cal.passed:  # the device's passed calibration just before this one in time
+                prev = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us <= ? "
+                                     "ORDER BY created_us DESC, id DESC LIMIT 1", (dev, _us(created))).fetchone()
+            cur = self._q(conn, f"INSERT INTO {TABLE} (record_version, device, serial, station, operator, created, "
+                                "created_us, passed, document, digest, session_sha256, session_location, stored_at, "
+                                "supersedes) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                          row + (prev[0] if prev else None,))
+            rid = cur.fetchone()[0]
+            if cal.passed:  # stored out of date order (an import, a slow station): the next one now supersedes this
+                nxt = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us > ? "
+                                    "ORDER BY created_us, id LIMIT 1", (dev, _us(created))).fetchone()
+                if nxt:
+                    self._q(conn, f"UPDATE {TABLE} SET supersedes = ? WHERE id = ?", (rid, nxt[0]))
+            return rid
+
+        rid = self._run(lambda conn: self._write(conn, insert))
+        return self.get(rid)
+
+    def attach_verification(self, record_id: int, verification: Mapping) -> Record:
+        """Attach a verification result (a JSON object) to a record; replaces an earlier one.
+
+        Shape the certificate reads: ``{"passed": bool, "units": "g", "residuals": [{"pose": 1,
+        "residual": r, "sigma": s}, ...]}`` (numbers alone also work); other keys are kept.
+        """
+        if not isinstance(verification, Mapping):
+            raise TypeError("a verification is a JSON object (a dict)")
+        try:
+            text = json.dumps(dict(verification), allow_nan=False, sort_keys=True)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"verification cannot be stored as JSON: {e}") from None
+        self._check_writable()
+
+        def update(conn):
+            n = self._q(conn, f"UPDATE {TABLE} SET verification = ?, verified_at = ? WHERE id = ?",
+                        (text, _now(), int(record_id))).rowcount
+            if n != 1:
+                raise KeyError(record_id)
+
+        try:
+            self._run(lambda conn: self._write(conn, update))
+        except KeyError:
+            raise InputError(f"record store {self.where}: no record {record_id}") from None
+        return self.get(record_id)
+
+    def import_folder(self, root: str | os.PathLike, station: str | None = None,
+                      operator: str | None = None) -> tuple[list[Record], list[str]]:
+        """Store every calibration JSON under ``root`` (the JSON history of earlier versions);
+        returns the records and, for each file that could not be read, why."""
+        records, problems = [], []
+        for path, cal in read_legacy_folder(root):
+            if isinstance(cal, CalibrationFileError):
+                problems.append(str(cal))
+            else:
+                records.append(self.add(cal, station=station, operator=operator))
+        return records, problems
+
+    # -- reading
+
+    def _record(self, row) -> Record | Skipped:
+        r = dict(zip(COLUMNS, row))
+        rid, dev = int(r["id"]), str(r["device"])
+        if int(r["record_version"]) > RECORD_VERSION:
+            return Skipped(rid, dev, f"written by a newer AccelCal (record version {r['record_version']}, "
+                                     f"this one reads {RECORD_VERSION}); upgrade to read it")
+        try:
+            doc = json.loads(r["document"])
+        except (TypeError, ValueError) as e:
+            return Skipped(rid, dev, f"its calibration document is not valid JSON ({e})")
+        try:
+            cal = Calibration.from_dict(doc, where=f"record {rid}")
+        except CalibrationFileError as e:
+            return Skipped(rid, dev, str(e))
+        verification = None
+        if r["verification"] is not None:
+            try:
+                verification = json.loads(r["verification"])
+            except (TypeError, ValueError) as e:
+                return Skipped(rid, dev, f"its verification is not valid JSON ({e})")
+        try:
+            created = parse_date(r["created"], end_of_day=False)
+        except ValueError as e:
+            return Skipped(rid, dev, f"created {e}")
+        return Record(id=rid, device=dev, serial=r["serial"], station=r["station"], operator=r["operator"],
+                      created=created, passed=bool(r["passed"]), session_sha256=r["session_sha256"],
+                      session_location=r["session_location"], verification=verification,
+                      verified_at=r["verified_at"], supersedes=None if r["supersedes"] is None else int(r["supersedes"]),
+                      stored_at=str(r["stored_at"]), calibration=cal)
+
+    def _rows(self, sql: str, params: tuple = ()) -> list:
+        return self._run(lambda conn: self._q(conn, sql, params).fetchall())
+
+    def get(self, record_id: int) -> Record:
+        rows = self._rows(f"{_SELECT} WHERE id = ?", (int(record_id),))
+        if not rows:
+            raise InputError(f"record store {self.where}: no record {record_id}")
+        rec = self._record(rows[0])
+        if isinstance(rec, Skipped):
+            raise StoreError(f"record store {self.where}: {rec}")
+        return rec
+
+    def devices(self) -> list[str]:
+        return [r[0] for r in self._rows(f"SELECT DISTINCT device FROM {TABLE} ORDER BY device")]
+
+    def count(self) -> int:
+        return int(self._rows(f"SELECT COUNT(*) FROM {TABLE}")[0][0])
+
+    def entries(self, device: str) -> Listing:
+        """The device's readable records, oldest first; ``.skipped`` lists the unreadable ones."""
+        out = Listing()
+        for row in self._rows(f"{_SELECT} WHERE device = ? ORDER BY created_us, id", (device,)):
+            rec = self._record(row)
+            (out.skipped if isinstance(rec, Skipped) else out).append(rec)
+        return out
+
+    def in_force(self, device: str, at: str | _dt.datetime | _dt.date | None = None,
+                 passed_only: bool = True, skipped: list[Skipped] | None = None) -> Record | None:
+        """The latest readable calibration made at or before ``at`` (default now); by default only
+        passed ones. Unreadable rows on the way are passed over (and appended to ``skipped``)."""
+        when = parse_date(at) if at is not None else _dt.datetime.now(_dt.timezone.utc)
+        cond = " AND passed = 1" if passed_only else ""
+        offset, page = 0, 4
+        while True:
+            rows = self._rows(f"{_SELECT} WHERE device = ? AND created_us <= ?{cond} "
+                              f"ORDER BY created_us DESC, id DESC LIMIT {page} OFFSET {offset}", (device, _us(when)))
+            for row in rows:
+                rec = self._record(row)
+                if isinstance(rec, Record):
+                    return rec
+                if skipped is not None:
+                    skipped.append(rec)
+            if len(rows) < page:
+                return None
+            offset, page = offset + page, page * 4
+
+    def drift(self, device: str) -> list[Drift]:
+        """Drift between each pair of consecutive readable calibrations of the device."""
+        entries = self.entries(device)
+        return [drift_between(a, b) for a, b in zip(entries, entries[1:])]
+
+    def superseded_by(self, record_id: int) -> Record | None:
+        rows = self._rows(f"{_SELECT} WHERE supersedes = ? ORDER BY id LIMIT 1", (int(record_id),))
+        rec = self._record(rows[0]) if rows else None
+        return rec if isinstance(rec, Record) else None
+
+
+def open_store(url: str | os.PathLike | None = None) -> Store:
+    """The store at ``url`` (or ``$ACCELCAL_STORE``, or the per-user SQLite file); connects lazily."""
+    return Store(url)
