@@ -45,10 +45,11 @@ def run_certificate(args: argparse.Namespace) -> int:
                 raise InputError(f"--at: {e}") from None
             warn_skipped(skipped)
             if rec is None:
-                which = "calibration" if args.any else "passed calibration (--any includes failed ones)"
+                which = "calibration" if args.any else "passed calibration"
                 known = ", ".join(store.devices()) or "none"
                 raise InputError(f"no {which} of device {args.device!r} in {store.where}"
-                                 + (f" at or before {args.at}" if args.at else "") + f" (devices: {known})")
+                                 + (f" at or before {args.at}" if args.at else "") + f" (devices: {known}"
+                                 + ("" if args.any else "; --any also considers failed ones") + ")")
     cal = rec.load()
     path = write_certificate(certificate_html(cal, info_from_record(rec)), args.out,
                              f"Calibration certificate {rec.device}")

@@ -82,17 +82,17 @@ def gravity_text(cal: Calibration) -> tuple[str, str]:
 def _param_unit(name: str, cal: Calibration) -> str:
     if name.startswith("b"):
         return cal.input_units
-    return f"{cal.output_units} per {cal.input_units}"
+    per = {"counts": "count"}.get(cal.input_units, cal.input_units)
+    return f"{cal.output_units} per {per}" if per != cal.output_units else "1 (ratio)"
 
 
-def _table(head: tuple[str, ...], rows: list[tuple], numeric_from: int = 1) -> str:
-    out = ['<table border="1" cellspacing="0" cellpadding="4" width="100%">',
-           "<tr>" + "".join(f'<th align="left" bgcolor="#eeeeee">{_e(h)}</th>' for h in head) + "</tr>"]
+def _table(head: tuple[str, ...] | None, rows: list[tuple], right: tuple[int, ...] = ()) -> str:
+    """A bordered table; ``right``: the columns of numbers (right-aligned)."""
+    out = ['<table border="1" cellspacing="0" cellpadding="4" width="100%">']
+    if head:
+        out.append("<tr>" + "".join(f'<th align="left" bgcolor="#eeeeee">{_e(h)}</th>' for h in head) + "</tr>")
     for r in rows:
-        cells = []
-        for i, c in enumerate(r):
-            align = ' align="right"' if i >= numeric_from else ""
-            cells.append(f"<td{align}>{c}</td>")
+        cells = (("<td align=\"right\">" if i in right else "<td>") + f"{c}</td>" for i, c in enumerate(r))
         out.append("<tr>" + "".join(cells) + "</tr>")
     out.append("</table>")
     return "\n".join(out)
@@ -154,7 +154,7 @@ def certificate_html(cal: Calibration, info: CertificateInfo | None = None) -> s
     ]
 
     def kv(items):
-        return _table(("", ""), [(f"<b>{_e(k)}</b>", _e(v)) for k, v in items], numeric_from=99)
+        return _table(None, [(f"<b>{_e(k)}</b>", _e(v)) for k, v in items])
 
     prm = [(_e(n), _num(v, 8), _num(u, 3), _num(U, 3), _e(unit)) for n, v, u, U, unit in parameter_rows(cal)]
     if cal.covariance is None:
@@ -172,15 +172,17 @@ def certificate_html(cal: Calibration, info: CertificateInfo | None = None) -> s
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
         f"<title>Calibration certificate {_e(info.device)}</title></head><body>",
         "<h1>Accelerometer calibration certificate</h1>",
-        f'<p><font size="+2"><b>{"PASS" if ok else "FAIL"}</b></font> &nbsp; board {_e(info.device)}'
-        + (f", serial {_e(info.serial)}" if info.serial else "") + "</p>",
+        f'<table cellpadding="6" cellspacing="0"><tr><td bgcolor="{"#2a7d2e" if ok else "#b3261e"}">'
+        f'<font color="#ffffff" size="+2"><b>{"PASS" if ok else "FAIL"}</b></font></td>'
+        f'<td>board <b>{_e(info.device)}</b>' + (f", serial <b>{_e(info.serial)}</b>" if info.serial else "")
+        + f", calibrated {_e(cal.created or 'on an unknown date')}</td></tr></table>",
         "<h2>Board and calibration</h2>", kv(ident),
         "<h2>Conditions and method</h2>", kv(cond),
         "<h2>Parameters</h2>",
-        _table(("parameter", "value", "u (k=1)", f"U (k={COVERAGE_FACTOR:g})", "unit"), prm),
+        _table(("parameter", "value", "u (k=1)", f"U (k={COVERAGE_FACTOR:g})", "unit"), prm, right=(1, 2, 3)),
         unc_note,
         "<h2>Quality gates</h2>",
-        _table(("gate", "value (limit)", "result"), gates) if gates else "<p>No gates were recorded.</p>",
+        _table(("gate", "value (limit)", "result"), gates, right=(1,)) if gates else "<p>No gates were recorded.</p>",
         "<h2>Verification</h2>",
     ]
     if ver is None:
@@ -192,7 +194,7 @@ def certificate_html(cal: Calibration, info: CertificateInfo | None = None) -> s
                      f"output, residual |a| - g in {_e(units)}"
                      + (f", verified {_e(ver.get('verified_at'))}" if ver.get("verified_at") else "") + ".</p>")
         if rows:
-            parts.append(_table(("rest", "residual", "sigma", "|residual|/sigma"), rows))
+            parts.append(_table(("rest", "residual", "sigma", "|residual|/sigma"), rows, right=(1, 2, 3)))
     parts += [
         "<h2>Result</h2>",
         f"<p><b>{'PASS' if ok else 'FAIL'}</b>: "

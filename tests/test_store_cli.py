@@ -1,0 +1,104 @@
+"""The record store from the command line, on SQLite and a real PostgreSQL: ``calibrate --store``,
+``history`` (add, import, list, drift, at), ``batch --store``, and what a user sees when the
+server cannot be reached (exit 1, the calibration file kept)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from app.cli import main
+from calib_engine.calibration import Calibration
+from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from calib_engine.production.store import open_store
+from calib_engine.session_io import write_session
+from calib_engine.simulate import simulate_recording
+from tests.export_fixtures import make_calibration
+from tests.store_fixtures import store_url  # noqa: F401
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    rec, _ = simulate_recording(rate_hz=100, n_poses=16, seed=4)
+    rec.metadata["device"] = "bench-3"
+    return write_session(tmp_path_factory.mktemp("cli") / "session.csv", rec)
+
+
+def test_calibrate_store_records_the_calibration_with_station_operator_and_session_hash(store_url, session, tmp_path, capsys):
+    args = ["calibrate", str(session), "--out", str(tmp_path / "cal.json"), "--store", store_url,
+            "--station", "bench-2", "--operator", "ada"]
+    assert main(args) == EXIT_OK
+    assert "stored as record 1 of 'bench-3'" in capsys.readouterr().out
+    with open_store(store_url) as s:
+        (rec,) = s.entries("bench-3")
+    assert (rec.station, rec.operator) == ("bench-2", "ada")
+    assert rec.session_sha256 == Calibration.load(tmp_path / "cal.json").source["sha256"]
+    assert rec.session_location == str(session)
+
+
+def test_history_add_list_drift_at_on_either_back_end(store_url, tmp_path, capsys):
+    for created, seed in (("2026-01-05T10:00:00+00:00", 1), ("2026-02-05T10:00:00+00:00", 2)):
+        make_calibration(seed=seed, created=created).save(tmp_path / f"{seed}.json")
+    h = ["history", "--store", store_url]
+    assert main([*h, "add", str(tmp_path / "1.json"), str(tmp_path / "2.json"), "--station", "s1"]) == EXIT_OK
+    assert main([*h, "list", "board-7"]) == EXIT_OK
+    assert main([*h, "drift", "board-7"]) == EXIT_OK
+    assert main([*h, "at", "board-7", "2026-01-20", "--out", str(tmp_path / "inforce.json")]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "Mahalanobis" in out and "\ts1\t" in out
+    assert Calibration.load(tmp_path / "inforce.json").created.startswith("2026-01-05")
+    assert main([*h, "at", "board-7", "2025-12-31"]) == EXIT_USAGE
+
+
+def test_listing_reports_a_damaged_record_and_lists_the_rest(store_url, tmp_path, capsys):
+    with open_store(store_url) as s:
+        s.add(make_calibration(seed=1))
+        bad = s.add(make_calibration(seed=2, created="2026-02-05T10:00:00+00:00"))
+        s._run(lambda c: s._q(c, "UPDATE calibration_records SET document = ? WHERE id = ?", ("{", bad.id)))
+    assert main(["history", "--store", store_url, "list", "board-7"]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert f"record {bad.id} of 'board-7' skipped" in captured.err and "2026-01-05" in captured.out
+
+
+def test_history_import_moves_a_json_folder_into_the_store(store_url, tmp_path, capsys):
+    for seed in (1, 2):
+        make_calibration(seed=seed, created=f"2026-0{seed}-05T10:00:00+00:00").save(tmp_path / "old" / "board-7" / f"{seed}.json")
+    (tmp_path / "old" / "board-7" / "broken.json").write_text("{")
+    assert main(["history", "--store", store_url, "import", str(tmp_path / "old")]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert "imported 2 calibration(s) of 1 device(s)" in captured.out and "broken.json: line 1" in captured.err
+    with open_store(store_url) as s:
+        assert len(s.entries("board-7")) == 2
+
+
+def test_an_unreachable_server_exits_1_and_the_calibration_file_is_already_written(session, tmp_path, capsys):
+    url = f"postgresql://postgres@/accelcal?host={tmp_path}"
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(session), "--out", str(out), "--store", url]) == EXIT_FAILED
+    err = capsys.readouterr().err
+    assert "cannot reach the PostgreSQL server" in err and f"the calibration is in {out}" in err
+    assert Calibration.load(out).device["id"] == "bench-3"
+
+
+def test_without_out_a_calibration_the_store_refused_is_kept_in_a_file_to_add_later(session, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ACCELCAL_UNSTORED", str(tmp_path / "unstored"))
+    url = f"postgresql://postgres@/accelcal?host={tmp_path}"
+    assert main(["calibrate", str(session), "--store", url]) == EXIT_FAILED
+    (kept,) = (tmp_path / "unstored").iterdir()
+    assert str(kept) in capsys.readouterr().err
+    assert main(["history", "--store", f"sqlite:///{tmp_path}/s.db", "add", str(kept)]) == EXIT_OK
+
+
+def test_batch_store_records_every_board_and_an_unreachable_store_fails_each_row_not_the_batch(store_url, session, tmp_path, capsys):
+    args = ["batch", str(session), "--out", str(tmp_path / "out"), "--quiet", "--no-pdf"]
+    assert main([*args, "--store", store_url, "--operator", "bob"]) == EXIT_OK
+    with open_store(store_url) as s:
+        assert [r.operator for r in s.entries("bench-3")] == ["bob"]
+    dead = f"postgresql://postgres@/accelcal?host={tmp_path}"
+    assert main([*args[:3], str(tmp_path / "out2"), *args[4:], "--store", dead]) == EXIT_FAILED
+    with open(tmp_path / "out2" / "summary.csv", newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["status"] == "failed" and "cannot reach the PostgreSQL server" in row["reason"]
+    assert json.loads((tmp_path / "out2" / row["folder"] / "calibration.json").read_text())["device"]["id"] == "bench-3"
