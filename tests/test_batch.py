@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 
 import numpy as np
 import pytest
@@ -212,3 +213,188 @@ def test_batch_over_real_recordings_reports_every_file_and_the_known_outcomes(re
     means = np.array([pose.mean for pose in ours.poses])
     np.testing.assert_allclose(np.linalg.norm(ours.apply(means), axis=1) * 9.81744,
                                np.linalg.norm(published.apply(means), axis=1), rtol=2e-3)
+
+
+# -- faults: a result that cannot be written, a worker or the batch itself killed ------------------
+
+
+def sleepy_reader(source, log=None, delay=0.0, **kw):
+    """A reader that notes when it ran (and its pid) in ``log``; dies by SIGKILL on files named *crash*."""
+    import signal
+    import time
+
+    if "crash" in os.path.basename(source):
+        os.kill(os.getpid(), signal.SIGKILL)
+    start = time.time()
+    if log:
+        with open(os.path.join(log, f"{os.getpid()}.pid"), "w") as f:
+            f.write(source)
+    time.sleep(delay)
+    rec = read_session(source, **kw)
+    if log:
+        with open(os.path.join(log, os.path.basename(source) + ".span"), "w") as f:
+            f.write(f"{start} {time.time()}")
+    return rec
+
+
+def _rows(summary):
+    return [(r.device, r.status) for r in summary.rows]
+
+
+def test_a_name_too_long_fails_that_board_only_and_the_summary_is_written(sessions, tmp_path):
+    _, p = sessions
+    rec = read_session(p["board-1"])
+    rec.metadata["device"] = "board-" + "x" * 300  # its C header's file name is longer than a name may be
+    long_one = write_session(tmp_path / "long.csv", rec)
+    summary = run_batch([BatchJob(str(p["board-0"])), BatchJob(str(long_one)), BatchJob(str(p["board-2"]))], tmp_path / "out")
+    assert [s for _, s in _rows(summary)] == ["passed", "failed", "passed"]
+    assert "File name too long" in summary.rows[1].reason and summary.rows[1].advice
+    assert summary.summary_error is None and (tmp_path / "out" / "summary.csv").is_file() and summary.exit_code == EXIT_FAILED
+
+
+def test_a_full_disk_while_writing_one_board_fails_that_board_and_the_rest_are_written(sessions, tmp_path, monkeypatch):
+    import calib_engine.production.batch as batch_module
+
+    _, p = sessions
+    real = batch_module.write_text_atomic
+
+    def disk_full_for_board_1(path, text):
+        if "board-1" in str(path):
+            raise OSError(28, "No space left on device", str(path))
+        return real(path, text)
+
+    monkeypatch.setattr(batch_module, "write_text_atomic", disk_full_for_board_1)
+    summary = run_batch([BatchJob(str(p[k])) for k in ("board-0", "board-1", "board-2")], tmp_path / "out")
+    assert [s for _, s in _rows(summary)] == ["passed", "failed", "passed"]
+    assert "No space left on device" in summary.rows[1].reason
+    assert (tmp_path / "out" / summary.rows[2].folder / "calibration.json").is_file()
+    with open(tmp_path / "out" / "summary.csv", newline="") as f:
+        assert [r["status"] for r in csv.DictReader(f)] == ["passed", "failed", "passed"]
+
+
+def _mount_tmpfs(where, options: str) -> bool:
+    import subprocess
+
+    where.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0:
+        return False
+    return subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)], capture_output=True).returncode == 0
+
+
+def _umount(where) -> None:
+    import subprocess
+
+    subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def test_a_really_full_disk_fails_every_row_and_the_unwritable_summary_is_the_exit_status(sessions, tmp_path):
+    _, p = sessions
+    disk = tmp_path / "disk"
+    if not _mount_tmpfs(disk, "size=64k"):
+        pytest.skip("cannot mount a small tmpfs here (the injected ENOSPC test covers the same path)")
+    try:
+        with open(disk / "filler", "wb", buffering=0) as f:  # fill it to the last block
+            try:
+                while True:
+                    f.write(b"\0" * 4096)
+            except OSError:
+                pass
+        summary = run_batch([BatchJob(str(p[k])) for k in ("board-0", "board-2")], disk / "out")
+        assert [s for _, s in _rows(summary)] == ["failed", "failed"]
+        assert all("No space left on device" in r.reason for r in summary.rows)
+        assert "could not write the summary" in summary.summary_error and summary.exit_code == EXIT_FAILED
+    finally:
+        _umount(disk)
+
+
+def test_a_read_only_folder_fails_that_board_and_the_batch_goes_on(sessions, tmp_path, monkeypatch):
+    _, p = sessions
+    out = tmp_path / "out"
+    ro = out / "board-1"  # the folder board-1's results go to
+    mounted = _mount_tmpfs(ro, "ro,size=64k")
+    if not mounted and os.geteuid() != 0:
+        ro.chmod(0o555)
+    elif not mounted:  # root without mount: permissions do not stop root, so inject what the kernel would say
+        import calib_engine.production.batch as batch_module
+
+        real = batch_module.write_text_atomic
+
+        def read_only(path, text):
+            if str(path).startswith(str(ro)):
+                raise OSError(30, "Read-only file system", str(path))
+            return real(path, text)
+
+        monkeypatch.setattr(batch_module, "write_text_atomic", read_only)
+    try:
+        summary = run_batch([BatchJob(str(p[k])) for k in ("board-0", "board-1", "board-2")], out)
+    finally:
+        if mounted:
+            _umount(ro)
+        else:
+            ro.chmod(0o755)
+    assert [s for _, s in _rows(summary)] == ["passed", "failed", "passed"]
+    assert re.search("Read-only file system|Permission denied", summary.rows[1].reason)
+    assert (out / "summary.csv").is_file()
+
+
+def _spans(log):
+    return sorted(tuple(map(float, f.read_text().split())) for f in log.glob("*.span"))
+
+
+def test_a_killed_worker_fails_only_its_board_and_the_rest_still_run_in_parallel(sessions, tmp_path):
+    d, p = sessions
+    crash = d / "crash.csv"
+    crash.write_text(p["board-0"].read_text())
+    log = tmp_path / "log"
+    log.mkdir()
+    again = tmp_path / "board0_again.csv"
+    again.write_text(p["board-0"].read_text())
+    sources = [crash, p["board-0"], p["board-1"], p["board-2"], again]
+    jobs = [BatchJob(str(s), read_options={"log": str(log), "delay": 0.8}, reader=sleepy_reader, device=f"d{i}")
+            for i, s in enumerate(sources)]
+    summary = run_batch(jobs, tmp_path / "out", workers=2)
+    assert [s for _, s in _rows(summary)] == ["failed", "passed", "passed", "passed", "passed"]
+    assert "killed by signal 9 (SIGKILL)" in summary.rows[0].reason
+    spans = _spans(log)
+    overlapping = sum(1 for a, b in zip(spans, spans[1:]) if b[0] < a[1])
+    assert len(spans) == 4 and overlapping >= 2  # two at a time after the kill, not one by one
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return "State:\tZ" not in f.read()  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc to see the workers")
+def test_killing_the_batch_process_leaves_no_worker_behind(sessions, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    _, p = sessions
+    log = tmp_path / "log"
+    log.mkdir()
+    script = (
+        "from calib_engine.production.batch import BatchJob, run_batch\n"
+        "from tests.test_batch import sleepy_reader\n"
+        f"jobs = [BatchJob(s, read_options={{'log': {str(log)!r}, 'delay': 60}}, reader=sleepy_reader) "
+        f"for s in {[str(p['board-0']), str(p['board-1']), str(p['board-2'])]!r}]\n"
+        f"run_batch(jobs, {str(tmp_path / 'out')!r}, workers=2)\n"
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    parent = subprocess.Popen([sys.executable, "-c", script], cwd=root, env={**os.environ, "PYTHONPATH": root})
+    deadline = time.monotonic() + 30
+    while len(list(log.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    workers = [int(f.stem) for f in log.glob("*.pid")]
+    assert len(workers) == 2 and all(_alive(w) for w in workers)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
