@@ -201,6 +201,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
         if args.record_to and Path(args.record_to).exists() and not args.overwrite:
             raise InputError(f"--record-to {args.record_to}: the file exists (pass --overwrite to replace it)")
+        from calib_engine.atomic import check_writable
+
+        for target in [args.out, *(path for _, path in exports)]:  # before recording: a recording cannot be repeated
+            if target:
+                check_writable(target)
         rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
                                         overwrite=args.overwrite, min_poses=opts.gates.min_poses,
                                         nominal_offset=opts.nominal_offset, gravity=gravity_from_args(args),

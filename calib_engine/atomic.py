@@ -39,3 +39,16 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
             pass
         raise
     return path
+
+
+def check_writable(path: str | os.PathLike) -> None:
+    """OSError naming ``path`` unless ``write_*_atomic(path, ...)`` could write it now: the folder
+    exists or can be made, a file can be created in it, and ``path`` is not a folder. Called
+    before work that cannot be repeated (a live recording), so a wrong path costs nothing."""
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a folder, not a file", str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".check", dir=path.parent)
+    os.close(fd)
+    os.unlink(tmp)

@@ -1326,6 +1326,7 @@ class SessionWriter:
             raise FileExistsError(f"{self.path} exists; a session is never overwritten: choose another file or pass --overwrite (overwrite=True)") from None
         self.rows = 0
         self._pending: list[str] = []
+        self._unwritten = b""  # the part of a failed write that did not reach the file
         self._lock = threading.Lock()  # guards _pending, rows, _error
         self._io_lock = threading.Lock()  # one writer to the fd at a time
         self._error: BaseException | None = None
@@ -1419,30 +1420,43 @@ class SessionWriter:
     def _flush_pending(self) -> None:
         with self._io_lock:
             with self._lock:
-                if not self._pending or self._fd is None:
+                if not (self._pending or self._unwritten) or self._fd is None:
                     return
-                data = "".join(self._pending).encode("utf-8")
+                data = self._unwritten + "".join(self._pending).encode("utf-8")
                 self._pending.clear()
+                self._unwritten = b""
             try:
                 self._write_out(data)
             except OSError as e:
-                with self._lock:  # keep the data for a retry; report on the next call
-                    self._pending.insert(0, data.decode("utf-8"))
+                with self._lock:  # keep exactly the bytes that did not reach the file for a retry; report on the next call
+                    self._unwritten = data[getattr(e, "written", 0):]
                     self._error = e
 
     def _write_out(self, data: bytes) -> None:
+        """Append ``data``; an OSError carries ``written``, the bytes that did reach the file, so a
+        retry (a full disk freed) continues the byte stream: no row is repeated or glued to another."""
         view = memoryview(data)
         while view:
-            n = os.write(self._fd, view)
+            try:
+                n = os.write(self._fd, view)
+            except OSError as e:
+                e.written = len(data) - len(view)
+                raise
             view = view[n:]
         if self._fsync:
             os.fsync(self._fd)
 
+    def _unwritten_rows(self) -> int:
+        """Samples queued but not whole in the file (a row cut by the error counts as not written)."""
+        return self._unwritten.count(b"\n") + sum(text.count("\n") for text in self._pending)
+
     def _raise_pending_error(self) -> None:
         with self._lock:
             err, self._error = self._error, None
+            lost = self._unwritten_rows()
         if err is not None:
-            raise OSError(f"{self.path}: writing the session failed: {err}") from err
+            raise OSError(f"{self.path}: writing the session failed: {err}; {lost} sample(s) of {self.rows} not written "
+                          "(the file is readable up to the last whole sample)") from err
 
 
 def write_session(path: str | os.PathLike, rec: Recording, *, precision: int | None = None) -> Path:
