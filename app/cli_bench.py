@@ -12,6 +12,7 @@ BENCHMARKS: dict[str, str] = {
     "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
     "batch": "calib_engine.production.bench_batch",
+    "store": "calib_engine.production.bench_store",
     "gui": "app.bench_gui",
 }
 

@@ -187,3 +187,14 @@ def test_a_json_history_folder_is_imported_and_an_unreadable_file_is_named_not_f
     assert len(records) == 2 and len(problems) == 1 and "20260301T100000Z-x.json" in problems[0]
     assert [e.created.month for e in store.entries("board-7")] == [1, 2]
     assert store.import_folder(tmp_path / "history")[0][0].id == records[0].id  # importing again adds nothing
+
+
+def test_add_many_stores_documents_in_chunks_with_the_same_rules_as_add(store):
+    docs = [_cal(seed=k % 3 + 1, device=f"board-{k % 2}", created=f"2026-01-{28 - k:02d}T10:00:00+00:00").to_dict()
+            for k in range(9)]
+    ids = store.add_many(docs, chunk=4, station="import")
+    assert len(set(ids)) == 9 and store.add_many(docs[:2]) == ids[:2]  # the same documents again: the same records
+    for dev in ("board-0", "board-1"):
+        entries = store.entries(dev)
+        assert [e.supersedes for e in entries] == [None] + [e.id for e in entries[:-1]]
+        assert {e.station for e in entries} == {"import"}

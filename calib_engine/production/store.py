@@ -1,7 +1,7 @@
 """The record store: every calibration of every board, shared by stations, SQLite or PostgreSQL.
 
-One table, the same on both back ends (``SCHEMA`` below): a row per calibration holding the
-calibration JSON document exactly as written, the device id and serial, station, operator, the
+One table, the same on both back ends (``_schema`` below): a row per calibration holding the
+calibration JSON document (validated, compact), the device id and serial, station, operator, the
 calibration's created time (ISO text and integer microseconds since the epoch, which is what
 dates are compared on), pass/fail, the raw session's sha256 and where the session is kept, the
 verification result (nullable JSON text, attached later by ``accelcal verify``), which record it
@@ -33,6 +33,7 @@ Behaviour both back ends share, and why:
 
 from __future__ import annotations
 
+import copy
 import datetime as _dt
 import getpass
 import hashlib
@@ -113,7 +114,7 @@ class Record:
 
     def load(self) -> Calibration:
         """The calibration (a fresh copy, safe to modify)."""
-        return Calibration.from_dict(self.calibration.to_dict(), where=f"record {self.id}")
+        return copy.deepcopy(self.calibration)
 
 
 @dataclass(frozen=True)
@@ -390,49 +391,82 @@ class Store:
 
     # -- writing
 
-    def add(self, cal: Calibration, device: str | None = None, station: str | None = None,
-            operator: str | None = None, session_location: str | None = None) -> Record:
-        """Store ``cal`` (validated first) under its device id, or ``device``. Idempotent."""
-        cal = with_provenance(Calibration.from_dict(cal.to_dict()), device=device)
+    def _prepare(self, doc: Mapping, device: str | None, station: str | None, operator: str | None,
+                 session_location: str | None) -> tuple[str, str, bool, int, tuple]:
+        """Validate one calibration document and make its row: (device, digest, passed, created_us, values)."""
+        cal = with_provenance(Calibration.from_dict(dict(doc)), device=device)
         if not cal.created:
             cal.created = _now()
         created = parse_date(cal.created, end_of_day=False)
         dev = device_id(cal)
-        document = cal.to_json()
+        d = {**doc, "device": cal.device, "source": cal.source, "created": cal.created}
+        document = json.dumps(d, allow_nan=False, separators=(",", ":"))
         digest = hashlib.sha256(document.encode("utf-8")).hexdigest()
-        serial = cal.device.get("serial") if isinstance(cal.device, dict) else None
-        src = cal.source if isinstance(cal.source, dict) else {}
+        serial = cal.device.get("serial")
+        src = cal.source
         if session_location is None and src.get("file"):
             f = Path(str(src["file"]))
             session_location = str(f.absolute()) if f.exists() else str(f)
-        row = (RECORD_VERSION, dev, None if serial is None else str(serial), station or default_station(),
-               operator or default_operator(), created.isoformat(timespec="microseconds"), _us(created),
-               int(cal.passed), document, digest, src.get("sha256"), session_location, _now())
+        values = (RECORD_VERSION, dev, None if serial is None else str(serial), station or default_station(),
+                  operator or default_operator(), created.isoformat(timespec="microseconds"), _us(created),
+                  int(cal.passed), document, digest, src.get("sha256"), session_location, _now())
+        return dev, digest, cal.passed, _us(created), values
+
+    def _insert(self, conn, prepared: tuple[str, str, bool, int, tuple]) -> int:
+        """Insert one prepared row (inside a write transaction); the existing id for a known document."""
+        dev, digest, passed, created_us, values = prepared
+        self.backend.lock_device(conn, dev)
+        old = self._q(conn, f"SELECT id FROM {TABLE} WHERE digest = ?", (digest,)).fetchone()
+        if old:
+            return int(old[0])
+        prev = None
+        if passed:  # the device's passed calibration just before this one in time
+            prev = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us <= ? "
+                                 "ORDER BY created_us DESC, id DESC LIMIT 1", (dev, created_us)).fetchone()
+        cur = self._q(conn, f"INSERT INTO {TABLE} (record_version, device, serial, station, operator, created, "
+                            "created_us, passed, document, digest, session_sha256, session_location, stored_at, "
+                            "supersedes) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                      values + (prev[0] if prev else None,))
+        rid = int(cur.fetchone()[0])
+        if passed:  # stored out of date order (an import, a slow station): the next one now supersedes this
+            nxt = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us > ? "
+                                "ORDER BY created_us, id LIMIT 1", (dev, created_us)).fetchone()
+            if nxt:
+                self._q(conn, f"UPDATE {TABLE} SET supersedes = ? WHERE id = ?", (rid, nxt[0]))
+        return rid
+
+    def add(self, cal: Calibration, device: str | None = None, station: str | None = None,
+            operator: str | None = None, session_location: str | None = None) -> Record:
+        """Store ``cal`` (validated first) under its device id, or ``device``. Idempotent."""
+        prepared = self._prepare(cal.to_dict(), device, station, operator, session_location)
         self._check_writable()
-
-        def insert(conn):
-            self.backend.lock_device(conn, dev)
-            old = self._q(conn, f"SELECT id FROM {TABLE} WHERE digest = ?", (digest,)).fetchone()
-            if old:
-                return old[0]
-            prev = None
-            if cal.passed:  # the device's passed calibration just before this one in time
-                prev = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us <= ? "
-                                     "ORDER BY created_us DESC, id DESC LIMIT 1", (dev, _us(created))).fetchone()
-            cur = self._q(conn, f"INSERT INTO {TABLE} (record_version, device, serial, station, operator, created, "
-                                "created_us, passed, document, digest, session_sha256, session_location, stored_at, "
-                                "supersedes) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
-                          row + (prev[0] if prev else None,))
-            rid = cur.fetchone()[0]
-            if cal.passed:  # stored out of date order (an import, a slow station): the next one now supersedes this
-                nxt = self._q(conn, f"SELECT id FROM {TABLE} WHERE device = ? AND passed = 1 AND created_us > ? "
-                                    "ORDER BY created_us, id LIMIT 1", (dev, _us(created))).fetchone()
-                if nxt:
-                    self._q(conn, f"UPDATE {TABLE} SET supersedes = ? WHERE id = ?", (rid, nxt[0]))
-            return rid
-
-        rid = self._run(lambda conn: self._write(conn, insert))
+        rid = self._run(lambda conn: self._write(conn, lambda c: self._insert(c, prepared)))
         return self.get(rid)
+
+    def add_many(self, calibrations: Iterable[Calibration | Mapping], station: str | None = None,
+                 operator: str | None = None, chunk: int = 500) -> list[int]:
+        """Store many calibrations (objects or JSON documents), ``chunk`` per transaction; their ids.
+
+        For imports and benchmarks: each is validated like ``add``; within a chunk rows are
+        taken in device order, so two concurrent imports lock devices in the same order."""
+        self._check_writable()
+        ids: list[int] = []
+        batch: list[tuple] = []
+
+        def flush() -> None:
+            order = sorted(range(len(batch)), key=lambda k: batch[k][0])
+            got = self._run(lambda conn: self._write(conn, lambda c: {k: self._insert(c, batch[k]) for k in order}))
+            ids.extend(got[k] for k in range(len(batch)))
+            batch.clear()
+
+        for cal in calibrations:
+            doc = cal.to_dict() if isinstance(cal, Calibration) else cal
+            batch.append(self._prepare(doc, None, station, operator, None))
+            if len(batch) >= chunk:
+                flush()
+        if batch:
+            flush()
+        return ids
 
     def attach_verification(self, record_id: int, verification: Mapping) -> Record:
         """Attach a verification result (a JSON object) to a record; replaces an earlier one.
@@ -536,7 +570,7 @@ class Store:
         passed ones. Unreadable rows on the way are passed over (and appended to ``skipped``)."""
         when = parse_date(at) if at is not None else _dt.datetime.now(_dt.timezone.utc)
         cond = " AND passed = 1" if passed_only else ""
-        offset, page = 0, 4
+        offset, page = 0, 1  # almost always the first row is readable: fetch one document, not several
         while True:
             rows = self._rows(f"{_SELECT} WHERE device = ? AND created_us <= ?{cond} "
                               f"ORDER BY created_us DESC, id DESC LIMIT {page} OFFSET {offset}", (device, _us(when)))
