@@ -185,28 +185,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     h.add_argument("--history", metavar="DIR", help="a folder holding the store file accelcal.db (same as --store DIR)")
     hs = h.add_subparsers(dest="history_command", metavar="ACTION", required=True)
 
+    def where(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+        """``--store`` also after the action (``history list board-7 --store URL``)."""
+        p.add_argument("--store", metavar="URL", default=argparse.SUPPRESS, help=STORE_HELP)
+        return p
+
     def who(p: argparse.ArgumentParser) -> None:
         p.add_argument("--station", help="station stored with the records (default $ACCELCAL_STATION or the host name)")
         p.add_argument("--operator", help="operator stored with the records (default $ACCELCAL_OPERATOR or the login)")
 
-    a = hs.add_parser("add", help="store calibration JSON files under their device id")
+    a = where(hs.add_parser("add", help="store calibration JSON files under their device id"))
     a.add_argument("calibrations", nargs="+")
     a.add_argument("--device", help="device id to store under (default: the file's device id)")
     who(a)
     a.set_defaults(func=run_history_add)
-    im = hs.add_parser("import", help="move a JSON history folder of earlier versions into the store")
+    im = where(hs.add_parser("import", help="move a JSON history folder of earlier versions into the store"))
     im.add_argument("folder", nargs="?", help="the folder (default $ACCELCAL_HISTORY or XDG data 'history')")
     who(im)
     im.set_defaults(func=run_history_import)
-    d = hs.add_parser("devices", help="list the devices with stored calibrations")
+    d = where(hs.add_parser("devices", help="list the devices with stored calibrations"))
     d.set_defaults(func=run_history_devices)
-    ls = hs.add_parser("list", help="a device's calibrations, oldest first")
+    ls = where(hs.add_parser("list", help="a device's calibrations, oldest first"))
     ls.add_argument("device")
     ls.set_defaults(func=run_history_list)
-    dr = hs.add_parser("drift", help="changes between consecutive calibrations, in sigma units")
+    dr = where(hs.add_parser("drift", help="changes between consecutive calibrations, in sigma units"))
     dr.add_argument("device")
     dr.set_defaults(func=run_history_drift)
-    at = hs.add_parser("at", help="the calibration in force at a date (latest passed one at or before it)")
+    at = where(hs.add_parser("at", help="the calibration in force at a date (latest passed one at or before it)"))
     at.add_argument("device")
     at.add_argument("date", help="ISO 8601 date or date-time; a bare date means the end of that day (UTC)")
     at.add_argument("--any", action="store_true", help="also consider calibrations that failed their gates")

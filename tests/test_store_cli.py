@@ -50,6 +50,7 @@ def test_history_add_list_drift_at_on_either_back_end(store_url, tmp_path, capsy
     assert "Mahalanobis" in out and "\ts1\t" in out
     assert Calibration.load(tmp_path / "inforce.json").created.startswith("2026-01-05")
     assert main([*h, "at", "board-7", "2025-12-31"]) == EXIT_USAGE
+    assert main(["history", "list", "board-7", "--store", store_url]) == EXIT_OK  # --store after the action too
 
 
 def test_listing_reports_a_damaged_record_and_lists_the_rest(store_url, tmp_path, capsys):
