@@ -1,4 +1,4 @@
-"""The C header export compiles, and its float and fixed-point apply functions match Python."""
+"""The C header export compiles, and its float, int16 and fixed-point apply functions match Python and `accelcal apply`."""
 
 from __future__ import annotations
 
@@ -9,9 +9,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from calib_engine.exporters import export, render
-from calib_engine.exporters.c_header import FixedPoint
+from calib_engine.calibration import Calibration
+from calib_engine.exporters import ExportError, export, render
+from calib_engine.exporters.c_header import FixedPoint, Int16Path
 from calib_engine.exporters.identity import c_identifier
+from tests.accelcal_apply import accelcal_apply
 from tests.export_fixtures import make_calibration
 
 CC = shutil.which("cc") or shutil.which("gcc")
@@ -134,3 +136,97 @@ def test_header_comment_names_device_date_solver_residual_and_sigma(tmp_path):
     assert '"imu-42"' in head and cal.created in head and "gnls" in head
     assert "RMS residual" in head and "+- " in head
     assert "#ifndef ACCELCAL_IMU_42_H" in text and "#define IMU_42_LSB_PER_G 16384.0f" in text
+
+
+# ---- the 8-bit integer path (int16 counts in, Q15.16 out) ----------------------------------------------
+
+def _int16_extremes_and_random(n: int = 300, seed: int = 5) -> np.ndarray:
+    """Every corner of the int16 cube, zero, and random int16 readings."""
+    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
+    rng = np.random.default_rng(seed)
+    return np.vstack([corners, [[0, 0, 0], [-1, 1, -1]], rng.integers(-32768, 32768, (n, 3))])
+
+
+def _run_i16(tmp_path, cal, raw: np.ndarray) -> np.ndarray:
+    header, _ = render(cal, "header")
+    ident = c_identifier(cal.device["id"])
+    rows = ",\n".join("{%d, %d, %d}" % tuple(int(v) for v in r) for r in raw)
+    body = f"""
+    static const int16_t rs[{len(raw)}][3] = {{{rows}}};
+    unsigned k;
+    for (k = 0; k < {len(raw)}u; k++) {{
+        int32_t q[3];
+        {ident}_apply_i16(rs[k], q);
+        printf("%ld %ld %ld\\n", (long)q[0], (long)q[1], (long)q[2]);
+    }}"""
+    return np.loadtxt(_run_c(tmp_path, {"cal.h": header}, body).splitlines(), dtype=np.int64, ndmin=2)
+
+
+def _i16_max_err(header: str) -> float:
+    return float(re.search(r"_I16_MAX_ERR ([0-9.e+-]+)f", header).group(1))
+
+
+def _counts_calibration(lsb_per_g: float, out_units: str, offset_g=(0.021, -0.013, 0.035), cross=0.004) -> Calibration:
+    """A counts calibration of any sensitivity and output unit (e.g. a 10-bit analog sensor in m/s^2)."""
+    g = 9.80665 if out_units == "m/s^2" else 1.0
+    s = np.array([[1.012, cross, -0.006], [cross, 0.991, 0.002], [-0.006, 0.002, 1.005]])
+    return Calibration(matrix=s * g / lsb_per_g, offset=np.array(offset_g) * lsb_per_g, input_units="counts",
+                       output_units=out_units, gravity=g, lsb_per_g=lsb_per_g, device={"id": "int16-board"})
+
+
+@needs_cc
+def test_int16_path_is_bit_identical_to_its_python_model_over_the_whole_int16_range(tmp_path):
+    cal = make_calibration("counts")
+    raw = _int16_extremes_and_random()
+    np.testing.assert_array_equal(_run_i16(tmp_path, cal, raw), Int16Path(cal).apply(raw))
+
+
+@needs_cc
+def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(tmp_path):
+    cal = make_calibration("counts")
+    raw = _int16_extremes_and_random()
+    header, _ = render(cal, "header")
+    bound = _i16_max_err(header)
+    got = _run_i16(tmp_path, cal, raw) / 2.0**16
+    expected = accelcal_apply(cal, raw, tmp_path / "cli")
+    assert bound < 2.0**-16  # below one output LSB
+    assert np.abs(got - expected).max() <= bound
+
+
+@needs_cc
+@pytest.mark.parametrize("lsb_per_g,out_units,offset_g", [
+    (16384.0, "m/s^2", (0.021, -0.013, 0.035)),  # MPU-6050 +-2 g, SI output
+    (2048.0, "g", (0.3, -0.2, 0.1)),  # +-16 g range, large offsets
+    (205.0, "m/s^2", (2.5, 2.5, 2.5)),  # 10-bit analog sensor (ADC counts 0..1023, offset ~512)
+    (64.0, "m/s^2", (-150.0, 100.0, 200.0)),  # coarse sensor, huge offsets: a smaller QM is chosen
+])
+def test_int16_path_holds_its_bound_for_any_sensitivity_and_offset(tmp_path, lsb_per_g, out_units, offset_g):
+    cal = _counts_calibration(lsb_per_g, out_units, offset_g)
+    raw = _int16_extremes_and_random(200)
+    path = Int16Path(cal)
+    got = _run_i16(tmp_path, cal, raw)
+    np.testing.assert_array_equal(got, path.apply(raw))
+    assert np.abs(got / 2.0**16 - cal.apply(raw.astype(float))).max() <= path.max_error
+
+
+def test_int16_path_is_offered_only_for_counts_inputs():
+    assert "_apply_i16(" in render(make_calibration("counts"), "header")[0]
+    for units in ("g", "m/s^2"):
+        text = render(make_calibration(units), "header")[0]
+        assert "_apply_i16(" not in text and "No board_7_apply_i16" in text
+
+
+def test_int16_path_tables_are_progmem_on_avr_and_plain_const_elsewhere():
+    text = render(make_calibration("counts"), "header")[0]
+    avr, other = text.split("#ifdef __AVR__", 1)[1].split("#else", 1)
+    assert "#define BOARD_7_ROM PROGMEM" in avr and "pgm_read_word" in avr and "<avr/pgmspace.h>" in avr
+    assert "#define BOARD_7_ROM\n" in other.split("#endif", 1)[0]
+    for table in ("i16_h", "i16_l", "i16_ch"):
+        assert re.search(rf"static const u?int(16|32)_t board_7_{table}\[3\](\[3\])? BOARD_7_ROM = ", text)
+
+
+def test_a_non_finite_number_is_refused_not_written_as_c():
+    cal = make_calibration("counts")
+    cal.matrix[1, 2] = float("nan")
+    with pytest.raises(ExportError, match="matrix is nan"):
+        render(cal, "header")
