@@ -230,3 +230,124 @@ def test_a_non_finite_number_is_refused_not_written_as_c():
     cal.matrix[1, 2] = float("nan")
     with pytest.raises(ExportError, match="matrix is nan"):
         render(cal, "header")
+
+
+# ---- no input becomes code: hostile strings in every text field the header writes ----------------------
+
+CXX = shutil.which("g++")
+NM = shutil.which("nm")
+needs_c_and_cxx = pytest.mark.skipif(None in (CC, CXX, NM), reason="needs gcc, g++ and nm (Debian gcc, g++, binutils)")
+STRICT = ["-Wall", "-Wextra", "-pedantic", "-Werror", "-O0"]
+TEXT_FIELDS = [("device", "id"), ("source", "file"), ("source", "sha256"), ("solver", "name"), ("solver", "converged"),
+               ("solver", "iterations"), ("quality", "poses"), ("quality", "rms_residual"), ("quality", "chi2_dof"),
+               ("created", None), ("output_units", None), ("input_units", None)]
+
+
+def _hostile_calibration(text: str, counts: bool, k: int) -> Calibration:
+    """The fixture calibration with ``text`` in every text field; input_units too unless ``counts``.
+
+    The device id is ``h<k> <text>``, so each header gets its own prefix and all of them can be
+    compiled in one translation unit.
+    """
+    cal = make_calibration("counts")
+    for key, sub in TEXT_FIELDS:
+        value = f"h{k} {text}" if key == "device" else text
+        if key == "input_units" and counts:
+            continue
+        if sub is None:
+            setattr(cal, key, value)
+        else:
+            getattr(cal, key)[sub] = value
+    return cal
+
+
+def _uses(headers: dict[str, str]) -> str:
+    """A translation unit that includes the headers and references every function and macro they define."""
+    out = ["#include <stdint.h>"]
+    for prefix in headers:
+        out.append(f'#include "{prefix}.h"')
+    for prefix, header in headers.items():
+        macro = prefix.upper()
+        i16 = f"{prefix}_apply_i16(r16, q);" if f"{prefix}_apply_i16(" in header else "(void)r16;"
+        out.append(f"""const char *{prefix}_use_units(int which) {{ return which ? {macro}_INPUT_UNITS : {macro}_OUTPUT_UNITS; }}
+void {prefix}_use_apply(const float r[3], float o[3], const int16_t r16[3], const int32_t r32[3], int32_t q[3])
+{{
+    {prefix}_apply(r, o);
+    {prefix}_apply_q(r32, q);
+    {i16}
+}}""")
+    return "\n".join(out) + "\n"
+
+
+def _symbols_and_macros(work, headers: dict[str, str]) -> tuple[set[str], set[str]]:
+    """What an object including the headers defines (nm; gcc and g++), and which macros the headers define."""
+    work.mkdir(parents=True, exist_ok=True)
+    for prefix, header in headers.items():
+        (work / f"{prefix}.h").write_text(header)
+    syms: set[str] = set()
+    for compiler, ext, std in ((CC, "c", "-std=c99"), (CXX, "cpp", "-std=c++11")):
+        src = work / f"use.{ext}"
+        src.write_text(_uses(headers))
+        obj = work / f"use_{ext}.o"
+        p = subprocess.run([compiler, std, *STRICT, "-c", str(src), "-o", str(obj)], capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr[-3000:]
+        out = subprocess.run([NM, "-C", str(obj)], check=True, capture_output=True, text=True).stdout
+        syms |= {f"{ext}:{line.split(None, 1)[1].strip()}" for line in out.splitlines() if line.strip()}
+
+    def macros(args: list[str]) -> set[str]:
+        out = subprocess.run([CC, "-std=c99", "-dM", "-E", *args], check=True, capture_output=True, text=True, cwd=work).stdout
+        return {line.split()[1].split("(")[0] for line in out.splitlines()}
+
+    return syms, macros(["use.c"]) - macros(["-x", "c", "/dev/null"])
+
+
+def _renamed(names: set[str], prefix: str) -> set[str]:
+    return {n.replace("ref_", prefix + "_").replace("REF_", prefix.upper() + "_") for n in names}
+
+
+@needs_c_and_cxx
+@pytest.mark.parametrize("counts", [True, False], ids=["counts-input", "hostile-input-units"])
+def test_hostile_strings_in_every_text_field_stay_text_the_header_compiles_and_defines_only_our_symbols(tmp_path, counts):
+    from calib_engine.exporters.c_header import c_prefix
+    from tests.hostile_strings import HOSTILE
+
+    ref_cal = _hostile_calibration("x", counts, 0)
+    ref_cal.device["id"] = "ref"
+    ref_header, _ = render(ref_cal, "header")
+    ref_syms, ref_macros = _symbols_and_macros(tmp_path / "ref", {"ref": ref_header})
+    assert "c:T ref_use_apply" in ref_syms and "REF_INPUT_UNITS" in ref_macros
+
+    headers: dict[str, str] = {}
+    for k, text in enumerate(HOSTILE):
+        cal = _hostile_calibration(text, counts, k)
+        header, _ = render(cal, "header")
+        assert set(header) <= set(map(chr, range(0x20, 0x7F))) | {"\n"}, repr(text)  # printable ASCII lines only
+        no_session_line = text == ""  # an empty source.file and sha256: the header has no "Session:" line
+        assert header.count("\n") == ref_header.count("\n") - no_session_line, repr(text)  # nothing added a line
+        assert header.count("*/") == ref_header.count("*/"), repr(text)  # no comment ended early
+        headers[c_prefix(cal.device["id"])] = header
+    assert len(headers) == len(HOSTILE)
+    syms, macros = _symbols_and_macros(tmp_path / "all", headers)
+    expected_syms = set().union(*(_renamed(ref_syms, p) for p in headers))
+    expected_macros = set().union(*(_renamed(ref_macros, p) for p in headers))
+    assert syms - expected_syms == set() and expected_syms - syms == set()
+    assert macros - expected_macros == set() and expected_macros - macros == set()
+
+
+def test_units_reach_the_header_as_c_string_literals_that_hold_exactly_their_bytes():
+    from calib_engine.exporters.c_header import c_string
+
+    for text in ["m/s^2", '"; int x; "', "a\nb", "??/", "\u202e", "\\"]:
+        literal = c_string(text)
+        decoded = re.sub(r"\\([0-7]{3})", lambda m: chr(int(m.group(1), 8)), literal[1:-1]).encode("latin-1")
+        assert decoded == text.encode("utf-8") and set(literal) <= set(map(chr, range(0x20, 0x7F)))
+
+
+def test_hostile_text_is_still_readable_in_the_comment():
+    from calib_engine.exporters.c_header import comment_text
+
+    assert comment_text("*/ x /*") == '"*\\/ x /\\*"'
+    assert comment_text("a\nb\u202e") == '"a\\x0Ab\\u202E"'
+    assert comment_text("line\\") == '"line\\\\"'
+    assert comment_text("??/") == '"?\\?/"'
+    assert comment_text("A" * 500).endswith('(cut, 500 characters)')

@@ -55,6 +55,7 @@ D_MAX = 2**31 - 1  # clamp of the offset-free input, so the int64 sums cannot ov
 FULL_SCALE_G = 16.0
 MAX_PREFIX = 40  # longer device names get a shortened prefix with a hash (C99 guarantees 63 characters)
 MAX_TEXT = 160  # characters of one text value shown in the comment
+MAX_UNITS = 64  # bytes of a units string literal (C99 promises string literals of 4095 bytes)
 
 
 def _f(x: float, field: str = "value") -> str:
@@ -112,14 +113,15 @@ def comment_value(value: object) -> str:
     return comment_text(value)
 
 
-def c_string(value: object) -> str:
+def c_string(value: object, limit: int = MAX_UNITS) -> str:
     """A C string literal holding the UTF-8 bytes of ``value``, in printable ASCII only.
 
-    Every byte outside printable ASCII, and ``"``, ``\\``, ``?`` (trigraphs), is a 3-digit octal
-    escape, which cannot run into the next character the way a ``\\x`` escape can.
+    Every byte outside printable ASCII, and ``"``, ``\\``, ``?`` (trigraphs) and ``*`` (so no
+    ``*/`` or ``/*`` appears even inside the literal), is a 3-digit octal escape, which cannot run
+    into the next character the way a ``\\x`` escape can. At most ``limit`` bytes are kept.
     """
-    data = str(value).encode("utf-8", "replace")
-    return '"' + "".join(chr(b) if 0x20 <= b < 0x7F and chr(b) not in '"\\?' else f"\\{b:03o}" for b in data) + '"'
+    data = str(value).encode("utf-8", "replace")[:limit]
+    return '"' + "".join(chr(b) if 0x20 <= b < 0x7F and chr(b) not in '"\\?*' else f"\\{b:03o}" for b in data) + '"'
 
 
 def c_prefix(name: str) -> str:
