@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,4 +25,6 @@ def accelcal_apply(cal: Calibration, raw: np.ndarray, work: Path) -> np.ndarray:
     units = ["--units", cal.input_units] + (["--lsb-per-g", repr(float(cal.lsb_per_g))] if cal.lsb_per_g else [])
     subprocess.run([sys.executable, "-m", "app", "apply", str(cal_path), str(session), "--out", str(out), "--overwrite",
                     *units], check=True, capture_output=True, text=True, cwd=ROOT)
-    return read_session(out).acc
+    with warnings.catch_warnings():  # readings at the rails are far from 1 g, which read_session remarks on
+        warnings.simplefilter("ignore")
+        return read_session(out).acc

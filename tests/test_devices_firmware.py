@@ -60,3 +60,42 @@ def test_the_arduino_sketch_uses_the_same_encoder_and_both_formats():
     sketch = (FIRMWARE / "mpu6050_stream" / "mpu6050_stream.ino").read_text()
     assert '#include "accelcal_frame.h"' in sketch
     assert "accelcal_encode_frame(" in sketch and "us,ax,ay,az,temp" in sketch
+
+
+SKETCH = (FIRMWARE / "mpu6050_stream" / "mpu6050_stream.ino").read_text()
+
+
+def _sketch_baud() -> int:
+    import re
+
+    return int(re.search(r"static const uint32_t BAUD = (\d+);", SKETCH).group(1))
+
+
+def _avr_baud(f_cpu: int, baud: int) -> float:
+    """The rate the Arduino AVR core really makes (HardwareSerial::begin: U2X on, UBRR rounded down)."""
+    setting = (f_cpu // 4 // baud - 1) // 2
+    return f_cpu / (8 * (setting + 1))
+
+
+def test_the_sketch_baud_rate_is_made_exactly_by_a_16_mhz_avr():
+    baud = _sketch_baud()
+    assert abs(_avr_baud(16_000_000, baud) / baud - 1) < 0.005
+    assert abs(_avr_baud(16_000_000, 230400) / 230400 - 1) > 0.03  # the old rate: 3.5 % off
+
+
+def test_the_sketch_and_its_readme_tell_the_host_the_same_baud_rate():
+    baud = _sketch_baud()
+    readme = (FIRMWARE / "README.md").read_text()
+    url = f"serial:///dev/ttyACM0?baud={baud}"
+    assert url in SKETCH and url in readme
+    from devices.urls import parse_url
+
+    assert parse_url(url).options["baud"] == baud
+
+
+def test_the_sketch_reads_each_i2c_byte_in_its_own_statement():
+    import re
+
+    code = re.sub(r"//.*|/\*.*?\*/", "", SKETCH, flags=re.S)
+    for statement in code.split(";"):
+        assert statement.count("Wire.read()") <= 1, statement.strip()

@@ -2,25 +2,35 @@
  * mpu6050_stream.ino - stream an MPU-6050 (or MPU-6500/9250, same registers) to AccelCal.
  *
  * Wiring: SDA/SCL to the board's I2C pins, VCC 3.3 V, GND; AD0 low (address 0x68).
- * Serial: 230400 baud (binary at 1 kHz needs 18 kB/s; text at 200 Hz needs ~8 kB/s).
+ * Serial: 250000 baud, which a 16 MHz AVR makes exactly (230400 would be 3.5 % off); binary
+ * at 1 kHz needs 18 kB/s of the 25 kB/s, text at 200 Hz ~8 kB/s.
  *
  * Two wire formats, switched at run time by one character sent to the board:
  *   't'  text lines  "t_us,ax,ay,az,temp"  after a header "us,ax,ay,az,temp"  (raw counts, degC)
  *   'b'  AccelCal binary frames (accelcal_frame.h): int16 counts, 0.01 degC, microsecond stamp
  *   '1'..'9'  sample rate 100..900 Hz, '0' 1000 Hz
- * Record with:  accelcal record /dev/ttyACM0?baud=230400 --out session.csv --lsb-per-g 16384
+ * Record with:  accelcal record serial:///dev/ttyACM0?baud=250000 --out session.csv --lsb-per-g 16384
  * (format auto-detected; +-2 g range = 16384 counts per g).
  */
 #include <Wire.h>
 
-extern "C" {
 #include "accelcal_frame.h"
-}
 
+static const uint32_t BAUD = 250000;
 static const uint8_t MPU_ADDR = 0x68;
+static const uint8_t REG_ACCEL_XOUT_H = 0x3B;  // ACCEL_XOUT_H .. TEMP_OUT_L: 8 bytes, big-endian
+
+struct Sample {
+  int16_t ax, ay, az;
+  int16_t temp_centi;  // 0.01 degC
+  uint32_t t_us;
+};
+
 static bool binary_mode = false;
 static uint32_t period_us = 5000;  // 200 Hz
 static uint32_t next_us = 0;
+
+// ---- MPU-6050 over I2C ------------------------------------------------------------------
 
 static void mpu_write(uint8_t reg, uint8_t value) {
   Wire.beginTransmission(MPU_ADDR);
@@ -29,10 +39,76 @@ static void mpu_write(uint8_t reg, uint8_t value) {
   Wire.endTransmission();
 }
 
+// One byte from the I2C buffer; each call is its own statement, so the byte order is the bus order.
+static uint8_t next_byte() { return (uint8_t)Wire.read(); }
+
+// A big-endian register pair as a signed 16-bit value.
+static int16_t be16(uint8_t hi, uint8_t lo) { return (int16_t)(uint16_t)(((uint16_t)hi << 8) | lo); }
+
+static int16_t read_be16() {
+  const uint8_t hi = next_byte();
+  const uint8_t lo = next_byte();
+  return be16(hi, lo);
+}
+
+// Reads accelerometer and temperature; false when the sensor did not answer with all 8 bytes.
+static bool mpu_read(Sample *s) {
+  Wire.beginTransmission(MPU_ADDR);
+  Wire.write(REG_ACCEL_XOUT_H);
+  Wire.endTransmission(false);
+  if (Wire.requestFrom(MPU_ADDR, (uint8_t)8) != 8) {
+    return false;
+  }
+  s->ax = read_be16();
+  s->ay = read_be16();
+  s->az = read_be16();
+  const int16_t traw = read_be16();
+  s->temp_centi = (int16_t)((int32_t)traw * 100 / 340 + 3653);  // datasheet: raw/340 + 36.53 degC
+  return true;
+}
+
+// ---- output -----------------------------------------------------------------------------
+
 static void print_header() { Serial.print(F("us,ax,ay,az,temp\n")); }
 
+static void send_binary(const Sample *s) {
+  uint8_t frame[ACCELCAL_MAX_FRAME];
+  const size_t n = accelcal_encode_frame(frame, s->ax, s->ay, s->az, &s->temp_centi, &s->t_us);
+  Serial.write(frame, n);
+}
+
+static void send_text(const Sample *s) {
+  char line[64];
+  const int t_abs = abs((int)s->temp_centi);
+  snprintf(line, sizeof line, "%lu,%d,%d,%d,%s%d.%02d\n", (unsigned long)s->t_us, s->ax, s->ay, s->az,
+           s->temp_centi < 0 ? "-" : "", t_abs / 100, t_abs % 100);
+  Serial.print(line);
+}
+
+// ---- commands from the host -------------------------------------------------------------
+
+static void handle_command(char c) {
+  if (c == 'b') {
+    binary_mode = true;
+  } else if (c == 't') {
+    binary_mode = false;
+    print_header();
+  } else if (c >= '0' && c <= '9') {
+    const uint32_t hz = (c == '0') ? 1000u : (uint32_t)(c - '0') * 100u;
+    period_us = 1000000u / hz;
+  }
+}
+
+static void handle_commands() {
+  while (Serial.available() > 0) {
+    handle_command((char)Serial.read());
+  }
+}
+
+// ---- Arduino entry points -----------------------------------------------------------------
+
 void setup() {
-  Serial.begin(230400);
+  Serial.begin(BAUD);
   Wire.begin();
   Wire.setClock(400000);
   mpu_write(0x6B, 0x00);  // PWR_MGMT_1: wake up, internal clock
@@ -43,50 +119,22 @@ void setup() {
   next_us = micros();
 }
 
-static void handle_command() {
-  while (Serial.available() > 0) {
-    char c = (char)Serial.read();
-    if (c == 'b') {
-      binary_mode = true;
-    } else if (c == 't') {
-      binary_mode = false;
-      print_header();
-    } else if (c >= '0' && c <= '9') {
-      uint32_t hz = (c == '0') ? 1000u : (uint32_t)(c - '0') * 100u;
-      period_us = 1000000u / hz;
-    }
-  }
-}
-
 void loop() {
-  handle_command();
-  uint32_t now = micros();
+  handle_commands();
+  const uint32_t now = micros();
   if ((int32_t)(now - next_us) < 0) {
     return;
   }
   next_us += period_us;
 
-  Wire.beginTransmission(MPU_ADDR);
-  Wire.write(0x3B);  // ACCEL_XOUT_H .. TEMP_OUT_L: 8 bytes, big-endian
-  Wire.endTransmission(false);
-  if (Wire.requestFrom(MPU_ADDR, (uint8_t)8) != 8) {
+  Sample s;
+  if (!mpu_read(&s)) {
     return;
   }
-  int16_t ax = (int16_t)((Wire.read() << 8) | Wire.read());
-  int16_t ay = (int16_t)((Wire.read() << 8) | Wire.read());
-  int16_t az = (int16_t)((Wire.read() << 8) | Wire.read());
-  int16_t traw = (int16_t)((Wire.read() << 8) | Wire.read());
-  int16_t temp_centi = (int16_t)((int32_t)traw * 100 / 340 + 3653);  // datasheet: raw/340 + 36.53 degC
-
+  s.t_us = now;
   if (binary_mode) {
-    uint8_t frame[ACCELCAL_MAX_FRAME];
-    size_t n = accelcal_encode_frame(frame, ax, ay, az, &temp_centi, &now);
-    Serial.write(frame, n);
+    send_binary(&s);
   } else {
-    char line[64];
-    int t_abs = abs((int)temp_centi);
-    snprintf(line, sizeof line, "%lu,%d,%d,%d,%s%d.%02d\n", (unsigned long)now, ax, ay, az,
-             temp_centi < 0 ? "-" : "", t_abs / 100, t_abs % 100);
-    Serial.print(line);
+    send_text(&s);
   }
 }
