@@ -11,6 +11,7 @@ BENCHMARKS: dict[str, str] = {
     "detection": "calib_engine.bench_detection",
     "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
+    "firmware": "devices.bench_firmware",
     "batch": "calib_engine.bench_batch",
     "gui": "app.bench_gui",
 }

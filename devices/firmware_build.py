@@ -159,7 +159,7 @@ def _inputs_h(raw: np.ndarray) -> str:
 def build_header_check(cal: Calibration, raw: np.ndarray, out_dir: Path, only: str = "") -> tuple[Path, Size]:
     """``header_check.c`` for the ATmega328P with this calibration's header and int16 readings.
 
-    ``only``: "" runs both paths; "float" or "i16" builds a program with one path (for its size).
+    ``only``: "" runs all three paths; "float", "i16" or "q" builds a program with one path (for its size).
     """
     raw = np.asarray(raw, dtype=np.int64).reshape(-1, 3)
     if raw.min(initial=0) < -32768 or raw.max(initial=0) > 32767:
@@ -167,7 +167,7 @@ def build_header_check(cal: Calibration, raw: np.ndarray, out_dir: Path, only: s
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "cal.h").write_text(header_for(cal))
     (out_dir / "inputs.h").write_text(_inputs_h(raw))
-    only_flag = {"": [], "float": ["-DHEADER_CHECK_ONLY_FLOAT"], "i16": ["-DHEADER_CHECK_ONLY_I16"]}[only]
+    only_flag = [f"-DHEADER_CHECK_ONLY={['', 'float', 'i16', 'q'].index(only)}"]
     elf = out_dir / f"header_check{'_' + only if only else ''}.elf"
     _run(["avr-gcc", *AVR_FLAGS, "-std=c99", "-pedantic", *OUR_WARNINGS, *only_flag, f"-I{out_dir}",
           HEADER_CHECK / "header_check.c", "-Wl,--gc-sections", "-o", elf])

@@ -95,3 +95,14 @@ def test_every_apply_call_was_timed_on_the_simulated_cycle_counter(avr_run):
     _, raw, run, _ = avr_run
     for cycles in (run.cycles_float, run.cycles_i16, run.cycles_q, run.cycles_call):
         assert len(cycles) == len(raw) and min(cycles) > 0
+
+
+@_needs("avr", "simavr")
+def test_the_firmware_benchmark_prints_cycles_flash_and_ram_per_apply_path(capsys):
+    from devices.bench_firmware import main
+
+    assert main(["--samples", "16", "--no-sketch"]) == 0
+    out = capsys.readouterr().out
+    rows = {ln.split(" (")[0]: ln.split() for ln in out.splitlines() if ln.startswith("bench_apply")}
+    assert set(rows) == {"bench_apply", "bench_apply_i16", "bench_apply_q"}
+    assert all(int(r[-9]) > 0 for r in rows.values())  # net cycles of every path

@@ -10,7 +10,7 @@
  * call it writes a marker to GPIOR1: 1/2 around the float call, 3/4 around the int16 call, 5/6
  * around an empty call (the cost of the call itself), 7/8 around the 64-bit call. The simulator harness (simavr_run.c) stamps each marker with the cycle
  * counter. At the end the program stops (cli; sleep), which ends the simulation.
- * -DHEADER_CHECK_ONLY_FLOAT / -DHEADER_CHECK_ONLY_I16 keep one path only (to measure its size).
+ * -DHEADER_CHECK_ONLY=1 (float), 2 (int16) or 3 (64-bit) keeps one path only (to measure its size).
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -22,15 +22,22 @@
 #include "cal.h"
 #include "inputs.h"
 
-#ifndef HEADER_CHECK_ONLY_I16
+#ifndef HEADER_CHECK_ONLY
+#define HEADER_CHECK_ONLY 0
+#endif
+#define WITH_FLOAT (HEADER_CHECK_ONLY == 0 || HEADER_CHECK_ONLY == 1)
+#define WITH_I16 (HEADER_CHECK_ONLY == 0 || HEADER_CHECK_ONLY == 2)
+#define WITH_Q (HEADER_CHECK_ONLY == 0 || HEADER_CHECK_ONLY == 3)
+
+#if WITH_FLOAT
 static void __attribute__((noinline)) run_float(const float raw[3], float out[3]) { cal_apply(raw, out); }
 #endif
 
-#if !defined(HEADER_CHECK_ONLY_FLOAT) && !defined(HEADER_CHECK_ONLY_I16)
+#if WITH_Q
 static void __attribute__((noinline)) run_q(const int32_t raw[3], int32_t out[3]) { cal_apply_q(raw, out); }
 #endif
 
-#ifndef HEADER_CHECK_ONLY_FLOAT
+#if WITH_I16
 static void __attribute__((noinline)) run_i16(const int16_t raw[3], int32_t out[3]) { cal_apply_i16(raw, out); }
 #endif
 
@@ -60,13 +67,13 @@ int main(void)
         memset(outf, 0, sizeof outf);
         memset(outi, 0, sizeof outi);
         memset(outq, 0, sizeof outq);
-#ifndef HEADER_CHECK_ONLY_I16
+#if WITH_FLOAT
         const float rawf[3] = {(float)raw[0], (float)raw[1], (float)raw[2]};
         GPIOR1 = 1;
         run_float(rawf, outf);
         GPIOR1 = 2;
 #endif
-#ifndef HEADER_CHECK_ONLY_FLOAT
+#if WITH_I16
         GPIOR1 = 3;
         run_i16(raw, outi);
         GPIOR1 = 4;
@@ -74,10 +81,10 @@ int main(void)
         GPIOR1 = 5;
         run_empty(raw, outi);
         GPIOR1 = 6;
-#ifndef HEADER_CHECK_ONLY_FLOAT
+#if WITH_I16
         run_i16(raw, outi);
 #endif
-#if !defined(HEADER_CHECK_ONLY_FLOAT) && !defined(HEADER_CHECK_ONLY_I16)
+#if WITH_Q
         {
             const int32_t raw32[3] = {raw[0], raw[1], raw[2]};
             GPIOR1 = 7;
