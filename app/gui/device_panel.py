@@ -10,7 +10,7 @@ from __future__ import annotations
 from PySide6 import QtCore, QtWidgets
 
 
-BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000, 2000000)
+BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)  # 250000, 500000: exact on 16 MHz AVRs
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
 UNITS = ("g", "m/s^2", "counts")
 SIM_URL = "sim://?seed=1&rate=200&tour=1"
