@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -18,15 +19,51 @@ def _load(path: str) -> Calibration:
         raise InputError(str(e)) from None
 
 
+# export options that only some formats read: giving one to another format is a usage error
+FORMAT_OPTIONS = {
+    "instance": ("ardupilot", "px4"),
+    "px4_device_id": ("px4",),
+    "ardupilot_device_id": ("ardupilot",),
+    "qgc_vehicle_id": ("px4",),
+    "rotation": ("ardupilot", "px4"),
+    "force": ("ardupilot", "px4"),
+    "append": ("csv",),
+    "lsb_per_g": ("ardupilot", "px4", "ros-yaml"),
+    "gravity": ("ardupilot", "px4", "ros-yaml", "imu_tk"),
+}
+
+
+def _positive(option: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{text!r}: {option} must be a positive number")
+        return value
+
+    return parse
+
+
+def export_options(args: argparse.Namespace) -> dict:
+    """The exporter options given on the command line, refused where the format does not read them."""
+    given = {k: getattr(args, k) for k in FORMAT_OPTIONS if getattr(args, k) not in (None, False)}
+    for name in given:
+        if args.format not in FORMAT_OPTIONS[name]:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(f"{flag} applies to --format {' or '.join(FORMAT_OPTIONS[name])} only, "
+                             f"not to {args.format}")
+    return given
+
+
 def run_export(args: argparse.Namespace) -> int:
     from calib_engine.exporters import ExportError, export
 
+    options = export_options(args)
     cal = _load(args.calibration)
-    options = {k: v for k, v in (("instance", args.instance), ("px4_device_id", args.px4_device_id),
-                                 ("gravity", args.gravity), ("lsb_per_g", args.lsb_per_g),
-                                 ("append", args.append or None)) if v is not None}
     if args.device_id:
-        cal.device = {**cal.device, "id": args.device_id}
+        cal.device = {**(cal.device if isinstance(cal.device, dict) else {}), "id": args.device_id}
     if args.session:
         from calib_engine.exporters.identity import with_provenance
 
@@ -35,8 +72,10 @@ def run_export(args: argparse.Namespace) -> int:
         with_provenance(cal, session=args.session)
     try:
         result = export(cal, args.format, args.out, **options)
-    except ExportError as e:
+    except (ExportError, CalibrationFileError) as e:
         raise InputError(str(e)) from None
+    except ValueError as e:  # numbers the format cannot hold (e.g. a singular matrix)
+        raise InputError(f"{args.calibration}: cannot be exported as {args.format}: {e}") from None
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {result.path} ({args.format})")
@@ -130,10 +169,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="file to write")
     p.add_argument("--device-id", help="override the device id written to the export")
     p.add_argument("--session", help="the raw session file: records its sha256 when the calibration has none")
-    p.add_argument("--instance", type=int, help="ardupilot/px4: accelerometer instance (0 = first)")
-    p.add_argument("--px4-device-id", type=int, help="px4: the sensor's DEVICE_ID, written as CAL_ACCn_ID")
-    p.add_argument("--gravity", type=float, help="local gravity in m/s^2 for g <-> m/s^2 conversions")
-    p.add_argument("--lsb-per-g", type=float, help="counts per g, when a counts calibration must become m/s^2")
+    p.add_argument("--instance", type=int, help="ardupilot: accelerometer 0-2 (INS_ACC, INS_ACC2, INS_ACC3); "
+                   "px4: calibration slot 0-3 (CAL_ACC0..3); default 0")
+    p.add_argument("--px4-device-id", metavar="ID",
+                   help="px4: the sensor's DEVICE_ID (decimal or 0x hex), written as CAL_ACCn_ID")
+    p.add_argument("--ardupilot-device-id", metavar="ID",
+                   help="ardupilot: the accelerometer's id (read INS_ACC_ID from the vehicle), written as "
+                   "INS_ACC_ID/INS_ACC2_ID/INS_ACC3_ID so ArduPilot accepts the calibration")
+    p.add_argument("--qgc-vehicle-id", metavar="N", help="px4: the vehicle's MAVLink system id 1-255 in the "
+                   "first column (QGroundControl refuses a .params file saved for another id; default 1)")
+    p.add_argument("--rotation", metavar="ROT",
+                   help="ardupilot/px4: the rotation (number or name of the autopilot's Rotation enum, e.g. 8 or "
+                   "ROLL_180) by which the autopilot's driver turns the chip's axes, when the calibration was made "
+                   "on the bare chip's axes; right angles only")
+    p.add_argument("--force", action="store_true",
+                   help="ardupilot/px4: export offsets beyond what the autopilot accepts (e.g. an unsigned ADC's)")
+    p.add_argument("--gravity", type=_positive("--gravity"),
+                   help="m/s^2 per g: ros-yaml: imu_calib's reference (default 9.80665); imu_tk: its g_mag "
+                   "(default: the calibration's local gravity); the autopilots always use 9.80665")
+    p.add_argument("--lsb-per-g", type=_positive("--lsb-per-g"),
+                   help="counts per g the consumer's driver uses (datasheet), for a calibration on counts")
     p.add_argument("--append", action="store_true", help="csv: add a row to an existing file")
     p.set_defaults(func=run_export)
 

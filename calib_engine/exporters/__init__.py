@@ -18,6 +18,7 @@ from typing import Callable
 from ..atomic import write_text_atomic
 from ..calibration import Calibration
 from . import ardupilot, c_header, csv_format, imu_tk, json_format, px4, ros_yaml
+from .errors import ExportError
 
 
 @dataclass(frozen=True)
@@ -42,10 +43,6 @@ FORMATS: dict[str, Format] = {
     "ardupilot": _fmt("ardupilot", ardupilot),
     "px4": _fmt("px4", px4),
 }
-
-
-class ExportError(ValueError):
-    """An export that cannot be made (unknown format, missing unit information)."""
 
 
 @dataclass

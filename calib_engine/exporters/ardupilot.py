@@ -1,52 +1,110 @@
-"""ArduPilot parameter file: INS_ACCOFFS_X/Y/Z and INS_ACCSCAL_X/Y/Z (Mission Planner ``NAME,VALUE``).
+"""ArduPilot parameter file: INS_ACCOFFS_X/Y/Z, INS_ACCSCAL_X/Y/Z, INS_ACC_ID (Mission Planner ``NAME,VALUE``).
 
-Conventions, checked against ArduPilot's code: ``AP_InertialSensor_Backend::_rotate_and_correct_accel``
-does ``accel -= accel_offset; accel.x *= accel_scale.x ...`` in the sensor frame, before the board
-rotation; ``AP_InertialSensor.cpp`` documents INS_ACCOFFS_* in m/s/s (range -3.5..3.5) and
-INS_ACCSCAL_* as unitless scales (range 0.8..1.2). So ``a = diag(scale) (y - offset)`` with y the
-driver's uncalibrated sensor-frame reading in m/s^2: offset = our bias b and scale = diag(S) after
-converting the calibration to m/s^2 in and out. Instance 0 writes INS_ACCOFFS/INS_ACCSCAL,
-instance 1 INS_ACC2OFFS/INS_ACC2SCAL, instance 2 INS_ACC3OFFS/INS_ACC3SCAL.
+Consumer formula (ArduPilot ``libraries/AP_InertialSensor/AP_InertialSensor_Backend.cpp``,
+``AP_InertialSensor_Backend::_rotate_and_correct_accel``): ``accel.rotate(_accel_orientation)``
+(the sensor's rotation on the flight controller), ``accel -= _accel_offset``,
+``accel.x *= _accel_scale.x`` (y, z alike), then ``accel.rotate(_board_orientation)``
+(AHRS_ORIENTATION). The backends make ``accel`` from counts with ``GRAVITY_MSS / LSB``.
+So ``a = diag(INS_ACCSCAL) (v - INS_ACCOFFS)`` on the driver's m/s^2 ``v``; INS_ACCOFFS_* are
+m/s/s with @Range -3.5 3.5 and INS_ACCSCAL_* have @Range 0.8 1.2 (``AP_InertialSensor.cpp``).
 
-ArduPilot has no cross-axis terms: the symmetric gauge's sxy, sxz, syz are dropped and the file
-says so in a comment, with the worst error that leaves (``diagonal.py``). Values outside
-ArduPilot's documented ranges are flagged (ArduPilot's own calibration would reject them).
+Gravity convention (``driver_units.py``): ArduPilot's output = ``9.80665 / (1 g in output units)``
+x ``accelcal apply``'s output, i.e. 1 local g reads GRAVITY_MSS, as ArduPilot's own accel
+calibration makes it (it fits |a| = GRAVITY_MSS); the local gravity cancels out.
+
+Frame: the calibration's own axes, taken to be the frame ArduPilot applies offsets in (after the
+sensor's rotation, before AHRS_ORIENTATION, which never changes these numbers). A calibration
+made on the bare chip's axes needs ``rotation=`` (ArduPilot's Rotation enum, ``rotations.py``):
+the export is then in the rotated frame and ArduPilot's output is R times apply's.
+
+ArduPilot has no cross-axis terms: the scales are the diagonal of the symmetric gauge S
+(``diagonal.py``); the file says what that drops and what it costs, and by how many degrees the
+scale+offset model turns the output frame against ``apply`` when the calibration's matrix is not
+symmetric. INS_ACC_ID (INS_ACC2_ID, INS_ACC3_ID) must equal the detected sensor's id or
+ArduPilot refuses to arm ("3D Accel calibration needed", ``AP_InertialSensor::register_accel``
+sets ``_accel_id_ok`` only when the saved id matches; ``accel_calibrated_ok_all``): it is
+written when known (``ardupilot_device_id=`` or ``cal.device["ardupilot_device_id"]``), else a
+warning gives the step. Offsets beyond the documented range are refused unless ``force``.
+Every comment is escaped (``text_safety.py``): no input string can start a parameter line.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..calibration import Calibration
 from .diagonal import diagonal_fit
+from .driver_units import (NO_CROSS_AXIS, TURN_WARN_DEG, check_int, driver_calibration, frame_turn_deg, frame_turn_warning, int32,
+                           offset_limits)
 from .identity import device_id
-from .units import convert
+from .rotations import lookup
+from .text_safety import comment_text
 
 SUFFIX = ".param"
-DESCRIPTION = "ArduPilot INS_ACCOFFS_*/INS_ACCSCAL_* (.param, m/s^2, no cross-axis terms)"
+DESCRIPTION = "ArduPilot INS_ACCOFFS_*/INS_ACCSCAL_*/INS_ACC_ID (.param, m/s^2, 1 g = 9.80665, no cross-axis terms)"
 
 PREFIXES = {0: ("INS_ACCOFFS", "INS_ACCSCAL"), 1: ("INS_ACC2OFFS", "INS_ACC2SCAL"), 2: ("INS_ACC3OFFS", "INS_ACC3SCAL")}
+ID_NAMES = {0: "INS_ACC_ID", 1: "INS_ACC2_ID", 2: "INS_ACC3_ID"}
+OFFSET_LIMIT = 3.5  # m/s^2, INS_ACCOFFS_* @Range in AP_InertialSensor.cpp
+SCALE_RANGE = (0.8, 1.2)  # INS_ACCSCAL_* @Range
 
 
 def render(cal: Calibration, instance: int = 0, gravity: float | None = None, lsb_per_g: float | None = None,
+           ardupilot_device_id: int | None = None, rotation: str | int | None = None, force: bool = False,
            **_: object) -> tuple[str, list[str]]:
-    if instance not in PREFIXES:
-        raise ValueError(f"ArduPilot accelerometer instance must be 0, 1 or 2, not {instance}")
-    si = convert(cal, input_units="m/s^2", output_units="m/s^2", gravity=gravity, lsb_per_g=lsb_per_g)
-    fit = diagonal_fit(si)
-    warnings = [fit.warning("m/s^2", "ArduPilot")]
+    """The .param text and its warnings (what ArduPilot drops, will not accept, or needs)."""
+    from .errors import ExportError
+
+    instance = check_int(instance, "--instance (ArduPilot accelerometer: 0 = INS_ACC, 1 = INS_ACC2, 2 = INS_ACC3)", 0, 2)
+    rot_no, rot_name, rot = lookup(rotation, "ardupilot") if rotation is not None else (0, "NONE", np.eye(3))
+    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
+    fit = diagonal_fit(drv.cal)
+    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     off_name, scal_name = PREFIXES[instance]
-    for axis, o, s in zip("XYZ", fit.offset, fit.scale):
-        if abs(o) > 3.5:
-            warnings.append(f"{off_name}_{axis} = {o:.4g} m/s^2 is outside ArduPilot's range -3.5..3.5")
-        if not 0.8 <= s <= 1.2:
-            warnings.append(f"{scal_name}_{axis} = {s:.4g} is outside ArduPilot's range 0.8..1.2")
-    lines = [
-        f"# AccelCal calibration for device {device_id(cal)}, calibrated {cal.created}",
-        "# ArduPilot applies: accel = (raw - INS_ACCOFFS) * INS_ACCSCAL per axis, sensor frame, m/s^2",
-        f"# converted with g = {si.extra['local_gravity']:.6g} m/s^2",
-    ] + [f"# WARNING: {w}" for w in warnings] + [
-        *(f"{off_name}_{a},{o:.7g}" for a, o in zip("XYZ", fit.offset)),
-        *(f"{scal_name}_{a},{s:.7g}" for a, s in zip("XYZ", fit.scale)),
+    id_name = ID_NAMES[instance]
+    warnings = [fit.warning("m/s^2", "ArduPilot")]
+    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
+    if turn >= TURN_WARN_DEG:
+        warnings.append(frame_turn_warning("ArduPilot", turn, NO_CROSS_AXIS))
+    if gravity:
+        warnings.append(f"--gravity {float(gravity):.6g} is not used: ArduPilot's g is GRAVITY_MSS = 9.80665 m/s^2 "
+                        "and the local gravity cancels out of its offsets and scales")
+    warnings += offset_limits([f"{off_name}_{a}" for a in "XYZ"], fit.offset, OFFSET_LIMIT, "ArduPilot",
+                              "INS_ACCOFFS @Range in AP_InertialSensor.cpp", force)
+    for axis, s in zip("XYZ", fit.scale):
+        if not SCALE_RANGE[0] <= s <= SCALE_RANGE[1]:
+            warnings.append(f"{scal_name}_{axis} = {s:.4g} is outside ArduPilot's range 0.8..1.2 "
+                            "(its own accel calibration would reject it)")
+    offsets = [f"{o:.7g}" for o in fit.offset]
+    if all(float(o) == 0.0 for o in offsets):
+        warnings.append(f"{off_name}_X/Y/Z are all exactly 0: ArduPilot reads that as never calibrated "
+                        "('3D Accel calibration needed')")
+    dev = ardupilot_device_id if ardupilot_device_id is not None else (cal.device or {}).get("ardupilot_device_id")
+    if dev is not None:
+        dev = check_int(dev, "--ardupilot-device-id", 1, (1 << 32) - 1)
+    else:
+        warnings.append(
+            f"{id_name} not written: ArduPilot refuses to arm ('3D Accel calibration needed') until {id_name} "
+            f"holds the id of the accelerometer it detects. Connect the vehicle, read {id_name} (ArduPilot puts "
+            f"the detected id there at boot: Mission Planner's Full Parameter List, or MAVProxy 'param show "
+            f"{id_name}') and export again with --ardupilot-device-id <that number>"
+        )
+    frame = ("the calibration's axes" if rot_no == 0 else
+             f"the calibration's axes turned by ROTATION_{rot_name} ({rot_no})")
+    comments = [
+        f"AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}",
+        f"ArduPilot applies: accel = (v - {off_name}) * {scal_name} per axis, v = the driver's m/s^2 "
+        "(AP_InertialSensor_Backend::_rotate_and_correct_accel)",
+        drv.convention(),
+        f"frame: {frame}; ArduPilot applies these after the sensor's own rotation and before AHRS_ORIENTATION",
+        *(f"WARNING: {w}" for w in warnings),
     ]
+    lines = [f"# {comment_text(c, max_len=100000)}" for c in comments]
+    if dev is not None:
+        lines.append(f"{id_name},{int32(dev)}")
+    lines += [f"{off_name}_{a},{o}" for a, o in zip("XYZ", offsets)]
+    lines += [f"{scal_name}_{a},{s:.7g}" for a, s in zip("XYZ", fit.scale)]
     return "\n".join(lines) + "\n", warnings
 
 
@@ -56,7 +114,7 @@ def parse(text: str, where: str = "ardupilot.param", instance: int = 0, **_: obj
 
     from ..calibration import CalibrationFileError
 
-    off_name, scal_name = PREFIXES[instance]
+    off_name, scal_name = PREFIXES[check_int(instance, "--instance", 0, 2)]
     values: dict[str, float] = {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         line = line.split("#", 1)[0].strip()
@@ -76,4 +134,5 @@ def parse(text: str, where: str = "ardupilot.param", instance: int = 0, **_: obj
     return Calibration(
         matrix=np.diag([values[n] for n in names[3:]]), offset=np.array([values[n] for n in names[:3]]),
         input_units="m/s^2", output_units="m/s^2", gravity=9.80665, source={"file": where},
+        device={"ardupilot_device_id": int(values[ID_NAMES[instance]]) % (1 << 32)} if ID_NAMES[instance] in values else {},
     )

@@ -6,7 +6,10 @@ upper-triangular ``upper_kx..upper_bz``), and the session file and hash. Floats 
 with 17 significant digits, so reading a row back gives the same matrix and offset bit for bit.
 ``append=True`` adds a row to an existing file with the same columns (rewritten atomically).
 The reader returns a list of calibrations; the covariance is not in the CSV (only its sigma,
-kept in ``extra["sigma_csv"]``).
+kept in ``extra["sigma_csv"]``). No input becomes a formula or a row: a numeric column holds a
+number we formatted or nothing, and a text column (device id, units, solver, source file, hash)
+holds ``text_safety.csv_text`` of the input: one line of printable ASCII that a spreadsheet
+never reads as a formula.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 from .. import models
 from ..calibration import Calibration, CalibrationFileError
 from .identity import device_id
+from .text_safety import csv_text, finite_number
 
 SUFFIX = ".csv"
 DESCRIPTION = "CSV, one row per calibration (both gauges with sigma)"
@@ -40,27 +44,39 @@ COLUMNS = (
 
 
 def _num(v) -> str:
-    if v is None:
-        return ""
+    """A number formatted by us (17 significant digits, exact on reading back), or "" for anything else."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, np.integer)):
         return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return "" if not np.isfinite(v) else repr(float(v))
-    return str(v)
+    x = finite_number(v)
+    return "" if x is None else repr(x)
+
+
+def _count(v) -> str:
+    """A whole count (iterations, poses) or "" when the input holds anything else."""
+    x = finite_number(v)
+    return str(int(x)) if x is not None and x == int(x) and not isinstance(v, bool) else ""
+
+
+def _flag(v) -> bool:
+    """True only for a real boolean True (a string "false" is not true)."""
+    return bool(v) if isinstance(v, (bool, np.bool_)) else False
 
 
 def row(cal: Calibration) -> dict[str, str]:
     q, s, src = cal.quality or {}, cal.solver or {}, cal.source or {}
+    q, s, src = (x if isinstance(x, dict) else {} for x in (q, s, src))
     d = {
-        "device_id": device_id(cal), "created": cal.created, "input_units": cal.input_units,
-        "output_units": cal.output_units, "lsb_per_g": _num(cal.lsb_per_g), "gravity": _num(cal.gravity),
-        "model": cal.model, "solver": s.get("name", ""), "converged": _num(s.get("converged")),
-        "iterations": _num(s.get("iterations")), "poses": _num(q.get("poses", len(cal.poses))),
+        "device_id": csv_text(device_id(cal)), "created": csv_text(cal.created),
+        "input_units": csv_text(cal.input_units), "output_units": csv_text(cal.output_units),
+        "lsb_per_g": _num(cal.lsb_per_g), "gravity": _num(cal.gravity),
+        "model": csv_text(cal.model), "solver": csv_text(s.get("name", "")),
+        "converged": _num(_flag(s.get("converged"))) if "converged" in s else "",
+        "iterations": _count(s.get("iterations")), "poses": _count(q.get("poses", len(cal.poses))),
         "rms_residual": _num(q.get("rms_residual")), "chi2_dof": _num(q.get("chi2_dof")),
-        "pass": _num(bool(q.get("pass", False))),
-        "source_file": src.get("file", "") or "", "source_sha256": src.get("sha256", "") or "",
+        "pass": _num(_flag(q.get("pass", False))),
+        "source_file": csv_text(src.get("file", "") or ""), "source_sha256": csv_text(src.get("sha256", "") or ""),
     }
     d.update(zip(MATRIX_COLS, map(_num, np.asarray(cal.matrix, float).ravel())))
     d.update(zip(OFFSET_COLS, map(_num, cal.offset)))
@@ -117,7 +133,7 @@ def parse(text: str, where: str = "calibration.csv", **_: object) -> list[Calibr
         vals = [num(c) for c in MATRIX_COLS + OFFSET_COLS]
         if any(v is None for v in vals):
             raise CalibrationFileError(f"{loc}: matrix and offset columns must all hold numbers")
-        it = r.get("iterations", "")
+        it, n_poses = num("iterations"), num("poses")
         cal = Calibration(
             matrix=np.array(vals[:9]).reshape(3, 3),
             offset=np.array(vals[9:]),
@@ -127,8 +143,8 @@ def parse(text: str, where: str = "calibration.csv", **_: object) -> list[Calibr
             gravity=num("gravity") or 1.0,
             lsb_per_g=num("lsb_per_g"),
             solver={"name": r.get("solver", ""), "converged": r.get("converged") == "true",
-                    "iterations": int(it) if it else None},
-            quality={"poses": int(r["poses"]) if r.get("poses") else None, "rms_residual": num("rms_residual"),
+                    "iterations": None if it is None else int(it)},
+            quality={"poses": None if n_poses is None else int(n_poses), "rms_residual": num("rms_residual"),
                      "chi2_dof": num("chi2_dof"), "pass": r.get("pass") == "true"},
             device={"id": r.get("device_id", "")},
             created=r.get("created", ""),

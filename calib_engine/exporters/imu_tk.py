@@ -12,6 +12,13 @@ b is in the raw input units (counts for the Xsens test data) and K maps them to 
 unit, m/s^2 (``MultiPosAccResidual`` fits |a| = g_mag: 9.81 by default in ``src/calibration.cpp``,
 9.81744 as set by its test app and used for the published realdata results); an export in g
 is converted to m/s^2 with the calibration's local gravity.
+Consumer formula (imu_tk ``include/imu_tk/calibration.h``, ``CalibratedTriad_::unbiasNormalize``):
+``ms_mat_ * (raw - bias_vec_)`` with ``ms_mat_ = mis_mat_ * scale_mat_`` (T K), ``raw`` in the
+calibration's own input units (imu_tk reads samples as they are). Gravity convention: imu_tk's
+output = ``g / (1 g in output units)`` x ``accelcal apply``'s output with g the ``gravity``
+argument, else the calibration's local gravity, else 9.80665. Frame: T K is the upper-triangular
+gauge, which is the calibration's matrix turned by a rotation when that matrix is symmetric: the
+export warns with the angle (imu_tk's output is then that rotation times apply's; |a| is the same).
 Reading infers the input units from K unless given: mean K near 1 is m/s^2 in, near g is g in,
 otherwise counts.
 """
@@ -22,6 +29,8 @@ import numpy as np
 
 from .. import models
 from ..calibration import Calibration, CalibrationFileError
+from .driver_units import TURN_WARN_DEG, frame_turn_deg, frame_turn_warning
+from .errors import ExportError
 from .units import convert
 
 SUFFIX = ".calib"
@@ -37,12 +46,18 @@ def _block(rows: list[list[float]]) -> str:
 
 def render(cal: Calibration, gravity: float | None = None, **_: object) -> tuple[str, list[str]]:
     warnings = []
+    if not (np.all(np.isfinite(cal.matrix)) and np.all(np.isfinite(cal.offset))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     if cal.output_units != "m/s^2":
         cal = convert(cal, output_units="m/s^2", gravity=gravity)
         warnings.append(
             f"imu_tk's output unit is m/s^2: scales converted with g = {cal.extra['local_gravity']:.6g} m/s^2"
         )
-    t, k = models.split_tk(models.to_upper(cal.matrix))
+    upper = models.to_upper(cal.matrix)
+    turn = frame_turn_deg(upper, cal.matrix)
+    if turn >= TURN_WARN_DEG:
+        warnings.append(frame_turn_warning("imu_tk", turn, "T K is the upper-triangular gauge of this calibration: the same |a|, the axes turned"))
+    t, k = models.split_tk(upper)
     text = (
         _block(t.tolist()) + "\n\n" + _block(k.tolist()) + "\n\n" + _block([[v] for v in cal.offset]) + "\n\n"
     )

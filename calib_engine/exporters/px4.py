@@ -1,61 +1,128 @@
 """PX4 parameter file (QGroundControl ``.params``): CAL_ACC<n>_ID, _XOFF.._ZOFF, _XSCALE.._ZSCALE.
 
-Conventions, checked against PX4-Autopilot's ``src/lib/sensor_calibration/Accelerometer.hpp``:
-``Correct(data) = rotation * ((data - thermal_offset - offset) .emult(scale))``, so
-``a = diag(scale) (y - offset)`` in the sensor frame before the board rotation, y in m/s^2
-(sensor_accel); the parameter definitions give CAL_ACC0_XOFF in m/s^2 and the scales unitless
-(0.1..3.0). offset = our bias b and scale = diag(S) after converting to m/s^2 in and out.
+Consumer formula (PX4-Autopilot ``src/lib/sensor_calibration/Accelerometer.hpp``,
+``calibration::Accelerometer::Correct``): ``_rotation * (data - _thermal_offset - _offset).emult(_scale)``
+with ``data`` the driver's ``sensor_accel`` in m/s^2 (``PX4Accelerometer`` scales counts by
+``CONSTANTS_ONE_G / LSB`` and turns them by the driver's rotation) and ``_rotation`` =
+SENS_BOARD_ROT (applied after, so it never changes these numbers). So
+``a = diag(SCALE) (v - OFF)``; the scales are unitless (0.1..3.0 in PX4's parameter metadata).
+
+Gravity convention (``driver_units.py``): PX4's output = ``9.80665 / (1 g in output units)`` x
+``accelcal apply``'s output, so 1 local g reads CONSTANTS_ONE_G, as PX4's own calibration makes
+it. Frame: the calibration's axes, or turned by ``rotation=`` (PX4's Rotation enum, the driver's
+``-R``) when the calibration was made on the bare chip's axes.
+
+PX4's dead-band (``Accelerometer::set_offset`` / ``set_scale``): a new offset or scale vector is
+taken only when ``Vector3f(current - new).longerThan(0.01f)``; at boot ``Reset()`` makes the
+current ones 0 and (1, 1, 1). A calibration within 0.01 of those is silently not applied: the
+export says which, and the error that leaves in mg, in its warnings and in the file.
 CAL_ACC<n>_ID must equal the sensor's DEVICE_ID or PX4 ignores the whole set
 (``FindCalibrationIndex``): it is taken from ``px4_device_id=`` or ``cal.device["px4_device_id"]``
-and is left out, with a warning, when unknown.
+and is left out, with a warning, when unknown. Offsets beyond 5 m/s^2 are refused unless
+``force``: PX4's own calibration cannot produce them (``detect_orientation`` accepts a rest only
+within 5 m/s^2 of +-g on one axis).
 
-QGC file rows are ``vehicle-id  component-id  name  value  type`` separated by tabs, type 9 for
-REAL32 and 6 for INT32 (MAVLink MAV_PARAM_TYPE). PX4 has no cross-axis terms: they are dropped
-and the file says so in a comment, with the worst error that leaves (``diagonal.py``).
+QGC layout (QGroundControl ``src/FactSystem/ParameterManager.cpp``, ``readParametersFromStream``
+and ``writeParametersToStream``): lines starting with ``#`` are skipped; every other line is
+split on tabs into exactly 5 fields ``vehicle-id component-id name value type``, and QGC refuses
+the whole file when the vehicle id differs from the connected vehicle's (``qgc_vehicle_id=``,
+default 1); type is MAV_PARAM_TYPE (9 REAL32, 6 INT32) and must match the parameter's. PX4 has
+no cross-axis terms: they are dropped and the file says so (``diagonal.py``). Every comment is
+escaped (``text_safety.py``).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..calibration import Calibration
 from .diagonal import diagonal_fit
+from .driver_units import (DRIVER_G, NO_CROSS_AXIS, TURN_WARN_DEG, check_int, driver_calibration, frame_turn_deg,
+                           frame_turn_warning, int32, offset_limits)
 from .identity import device_id
-from .units import convert
+from .rotations import lookup
+from .text_safety import comment_text
 
 SUFFIX = ".params"
-DESCRIPTION = "PX4 CAL_ACC0_* (QGroundControl .params, m/s^2, no cross-axis terms)"
+DESCRIPTION = "PX4 CAL_ACCn_* (QGroundControl .params, m/s^2, 1 g = 9.80665, no cross-axis terms)"
 
 REAL32, INT32 = 9, 6
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+DEAD_BAND = 0.01  # Accelerometer::set_offset/set_scale: longerThan(0.01f)
+OFFSET_LIMIT = 5.0  # m/s^2: detect_orientation's accel_err_thr in PX4's calibration routines
+SCALE_RANGE = (0.1, 3.0)
+
+
+def dead_band(offset: np.ndarray, scale: np.ndarray) -> list[str]:
+    """What PX4 will not apply after boot (current offset 0, scale 1,1,1), with the error left."""
+    out = []
+    d_off = float(np.linalg.norm(offset))
+    if d_off <= DEAD_BAND:
+        err_mg = 1000.0 * float(np.linalg.norm(scale * offset)) / DRIVER_G
+        out.append(f"PX4 will not apply CAL_ACCn_XOFF..ZOFF: |offset| = {d_off:.4g} m/s^2 is within PX4's dead-band "
+                   f"of 0.01 (Accelerometer::set_offset keeps the offset 0), which leaves an error of up to "
+                   f"{err_mg:.3f} mg")
+    d_scale = float(np.linalg.norm(scale - 1.0))
+    if d_scale <= DEAD_BAND:
+        err_mg = 1000.0 * float(np.max(np.abs(1.0 / scale - 1.0)))
+        out.append(f"PX4 will not apply CAL_ACCn_XSCALE..ZSCALE: |scale - 1| = {d_scale:.4g} is within PX4's "
+                   f"dead-band of 0.01 (Accelerometer::set_scale keeps the scales 1, 1, 1), which leaves an error "
+                   f"of up to {err_mg:.3f} mg at 1 g")
+    return out
 
 
 def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None, gravity: float | None = None,
-           lsb_per_g: float | None = None, **_: object) -> tuple[str, list[str]]:
-    if not 0 <= instance <= 3:
-        raise ValueError(f"PX4 accelerometer calibration index must be 0..3, not {instance}")
-    si = convert(cal, input_units="m/s^2", output_units="m/s^2", gravity=gravity, lsb_per_g=lsb_per_g)
-    fit = diagonal_fit(si)
-    warnings = [fit.warning("m/s^2", "PX4")]
-    dev_id = px4_device_id if px4_device_id is not None else (cal.device or {}).get("px4_device_id")
+           lsb_per_g: float | None = None, rotation: str | int | None = None, qgc_vehicle_id: int = 1,
+           force: bool = False, **_: object) -> tuple[str, list[str]]:
+    """The .params text and its warnings (what PX4 drops, will not apply, or needs)."""
+    from .errors import ExportError
+
+    instance = check_int(instance, "--instance (PX4 calibration slot CAL_ACC0..CAL_ACC3)", 0, 3)
+    vehicle = check_int(qgc_vehicle_id, "--qgc-vehicle-id (MAVLink system id of the vehicle)", 1, 255)
+    rot_no, rot_name, rot = lookup(rotation, "px4") if rotation is not None else (0, "NONE", np.eye(3))
+    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
+    fit = diagonal_fit(drv.cal)
+    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     p = f"CAL_ACC{instance}_"
-    if dev_id is None:
+    warnings = [fit.warning("m/s^2", "PX4")]
+    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
+    if turn >= TURN_WARN_DEG:
+        warnings.append(frame_turn_warning("PX4", turn, NO_CROSS_AXIS))
+    if gravity:
+        warnings.append(f"--gravity {float(gravity):.6g} is not used: PX4's g is CONSTANTS_ONE_G = 9.80665 m/s^2 "
+                        "and the local gravity cancels out of its offsets and scales")
+    warnings += offset_limits([f"{p}{a}OFF" for a in "XYZ"], fit.offset, OFFSET_LIMIT, "PX4",
+                              "what PX4's own calibration accepts", force)
+    for axis, s in zip("XYZ", fit.scale):
+        if not SCALE_RANGE[0] <= s <= SCALE_RANGE[1]:
+            warnings.append(f"{p}{axis}SCALE = {s:.4g} is outside PX4's range 0.1..3.0")
+    warnings += [w.replace("CAL_ACCn_", p) for w in dead_band(fit.offset, fit.scale)]
+    dev = px4_device_id if px4_device_id is not None else (cal.device or {}).get("px4_device_id")
+    if dev is not None:
+        dev = check_int(dev, "--px4-device-id", 1, (1 << 32) - 1)
+    else:
         warnings.append(
             f"{p}ID not written: PX4 uses these values only for the sensor whose DEVICE_ID equals {p}ID; "
-            "keep the vehicle's current value or pass --px4-device-id"
+            "keep the vehicle's current value or pass --px4-device-id (the sensor's DEVICE_ID, "
+            "e.g. from 'listener sensor_accel' in the PX4 shell)"
         )
-    for axis, s in zip("XYZ", fit.scale):
-        if not 0.1 <= s <= 3.0:
-            warnings.append(f"{p}{axis}SCALE = {s:.4g} is outside PX4's range 0.1..3.0")
-    rows = [
-        f"# AccelCal calibration for device {device_id(cal)}, calibrated {cal.created}",
-        "# PX4 applies: accel = (raw - CAL_ACCn_OFF) .* CAL_ACCn_SCALE, sensor frame, m/s^2",
-        f"# converted with g = {si.extra['local_gravity']:.6g} m/s^2",
-        *(f"# WARNING: {w}" for w in warnings),
-        "#",
-        "# Vehicle-Id Component-Id Name Value Type",
+    frame = ("the calibration's axes" if rot_no == 0 else
+             f"the calibration's axes turned by ROTATION_{rot_name} ({rot_no})")
+    comments = [
+        f"AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}",
+        f"PX4 applies: accel = (v - {p}OFF) .* {p}SCALE, v = the driver's m/s^2 (calibration::Accelerometer::Correct)",
+        drv.convention(),
+        f"frame: {frame}; PX4 applies these after the driver's rotation and before SENS_BOARD_ROT",
+        *(f"WARNING: {w}" for w in warnings),
+        "",
+        "Vehicle-Id Component-Id Name Value Type",
     ]
-    if dev_id is not None:
-        rows.append(f"1\t1\t{p}ID\t{int(dev_id)}\t{INT32}")
-    rows += [f"1\t1\t{p}{a}OFF\t{o:.9g}\t{REAL32}" for a, o in zip("XYZ", fit.offset)]
-    rows += [f"1\t1\t{p}{a}SCALE\t{s:.9g}\t{REAL32}" for a, s in zip("XYZ", fit.scale)]
+    rows = [f"# {comment_text(c, max_len=100000)}".rstrip() for c in comments]
+    if dev is not None:
+        rows.append(f"{vehicle}\t{COMPONENT_ID}\t{p}ID\t{int32(dev)}\t{INT32}")
+    rows += [f"{vehicle}\t{COMPONENT_ID}\t{p}{a}OFF\t{o:.9g}\t{REAL32}" for a, o in zip("XYZ", fit.offset)]
+    rows += [f"{vehicle}\t{COMPONENT_ID}\t{p}{a}SCALE\t{s:.9g}\t{REAL32}" for a, s in zip("XYZ", fit.scale)]
     return "\n".join(rows) + "\n", warnings
 
 
@@ -65,7 +132,7 @@ def parse(text: str, where: str = "px4.params", instance: int = 0, **_: object) 
 
     from ..calibration import CalibrationFileError
 
-    p = f"CAL_ACC{instance}_"
+    p = f"CAL_ACC{check_int(instance, '--instance', 0, 3)}_"
     values: dict[str, str] = {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
@@ -82,7 +149,10 @@ def parse(text: str, where: str = "px4.params", instance: int = 0, **_: object) 
         nums = [float(values[n]) for n in names]
     except ValueError as e:
         raise CalibrationFileError(f"{where}: {e}") from None
-    device = {"px4_device_id": int(values[f"{p}ID"])} if f"{p}ID" in values else {}
+    try:
+        device = {"px4_device_id": int(values[f"{p}ID"]) % (1 << 32)} if f"{p}ID" in values else {}
+    except ValueError as e:
+        raise CalibrationFileError(f"{where}: {p}ID: {e}") from None
     return Calibration(
         matrix=np.diag(nums[3:]), offset=np.array(nums[:3]), input_units="m/s^2", output_units="m/s^2",
         gravity=9.80665, device=device, source={"file": where},

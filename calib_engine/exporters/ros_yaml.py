@@ -1,50 +1,64 @@
 """ROS ``imu_calib`` YAML (dpkoch/imu_calib's ``accel_calib``, read by its ``apply_calib`` node).
 
-Checked against imu_calib's ``src/accel_calib/accel_calib.cpp``: ``loadCalib`` reads ``SM``
-(a 9-element sequence, row-major 3x3) and ``bias`` (3 elements); ``applyCalib`` computes
-``corrected = SM * raw - bias``. Our ``a = M (y - b)`` is therefore ``SM = M`` and
-``bias = M b`` (the bias is in the corrected frame and units, not the raw one). The node
-calibrates ``sensor_msgs/Imu.linear_acceleration``, which REP 103 puts in m/s^2, so the export
-is converted to m/s^2 in and out. Nothing is dropped: SM holds the full matrix. A few extra keys
-(``device_id``, ``created``, units) are ignored by imu_calib and let our reader round-trip.
+Consumer formula (imu_calib ``src/accel_calib/accel_calib.cpp``): ``AccelCalib::loadCalib``
+reads ``SM`` (a 9-element sequence, row-major 3x3) and ``bias`` (3 elements);
+``AccelCalib::applyCalib`` computes ``corrected = SM * raw - bias`` on
+``sensor_msgs/Imu.linear_acceleration`` (m/s^2, REP 103). Our ``a = M (y - b)`` is therefore
+``SM = M'`` and ``bias = M' b'`` with M', b' the calibration restated on the driver's m/s^2.
+
+Gravity convention (``driver_units.py``): imu_calib's output = ``g_ref / (1 g in output units)``
+x ``accelcal apply``'s output, g_ref = imu_calib's own ``reference_acceleration`` (default
+9.80665 m/s^2 in ``do_calib.cpp``, which its own calibration fits to; ``gravity=`` sets it, e.g.
+to the local g for true SI). Input: ``raw`` is the driver's m/s^2, counts x 9.80665 / LSB, so a
+calibration on counts needs ``lsb_per_g`` (the calibration's own or ``lsb_per_g=``).
+Frame: the Imu message's own frame (``header.frame_id``): SM acts in it, so nothing is turned.
+Nothing is dropped: SM holds the full matrix. A few extra keys (``device_id``, ``created``,
+units) are ignored by imu_calib and let our reader round-trip; their values are YAML
+double-quoted strings escaped by ``text_safety.yaml_string``, so no input becomes a key.
 """
 
 from __future__ import annotations
 
-import json
 import re
 
 import numpy as np
 
 from ..calibration import Calibration, CalibrationFileError
+from .driver_units import DRIVER_G, driver_calibration
 from .identity import device_id
-from .units import convert
+from .text_safety import comment_text, yaml_string, yaml_unquote
 
 SUFFIX = ".yaml"
-DESCRIPTION = "ROS imu_calib YAML (SM, bias; corrected = SM raw - bias, m/s^2)"
+DESCRIPTION = "ROS imu_calib YAML (SM, bias; corrected = SM raw - bias, m/s^2, 1 g = 9.80665 or --gravity)"
 
 
-def render(cal: Calibration, gravity: float | None = None, **_: object) -> tuple[str, list[str]]:
+def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | None = None,
+           **_: object) -> tuple[str, list[str]]:
+    """The YAML text and its warnings (the conversion to m/s^2, said once)."""
+    drv = driver_calibration(cal, consumer_g=float(gravity) if gravity else DRIVER_G, lsb_per_g=lsb_per_g)
     warnings = []
-    if cal.input_units != "m/s^2" or cal.output_units != "m/s^2":
-        cal = convert(cal, input_units="m/s^2", output_units="m/s^2", gravity=gravity)
-        warnings.append(
-            f"imu_calib works on sensor_msgs/Imu in m/s^2: converted with g = {cal.extra['local_gravity']:.6g} m/s^2"
-        )
-    sm = np.asarray(cal.matrix, float)
-    bias = sm @ np.asarray(cal.offset, float)
+    if abs(drv.factor - 1.0) > 1e-12 or drv.k_in != 1.0:
+        warnings.append(f"imu_calib works on sensor_msgs/Imu in m/s^2: {drv.convention()}")
+    sm = drv.matrix
+    bias = sm @ drv.offset
     nums = lambda xs: "[" + ", ".join(repr(float(x)) for x in xs) + "]"  # noqa: E731
     text = (
-        f"# AccelCal calibration for device {json.dumps(device_id(cal))}, calibrated {cal.created}\n"
-        "# imu_calib model: corrected = SM * raw - bias (SM row-major 3x3), raw and corrected in m/s^2\n"
+        f"# AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}\n"
+        "# imu_calib model: corrected = SM * raw - bias (SM row-major 3x3), raw and corrected in m/s^2 "
+        "(AccelCalib::applyCalib)\n"
+        f"# {comment_text(drv.convention(), max_len=100000)}\n"
+        "# frame: the Imu message's frame (imu_calib applies SM in it)\n"
         f"SM: {nums(sm.ravel())}\n"
         f"bias: {nums(bias)}\n"
-        f"device_id: {json.dumps(device_id(cal))}\n"
-        f"created: {json.dumps(cal.created)}\n"
+        f"device_id: {yaml_string(device_id(cal))}\n"
+        f"created: {yaml_string(cal.created)}\n"
         "input_units: \"m/s^2\"\n"
         "output_units: \"m/s^2\"\n"
     )
     return text, warnings
+
+
+_QUOTED = re.compile(r'^([A-Za-z_][\w-]*)\s*:\s*"((?:[^"\\]|\\.)*)"\s*(?:#.*)?$')
 
 
 def _simple_yaml(text: str, where: str) -> dict:
@@ -52,6 +66,14 @@ def _simple_yaml(text: str, where: str) -> dict:
     out: dict = {}
     key = None
     for lineno, raw in enumerate(text.splitlines(), start=1):
+        quoted = _QUOTED.match(raw)
+        if quoted:
+            key = quoted.group(1)
+            try:
+                out[key] = yaml_unquote(quoted.group(2))
+            except ValueError as e:
+                raise CalibrationFileError(f"{where}: line {lineno}: {e}") from None
+            continue
         line = re.sub(r"\s+#.*$", "", raw) if not raw.lstrip().startswith("#") else ""
         if not line.strip():
             continue

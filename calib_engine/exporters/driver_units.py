@@ -1,0 +1,166 @@
+"""A calibration restated for consumers that read a driver's m/s^2 (ArduPilot, PX4, ROS imu_calib).
+
+Gravity convention (the one choice every such export shares): the consumer's output equals
+``accelcal apply``'s output times ONE constant, ``consumer_g / (1 g in the output units)``, so
+one local g of ``apply`` becomes ``consumer_g`` m/s^2 in the consumer. For the autopilots
+consumer_g is fixed at 9.80665 m/s^2: ArduPilot's own accel calibration fits ``|a| = GRAVITY_MSS``
+(``AccelCalibrator::calc_residual``), PX4's fits to ``CONSTANTS_ONE_G``
+(``calculate_calibration_values`` in commander's accelerometer_calibration.cpp), and both EKFs
+subtract that same constant, so a board at rest must read 9.80665 m/s^2 there whatever the
+local gravity. For imu_calib it is its ``reference_acceleration`` (default 9.80665 in
+``do_calib.cpp``; ``--gravity`` sets it).
+
+Input side: the consumer sees what its driver makes of the counts, ``v = counts * 9.80665 /
+LSB_per_g`` with the datasheet LSB/g (ArduPilot's backends scale by ``GRAVITY_MSS / LSB``, PX4's
+``PX4Accelerometer`` by ``CONSTANTS_ONE_G / LSB``). A calibration on counts therefore needs the
+same LSB/g the driver uses (the calibration's ``lsb_per_g`` or ``--lsb-per-g``); one on g is
+taken as counts / LSB, one on m/s^2 as the driver's own m/s^2. The local gravity a calibration
+was made with cancels out: it enters neither the offsets nor the scales.
+
+Frame: the driver turns the chip's axes by the sensor's rotation before the calibration applies
+(see ``rotations.py``); ``rotation`` restates a calibration made in the chip's axes in that frame:
+``M' = R M R^T``, ``b' = R b``, and the consumer's output is then ``R`` times apply's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..calibration import Calibration
+from ..recording import STANDARD_GRAVITY
+from .errors import ExportError
+from .units import local_gravity
+
+DRIVER_G = STANDARD_GRAVITY  # ArduPilot GRAVITY_MSS, PX4 CONSTANTS_ONE_G
+
+
+@dataclass
+class DriverCalibration:
+    """``a_consumer = matrix @ (v - offset)`` = ``factor * rotation @ apply(raw)``, v in driver m/s^2."""
+
+    cal: Calibration  # the same, as a Calibration in m/s^2 (poses restated too)
+    factor: float
+    rotation: np.ndarray
+    k_in: float  # driver m/s^2 per input unit of the original calibration
+    input_note: str
+    consumer_g: float
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return self.cal.matrix
+
+    @property
+    def offset(self) -> np.ndarray:
+        return self.cal.offset
+
+    def convention(self) -> str:
+        """One line for the file's comment: the gravity convention with its numbers."""
+        return (f"gravity convention: output = {self.factor:.9g} x accelcal apply's output "
+                f"(1 g -> {self.consumer_g:.9g} m/s^2); driver input: {self.input_note}")
+
+
+def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g: float | None = None,
+                       rotation: np.ndarray | None = None) -> DriverCalibration:
+    """``cal`` restated on the driver's m/s^2 with the gravity convention of the module docstring."""
+    rot = np.eye(3) if rotation is None else np.asarray(rotation, float)
+    lsb = lsb_per_g or cal.lsb_per_g
+    if cal.input_units == "counts":
+        if not lsb or not np.isfinite(lsb) or lsb <= 0:
+            raise ExportError(
+                "the calibration's input is raw counts of unknown scale (no lsb_per_g): give the LSB per g "
+                "the autopilot's driver uses for this sensor (e.g. --lsb-per-g 16384)"
+            )
+        k_in = DRIVER_G / float(lsb)
+        note = f"counts x 9.80665 / {float(lsb):.9g} LSB/g"
+    elif cal.input_units == "g":
+        k_in, note = DRIVER_G, "readings in g x 9.80665"
+    elif cal.input_units == "m/s^2":
+        k_in, note = 1.0, "readings in m/s^2 as the driver gives them (counts x 9.80665 / LSB)"
+    else:
+        raise ExportError(f"unknown input units {str(cal.input_units)[:40]!r}: use 'g', 'm/s^2' or 'counts'")
+    if cal.output_units == "g":
+        out_per_g = 1.0
+    elif cal.output_units == "m/s^2":
+        out_per_g = local_gravity(cal)
+    else:
+        raise ExportError(f"unknown output units {str(cal.output_units)[:40]!r}: use 'g' or 'm/s^2'")
+    factor = float(consumer_g) / out_per_g
+    m = rot @ (np.asarray(cal.matrix, float) * (factor / k_in)) @ rot.T
+    b = rot @ (np.asarray(cal.offset, float) * k_in)
+    poses = [replace(p, mean=rot @ (np.asarray(p.mean, float) * k_in),
+                     cov=rot @ np.asarray(p.cov, float) @ rot.T * k_in**2,
+                     mean_cov=rot @ np.asarray(p.mean_cov, float) @ rot.T * k_in**2,
+                     batch_mean_cov=None if p.batch_mean_cov is None
+                     else rot @ np.asarray(p.batch_mean_cov, float) @ rot.T * k_in**2)
+             for p in cal.poses]
+    si = Calibration(**{**cal.__dict__, "matrix": m, "offset": b, "input_units": "m/s^2", "output_units": "m/s^2",
+                        "gravity": float(consumer_g), "covariance": None, "poses": poses,
+                        "lsb_per_g": lsb, "extra": {**(cal.extra or {}), "local_gravity": float(consumer_g)}})
+    return DriverCalibration(si, factor, rot, k_in, note, float(consumer_g))
+
+
+def frame_turn_deg(exported: np.ndarray, reference: np.ndarray) -> float:
+    """Angle (degrees) by which ``exported`` turns the output frame against ``reference``.
+
+    ``exported @ inv(reference)`` maps apply's output to the consumer's; its polar decomposition's
+    rotation is the turn (a scale or shear part changes lengths, not the frame).
+    """
+    a = np.asarray(exported, float) @ np.linalg.inv(np.asarray(reference, float))
+    u, _, vt = np.linalg.svd(a)
+    r = u @ vt
+    if np.linalg.det(r) < 0:  # not a rotation: a mirrored axis; report the turn of the proper part
+        r = u @ np.diag([1, 1, -1]) @ vt
+    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+NO_CROSS_AXIS = "its scale+offset model has no cross-axis terms (it takes the diagonal of the symmetric gauge)"
+TURN_WARN_DEG = 0.01  # smaller turns move a 1 g reading by less than 0.2 mg: not worth a warning
+
+
+def frame_turn_warning(consumer: str, degrees: float, why: str) -> str:
+    """The warning for an export whose output frame is turned against ``apply``'s, with the angle."""
+    return (f"{consumer}'s output frame is turned by {degrees:.3f} degrees against accelcal apply's (a 1 g reading "
+            f"moves by up to {1000 * 2 * np.sin(np.radians(degrees) / 2):.2f} mg): {why}")
+
+
+def check_int(value: object, option: str, lo: int, hi: int) -> int:
+    """An integer option in [lo, hi], else ExportError naming the option and the range."""
+    if isinstance(value, bool):
+        value = None
+    try:
+        number = int(str(value).strip(), 0) if isinstance(value, str) else int(value)  # type: ignore[arg-type]
+        if isinstance(value, float) and value != number:
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise ExportError(f"{option}: {str(value)[:40]!r} is not an integer ({lo}..{hi})") from None
+    if not lo <= number <= hi:
+        raise ExportError(f"{option}: {number} is out of range ({lo}..{hi})")
+    return number
+
+
+def int32(device_id: int) -> int:
+    """A 32-bit device id as the signed INT32 parameter value that holds it (ids >= 2^31 wrap)."""
+    return device_id - (1 << 32) if device_id >= (1 << 31) else device_id
+
+
+def offset_limits(names: list[str], offsets: np.ndarray, limit: float, autopilot: str, source: str,
+                  force: bool) -> list[str]:
+    """Refuse offsets beyond what the autopilot accepts (ExportError), or with ``force`` warn.
+
+    Offsets of a quarter g or more are what an unsigned ADC's mid-scale zero leaves; the
+    autopilot's driver reports signed readings centred on 0, so the refusal says so.
+    """
+    bad = [(n, float(o)) for n, o in zip(names, offsets) if not abs(o) <= limit]
+    if not bad:
+        return []
+    listed = ", ".join(f"{n} = {o:.4g} m/s^2" for n, o in bad)
+    reason = f"{listed}: outside what {autopilot} accepts (|offset| <= {limit:g} m/s^2, {source})"
+    if max(abs(o) for _, o in bad) >= 0.25 * DRIVER_G:
+        reason += (f"; an offset of {max(abs(o) for _, o in bad) / DRIVER_G:.2f} g is the mid-scale zero of an "
+                   f"unsigned ADC, but {autopilot}'s driver reports signed readings centred on 0, so this "
+                   "calibration was made on data the autopilot never sees")
+    if not force:
+        raise ExportError(f"{reason}. Refused: pass --force to export it anyway")
+    return [f"{reason} (exported because --force was given)"]
