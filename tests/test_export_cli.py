@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 
+import pytest
+
 from app.cli import main
 from calib_engine.calibration import Calibration
 from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
@@ -121,3 +123,106 @@ def test_batch_honours_skip_bad_rows_like_calibrate(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "skipping"), "--skip-bad-rows"]) == EXIT_OK
     assert "bench-2" in capsys.readouterr().out
     assert (tmp_path / "skipping" / "bench-2" / "calibration.json").is_file()
+
+
+def _cal_file(tmp_path, **kw):
+    make_calibration(**kw).save(tmp_path / "cal.json")
+    return str(tmp_path / "cal.json")
+
+
+def _export(tmp_path, fmt, *extra):
+    return main(["export", _cal_file(tmp_path), "--format", fmt, "--out", str(tmp_path / f"out.{fmt}"), *extra])
+
+
+@pytest.mark.parametrize("fmt,extra,message", [
+    ("ardupilot", ["--instance", "3"], "--instance"),
+    ("px4", ["--instance", "4"], "--instance"),
+    ("ardupilot", ["--px4-device-id", "5"], "--px4-device-id applies to --format px4 only"),
+    ("px4", ["--ardupilot-device-id", "5"], "--ardupilot-device-id applies to --format ardupilot only"),
+    ("csv", ["--instance", "1"], "--instance applies to"),
+    ("px4", ["--qgc-vehicle-id", "256"], "--qgc-vehicle-id"),
+    ("px4", ["--px4-device-id", "twelve"], "--px4-device-id"),
+    ("ardupilot", ["--rotation", "1"], "not a right-angle rotation"),
+    ("ardupilot", ["--rotation", "ROLL_999"], "--rotation"),
+    ("ros-yaml", ["--lsb-per-g", "0"], "--lsb-per-g"),
+    ("imu_tk", ["--gravity", "nan"], "--gravity"),
+])
+def test_bad_export_options_are_usage_errors_with_a_message(tmp_path, capsys, fmt, extra, message):
+    assert _export(tmp_path, fmt, *extra) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_export_writes_ins_acc_id_rotation_and_qgc_vehicle_id_from_options(tmp_path):
+    assert _export(tmp_path, "ardupilot", "--ardupilot-device-id", "2294538", "--rotation", "ROLL_180") == EXIT_OK
+    text = (tmp_path / "out.ardupilot").read_text()
+    assert "INS_ACC_ID,2294538" in text and "ROTATION_ROLL_180 (8)" in text
+    assert _export(tmp_path, "px4", "--qgc-vehicle-id", "42", "--px4-device-id", "0x240009") == EXIT_OK
+    assert "42\t1\tCAL_ACC0_ID\t2359305\t6" in (tmp_path / "out.px4").read_text()
+
+
+def test_unsigned_adc_offsets_are_refused_with_the_reason_unless_forced(tmp_path, capsys):
+    from tests.export_fixtures import true_theta
+
+    theta = true_theta("counts")
+    theta[6:] = 32768.0  # mid-scale of a 16-bit unsigned ADC
+    make_calibration(theta=theta).save(tmp_path / "u.json")
+    args = ["export", str(tmp_path / "u.json"), "--format", "ardupilot", "--out", str(tmp_path / "u.param")]
+    assert main(args) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "unsigned ADC" in err and "--force" in err and not (tmp_path / "u.param").exists()
+    assert main([*args, "--force"]) == EXIT_OK
+
+
+def test_ros_yaml_export_takes_lsb_per_g_from_the_command_line(tmp_path, capsys):
+    cal = make_calibration("counts")
+    cal.lsb_per_g = None
+    cal.save(tmp_path / "c.json")
+    args = ["export", str(tmp_path / "c.json"), "--format", "ros-yaml", "--out", str(tmp_path / "c.yaml")]
+    assert main(args) == EXIT_USAGE and "--lsb-per-g" in capsys.readouterr().err
+    assert main([*args, "--lsb-per-g", "16384"]) == EXIT_OK
+    assert "counts x 9.80665 / 16384 LSB/g" in (tmp_path / "c.yaml").read_text()
+
+
+# Every realdata recording that calibrates (read and calibrated as test_realdata_published does),
+# then `accelcal export` to every format. Offsets of the Xsens' unsigned ADC are refused by the
+# autopilot formats unless --force; its counts need the LSB/g the driver would use.
+REALDATA_SESSIONS = [
+    ("imu_tk/xsens_acc.mat", {"units": "counts", "gravity": 9.81744},
+     {"output_units": "m/s^2", "nominal_offset": (32768, 32768, 32768)}),
+    *((f"getovermassif_imu_tk/data{i}/acc_data.txt", {"units": "m/s^2", "gravity": 9.81744},
+       {"model": "upper-triangular"}) for i in (2, 3, 4)),
+    *((f"changhyeonkim93_staticposes/imu_good{i}.txt", {"units": "m/s^2"}, {}) for i in (1, 2, 3)),
+    ("hassan2020/lis3dh_phone_raw_mps2.csv", {"units": "m/s^2", "rate_hz": 100}, {}),
+    *((f"tyrex_smartphones/{d}/accelerometer.txt", {"units": "m/s^2" if "Nexus" in d else "g"}, {})
+      for d in ("calib_acc_Nexus5_d1", "calib_acc_Nexus5_d2", "calib_acc_Nexus5_d3", "calib_acc_Nexus5_d4",
+                "calib_acc_iPhone4S_d2", "calib_acc_iPhone4S_d3", "calib_acc_iPhone4S_d4", "calib_acc_iPhone5_d3")),
+]
+
+
+@pytest.mark.parametrize("name,read,opts", REALDATA_SESSIONS, ids=[s[0] for s in REALDATA_SESSIONS])
+def test_export_of_every_realdata_calibration_writes_every_format(realdata, tmp_path, capsys, name, read, opts):
+    from calib_engine.errors import CalibrationError
+    from calib_engine.exporters import FORMATS
+    from calib_engine.pipeline import CalibrateOptions, calibrate_recording
+    from calib_engine.session_io import read_session
+
+    try:
+        rec = read_session(realdata / name, **read)
+        cal = calibrate_recording(rec, CalibrateOptions(**opts))
+    except (CalibrationError, ValueError) as e:
+        pytest.skip(f"{name} does not calibrate: {e}")
+    cal.save(tmp_path / "cal.json")
+    for fmt in FORMATS:
+        extra = []
+        if fmt in ("ardupilot", "px4", "ros-yaml") and cal.input_units == "counts":
+            extra += ["--lsb-per-g", "4069"]  # the Xsens' counts per g (K = 0.00241 m/s^2 per count)
+        args = ["export", str(tmp_path / "cal.json"), "--format", fmt, "--out", str(tmp_path / f"out.{fmt}"), *extra]
+        code = main(args)
+        err = capsys.readouterr().err
+        if code == EXIT_USAGE and fmt in ("ardupilot", "px4"):
+            assert "unsigned ADC" in err, err  # refused with the reason, then forced
+            code = main([*args, "--force"])
+            err = capsys.readouterr().err
+        assert code == EXIT_OK, (fmt, err)
+        assert "Traceback" not in err and (tmp_path / f"out.{fmt}").stat().st_size > 0

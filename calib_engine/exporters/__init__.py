@@ -69,11 +69,12 @@ def get_format(fmt: str) -> Format:
 
 def render(cal: Calibration, fmt: str, **options: object) -> tuple[str, list[str]]:
     """The export as text, and its warnings, without writing anything."""
+    from ..calibration import CalibrationFileError
     from .units import UnitError
 
     try:
         return get_format(fmt).render(cal, **options)
-    except UnitError as e:
+    except (UnitError, CalibrationFileError) as e:
         raise ExportError(f"{fmt}: {e}") from None
 
 

@@ -38,7 +38,7 @@ from .driver_units import (NO_CROSS_AXIS, TURN_WARN_DEG, check_int, driver_calib
                            offset_limits)
 from .identity import device_id
 from .rotations import lookup
-from .text_safety import comment_text
+from .text_safety import comment_text, safe_line
 
 SUFFIX = ".param"
 DESCRIPTION = "ArduPilot INS_ACCOFFS_*/INS_ACCSCAL_*/INS_ACC_ID (.param, m/s^2, 1 g = 9.80665, no cross-axis terms)"
@@ -100,7 +100,7 @@ def render(cal: Calibration, instance: int = 0, gravity: float | None = None, ls
         f"frame: {frame}; ArduPilot applies these after the sensor's own rotation and before AHRS_ORIENTATION",
         *(f"WARNING: {w}" for w in warnings),
     ]
-    lines = [f"# {comment_text(c, max_len=100000)}" for c in comments]
+    lines = [safe_line(f"# {c}") for c in comments]
     if dev is not None:
         lines.append(f"{id_name},{int32(dev)}")
     lines += [f"{off_name}_{a},{o}" for a, o in zip("XYZ", offsets)]

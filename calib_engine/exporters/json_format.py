@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 from ..calibration import Calibration, CalibrationFileError
+from .errors import ExportError
 from .identity import with_provenance
 
 SUFFIX = ".json"
@@ -16,11 +17,16 @@ DESCRIPTION = "AccelCal calibration JSON (full model, covariance, poses, provena
 
 
 def render(cal: Calibration, device: str | None = None, session=None, **_: object) -> tuple[str, list[str]]:
-    out = with_provenance(Calibration.from_dict(cal.to_dict()), device=device, session=session)
+    """The JSON text (every string escaped by ``json.dumps``, non-ASCII as ``\\uXXXX``) and its warnings."""
+    try:
+        out = with_provenance(Calibration.from_dict(cal.to_dict()), device=device, session=session)
+        text = out.to_json()
+    except ValueError as e:  # a model name no gauge knows, a value JSON cannot hold (NaN)
+        raise ExportError(f"the calibration cannot be written as JSON: {e}") from None
     warnings = []
     if not out.source.get("sha256"):
         warnings.append("no raw session hash: the calibration cannot be traced back to its recording")
-    return out.to_json(), warnings
+    return text, warnings
 
 
 def parse(text: str, where: str = "calibration", **_: object) -> Calibration:

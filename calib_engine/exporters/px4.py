@@ -41,7 +41,7 @@ from .driver_units import (DRIVER_G, NO_CROSS_AXIS, TURN_WARN_DEG, check_int, dr
                            frame_turn_warning, int32, offset_limits)
 from .identity import device_id
 from .rotations import lookup
-from .text_safety import comment_text
+from .text_safety import comment_text, safe_line
 
 SUFFIX = ".params"
 DESCRIPTION = "PX4 CAL_ACCn_* (QGroundControl .params, m/s^2, 1 g = 9.80665, no cross-axis terms)"
@@ -118,7 +118,7 @@ def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None
         "",
         "Vehicle-Id Component-Id Name Value Type",
     ]
-    rows = [f"# {comment_text(c, max_len=100000)}".rstrip() for c in comments]
+    rows = [safe_line(f"# {c}").rstrip() for c in comments]
     if dev is not None:
         rows.append(f"{vehicle}\t{COMPONENT_ID}\t{p}ID\t{int32(dev)}\t{INT32}")
     rows += [f"{vehicle}\t{COMPONENT_ID}\t{p}{a}OFF\t{o:.9g}\t{REAL32}" for a, o in zip("XYZ", fit.offset)]

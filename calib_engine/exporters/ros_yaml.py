@@ -26,7 +26,7 @@ import numpy as np
 from ..calibration import Calibration, CalibrationFileError
 from .driver_units import DRIVER_G, driver_calibration
 from .identity import device_id
-from .text_safety import comment_text, yaml_string, yaml_unquote
+from .text_safety import comment_text, safe_line, yaml_string, yaml_unquote
 
 SUFFIX = ".yaml"
 DESCRIPTION = "ROS imu_calib YAML (SM, bias; corrected = SM raw - bias, m/s^2, 1 g = 9.80665 or --gravity)"
@@ -46,7 +46,7 @@ def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | No
         f"# AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}\n"
         "# imu_calib model: corrected = SM * raw - bias (SM row-major 3x3), raw and corrected in m/s^2 "
         "(AccelCalib::applyCalib)\n"
-        f"# {comment_text(drv.convention(), max_len=100000)}\n"
+        f"# {safe_line(drv.convention())}\n"
         "# frame: the Imu message's frame (imu_calib applies SM in it)\n"
         f"SM: {nums(sm.ravel())}\n"
         f"bias: {nums(bias)}\n"

@@ -55,6 +55,14 @@ def comment_text(text: object, max_len: int = MAX_TEXT) -> str:
     return ascii_escape(text, max_len)
 
 
+def safe_line(line: str) -> str:
+    """``line`` unchanged when it is one line of printable ASCII (text we built from escaped
+    parts); anything else is a bug in the exporter, so it raises instead of writing it."""
+    if not all(0x20 <= ord(ch) <= 0x7E for ch in line):
+        raise ValueError(f"internal error: an export line holds a control or non-ASCII character: {ascii(line)[:80]}")
+    return line
+
+
 def yaml_string(text: object, max_len: int = MAX_TEXT) -> str:
     """A YAML double-quoted scalar (YAML 1.1 and 1.2): printable ASCII plus ``\\"``, ``\\\\``,
     ``\\xNN``, ``\\uNNNN`` and ``\\UNNNNNNNN`` escapes, all of which YAML defines, so the value
