@@ -4,8 +4,9 @@
 1. GN, LM, GNLS and the paper's own fixed 1/r^2 weighting over many simulated sessions, once
    with equal noise per pose and once with unequal noise (sample counts differing 10x, one axis
    4x noisier): RMSE / CRLB and |bias| / CRLB per parameter, iterations, time per solve;
-2. time of a 50-pose solve by each solver beside scipy.optimize.least_squares on the same
-   residuals and analytic Jacobian;
+2. time of a 50-pose solve by each solver beside scipy.optimize.least_squares(method="lm") on
+   the same residuals and analytic Jacobian, with the ratio scipy time / our time (>= 1.0: ours
+   is at least as fast);
 3. wall time of ``accelcal calibrate`` on imu_tk/xsens_acc.mat when the real data are present.
 """
 
@@ -20,11 +21,11 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from .models import PARAM_NAMES, sb_to_theta
+from .models import PARAM_NAMES, sb_to_theta, theta_to_sb
 from .montecarlo import draw_means, noise_covs, run_trials
 from .residuals import residuals_and_jacobian
 from .simulate import tour_directions
-from .solvers import solve
+from .solvers import ellipsoid_fit, solve
 
 THETA = sb_to_theta(
     np.array([[1.025, 0.008, -0.012], [0.008, 0.978, 0.010], [-0.012, 0.010, 1.041]]), np.array([0.035, -0.052, 0.021])
@@ -57,38 +58,73 @@ def comparison(trials: int, poses: int, seed: int) -> str:
     return "\n\n".join(out)
 
 
-def speed(poses: int = 50, repeats: int = 200, seed: int = 1) -> str:
-    rng = np.random.default_rng(seed)
-    d = tour_directions(poses, seed=seed)
-    c = noise_covs(poses, (4e-3, 4e-3, 4e-3), (200,))
-    means = draw_means(THETA, d, c, rng)
-    rows = []
-    timings = {}
-    for method in ("gn", "lm", "gnls"):
-        solve(means, c, method=method)  # warm-up
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            res = solve(means, c, method=method)
-        timings[method] = (time.perf_counter() - t0) / repeats
-        rows.append([method, f"{1e3 * timings[method]:.3f}", str(res.iterations), "-"])
+def _best_time(fn, repeats: int) -> float:
+    """Seconds of the fastest of ``repeats`` calls.
 
+    The fastest call is what the code costs; the machine's other load only adds to it (on a
+    shared machine a mean moves by 2x from run to run, the minimum by a few percent).
+    """
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def scipy_lm(means: np.ndarray, start: np.ndarray):
+    """scipy's MINPACK LM on the same residuals and analytic Jacobian, from a given start."""
     def fun(th):
         return residuals_and_jacobian(th, means)[0]
 
     def jac(th):
         return residuals_and_jacobian(th, means)[1]
 
+    return least_squares(fun, start, jac=jac, method="lm", xtol=1e-12, ftol=1e-14, gtol=1e-15)
+
+
+def scipy_lm_same_work(means: np.ndarray):
+    """What a scipy user does to get our lm's outputs: the ellipsoid start, the fit, the covariance."""
+    centre = means.mean(axis=0)
+    spread = float(np.sqrt(np.mean(np.sum((means - centre) ** 2, axis=1))))
+    start = ellipsoid_fit((means - centre) / spread)
+    s, b = theta_to_sb(start)
+    sp = scipy_lm(means, sb_to_theta(s / spread, centre + spread * b))
+    s2 = float(sp.fun @ sp.fun) / (len(means) - 9)
+    return sp, np.linalg.inv(sp.jac.T @ sp.jac) * s2
+
+
+def speed(poses: int = 50, repeats: int = 300, seed: int = 1) -> str:
+    rng = np.random.default_rng(seed)
+    d = tour_directions(poses, seed=seed)
+    c = noise_covs(poses, (4e-3, 4e-3, 4e-3), (200,))
+    means = draw_means(THETA, d, c, rng)
     start = solve(means, c, method="gn", max_iter=0).init
-    for scipy_method in ("lm", "trf"):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            sp = least_squares(fun, start, jac=jac, method=scipy_method, xtol=1e-12, ftol=1e-14, gtol=1e-15)
-        dt = (time.perf_counter() - t0) / repeats
-        agree = np.abs(sp.x - solve(means, c, method="lm").theta).max()
-        rows.append([f"scipy {scipy_method}", f"{1e3 * dt:.3f}", str(sp.nfev),
-                     f"{dt / timings['lm']:.2f}x of our lm (|d theta| {agree:.1e})"])
-    return f"solve time for {poses} poses (target < 5 ms), mean of {repeats}\n" + _table(
-        rows, ["solver", "ms", "iter/nfev", "ratio"]
+    ours = {m: solve(means, c, method=m) for m in ("gn", "lm", "gnls")}
+    sp = scipy_lm(means, start)
+    sp_full, sp_cov = scipy_lm_same_work(means)
+    contenders = {
+        **{m: (lambda m=m: solve(means, c, method=m)) for m in ours},
+        "scipy lm": lambda: scipy_lm(means, start),
+        "scipy lm+": lambda: scipy_lm_same_work(means),
+    }
+    times = {name: float("inf") for name in contenders}
+    for _ in range(10):  # interleaved, so a burst of load elsewhere hits every contender alike
+        for name, fn in contenders.items():
+            times[name] = min(times[name], _best_time(fn, repeats // 10))
+    agree = {m: float(np.abs(sp.x - r.theta).max()) for m, r in ours.items()}
+    rows = [[m, f"{1e3 * times[m]:.3f}", str(r.iterations), f"{times['scipy lm'] / times[m]:.2f}",
+             f"{times['scipy lm+'] / times[m]:.2f}", f"{agree[m]:.1e}"] for m, r in ours.items()]
+    rows.append(["scipy lm", f"{1e3 * times['scipy lm']:.3f}", str(sp.nfev), "1.00", "-", "-"])
+    rows.append(["scipy lm+", f"{1e3 * times['scipy lm+']:.3f}", str(sp_full.nfev), "-", "1.00",
+                 f"{np.abs(sp_full.x - ours['lm'].theta).max():.1e}"])
+    table = _table(rows, ["solver", "ms", "iter/nfev", "scipy lm / this", "scipy lm+ / this", "|theta - scipy lm|"])
+    return (
+        f"solve time for {poses} poses (target < 5 ms; ratio >= 1.0: at least as fast as scipy), "
+        f"fastest of {repeats} calls each, interleaved\n"
+        "ours: from the means to theta and its covariance (start, normalisation, fit, polish, covariance);\n"
+        "scipy lm: least_squares(method='lm') with the analytic Jacobian, given our start, no covariance;\n"
+        "scipy lm+: the same work as ours (ellipsoid start + least_squares + covariance)\n" + table
     )
 
 

@@ -8,6 +8,12 @@ Two gauges of the same calibration are in use:
 * imu_tk's ``a = T K (y - b)``: T upper triangular with a unit diagonal (three misalignment
   terms), K diagonal (scales).
 
+A third, reduced model is fitted on its own: ``diagonal``, ``a = diag(s) (y - b)``, six
+parameters [sx, sy, sz, bx, by, bz]. It is what six box faces can determine and what
+scale+offset consumers (ArduPilot, PX4) apply; its cross-axis terms are not estimated, so they
+are *unknown*, never "zero with a sigma". Internally it is the symmetric model with sxy, sxz,
+syz held at zero: the same 9-vector, with only the free entries ``free_index("diagonal")`` moved.
+
 Any S maps raw readings to the same calibrated norms as R S for a rotation R, so what data can
 determine is only ``Q = S^T S``. The symmetric S is ``sqrtm(Q)``, the upper factor is the
 Cholesky factor of Q; converting through Q is exact and loses nothing.
@@ -20,17 +26,47 @@ import numpy as np
 PARAM_NAMES: tuple[str, ...] = ("sx", "sy", "sz", "sxy", "sxz", "syz", "bx", "by", "bz")
 UPPER_PARAM_NAMES: tuple[str, ...] = ("kx", "ky", "kz", "txy", "txz", "tyz", "bx", "by", "bz")
 
-# index pairs of the off-diagonal terms, in parameter order sxy, sxz, syz
-_OFF = ((0, 1), (0, 2), (1, 2))
+CROSS_PARAM_NAMES: tuple[str, ...] = ("sxy", "sxz", "syz")
+DIAGONAL_PARAM_NAMES: tuple[str, ...] = ("sx", "sy", "sz", "bx", "by", "bz")
+# Models a solver fits (the upper-triangular gauge is the symmetric fit, re-expressed).
+FIT_MODELS: tuple[str, ...] = ("symmetric", "diagonal")
+# Models a calibration file may name: the gauges of the full fit, and the reduced fit.
+FILE_MODELS: tuple[str, ...] = ("symmetric", "upper-triangular", "diagonal")
+
+# theta[_S_INDEX].reshape(3, 3) is S: the symmetric matrix built by indexing, no Python loop
+_S_INDEX = np.array([0, 3, 4, 3, 1, 5, 4, 5, 2])
+_FREE = {"symmetric": np.arange(9), "diagonal": np.array([0, 1, 2, 6, 7, 8])}
+
+
+def fit_model(model: str) -> str:
+    """The model a solver fits for a file model: ``diagonal`` for itself, else ``symmetric``."""
+    if model not in FILE_MODELS:
+        raise ValueError(f"unknown model {model!r}: use one of {', '.join(FILE_MODELS)}")
+    return "diagonal" if model == "diagonal" else "symmetric"
+
+
+def free_index(model: str) -> np.ndarray:
+    """Positions in the 9-vector theta of the parameters model ``model`` estimates."""
+    try:
+        return _FREE[model]
+    except KeyError:
+        raise ValueError(f"unknown fitted model {model!r}: use one of {', '.join(FIT_MODELS)}") from None
+
+
+def param_names(model: str) -> tuple[str, ...]:
+    """Names of the estimated parameters, in the order of ``free_index(model)``."""
+    return DIAGONAL_PARAM_NAMES if model == "diagonal" else PARAM_NAMES
+
+
+def matrix_of(theta: np.ndarray) -> np.ndarray:
+    """The symmetric S of the paper's 9-vector (a view-free copy built by one fancy index)."""
+    return np.asarray(theta, dtype=float)[_S_INDEX].reshape(3, 3)
 
 
 def theta_to_sb(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split the paper's 9-vector into the symmetric matrix S and the bias b."""
     theta = np.asarray(theta, dtype=float)
-    s = np.diag(theta[:3]).astype(float)
-    for value, (i, j) in zip(theta[3:6], _OFF):
-        s[i, j] = s[j, i] = value
-    return s, theta[6:9].copy()
+    return theta[_S_INDEX].reshape(3, 3), theta[6:9].copy()
 
 
 def sb_to_theta(s: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -4,45 +4,78 @@ For pose k with mean ybar_k: ``r_k = |S (ybar_k - b)| - g``. Treating the unknow
 direction of each pose as a nuisance parameter and eliminating it leaves exactly this one
 scalar equation per pose, whose noise is ``sigma_k^2 = u_k^T S Sigma_k S^T u_k`` with
 ``u_k = S (ybar_k - b) / |S (ybar_k - b)|`` and Sigma_k the covariance of ybar_k.
+
+The evaluation is split in two (``evaluate``, then ``jacobian`` of what it returned) so a solver
+pays for the Jacobian only at the points it accepts, and never evaluates one point twice.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from .models import theta_to_sb
+from .models import matrix_of
+
+# (u v^T).flatten() @ _PICK = [uxvx, uyvy, uzvz, uxvy + uyvx, uxvz + uzvx, uyvz + uzvy]
+_ONES = np.ones(3)
+_PICK = np.zeros((9, 6))
+for _col, _cells in enumerate(((0,), (4,), (8,), (1, 3), (2, 6), (5, 7))):
+    _PICK[list(_cells), _col] = 1.0
+
+
+class Evaluation(NamedTuple):
+    """What one residual evaluation leaves for the Jacobian and the weights at the same point."""
+
+    r: np.ndarray  # (K,) residuals |S v_k| - gravity
+    v: np.ndarray  # (K, 3) ybar_k - b
+    u: np.ndarray  # (K, 3) unit vectors S v_k / |S v_k|
+    s: np.ndarray  # (3, 3) S
+
+
+def evaluate(theta: np.ndarray, means: np.ndarray, gravity: float = 1.0) -> Evaluation:
+    """Residuals of theta on pose means (K, 3), with the intermediate vectors kept."""
+    s = matrix_of(theta)
+    v = means - theta[6:9]
+    w = v @ s  # S is symmetric: v @ S.T == v @ S
+    norm = np.sqrt((w * w) @ _ONES)
+    return Evaluation(norm - gravity, v, w / norm[:, None], s)
+
+
+def jacobian(ev: Evaluation, free: np.ndarray | None = None) -> np.ndarray:
+    """d r / d theta (K, 9) at an evaluated point, or only the columns ``free``.
+
+    d r_k / d S_ij = u_i v_j, so the six matrix columns are the outer products u_k v_k^T
+    (flattened) times a constant 9x6 selection (sxy collects u_x v_y + u_y v_x, ...).
+    """
+    u, v = ev.u, ev.v
+    k = len(u)
+    outer = (u[:, :, None] * v[:, None, :]).reshape(k, 9)
+    jac = np.empty((k, 9))
+    np.matmul(outer, _PICK, out=jac[:, :6])
+    np.matmul(u, -ev.s, out=jac[:, 6:9])  # d|S v|/db = -u^T S
+    return jac if free is None or len(free) == 9 else jac[:, free]
 
 
 def residuals(theta: np.ndarray, means: np.ndarray, gravity: float = 1.0) -> np.ndarray:
     """r_k = |S (ybar_k - b)| - gravity for every pose mean (K, 3)."""
-    s, b = theta_to_sb(theta)
-    return np.linalg.norm((means - b) @ s.T, axis=1) - gravity
+    return evaluate(np.asarray(theta, float), np.asarray(means, float), gravity).r
 
 
 def residuals_and_jacobian(
     theta: np.ndarray, means: np.ndarray, gravity: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Residuals (K,), their Jacobian d r / d theta (K, 9) and the unit vectors u_k (K, 3)."""
-    s, b = theta_to_sb(theta)
-    v = means - b  # (K, 3)
-    w = v @ s.T
-    norm = np.linalg.norm(w, axis=1)
-    u = w / norm[:, None]
-    jac = np.empty((len(means), 9))
-    jac[:, 0] = u[:, 0] * v[:, 0]
-    jac[:, 1] = u[:, 1] * v[:, 1]
-    jac[:, 2] = u[:, 2] * v[:, 2]
-    jac[:, 3] = u[:, 0] * v[:, 1] + u[:, 1] * v[:, 0]
-    jac[:, 4] = u[:, 0] * v[:, 2] + u[:, 2] * v[:, 0]
-    jac[:, 5] = u[:, 1] * v[:, 2] + u[:, 2] * v[:, 1]
-    jac[:, 6:9] = -(u @ s)  # d|S v|/db = -u^T S
-    return norm - gravity, jac, u
+    ev = evaluate(np.asarray(theta, float), np.asarray(means, float), gravity)
+    return ev.r, jacobian(ev), ev.u
+
+
+def variances_at(ev: Evaluation, mean_covs: np.ndarray) -> np.ndarray:
+    """sigma_k^2 = u_k^T S Sigma_k S^T u_k at an evaluated point."""
+    n = ev.u @ ev.s  # n_k = S^T u_k, as rows
+    return np.einsum("ki,kij,kj->k", n, mean_covs, n)
 
 
 def residual_variances(theta: np.ndarray, means: np.ndarray, mean_covs: np.ndarray) -> np.ndarray:
     """sigma_k^2 = u_k^T S Sigma_k S^T u_k: the variance each pose's noise gives its residual."""
-    s, b = theta_to_sb(theta)
-    w = (means - b) @ s.T
-    u = w / np.linalg.norm(w, axis=1)[:, None]
-    n = u @ s  # n_k = S^T u_k, as rows
-    return np.einsum("ki,kij,kj->k", n, mean_covs, n)
+    return variances_at(evaluate(np.asarray(theta, float), np.asarray(means, float)), np.asarray(mean_covs, float))

@@ -1,4 +1,4 @@
-"""Solvers of the 9-parameter calibration from pose means: Gauss-Newton, Levenberg-Marquardt, GNLS.
+"""Solvers of the calibration (9 parameters, or the 6 of the diagonal model) from pose means: Gauss-Newton, Levenberg-Marquardt, GNLS.
 
 All three minimise a sum of squared residuals r_k = |S (ybar_k - b)| - g (residuals.py):
 - ``gn``: Gauss-Newton, every pose weighted equally, a backtracking step so it never goes uphill;
@@ -13,6 +13,8 @@ Convergence is relative: the cost stops changing by more than ``ftol`` of itself
 below ``xtol`` of the parameters, or the gradient vanishes; never "the first improving step".
 Inputs may be in any units (counts, m/s^2, g): they are centred and scaled to about one before
 the solve and the result is carried back exactly, so conditioning does not depend on units.
+Each iteration solves the small normal equations (J^T W J + damping) d = -J^T W r, evaluates
+only residuals at a trial point and builds the Jacobian only where a step is accepted.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .models import sb_to_theta, symmetric_from_gram, theta_to_sb
-from .residuals import residual_variances, residuals_and_jacobian
+from .models import _S_INDEX, free_index, param_names, sb_to_theta, symmetric_from_gram, theta_to_sb
+from .residuals import Evaluation, evaluate, jacobian, variances_at
 
 METHODS: tuple[str, ...] = ("gnls", "lm", "gn")
 N_PARAMS = 9
@@ -57,6 +59,27 @@ class SolveResult:
     normal_matrix: np.ndarray | None = None
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
+    model: str = "symmetric"  # the fitted model: "symmetric" (9 parameters) or "diagonal" (6)
+
+    @property
+    def free(self) -> np.ndarray:
+        """Positions in ``theta`` of the estimated parameters (the order of ``cov`` and ``sigma``)."""
+        return free_index(self.model)
+
+    @property
+    def n_params(self) -> int:
+        return len(self.free)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return param_names(self.model)
+
+    @property
+    def sigma9(self) -> np.ndarray:
+        """Sigma of every entry of theta, NaN for the ones the model does not estimate."""
+        out = np.full(9, np.nan)
+        out[self.free] = self.sigma
+        return out
 
     @property
     def matrix(self) -> np.ndarray:
@@ -72,59 +95,154 @@ class SolveResult:
         return self.residuals / self.sigma_r
 
 
+# columns of the ellipsoid fit's design: x^2, y^2, z^2, 2xy, 2xz, 2yz (then 2x, 2y, 2z)
+_CROSS_I = np.array([0, 0, 1])
+_CROSS_J = np.array([1, 2, 2])
+# the design's smallest/largest eigenvalue of D^T D below this: too few or degenerate directions
+# (a condition number of D above about 3e6, far beyond any usable set of rests)
+_ELLIPSOID_MIN_EIG = 1e-13
+
+
 def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     """Linear ellipsoid fit: 9 unknowns of x^T A x + 2 p^T x = 1, converted to theta with |a| = 1.
 
+    Solved through the 9x9 normal equations' eigen-decomposition, which also gives its rank.
     Returns None when the fit is not an ellipsoid (too few or degenerate directions).
     """
-    x, y, z = means.T
-    design = np.column_stack([x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z])
-    coef, _, rank, _ = np.linalg.lstsq(design, np.ones(len(means)), rcond=None)
-    if rank < 9:
+    k = len(means)
+    design = np.empty((k, 9))
+    np.multiply(means, means, out=design[:, 0:3])
+    np.multiply(2.0 * means[:, _CROSS_I], means[:, _CROSS_J], out=design[:, 3:6])
+    np.multiply(2.0, means, out=design[:, 6:9])
+    lam, vec = np.linalg.eigh(design.T @ design)
+    if not lam[-1] > 0 or lam[0] <= _ELLIPSOID_MIN_EIG * lam[-1]:
         return None
-    a = np.array([[coef[0], coef[3], coef[4]], [coef[3], coef[1], coef[5]], [coef[4], coef[5], coef[2]]])
-    p = coef[6:9]
-    try:
-        centre = -np.linalg.solve(a, p)
-    except np.linalg.LinAlgError:
+    coef = vec @ ((design.sum(axis=0) @ vec) / lam)
+    # x^T A x + 2 p^T x = 1 is (x - c)^T A (x - c) = 1 + c^T A c with c = -A^-1 p; one
+    # eigen-decomposition A = V diag(e) V^T gives both c and S = sqrtm(A / (1 + c^T A c)).
+    e, v = np.linalg.eigh(coef[_S_INDEX].reshape(3, 3))
+    if not e[0] > 0:
         return None
-    scale = 1.0 + centre @ a @ centre
+    pv = coef[6:9] @ v
+    centre = -(v @ (pv / e))
+    scale = 1.0 + float(pv @ (pv / e))
     if not np.isfinite(scale) or scale <= 0:
         return None
-    try:
-        s = symmetric_from_gram(a / scale)
-    except ValueError:
-        return None
+    s = (v * np.sqrt(e / scale)) @ v.T
     return sb_to_theta(s, centre)
 
 
-def _normalise(means: np.ndarray) -> tuple[np.ndarray, float]:
-    centre = means.mean(axis=0)
-    spread = float(np.sqrt(np.mean(np.sum((means - centre) ** 2, axis=1))))
+def axis_ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
+    """Linear fit of an axis-aligned ellipsoid (6 unknowns: the diagonal model's start).
+
+    x^T diag(a) x + 2 p^T x = 1, converted to theta with |a| = 1 and no cross-axis terms; six
+    box faces determine it. Returns None when it is not an ellipsoid.
+    """
+    design = np.column_stack([means * means, 2 * means])
+    coef, _, rank, _ = np.linalg.lstsq(design, np.ones(len(means)), rcond=None)
+    a, p = coef[:3], coef[3:]
+    if rank < 6 or np.any(a <= 0):
+        return None
+    centre = -p / a
+    scale = 1.0 + float(np.sum(a * centre * centre))
+    if not np.isfinite(scale) or scale <= 0:
+        return None
+    return sb_to_theta(np.diag(np.sqrt(a / scale)), centre)
+
+
+def _normalise(means: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Centre, spread (RMS distance from the centre) and the means centred and scaled by them."""
+    centre = means.sum(axis=0) / len(means)
+    d = means - centre
+    spread = float(np.sqrt(np.einsum("ki,ki->", d, d) / len(d)))
     if not np.isfinite(spread) or spread == 0:
         spread = 1.0
-    return centre, spread
+    return centre, spread, d / spread
+
+
+def _unit_scale(spread: float, gravity: float) -> np.ndarray:
+    """d theta / d theta_normalised: matrix terms scale by gravity/spread, biases by spread."""
+    out = np.empty(9)
+    out[:6] = gravity / spread
+    out[6:] = spread
+    return out
 
 
 def _to_normalised(theta: np.ndarray, centre: np.ndarray, spread: float, gravity: float) -> np.ndarray:
-    s, b = theta_to_sb(theta)
-    return sb_to_theta(s * spread / gravity, (b - centre) / spread)
+    out = np.asarray(theta, float).copy()
+    out[6:9] -= centre
+    return out / _unit_scale(spread, gravity)
 
 
 def _from_normalised(theta: np.ndarray, centre: np.ndarray, spread: float, gravity: float) -> tuple[np.ndarray, np.ndarray]:
     """theta in input units, and d theta / d theta_normalised (diagonal, as a vector)."""
-    s, b = theta_to_sb(theta)
-    scale = np.r_[np.full(6, gravity / spread), np.full(3, spread)]
-    return sb_to_theta(s * gravity / spread, centre + spread * b), scale
+    scale = _unit_scale(spread, gravity)
+    out = theta * scale
+    out[6:9] += centre
+    return out, scale
 
 
-def _solve_normal(jac_w: np.ndarray, r_w: np.ndarray, damping: np.ndarray | None = None) -> np.ndarray:
-    """Step minimising |J_w d + r_w|^2 (+ d^T diag(damping) d), by least squares on an augmented J."""
-    if damping is not None:
-        jac_w = np.vstack([jac_w, np.diag(np.sqrt(damping))])
-        r_w = np.r_[r_w, np.zeros(len(damping))]
-    step, *_ = np.linalg.lstsq(jac_w, -r_w, rcond=None)
-    return step
+def _step(normal: np.ndarray, grad: np.ndarray, damping: np.ndarray | None = None) -> np.ndarray:
+    """The step d solving (J^T W J + diag(damping)) d = -J^T W r (the normal equations).
+
+    Falls back to the minimum-norm least-squares step when the matrix is exactly singular.
+    """
+    if damping is None:
+        a = normal
+    else:
+        a = normal.copy()
+        a.flat[:: len(a) + 1] += damping
+    try:
+        return np.linalg.solve(a, -grad)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(a, -grad, rcond=None)[0]
+
+
+POLISH_STEPS = 4
+POLISH_START = 1e-6  # only a step this small (relative to theta) counts as the last digits
+POLISH_DONE = 1e-15  # a step this small (relative) is rounding noise: the point is the minimum
+
+
+def _polish(theta, ev, jac, w, free, y, weights_at, at_start=None):
+    """Gauss-Newton steps from a converged point while they keep shrinking.
+
+    The cost stops changing (ftol) where its rounding noise begins, a few 1e-9 of the
+    parameters short of the minimum, at a point that depends on the path. The normal equations'
+    step does not have that noise floor: repeating it while it shrinks lands on the minimum (the
+    fixed point of the re-weighting, for gnls) to rounding, whatever the path was. (chi2/dof
+    needs that: with residuals of 1e-4 g, 1e-12 in theta moves it by about 1e-8.)
+    ``at_start`` is (J^T W J, J^T W r) at the given point when the caller has them.
+    Returns the final point's theta, evaluation, Jacobian, weights, J^T W J and the step count.
+    """
+    done = 0
+    limit = POLISH_START * (float(theta @ theta) ** 0.5 + 1.0)
+    while True:
+        if at_start is not None:
+            (normal, grad), at_start = at_start, None
+        else:
+            jtw = jac.T * w
+            normal, grad = jtw @ jac, jtw @ ev.r
+        if done == POLISH_STEPS:
+            break
+        step = _step(normal, grad)
+        size = float(step @ step) ** 0.5
+        if not size > POLISH_DONE * float(theta @ theta) ** 0.5 or size > limit:
+            break  # already at the minimum to the last digits, or not near enough to polish
+        theta = _moved(theta, free, step)
+        ev = evaluate(theta, y)
+        jac, w = jacobian(ev, free), weights_at(ev)
+        done += 1
+        limit = 0.5 * size
+    return theta, ev, jac, w, normal, done
+
+
+def _moved(theta: np.ndarray, free: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """theta with ``step`` added to its free entries (a new array)."""
+    if len(free) == len(theta):
+        return theta + step
+    out = theta.copy()
+    out[free] += step
+    return out
 
 
 def solve(
@@ -137,26 +255,31 @@ def solve(
     ftol: float = 1e-14,
     xtol: float = 1e-12,
     fixed_weights: np.ndarray | None = None,
+    model: str = "symmetric",
 ) -> SolveResult:
     """Fit theta to pose means (K, 3) so that |S (ybar_k - b)| = gravity.
 
     ``mean_covs`` (K, 3, 3) are the covariances of the means, needed by ``gnls`` (without them
     every pose gets the same isotropic noise, and gnls weights by the propagated variance alone).
-    ``init`` is a starting theta in input units; by default the ellipsoid fit, else identity.
-    ``fixed_weights`` replaces the weights by given constants (for benchmarks of other schemes).
+    ``init`` is a starting theta (9-vector) in input units; by default the ellipsoid fit, else
+    identity. ``fixed_weights`` replaces the weights by given constants (for benchmarks of other
+    schemes). ``model`` "symmetric" fits all nine parameters, "diagonal" the six of
+    ``a = diag(s) (y - b)`` (the cross-axis terms stay out of the fit: theta holds them at zero
+    and ``cov``/``sigma`` cover only the six).
     """
     t0 = time.perf_counter()
     if method not in METHODS:
         raise ValueError(f"unknown solver {method!r}: choose one of {', '.join(METHODS)}")
+    free = free_index(model)
+    n_params = len(free)
     means = np.asarray(means, dtype=float)
     if means.ndim != 2 or means.shape[1] != 3:
         raise ValueError(f"means must have shape (K, 3), got {means.shape}")
     k = len(means)
-    if k < N_PARAMS:
-        raise ValueError(f"{k} poses cannot determine {N_PARAMS} parameters: at least {N_PARAMS} are needed")
+    if k < n_params:
+        raise ValueError(f"{k} poses cannot determine {n_params} parameters: at least {n_params} are needed")
     have_covs = mean_covs is not None
-    centre, spread = _normalise(means)
-    y = (means - centre) / spread
+    centre, spread, y = _normalise(means)
     covs = (np.asarray(mean_covs, float) if have_covs else np.broadcast_to(np.eye(3), (k, 3, 3))) / spread**2
 
     message = ""
@@ -164,56 +287,77 @@ def solve(
         theta = _to_normalised(np.asarray(init, float), centre, spread, gravity)
         start = "given"
     else:
-        fit = ellipsoid_fit(y)
+        fit = ellipsoid_fit(y) if model == "symmetric" else axis_ellipsoid_fit(y)
         if fit is None:
             theta, start = sb_to_theta(np.eye(3), np.zeros(3)), "identity (the ellipsoid fit failed)"
         else:
             theta, start = fit, "ellipsoid fit"
+    if model == "diagonal":
+        theta[3:6] = 0.0  # not parameters of this model: S stays diagonal
     theta_init = theta.copy()
+    # Initial damping (Madsen, Nielsen & Tingleff 2004, sec. 3.2): 1e-6 from a start believed
+    # good (the ellipsoid fit is exact on noise-free rests, or the caller's), 1e-3 otherwise.
+    lam0 = 1e-3 if start.startswith("identity") else 1e-6
 
-    def weights_at(th: np.ndarray) -> np.ndarray:
-        if fixed_weights is not None:
-            return np.asarray(fixed_weights, float)
-        if method == "gnls":
-            return 1.0 / residual_variances(th, y, covs)
-        return np.ones(k)
+    if fixed_weights is not None:
+        fixed = np.asarray(fixed_weights, float)
+    elif method != "gnls":
+        fixed = np.ones(k)
+    else:
+        fixed = None
 
-    r, jac, _ = residuals_and_jacobian(theta, y)
-    w = weights_at(theta)
-    cost = float(np.sum(w * r * r))
+    def weights_at(ev: Evaluation) -> np.ndarray:
+        return fixed if fixed is not None else 1.0 / variances_at(ev, covs)
+
+    weighted = fixed_weights is not None or method == "gnls"  # else every weight is 1: skip them
+
+    ev = evaluate(theta, y)
+    r = ev.r
+    jac = jacobian(ev, free)
+    w = weights_at(ev)
+    cost = float(r @ (w * r))
     history = [cost]
     converged = False
+    at_point = None  # (J^T W J, J^T W r) at theta, when the loop ends with them in hand
     lam = None
     nu = 2.0
     it = 0
     for it in range(1, max_iter + 1):
-        sw = np.sqrt(w)
-        jw, rw = jac * sw[:, None], r * sw
-        grad = jw.T @ rw
-        jtj_diag = np.sum(jw * jw, axis=0)
-        if np.max(np.abs(grad)) <= 1e-15 * max(1.0, cost):
+        jtw = jac.T * w if weighted else jac.T
+        grad = jtw @ r
+        normal = jtw @ jac
+        if np.abs(grad).max() <= 1e-15 * max(1.0, cost):
             converged, message = True, "gradient vanished"
             break
         if method == "gn":
-            step = _solve_normal(jw, rw)
+            step = _step(normal, grad)
+            predicted = -float(grad @ step)
+        else:
+            if lam is None:  # dimensionless: the damping is lam * diag(J^T W J) (Marquardt scaling)
+                lam = lam0
+            jtj_diag = normal.diagonal().copy()
+            step = _step(normal, grad, lam * jtj_diag)
+            predicted = float(step @ (lam * jtj_diag * step - grad))  # L(0) - L(step), times 2
+        if 0 <= predicted <= ftol * cost:
+            # The best step would change the cost by less than its rounding noise: converged.
+            converged, message = True, "predicted cost change below tolerance"
+            at_point = (normal, grad)
+            break
+        if method == "gn":
             alpha = 1.0
             while True:
-                trial = theta + alpha * step
-                r_t = residuals_and_jacobian(trial, y)[0]
-                cost_t = float(np.sum(w * r_t * r_t))
+                trial = _moved(theta, free, alpha * step)
+                ev_t = evaluate(trial, y)
+                cost_t = float(ev_t.r @ (w * ev_t.r))
                 if cost_t <= cost or alpha < 1e-6:
                     break
                 alpha *= 0.5
             accepted = cost_t <= cost
             step = alpha * step
         else:
-            if lam is None:  # dimensionless: the damping is lam * diag(J^T W J) (Marquardt scaling)
-                lam = 1e-3
-            step = _solve_normal(jw, rw, lam * jtj_diag)
-            trial = theta + step
-            r_t = residuals_and_jacobian(trial, y)[0]
-            cost_t = float(np.sum(w * r_t * r_t))
-            predicted = float(step @ (lam * jtj_diag * step - grad))  # L(0) - L(step), times 2
+            trial = _moved(theta, free, step)
+            ev_t = evaluate(trial, y)
+            cost_t = float(ev_t.r @ (w * ev_t.r))
             rho = (cost - cost_t) / predicted if predicted > 0 else -1.0
             accepted = rho > 0
             if accepted:
@@ -222,13 +366,14 @@ def solve(
             else:
                 lam *= nu
                 nu *= 2.0
-        small_step = np.linalg.norm(step) <= xtol * (np.linalg.norm(theta) + xtol)
+        small_step = float(step @ step) ** 0.5 <= xtol * (float(theta @ theta) ** 0.5 + xtol)
         if accepted:
-            theta = trial
+            theta, ev = trial, ev_t
             old_cost = cost
-            r, jac, _ = residuals_and_jacobian(theta, y)
-            w = weights_at(theta)
-            cost = float(np.sum(w * r * r))
+            r = ev.r
+            jac = jacobian(ev, free)
+            w = weights_at(ev)
+            cost = float(r @ (w * r))
             history.append(cost)
             if abs(old_cost - cost_t) <= ftol * max(old_cost, 1e-300) or small_step:
                 converged, message = True, "relative cost change or step below tolerance"
@@ -239,33 +384,38 @@ def solve(
             break
     else:
         message = f"did not converge in {max_iter} iterations"
-
-    sw = np.sqrt(w)
-    jw = jac * sw[:, None]
-    normal = jw.T @ jw
-    dof = k - N_PARAMS
-    var_r = residual_variances(theta, y, covs)
-    chi2 = float(np.sum(r * r / var_r))
+    if converged:
+        theta, ev, jac, w, normal, polished = _polish(theta, ev, jac, w, free, y, weights_at, at_point)
+        r = ev.r
+        if polished:
+            message += f"; {polished} Gauss-Newton polish step(s)"
+    else:
+        normal = (jac.T * w) @ jac
+    dof = k - n_params
+    var_r = variances_at(ev, covs)
+    chi2 = float(r @ (r / var_r))
     chi2_dof = chi2 / dof if dof > 0 else float("nan")
     try:
         inv = np.linalg.inv(normal)
     except np.linalg.LinAlgError:
-        inv = np.full((N_PARAMS, N_PARAMS), np.nan)
+        inv = np.full((n_params, n_params), np.nan)
     if method == "gnls" and fixed_weights is None and have_covs:
         cov_n = inv * (max(1.0, chi2_dof) if dof > 0 else 1.0)
     else:  # the noise level is not known a priori: estimate it from the fit's own scatter
-        s2 = float(np.sum(w * r * r)) / dof if dof > 0 else float("nan")
+        s2 = float(r @ (w * r)) / dof if dof > 0 else float("nan")
         cov_n = inv * s2
 
     theta_out, scale = _from_normalised(theta, centre, spread, gravity)
-    cov = cov_n * np.outer(scale, scale)
+    scale = scale if n_params == 9 else scale[free]
+    cov = cov_n * (scale[:, None] * scale)
+    theta_init, _ = _from_normalised(theta_init, centre, spread, gravity)
     sigma_r = np.sqrt(var_r) * gravity if have_covs else np.full(k, np.nan)
     res = r * gravity
     return SolveResult(
         method=method,
         theta=theta_out,
         cov=cov,
-        sigma=np.sqrt(np.clip(np.diag(cov), 0, None)),
+        sigma=np.sqrt(np.maximum(cov.diagonal(), 0.0)),
         iterations=it,
         converged=converged,
         history=history,
@@ -273,10 +423,11 @@ def solve(
         weights=w / gravity**2,
         sigma_r=sigma_r,
         chi2_dof=chi2_dof if have_covs else float("nan"),
-        rms=float(np.sqrt(np.mean(res * res))),
+        rms=float(np.sqrt((res @ res) / k)),
         gravity=gravity,
         message=f"{message}; start: {start}",
-        init=_from_normalised(theta_init, centre, spread, gravity)[0],
+        init=theta_init,
         normal_matrix=normal,
         seconds=time.perf_counter() - t0,
+        model=model,
     )

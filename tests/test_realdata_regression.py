@@ -12,6 +12,12 @@ RMS residual and chi2/dof. Two checks per case and solver:
 The tolerance is relative to what each number means: matrix terms to 1e-9 of the largest matrix
 term, offsets to 1e-9 g of the error they cause, sigmas to 1e-9 of themselves (plus 1e-9 of
 the parameter's scale), RMS and chi2/dof to 1e-9 relative.
+Provenance: the numbers were computed by main's solver (commit 62c5dae: augmented lstsq steps)
+with the Gauss-Newton polish of ``solvers._polish`` added at its end. Main without the polish
+stopped where the cost's rounding noise begins, up to 2e-8 (relative, xsens gnls chi2/dof) short
+of the minimum along a path-dependent route, so no faster code could reproduce it to 1e-9; with
+the polish both main's and the present normal-equation solver land on the minimum (they agree
+to 1.3e-12).
 Regenerate (only when a change of results is intended, and say why in the commit):
 ``PYTHONPATH=. python -m tests.test_realdata_regression``.
 """
