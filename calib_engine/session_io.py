@@ -482,15 +482,42 @@ class _Body:
             self.text[j] = [v for v, k in zip(vals, keep) if k]
 
 
+def _tokens_per_line_ok(spaced: bytes, nlines: int, ncols: int) -> bool:
+    """Whether every line of ``spaced`` (delimiters and quotes already made spaces) holds exactly
+    ``ncols`` runs of non-blank bytes.
+
+    Why: a total value count that is right can hide a short row and a later long row; the
+    rows between them would be shifted by one field. Counting per line rules that out.
+    """
+    a = np.frombuffer(spaced, np.uint8)
+    tok = a > 32
+    starts = np.flatnonzero(tok[1:] & ~tok[:-1]) + 1
+    if len(tok) and tok[0]:
+        starts = np.concatenate(([0], starts))
+    nl = np.flatnonzero(a == 10)
+    if len(nl) == nlines:
+        ends = nl
+    elif len(nl) == nlines - 1:
+        ends = np.concatenate((nl, [len(a)]))
+    else:
+        return False
+    counts = np.diff(np.searchsorted(starts, ends), prepend=0)
+    return bool(len(counts) == nlines and (counts == ncols).all())
+
+
 def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None,
                 decimal_comma: bool) -> np.ndarray | None:  # fmt: skip
     """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser.
 
-    First numpy's C loadtxt (strict: every line must have ``ncols`` numbers); then, for layouts
-    it refuses (quoted numbers, a trailing delimiter), ``np.fromstring`` on the chunk with every
-    delimiter made a space, guarded by the delimiter count. Any disagreement with the line count
-    (blank or comment lines, bad rows) sends the chunk to the exact per-line parser.
+    Only ASCII chunks (any other byte is either not UTF-8, which the line parser reports, or not
+    part of a number). First numpy's C loadtxt (strict: every line must have ``ncols`` numbers);
+    then, for layouts it refuses (quoted numbers, a trailing delimiter), ``np.fromstring`` on the
+    chunk with every delimiter made a space, guarded by a count of the fields on every line. Any
+    disagreement (blank or comment lines, bad rows) sends the chunk to the exact per-line parser,
+    so both paths always reach the same verdict.
     """
+    if not chunk.isascii():
+        return None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # "input contained no data" too
@@ -500,15 +527,13 @@ def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str 
             return vals
     except (ValueError, UserWarning, DeprecationWarning):
         pass
-    if delim is not None:
-        # Guards against a short row and a long row cancelling out in the value count.
-        nd = chunk.count(delim.encode())
-        if nd != nlines * (ncols - 1) and nd != nlines * ncols:
-            return None
+    spaced = chunk.translate(table)
+    if not _tokens_per_line_ok(spaced, nlines, ncols):
+        return None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # numpy < 2.3 warns instead of raising
-            vals = np.fromstring(chunk.translate(table), sep=" ")
+            vals = np.fromstring(spaced, sep=" ")
     except (ValueError, DeprecationWarning):
         return None
     if vals.size != nlines * ncols:
@@ -518,20 +543,30 @@ def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str 
 
 def _fast_text_chunk(chunk: bytes, lay: _Layout, nlines: int) -> tuple[np.ndarray, dict[int, list[str]]] | None:
     """A chunk of a file with text columns (e.g. imucal's part labels) by two C loadtxt passes,
-    or None for the per-line parser. Only for a real delimiter, whose count per chunk must be
-    exactly one less than the columns per line (loadtxt with usecols ignores extra fields)."""
-    if lay.delimiter is None or lay.decimal_comma:
+    or None for the per-line parser. Only for a real delimiter, which every line must hold exactly
+    ``ncols - 1`` times (loadtxt with usecols ignores extra fields), and UTF-8 text."""
+    if lay.delimiter is None or lay.decimal_comma or b'"' in chunk or b"'" in chunk:
+        return None  # quotes: the line parser strips them from every field, loadtxt does not
+    try:
+        text = chunk.decode("utf-8")
+    except UnicodeDecodeError:
         return None
-    if chunk.count(lay.delimiter.encode()) != nlines * (lay.ncols - 1):
+    d = lay.delimiter.encode()
+    if chunk.count(d) != nlines * (lay.ncols - 1):
+        return None
+    marks = np.flatnonzero(np.frombuffer(chunk, np.uint8) == d[0])
+    nl = np.flatnonzero(np.frombuffer(chunk, np.uint8) == 10)
+    ends = nl if len(nl) == nlines else np.concatenate((nl, [len(chunk)]))
+    if len(ends) != nlines or not (np.diff(np.searchsorted(marks, ends), prepend=0) == lay.ncols - 1).all():
         return None
     num_cols = [j for j in range(lay.ncols) if lay.numeric[j]]
     text_cols = [j for j in range(lay.ncols) if not lay.numeric[j]]
-    opts = dict(delimiter=lay.delimiter, comments=None, ndmin=2, quotechar='"')
+    opts = dict(delimiter=lay.delimiter, comments=None, ndmin=2)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            nums = np.loadtxt(io.BytesIO(chunk), usecols=num_cols, dtype=float, **opts)
-            txt = np.loadtxt(io.BytesIO(chunk), usecols=text_cols, dtype=str, **opts)
+            nums = np.loadtxt(io.StringIO(text), usecols=num_cols, dtype=float, **opts)
+            txt = np.loadtxt(io.StringIO(text), usecols=text_cols, dtype=str, **opts)
     except (ValueError, UserWarning, DeprecationWarning):
         return None
     if nums.shape != (nlines, len(num_cols)) or txt.shape != (nlines, len(text_cols)):
