@@ -35,8 +35,8 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
   error pointing to ``read_pose_means`` / ``accelcal calibrate --means`` rather than asking for
   a sample rate.
 
-Messages name the command-line option first and the keyword argument in brackets
-(``--skip-bad-rows (skip_bad_rows=True)``): the technician reads them from ``accelcal``.
+Messages name the command-line option only (``--skip-bad-rows``; the keyword argument is the
+same name in snake_case): the technician reads them from ``accelcal`` or the window.
 
 The common all-numeric case is parsed in 2 MiB chunks by numpy's C parser (``np.loadtxt``,
 then ``np.fromstring`` for quoted numbers or trailing delimiters), with the exact per-line
@@ -76,6 +76,7 @@ import numpy as np
 from .atomic import write_text_atomic
 from .errors import InputError
 from .recording import STANDARD_GRAVITY, Recording
+from .session_preamble import find_preamble
 
 FORMAT_NAME = "accelcal.session"
 READ_PREFIX = "read."  # metadata keys the reader adds; never written back
@@ -84,6 +85,7 @@ DEFAULT_COLUMNS = ("t", "ax", "ay", "az")
 _CHUNK_BYTES = 1 << 21  # 2 MiB per numpy parse (stays in cache; larger is slower)
 _DECIMAL_COMMA = bytes.maketrans(b",", b".")
 _SNIFF_LINES = 8  # data lines looked at to recognise the delimiter
+_PREAMBLE_LINES = 40  # leading content lines looked at to find a preamble above the header
 _MAX_LISTED = 5  # bad lines quoted in a message
 _MAX_REPEATED_TIME = 0.01  # more zero time steps than this fraction: the time column is too coarse
 
@@ -130,7 +132,7 @@ def normalize_units(text: str) -> str:
     if key in _UNIT_ALIASES:
         return _UNIT_ALIASES[key]
     raise InputError(
-        f"unknown units {text!r}: use g, m/s^2 or counts (raw ADC counts; give --lsb-per-g (lsb_per_g=) when known)"
+        f"unknown units {text!r}: use g, m/s^2 or counts (raw ADC counts; give --lsb-per-g when known)"
     )
 
 
@@ -255,6 +257,8 @@ class _Layout:
     body_start: int  # byte offset of the first data line
     body_line: int  # its 1-based line number
     first_data: list[str]
+    skip_hint: int | None = None  # --skip-rows that would start at the table, when not guessed
+    preamble: str | None = None  # what was skipped as a preamble above the table
 
 
 def _split(line: str, delimiter: str | None) -> list[str]:
@@ -351,9 +355,9 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     if first is None:
         raise InputError(f"{path}: no sample rows (only {line_no} line(s) of metadata, comments or blanks)")
 
-    # The first content line and a few more decide the delimiter and whether there is a header.
+    # The first content lines decide the preamble, the delimiter and whether there is a header.
     sample: list[tuple[int, int, str]] = [first]
-    while len(sample) < _SNIFF_LINES + 1 and (item := next_line()) is not None:
+    while len(sample) < _PREAMBLE_LINES and (item := next_line()) is not None:
         ln, start, raw = item
         try:
             s = raw.decode("utf-8").strip()
@@ -361,6 +365,26 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
             break  # the body parser reports it with its line number
         if s and not s.startswith("#"):
             sample.append((ln, start, s))
+    if delimiter is None:
+        later = [s for _, _, s in sample[len(sample) // 2 :]]
+        pre_delim = _sniff_delimiter(later[:_SNIFF_LINES])
+    else:
+        pre_delim = None if delimiter in (" ", "whitespace", "space") else delimiter
+    pre = find_preamble([s for _, _, s in sample], lambda s: _split(s, pre_delim), _is_number)
+    skip_hint = sample[pre.table_start][0] - 1 if pre.table_start > pre.lines else None
+    preamble_note = None
+    if not skip_rows and pre.lines:
+        skipped = sample[: pre.lines]
+        if pre.rate is not None and "rate_hz" not in meta:
+            meta["rate_hz"] = repr(pre.rate)
+            meta_lines["rate_hz"] = skipped[pre.rate_index][0]
+        preamble_note = (f"line{'s' if len(skipped) > 1 else ''} {skipped[0][0]}"
+                         + (f"-{skipped[-1][0]}" if len(skipped) > 1 else "") + " skipped as a preamble: "
+                         + "; ".join(_quote(s, 30) for _, _, s in skipped[:3]) + ("; ..." if len(skipped) > 3 else ""))
+        if pre.rate is not None:
+            preamble_note += f" (rate {pre.rate:g} Hz from line {skipped[pre.rate_index][0]})"
+        sample = sample[pre.lines :]
+    sample = sample[: _SNIFF_LINES + 1]
 
     if delimiter is None:
         # Sniff on rows after a textual first row (the header) when there are any.
@@ -371,7 +395,7 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     else:
         delim = None if delimiter in (" ", "whitespace", "space") else delimiter
         if delim is not None and delim not in ("\t", ",", ";") and len(delim) != 1:
-            raise InputError(f"--delimiter (delimiter=) must be one character (or 'whitespace'), got {delimiter!r}")
+            raise InputError(f"--delimiter must be one character (or 'whitespace'), got {delimiter!r}")
 
     first_fields = _split(sample[0][2], delim)
     text_at = [j for j, f in enumerate(first_fields) if not _is_number(f, delim == ";")]
@@ -403,10 +427,11 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
         cand = _split(last_comment[1], delim)
         if len(cand) == ncols and not all(_is_number(f) for f in cand):
             names, header_line = cand, last_comment[0]
+    hint = _skip_hint_text(skip_hint)
     if names is not None and len(names) != ncols:
         raise InputError(
             f"{path}: line {header_line}: the header names {len(names)} columns but line {data[0]} has "
-            f"{ncols} {_delimiter_name(delim)}-separated fields"
+            f"{ncols} {_delimiter_name(delim)}-separated fields{hint}"
         )
     if len(data_fields) != ncols:
         data_fields = (data_fields + [""] * ncols)[:ncols]  # the only data line is cut short
@@ -415,11 +440,19 @@ def _scan_layout(buf: bytes, path: Path, delimiter: str | None, skip_rows: int) 
     if ncols < 3:
         raise InputError(
             f"{path}: line {data[0]}: {ncols} {_delimiter_name(delim)}-separated field(s); a session needs at "
-            "least 3 (ax, ay, az)" + ("" if delimiter else "; pass --delimiter (delimiter=) if the file uses another one")
+            "least 3 (ax, ay, az)" + (hint or ("" if delimiter else "; pass --delimiter if the file uses another one"))
         )
     numeric = [_is_number(f, decimal_comma) or f == "" for f in data_fields]
     return _Layout(meta, meta_lines, names, header_line, ncols, delim, decimal_comma, numeric,
-                   rows[0][1], rows[0][0], data_fields)  # fmt: skip
+                   rows[0][1], rows[0][0], data_fields, skip_hint, preamble_note)  # fmt: skip
+
+
+def _skip_hint_text(skip_hint: int | None) -> str:
+    """The way out when lines above the table were not recognised as a preamble."""
+    if not skip_hint:
+        return ""
+    lines = "line 1 is" if skip_hint == 1 else f"lines 1-{skip_hint} are"
+    return f"; if {lines} a preamble above the table, pass --skip-rows {skip_hint}"
 
 
 def _unique_names(names: list[str]) -> list[str]:
@@ -735,8 +768,9 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
     if problems and not skip_bad_rows:
         p = problems[0]
         more = f" (and {len(problems) - 1} more bad row(s))" if len(problems) > 1 else ""
-        raise InputError(f"{path}: line {p.line}: {p.message}{more}; fix the file or pass --skip-bad-rows "
-                         "(skip_bad_rows=True) to skip bad rows")  # fmt: skip
+        hint = _skip_hint_text(lay.skip_hint) if lay.skip_hint and p.line <= lay.skip_hint else ""
+        raise InputError(f"{path}: line {p.line}: {p.message}{more}{hint}; fix the file or pass --skip-bad-rows "
+                         "to skip bad rows")  # fmt: skip
     skipped.extend(problems)
     for p in body.truncated:
         warnings.warn(f"{path}: line {p.line}: {p.message}", SessionWarning, stacklevel=3)
@@ -801,7 +835,7 @@ def _parse_columns_option(columns) -> list[ColumnRef]:
         columns = [c for c in re.split(r"[,\s]+", columns) if c]
     refs = list(columns)
     if len(refs) not in (3, 4):
-        raise InputError(f"--columns (columns=) takes 3 entries (ax,ay,az) or 4 (t,ax,ay,az), got {len(refs)}: {refs!r}")
+        raise InputError(f"--columns takes 3 entries (ax,ay,az) or 4 (t,ax,ay,az), got {len(refs)}: {refs!r}")
     return refs
 
 
@@ -815,8 +849,8 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
     refs = _parse_columns_option(columns) if columns is not None else None
     if refs is not None and len(refs) == 4:
         if time_column is not None and time_column is not False:
-            raise InputError("give the time column as the first of 4 --columns entries or as --time-column (columns=, "
-                             "time_column=), not both")
+            raise InputError("give the time column as the first of 4 --columns entries or as --time-column, "
+                             "not both")
         time_column, refs = refs[0], refs[1:]
 
     # accelerometer columns
@@ -830,7 +864,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
         elif groups:
             tied = [g[2] for g in groups if g[0] == groups[0][0]]
             raise InputError(f"{path}: line {lay.header_line}: several column groups look like the accelerometer "
-                             f"({'; '.join(tied)}); choose one with --columns (columns=)")  # fmt: skip
+                             f"({'; '.join(tied)}); choose one with --columns")  # fmt: skip
         else:
             rest = [i for i, n in enumerate(names) if lay.numeric[i] and _time_scale_of(n) is None
                     and _name_key(n)[0] not in _INDEX_KEYS and _name_key(n)[0] not in _TEMP_KEYS]  # fmt: skip
@@ -840,8 +874,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
             else:
                 raise InputError(f"{path}: line {lay.header_line}: cannot tell which columns hold the accelerometer "
                                  f"(no names like ax/acc_x/x; {len(rest)} numeric candidates); the columns are "
-                                 f"{_list_columns(lay)}; choose them with --columns x,y,z by name or index "
-                                 "(columns=)")  # fmt: skip
+                                 f"{_list_columns(lay)}; choose them with --columns x,y,z by name or index")  # fmt: skip
     else:
         if lay.ncols == 3:
             acc = (0, 1, 2)
@@ -853,7 +886,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
             if lay.ncols > 4:
                 msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; "
                        f"columns 4-{lay.ncols - 1}"
-                       " are kept as col4... ; pass --columns (columns=) to choose others")  # fmt: skip
+                       " are kept as col4... ; pass --columns to choose others")  # fmt: skip
                 ch.notes.append(msg.split(": ", 1)[1])
                 warnings.warn(msg, SessionWarning, stacklevel=4)
     for i in acc:
@@ -867,7 +900,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
     # time column
     if time_column is False:
         ch.time_kind = "none"
-        ch.notes.append("time column ignored (time_column=False)")
+        ch.notes.append("time column ignored (--time-column none)")
     elif time_column is not None:
         ch.time = _resolve_column(time_column, lay, path, "time")
         ch.time_kind = "time"
@@ -898,7 +931,7 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                              f"{lay.first_data[ch.time]!r}, not a number")  # fmt: skip
     if time_scale is not None:
         if ch.time_kind != "time":
-            raise InputError("--time-scale (time_scale=) needs a time column; the file has none (or it was ignored)")
+            raise InputError("--time-scale needs a time column; the file has none (or it was ignored)")
         ch.time_scale = float(time_scale)
 
     # temperature
@@ -1058,7 +1091,7 @@ def read_session(
         if not skip_bad_rows:
             raise InputError(f"{p}: line {int(body.lines[r])}: {msg}"
                              + (f" (and {len(bad) - 1} more such row(s))" if len(bad) > 1 else "")
-                             + "; pass --skip-bad-rows (skip_bad_rows=True) to skip them")  # fmt: skip
+                             + "; pass --skip-bad-rows to skip them")  # fmt: skip
         warnings.warn(f"{p}: skipped {len(bad)} row(s) with non-finite values (first: line "
                       f"{int(body.lines[r])}: {msg})", SessionWarning, stacklevel=2)  # fmt: skip
         table.skipped.extend(_Problem(int(body.lines[i]), "non-finite value") for i in bad)
@@ -1071,11 +1104,13 @@ def read_session(
     meta = dict(lay.meta)
     notes = {"read.delimiter": _delimiter_name(lay.delimiter),
              "read.header": f"line {lay.header_line}" if lay.header_line else "none"}  # fmt: skip
+    if lay.preamble:
+        notes["read.preamble"] = lay.preamble
 
     # rate and time
     rate = float(rate_hz) if rate_hz is not None else _meta_float(lay, "rate_hz", p)
     if rate is not None and not (rate > 0 and math.isfinite(rate)):
-        raise InputError(f"--rate (rate_hz=) must be a positive number of Hz, got {rate!r}")
+        raise InputError(f"--rate must be a positive number of Hz, got {rate!r}")
     if ch.time_kind == "time":
         t = vals[:, ch.time] * ch.time_scale if ch.time_scale != 1.0 else vals[:, ch.time].copy()
         notes["read.time_source"] = f"{_col_label(lay, ch.time)}" + (
@@ -1083,13 +1118,13 @@ def read_session(
     else:
         where = (f"{_col_label(lay, ch.time)} is a sample index" if ch.time_kind == "index"
                  else "the file has no time column" if time_column is not False
-                 else "--time-column none (time_column=False)")  # fmt: skip
+                 else "--time-column none")  # fmt: skip
         if rate is None:
             if ch.time_kind == "none" and _looks_like_pose_means(lay, ch, vals[:, list(ch.acc)]):
                 raise InputError(f"{p}: this looks like a table of pose means ({n} rows), not samples: use "
                                  f"`accelcal calibrate --means {p}` (read_pose_means); if it really holds "
-                                 "samples, give the sample rate with --rate HZ (rate_hz=)")  # fmt: skip
-            raise InputError(f"{p}: {where}: give the sample rate with --rate HZ (rate_hz=) "
+                                 "samples, give the sample rate with --rate HZ")  # fmt: skip
+            raise InputError(f"{p}: {where}: give the sample rate with --rate HZ "
                              "or a '# rate_hz:' metadata line")  # fmt: skip
         base = vals[:, ch.time] if ch.time_kind == "index" else np.arange(n, dtype=float)
         t = base / rate
@@ -1105,7 +1140,7 @@ def read_session(
                 f"{p}: line {int(body.lines[r])}: time goes backwards ({_col_label(lay, ch.time)} "
                 f"{float(vals[r, ch.time])!r} after {float(vals[r - 1, ch.time])!r}; {len(back)} such step(s)); to "
                 f"number the rows at a fixed rate instead, pass --time-column none --rate {est} "
-                f"(time_column=False, rate_hz={est}; {est} Hz is the median rate before this line)"
+                f"({est} Hz is the median rate before this line)"
             )
         same = np.flatnonzero(dt == 0)
         if len(same) > _MAX_REPEATED_TIME * (n - 1):
@@ -1122,7 +1157,7 @@ def read_session(
                 f"{p}: line {int(body.lines[r])}: time does not increase ({_col_label(lay, ch.time)} "
                 f"{float(vals[r, ch.time])!r} again; {len(same)} of {n - 1} steps are zero: the time column is "
                 f"coarser than the sample interval, e.g. whole seconds); to number the rows at a fixed rate "
-                f"instead, pass --time-column none --rate {est} (time_column=False, rate_hz={est}; {why})"
+                f"instead, pass --time-column none --rate {est} ({why})"
             )
         if len(same):
             listed = ", ".join(str(int(body.lines[i + 1])) for i in same[:_MAX_LISTED])
@@ -1133,7 +1168,7 @@ def read_session(
             med = float(np.median(dt))
             if med > 10.0:
                 raise InputError(f"{p}: time column {_col_label(lay, ch.time)} steps by {med:g} per sample: if it is "
-                                 "not in seconds, give --time-scale (time_scale=): 0.001 for ms, 1e-6 for us, "
+                                 "not in seconds, give --time-scale: 0.001 for ms, 1e-6 for us, "
                                  "1e-9 for ns")  # fmt: skip
 
     acc = vals[:, list(ch.acc)]
@@ -1160,7 +1195,7 @@ def read_session(
     median = _median_norm(acc)
     if units is not None and str(units).strip().lower() == "auto":
         u = _guess_units(median)
-        source = f"guessed from the median |a| = {median:.4g} (units='auto')"
+        source = f"guessed from the median |a| = {median:.4g} (--units auto)"
     elif units is not None:
         u = normalize_units(units)
         source = "option"
@@ -1182,8 +1217,8 @@ def read_session(
         if not lo <= median <= hi:
             looks = _guess_units(median)
             raise InputError(f"{p}: no units given and the median |a| is {median:.4g}, which is not g (the default); "
-                             f"it looks like {looks}: pass --units {looks} (units={looks!r})"
-                             + (", with --lsb-per-g (lsb_per_g=) if known" if looks == "counts" else ""))  # fmt: skip
+                             f"it looks like {looks}: pass --units {looks}"
+                             + (", with --lsb-per-g if known" if looks == "counts" else ""))  # fmt: skip
     elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
         warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning,
                       stacklevel=2)  # fmt: skip
@@ -1193,7 +1228,7 @@ def read_session(
     grav = float(gravity) if gravity is not None else _meta_float(lay, "gravity", p)
     grav = STANDARD_GRAVITY if grav is None else grav
     if not (grav > 0 and math.isfinite(grav)):
-        raise InputError(f"--gravity (gravity=) must be a positive number of m/s^2, got {grav!r}")
+        raise InputError(f"--gravity must be a positive number of m/s^2, got {grav!r}")
 
     # the other columns
     extras: dict[str, np.ndarray] = {}
@@ -1236,18 +1271,18 @@ def read_pose_means(
     if columns is not None:
         refs = _parse_columns_option(columns)
         if len(refs) != 3:
-            raise InputError("--columns (columns=) for pose means takes 3 entries (x,y,z)")
+            raise InputError("--columns for pose means takes 3 entries (x,y,z)")
         idx = tuple(_resolve_column(r, lay, p, "pose mean") for r in refs)
     elif lay.names is not None:
         groups = _acc_triplets(lay.names, prefer_means=True)
         if not groups or (len(groups) > 1 and groups[0][0] == groups[1][0]):
             raise InputError(f"{p}: line {lay.header_line}: cannot tell which columns hold the pose means; the "
-                             f"columns are {_list_columns(lay)}; choose them with --columns x,y,z (columns=)")  # fmt: skip
+                             f"columns are {_list_columns(lay)}; choose them with --columns x,y,z")  # fmt: skip
         idx = groups[0][1]
     elif lay.ncols == 3:
         idx = (0, 1, 2)
     else:
-        raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with --columns x,y,z (columns=)")
+        raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with --columns x,y,z")
     means = table.body.values[:, list(idx)]
     bad = np.flatnonzero(~np.isfinite(means).all(axis=1))
     if len(bad):
@@ -1358,7 +1393,7 @@ class SessionWriter:
         try:
             self._fd: int | None = os.open(self.path, flags, 0o644)
         except FileExistsError:
-            raise FileExistsError(f"{self.path} exists; a session is never overwritten: choose another file or pass --overwrite (overwrite=True)") from None
+            raise FileExistsError(f"{self.path} exists; a session is never overwritten: choose another file or pass --overwrite") from None
         self.rows = 0
         self._pending: list[str] = []
         self._lock = threading.Lock()  # guards _pending, rows, _error

@@ -190,7 +190,7 @@ def test_headerless_four_columns_are_t_x_y_z(tmp_path):
 
 def test_headerless_three_columns_are_x_y_z_and_need_a_rate(tmp_path):
     p = put(tmp_path, "0.1 0.2 0.9\n0.1 0.2 0.95\n0.1 0.2 0.97\n")
-    with pytest.raises(InputError, match=r"no time column: give the sample rate with --rate HZ \(rate_hz=\)"):
+    with pytest.raises(InputError, match=r"no time column: give the sample rate with --rate HZ"):
         read_session(p)
     rec = read_session(p, rate_hz=50)
     np.testing.assert_allclose(rec.t, [0.0, 0.02, 0.04])
@@ -283,7 +283,7 @@ def test_a_sample_index_column_gives_t_from_the_rate(tmp_path):
     p = put(tmp_path, "sample,ax,ay,az\n10,0,0,1\n11,0,0,1\n13,0,0,1\n")
     rec = read_session(p, rate_hz=10)
     np.testing.assert_allclose(rec.t, [1.0, 1.1, 1.3])
-    with pytest.raises(InputError, match=r"'sample' is a sample index: give the sample rate with --rate HZ \(rate_hz=\)"):
+    with pytest.raises(InputError, match=r"'sample' is a sample index: give the sample rate with --rate HZ"):
         read_session(p)
 
 
@@ -301,7 +301,7 @@ def test_equally_good_column_groups_are_an_error_naming_them(tmp_path):
 
 def test_unrecognised_names_are_an_error_listing_the_columns(tmp_path):
     text = "t,foo,bar,baz,qux\n0,0,0,1,3\n"
-    with pytest.raises(InputError, match=r"cannot tell which columns.*1 'foo', 2 'bar'.*columns="):
+    with pytest.raises(InputError, match=r"cannot tell which columns.*1 'foo', 2 'bar'.*--columns"):
         read_session(put(tmp_path, text))
 
 
@@ -332,14 +332,14 @@ def test_time_unit_in_brackets_is_used(tmp_path):
 
 def test_an_implausible_time_step_asks_for_time_scale(tmp_path):
     p = put(tmp_path, "timestamp,ax,ay,az\n1000000000,0,0,1\n1005000000,0,0,1\n")
-    with pytest.raises(InputError, match=r"give --time-scale \(time_scale=\): 0.001 for ms"):
+    with pytest.raises(InputError, match=r"give --time-scale: 0.001 for ms"):
         read_session(p)
     np.testing.assert_allclose(read_session(p, time_scale=1e-9).t, [1.0, 1.005])
 
 
 def test_time_going_backwards_names_the_line_and_the_way_out(tmp_path):
     p = put(tmp_path, "t,ax,ay,az\n0,0,0,1\n0.01,0,0,1\n0.02,0,0,1\n0.005,0,0,1\n")
-    with pytest.raises(InputError, match=r"line 5: time goes backwards.*--time-column none --rate 100 \(time_column=False, rate_hz=100"):
+    with pytest.raises(InputError, match=r"line 5: time goes backwards.*--time-column none --rate 100 \(100 Hz is the median"):
         read_session(p)
     np.testing.assert_allclose(read_session(p, time_column=False, rate_hz=100).t, [0, 0.01, 0.02, 0.03])
 
@@ -348,7 +348,7 @@ def test_a_time_column_in_whole_seconds_is_an_error_naming_the_line_and_the_rate
     rows = "".join(f"{i // 100},0,0,1\n" for i in range(350))  # 100 Hz samples stamped in whole seconds
     p = put(tmp_path, "t,ax,ay,az\n" + rows)
     with pytest.raises(InputError, match=r"line 3: time does not increase \('t' 0.0 again; 346 of 349 steps are zero"
-                                         r".*--time-column none --rate 100 \(time_column=False, rate_hz=100"):
+                                         r".*--time-column none --rate 100 \(100 Hz: 200 rows in 2 s"):
         read_session(p)
     assert read_session(p, time_column="none", rate_hz=100).rate_hz == pytest.approx(100)
 
@@ -395,12 +395,12 @@ def test_units_in_header_brackets_are_used(tmp_path):
 
 
 def test_default_g_refuses_data_that_look_like_m_per_s2(tmp_path):
-    with pytest.raises(InputError, match=r"median \|a\| is 9.8.*looks like m/s\^2: pass --units m/s\^2 \(units='m/s\^2'\)"):
+    with pytest.raises(InputError, match=r"median \|a\| is 9.8.*looks like m/s\^2: pass --units m/s\^2"):
         read_session(put(tmp_path, "t,ax,ay,az\n0,0,0,9.8\n1,0,0,9.81\n"))
 
 
 def test_default_g_refuses_data_that_look_like_counts(tmp_path):
-    with pytest.raises(InputError, match=r"looks like counts: pass --units counts \(units='counts'\).*--lsb-per-g"):
+    with pytest.raises(InputError, match=r"looks like counts: pass --units counts.*--lsb-per-g"):
         read_session(put(tmp_path, "t,ax,ay,az\n0,33000,33100,36400\n"))
 
 
@@ -443,7 +443,7 @@ def test_a_short_row_in_the_middle_names_its_line(tmp_path):
 
 def test_a_non_number_in_the_middle_names_line_and_column(tmp_path):
     text = "t,ax,ay,az\n0,0,0,1\n0.01,0,oops,1\n0.02,0,0,1\n"
-    with pytest.raises(InputError, match=r"line 3: field 3 \('ay'\): 'oops' is not a number.*--skip-bad-rows \(skip_bad_rows=True\)"):
+    with pytest.raises(InputError, match=r"line 3: field 3 \('ay'\): 'oops' is not a number.*--skip-bad-rows to skip"):
         read_session(put(tmp_path, text))
 
 
@@ -469,7 +469,7 @@ def test_non_utf8_bytes_name_their_line(tmp_path):
 def test_nan_in_a_used_column_names_its_line(tmp_path):
     p = put(tmp_path, "t,ax,ay,az\n0,0,0,1\n1,nan,0,1\n2,0,0,1\n")
     with pytest.raises(InputError, match=r"line 3: 'ax' is nan \(not a finite number\).*pass --skip-bad-rows "
-                                         r"\(skip_bad_rows=True\)"):
+                                         r"to skip them"):
         read_session(p)
     with pytest.warns(SessionWarning, match="non-finite"):
         assert len(read_session(p, skip_bad_rows=True)) == 2
@@ -818,7 +818,7 @@ def test_tyrex_units_come_from_the_logger_side_files(realdata):
 
 @pytest.mark.realdata
 def test_nexus5_d4_clock_step_back_is_named_with_the_way_out(realdata):
-    with pytest.raises(InputError, match=r"line 17998: time goes backwards.*time_column=False, rate_hz=198.59"):
+    with pytest.raises(InputError, match=r"line 17998: time goes backwards.*--time-column none --rate 198.59"):
         read_session(realdata / "tyrex_smartphones/calib_acc_Nexus5_d4/accelerometer.txt")
 
 
@@ -833,7 +833,7 @@ def test_changhyeonkim_commented_header_names_acc_gyro_mag_quaternion(realdata):
 @pytest.mark.realdata
 def test_imucal_ferraris_session_needs_its_rate(realdata):
     p = realdata / "imucal/example_ferraris_session.csv"
-    with pytest.raises(InputError, match=r"'n_samples' is a sample index: give the sample rate with --rate HZ \(rate_hz=\)"):
+    with pytest.raises(InputError, match=r"'n_samples' is a sample index: give the sample rate with --rate HZ"):
         read_session(p, units="m/s^2")
     rec = read_session(p, units="m/s^2", rate_hz=102.4)
     np.testing.assert_allclose(rec.t[:3], [0.0, 1 / 102.4, 2 / 102.4])
