@@ -148,7 +148,10 @@ def read_recording(path: str, args: argparse.Namespace) -> Recording:
     """The recording at ``path`` read with the command's input options."""
     from calib_engine.session_io import read_session
 
-    return read_session(path, **read_options(args))
+    rec = read_session(path, **read_options(args))
+    if rec.metadata.get("read.column_evidence"):  # columns chosen by what the numbers do: say which and why
+        print(f"reading {path}: {rec.metadata['read.column_evidence']}")
+    return rec
 
 
 def is_live(source: str) -> bool:

@@ -74,6 +74,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .atomic import write_text_atomic
+from .column_choice import choose_accelerometer, time_columns
 from .errors import InputError
 from .recording import STANDARD_GRAVITY, Recording
 from .session_preamble import find_preamble
@@ -828,6 +829,7 @@ class _Choice:
     acc: tuple[int, int, int] = (0, 1, 2)
     temp: int | None = None
     notes: list[str] = field(default_factory=list)
+    evidence: str | None = None  # why the acceleration columns were taken, when chosen by their numbers
 
 
 def _parse_columns_option(columns) -> list[ColumnRef]:
@@ -839,7 +841,8 @@ def _parse_columns_option(columns) -> list[ColumnRef]:
     return refs
 
 
-def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: float | None) -> _Choice:
+def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: float | None,
+                    values: np.ndarray, units: str | None = None, lsb_per_g: float | None = None) -> _Choice:  # fmt: skip
     ch = _Choice()
     names = lay.names
     if time_column is True:
@@ -875,20 +878,15 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                 raise InputError(f"{path}: line {lay.header_line}: cannot tell which columns hold the accelerometer "
                                  f"(no names like ax/acc_x/x; {len(rest)} numeric candidates); the columns are "
                                  f"{_list_columns(lay)}; choose them with --columns x,y,z by name or index")  # fmt: skip
+    elif lay.ncols == 3:
+        acc = (0, 1, 2)
     else:
-        if lay.ncols == 3:
-            acc = (0, 1, 2)
-        else:
-            acc = (1, 2, 3)
-            if time_column is None:
-                time_column = 0
-                ch.notes.append("no header: column 0 taken as t")
-            if lay.ncols > 4:
-                msg = (f"{path}: no header: took column 0 as t and columns 1-3 as ax, ay, az; "
-                       f"columns 4-{lay.ncols - 1}"
-                       " are kept as col4... ; pass --columns to choose others")  # fmt: skip
-                ch.notes.append(msg.split(": ", 1)[1])
-                warnings.warn(msg, SessionWarning, stacklevel=4)
+        acc, time_column = _headerless_columns(lay, path, values, time_column, units, lsb_per_g, ch)
+    if refs is not None and names is None and time_column is None and lay.ncols > 3:
+        clocks = [j for j in _time_columns_of(lay, values) if j not in acc]
+        if clocks:
+            time_column = clocks[0]
+            ch.notes.append(f"column {clocks[0]} taken as t (it never goes backwards)")
     for i in acc:
         if not lay.numeric[i]:
             raise InputError(f"{path}: line {lay.body_line}: {_col_label(lay, i)} chosen for acceleration holds "
@@ -941,6 +939,38 @@ def _choose_columns(lay: _Layout, path: Path, columns, time_column, time_scale: 
                 ch.temp = i
                 break
     return ch
+
+
+def _time_columns_of(lay: _Layout, values: np.ndarray) -> list[int]:
+    """Numeric columns that could be the clock, strict ones first (see column_choice.time_columns)."""
+    numeric = [j for j in range(lay.ncols) if lay.numeric[j]]
+    return [numeric[k] for k in time_columns(values[:, numeric])]
+
+
+def _headerless_columns(lay: _Layout, path: Path, values: np.ndarray, time_column, units: str | None,
+                        lsb_per_g: float | None, ch: _Choice) -> tuple[tuple[int, int, int], ColumnRef | None]:  # fmt: skip
+    """The accelerometer triplet (and the clock, unless ``time_column`` is given) of a headerless
+    file with more than 3 columns, chosen by what the numbers do (calib_engine.column_choice)."""
+    clocks = _time_columns_of(lay, values) if time_column is None else []
+    if time_column is None and clocks:
+        time_column = clocks[0]
+        ch.notes.append(f"column {clocks[0]} taken as t (it never goes backwards)")
+    skip = set()
+    if time_column is not None and time_column is not False:
+        skip.add(_resolve_column(time_column, lay, path, "time"))
+    rest = [j for j in range(lay.ncols) if lay.numeric[j] and j not in skip]
+    if len(rest) == 3:
+        return (rest[0], rest[1], rest[2]), time_column
+    if len(rest) < 3:
+        raise InputError(f"{path}: no header and only {len(rest)} numeric column(s) besides the time: choose the "
+                         f"acceleration columns with --columns x,y,z (0-based indices); {_list_columns(lay)}")  # fmt: skip
+    found, why = choose_accelerometer(values, rest, units, lsb_per_g)
+    if found is None:
+        raise InputError(f"{path}: no header, and {why}: choose the acceleration columns with --columns x,y,z "
+                         f"(0-based indices); {_list_columns(lay)}")  # fmt: skip
+    ch.notes.append(why)
+    ch.evidence = why
+    return found, time_column
 
 
 def _col_label(lay: _Layout, i: int) -> str:
@@ -1077,7 +1107,13 @@ def read_session(
     """
     table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows)
     lay, body, p = table.layout, table.body, table.path
-    ch = _choose_columns(lay, p, columns, time_column, time_scale)
+    stated = units if units is not None and str(units).strip().lower() != "auto" else lay.meta.get("units")
+    try:
+        stated = normalize_units(stated) if stated else None
+    except InputError:
+        stated = None
+    lsb_hint = float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p)
+    ch = _choose_columns(lay, p, columns, time_column, time_scale, body.values, stated, lsb_hint)
 
     # drop (or refuse) rows whose used values are not finite
     used = [*ch.acc] + ([ch.time] if ch.time is not None else [])  # temp may be NaN: "not measured"
@@ -1245,6 +1281,8 @@ def read_session(
     if ch.temp is not None:
         desc += f", temp={_col_label(lay, ch.temp)}"
     notes["read.columns"] = desc + ("; " + "; ".join(ch.notes) if ch.notes else "")
+    if ch.evidence:
+        notes["read.column_evidence"] = ch.evidence
     if table.skipped:
         lines = sorted({q.line for q in table.skipped})
         notes["read.skipped_lines"] = ", ".join(map(str, lines[:20])) + (", ..." if len(lines) > 20 else "")

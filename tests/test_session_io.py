@@ -201,10 +201,14 @@ def test_rate_can_come_from_metadata(tmp_path):
     np.testing.assert_allclose(rec.t, [0.0, 0.005])
 
 
-def test_headerless_wide_file_takes_t_and_next_three_and_says_so(tmp_path):
-    with pytest.warns(SessionWarning, match="columns 1-3 as ax, ay, az"):
-        rec = read_session(put(tmp_path, "0 0.1 0.2 0.9 5 6\n1 0.1 0.2 0.9 5 6\n"))
+def test_headerless_wide_file_without_evidence_is_refused_naming_columns(tmp_path):
+    # two identical rows: 1-3 could be 1 g in g, 2-4 and 3-5 1 g in m/s^2; position is no evidence
+    p = put(tmp_path, "0 0.1 0.2 0.9 5 6\n1 0.1 0.2 0.9 5 6\n")
+    with pytest.raises(InputError, match=r"3 groups of three columns look like an accelerometer.*--columns x,y,z"):
+        read_session(p)
+    rec = read_session(p, columns="1,2,3")
     np.testing.assert_array_equal(rec.acc[0], [0.1, 0.2, 0.9])
+    np.testing.assert_array_equal(rec.t, [0, 1])  # the clock is found with --columns too
     assert set(rec.columns) == {"col4", "col5"}
 
 
