@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .coverage import distinct_directions, unit_directions
 from .poses import Pose, pose_from_samples
 
 # Offline work is done in chunks of this many samples (bounded memory, local precision).
@@ -356,13 +357,21 @@ def _lengths(min_rest_s: float, max_rest_s: float | None, edge_trim_s: float, ra
 # ---------------------------------------------------------------------------------------------
 # consistency score
 
+# Scoring solves converge in 2-6 iterations on every real recording; one that has not in 20
+# will not (box faces only: the cross-axis terms are undetermined, and 100 iterations of step
+# halvings cost 5x the whole detection of an accepted session), so the ellipsoid score stands in.
+SCORE_MAX_ITER = 20
+# Rests within this angle count as one direction; with fewer than 9 distinct ones the solve is
+# not even tried (it cannot determine 9 parameters).
+SCORE_DISTINCT_DEG = 10.0
+
 
 def consistency(means: np.ndarray) -> tuple[float, str]:
     """How well rest means (K, 3), in any units, fit one 9-parameter calibration.
 
     A Gauss-Newton solve with |a| = 1 (so residuals are fractions of g whatever the units);
     the score is the residual standard deviation sqrt(sum r^2 / (K - 9)). If the solve cannot
-    run or converge (degenerate directions), the algebraic ellipsoid fit's residual stands in
+    run (fewer than 9 distinct directions) or converge in SCORE_MAX_ITER iterations, the algebraic ellipsoid fit's residual stands in
     (about twice the norm error, halved). Returns (score, method).
     """
     means = np.asarray(means, float)
@@ -371,8 +380,11 @@ def consistency(means: np.ndarray) -> tuple[float, str]:
         return float("nan"), "none"
     from .solvers import solve
 
+    centre = 0.5 * (means.max(axis=0) + means.min(axis=0))  # rough: the bias, in any units
     try:
-        res = solve(means, None, method="gn")
+        if distinct_directions(unit_directions(means - centre), SCORE_DISTINCT_DEG) < 9:
+            raise ValueError("fewer than 9 distinct directions: the 9 parameters are not determined")
+        res = solve(means, None, method="gn", max_iter=SCORE_MAX_ITER)
         if res.converged and np.all(np.isfinite(res.residuals)):
             return float(np.sqrt(np.sum(res.residuals**2) / (k - 9))), "gn"
     except (ValueError, np.linalg.LinAlgError):

@@ -68,15 +68,57 @@ def axis_phrase(v: np.ndarray) -> str:
 
 
 def hemisphere_axis(directions: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """The axis n of the largest margin m with n . d_k >= m for all k (LP; |n_i| <= 1).
+    """The axis n of the largest margin m with n . d_k >= m for all k.
 
     Returns (n normalised, angular margin in radians) when all directions fit strictly inside
-    one hemisphere, else (None, margin <= 0).
+    one hemisphere (margin above HEMISPHERE_MARGIN), else (None, margin <= that; 0 when they
+    surround the origin). Decided in numpy by the nearest point of the directions' convex hull
+    to the origin (its distance is the margin); the LP is the fallback for the rare set whose
+    margin sits too close to the limit for that iteration to decide.
     """
+    d = unit(directions)
+    decided = _hemisphere_by_nearest_point(d)
+    if decided is not None:
+        return decided
+    return _hemisphere_by_lp(d)
+
+
+def _hemisphere_by_nearest_point(d: np.ndarray, max_iter: int = 500) -> tuple[np.ndarray | None, float] | None:
+    """Gilbert's iteration for the point p of conv(d) nearest the origin, stopped as soon as the
+    bounds decide: |p| bounds the margin from above, min_k d_k . p / |p| from below (the two
+    meet at the optimum, where p / |p| is the axis). In a hemisphere it goes on until they are
+    within 0.1 % of each other. None when max_iter cannot decide."""
+    if not len(d):
+        return None, 0.0
+    p = d.mean(axis=0)
+    best = None  # once in a hemisphere, iterate on to the widest margin (the axis the advice names)
+    for it in range(max_iter):
+        norm = float(np.linalg.norm(p))
+        if norm <= HEMISPHERE_MARGIN:
+            if norm == 0.0:
+                return None, 0.0
+            low = float(np.min(d @ p)) / norm
+            return None, float(np.arcsin(np.clip(max(low, 0.0), -1, 1)))
+        dots = d @ p
+        low = float(np.min(dots)) / norm
+        if low > HEMISPHERE_MARGIN and (norm - low <= 1e-3 * norm or it >= max_iter - 1):
+            return p / norm, float(np.arcsin(np.clip(low, -1, 1)))
+        if low > HEMISPHERE_MARGIN:
+            best = (p / norm, float(np.arcsin(np.clip(low, -1, 1)))) if best is None or low > np.sin(best[1]) else best
+        s = d[int(np.argmin(dots))]
+        gap = p - s
+        gg = float(gap @ gap)
+        if gg == 0.0:
+            break
+        p = p - min(max(float(p @ gap) / gg, 0.0), 1.0) * gap
+    return best
+
+
+def _hemisphere_by_lp(d: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """The same question as a linear programme (variables n, m; |n_i| <= 1): exact, but scipy."""
     from scipy.optimize import linprog  # imported here: it costs half a second of CLI start-up
 
-    d = unit(directions)
-    # variables: n (3), m; maximise m subject to -d_k . n + m <= 0, -1 <= n_i <= 1
+    # maximise m subject to -d_k . n + m <= 0, -1 <= n_i <= 1
     res = linprog(
         c=[0, 0, 0, -1],
         A_ub=np.column_stack([-d, np.ones(len(d))]),

@@ -13,6 +13,7 @@ from calib_engine.detection import (
     detect_recording,
     moving_variance,
 )
+from calib_engine import detection
 from calib_engine.models import apply
 from calib_engine.simulate import low_noise, mpu6050, noisy, simulate_recording
 
@@ -403,3 +404,34 @@ def test_detection_benchmark_rejects_bad_sizes(capsys):
     from calib_engine.bench_detection import main
 
     assert main(["--sizes", "ten"]) == 2
+
+
+def _count_scoring_iterations(monkeypatch):
+    import calib_engine.solvers as solvers
+
+    seen = []
+    real = solvers.solve
+
+    def spy(*args, **kwargs):
+        res = real(*args, **kwargs)
+        seen.append(res.iterations)
+        return res
+
+    monkeypatch.setattr(solvers, "solve", spy)
+    return seen
+
+
+@pytest.mark.parametrize("jitter_deg", [0.0, 12.0])
+def test_a_box_faces_session_is_scored_without_running_the_solver_to_its_limit(monkeypatch, jitter_deg):
+    # box faces only (exact, or tilted up to 12 deg so there are more than 9 "distinct" ones):
+    # the cross-axis terms are undetermined and the scoring solve can never converge
+    from calib_engine.simulate import rotation_matrix
+
+    rng = np.random.default_rng(4)
+    faces = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 3, axis=0)
+    faces = np.array([rotation_matrix(rng.normal(size=3) * np.radians(jitter_deg) / 2) @ f for f in faces])
+    rec, _ = simulate_recording(directions=faces, seed=2)
+    seen = _count_scoring_iterations(monkeypatch)
+    res = detect_offline(rec.t, rec.acc)
+    assert len(res.poses) == len(faces)
+    assert max(seen, default=0) <= detection.SCORE_MAX_ITER

@@ -190,3 +190,53 @@ def test_ready_with_a_single_rest_in_counts_says_what_is_missing():
 
     ok, why = ready(poses_from_means(np.array([[32768.0, 32768.0, 49152.0]])), "counts")
     assert not ok and "distinct directions" in why
+
+
+def _random_caps(rng, count):
+    """Direction sets of 3-60 rests inside caps of 20-140 deg half-angle: hemispheres and not."""
+    for _ in range(count):
+        c = rng.normal(size=3)
+        d = rng.normal(size=(int(rng.integers(3, 60)), 3))
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        d = d[d @ (c / np.linalg.norm(c)) > np.cos(np.radians(rng.uniform(20, 140)))]
+        if len(d):
+            yield d
+
+
+def test_hemisphere_check_in_numpy_gives_the_linear_programme_s_verdict(rng):
+    decided = total = 0
+    for d in _random_caps(rng, 300):
+        total += 1
+        numpy_answer = quality._hemisphere_by_nearest_point(d)
+        if numpy_answer is None:
+            continue
+        decided += 1
+        axis, margin = numpy_answer
+        lp_axis, lp_margin = quality._hemisphere_by_lp(d)
+        if (axis is None) != (lp_axis is None):
+            # only at the limit, where the LP's box-constrained axis is the less exact one
+            assert axis is not None and abs(lp_margin - np.arcsin(quality.HEMISPHERE_MARGIN)) < np.radians(0.5)
+        if axis is not None:  # a real certificate: every direction is that far to the axis's side
+            assert np.min(d @ axis) >= np.sin(margin) - 1e-12 > quality.HEMISPHERE_MARGIN
+            assert margin > lp_margin - np.radians(1.0)
+    assert decided >= 0.95 * total  # the LP fallback is for the rare set whose margin sits at the limit
+
+
+def test_calibrating_from_the_command_line_does_not_import_scipy_optimize(tmp_path):
+    import subprocess
+    import sys
+
+    from calib_engine.simulate import simulate_recording
+
+    rec, _ = simulate_recording(seed=3, units="g")
+    path = tmp_path / "session.csv"
+    rows = np.column_stack([rec.t, rec.acc])
+    path.write_text("t,ax,ay,az\n" + "\n".join(",".join(f"{v:.6f}" for v in r) for r in rows) + "\n")
+    code = (
+        "import sys\nfrom app.cli import main\n"
+        f"rc = main(['calibrate', {str(path)!r}, '--out', {str(tmp_path / 'cal.json')!r}])\n"
+        "assert rc == 0, rc\n"
+        "print(sorted(m for m in sys.modules if m.startswith('scipy.optimize')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
