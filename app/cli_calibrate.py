@@ -63,7 +63,8 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     gates.add_argument("--max-rms", type=float, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
     gates.add_argument("--max-sigma-scale", type=float, default=d.max_sigma_scale, help="fraction")
     gates.add_argument("--max-sigma-bias", type=float, default=d.max_sigma_bias_g, help="g")
-    gates.add_argument("--max-chi2-dof", type=float, default=None)
+    gates.add_argument("--max-chi2-dof", type=float, default=d.max_chi2_dof,
+                       help="chi2 of the rests about the fit per degree of freedom")
 
 
 def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import quality
+from .coverage import distinct_directions
 from .calibration import Calibration
 from .detection import DetectionResult, DetectorConfig, detect_offline
 from .errors import CalibrationError
@@ -93,8 +94,10 @@ def ready(
         info = quality.check_identifiable(directions)
     except CalibrationError as e:
         return False, str(e)
-    if len(used) < min_poses:
-        return False, f"{len(used)} rests, {info['distinct_directions']} distinct directions: need {min_poses}"
+    distinct = distinct_directions(directions, quality.GATE_DISTINCT_DEG)
+    if distinct < min_poses:
+        return False, (f"{len(used)} rests in {distinct} distinct directions: need {min_poses} directions "
+                       "(another rest in the same orientation does not count)")
     return True, f"{len(used)} rests, {info['distinct_directions']} distinct directions, well spread"
 
 
@@ -126,6 +129,7 @@ def calibrate_poses(
     index = [i for i, p in enumerate(poses) if p.enabled]  # position in ``poses`` of each fitted rest
     flagged = quality.outliers(result)
     removed: list[int] = []
+    keep = np.arange(len(used))
     refit_note = ""
     if opts.refit_without_outliers and len(flagged):
         keep = np.setdiff1d(np.arange(len(used)), flagged)
@@ -143,7 +147,9 @@ def calibrate_poses(
             index = [index[int(i)] for i in keep]
             flagged = np.zeros(0, dtype=int)
 
-    checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset)
+    checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset,
+                                    directions=directions[keep] if removed else directions,
+                                    noise_measured=all(p.n > 1 for p in used), input_units=input_units)
     matrix = to_symmetric(result.matrix) if opts.model == "symmetric" else to_upper(result.matrix)
     qual = {
         "poses": len(index),

@@ -29,6 +29,10 @@ MAX_CONDITION = 1e10
 # A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
 MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
+# The poses gate counts directions, not rests: rests closer than this are one direction (one
+# long rest split by a knock or by the detector's maximum length is a few hundredths of a
+# degree from itself; a board put down again on the same face is a degree or two away).
+GATE_DISTINCT_DEG = 3.0
 # Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
 # meaningless: with K - 9 = 1 every residual is nearly zero by construction.
 MIN_DOF = 3
@@ -47,7 +51,11 @@ class Gates:
     max_rms_residual_g: float = 0.01  # RMS of |a| - g, in g
     max_sigma_scale: float = 2e-3  # sigma of scale and cross-axis terms, relative
     max_sigma_bias_g: float = 5e-3  # sigma of each bias, in g
-    max_chi2_dof: float | None = None  # off by default: the noise model of hand-held rests is rough
+    # chi2/dof of the rests about the fit, in units of their own noise. Good real recordings
+    # give 0.46-8.6 (tests/fixtures/realdata_detections.json: ROS sessions 0.5-1.2, phones
+    # 2.2, the xsens MTi 8.6 with its correlated rest noise); the recordings whose rests moved
+    # or whose output is filtered give 47-625. 20 sits between, above twice the worst good one.
+    max_chi2_dof: float | None = 20.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -270,20 +278,22 @@ def evaluate_gates(
     input_scale: float | None,
     output_g: float,
     nominal_offset: np.ndarray | None = None,
+    *,
+    directions: np.ndarray | None = None,
+    noise_measured: bool = True,
+    input_units: str | None = None,
 ) -> list[dict]:
     """Every gate's value, limit and verdict.
 
     ``input_scale`` is one g in input units (None for counts of unknown LSB/g: the scale gate is
     then not applied); ``output_g`` is one g in output units; biases are judged as the error
-    they cause, |S (b - nominal_offset)| in g.
+    they cause, |S (b - nominal_offset)| in g. ``directions`` (the rests' rough gravity
+    directions) make the poses gate count distinct directions; ``noise_measured`` False (rests
+    known by their means only) leaves out the chi2 gate, whose noise would be assumed.
     """
     s, b = theta_to_sb(result.theta)
     off = np.zeros(3) if nominal_offset is None else np.asarray(nominal_offset, float)
-    checks = []
-    k = len(result.residuals)
-    checks.append(_check("poses", k, gates.min_poses, k >= gates.min_poses,
-                         f"{k} poses, fewer than the {gates.min_poses} required",
-                         "collect more rests in new orientations"))
+    checks = [poses_check(len(result.residuals), gates, directions)]
     diag = np.diag(s)
     if input_scale is not None:
         scale = diag * input_scale / output_g
@@ -305,7 +315,8 @@ def evaluate_gates(
     worst = int(np.argmax(bias_g))
     checks.append(_check("bias", bias_g[worst], gates.max_bias_g, bias_g[worst] <= gates.max_bias_g,
                          f"bias on {AXES[worst]} causes {bias_g[worst]:.3f} g of error",
-                         "check the units and nominal offset (an unsigned ADC needs --nominal-offset, e.g. 32768)"))
+                         bias_advice(float(b[worst] - off[worst]), float(bias_g[worst]), AXES[worst],
+                                     counts=input_units == "counts", nominal_offset=nominal_offset)))
     rms_g = result.rms / output_g
     checks.append(_check("rms_residual", rms_g, gates.max_rms_residual_g, rms_g <= gates.max_rms_residual_g,
                          f"RMS of |a| - g after calibration is {1000 * rms_g:.2f} mg",
@@ -320,8 +331,50 @@ def evaluate_gates(
     checks.append(_check("sigma_bias", sig_b[worst], gates.max_sigma_bias_g, sig_b[worst] <= gates.max_sigma_bias_g,
                          f"sigma of b{'xyz'[worst]} is {1000 * sig_b[worst]:.2f} mg",
                          f"add rests with {AXES[worst]} pointing up and down"))
-    if gates.max_chi2_dof is not None and np.isfinite(result.chi2_dof):
-        checks.append(_check("chi2_dof", result.chi2_dof, gates.max_chi2_dof, result.chi2_dof <= gates.max_chi2_dof,
-                             f"chi2/dof is {result.chi2_dof:.2f}: the fit is worse than the rest noise explains",
-                             "remove outlier rests or check for temperature drift"))
+    if gates.max_chi2_dof is not None and noise_measured and np.isfinite(result.chi2_dof):
+        chi2 = chi2_check(result.chi2_dof, gates.max_chi2_dof)
+        checks.append(chi2)
+        if not chi2["pass"]:  # the sigmas are inflated by the mismatch: more rests are not the cure
+            for c in checks:
+                if c["name"] in ("sigma_scale", "sigma_bias") and not c["pass"]:
+                    c["advice"] = (f"the sigmas include the model mismatch (x{np.sqrt(result.chi2_dof):.1f}, "
+                                   "see chi2_dof): fix that first; more rests will not")
     return checks
+
+
+def poses_check(rests: int, gates: Gates, directions: np.ndarray | None) -> dict:
+    """The poses gate on distinct directions (GATE_DISTINCT_DEG), or on rests when none are given."""
+    if directions is None:
+        return _check("poses", rests, gates.min_poses, rests >= gates.min_poses,
+                      f"{rests} poses, fewer than the {gates.min_poses} required",
+                      "collect more rests in new orientations")
+    n = coverage.distinct_directions(unit(directions), GATE_DISTINCT_DEG)
+    return _check("poses", n, gates.min_poses, n >= gates.min_poses,
+                  f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
+                  f"direction, e.g. one rest split by a knock), fewer than the {gates.min_poses} required",
+                  "collect rests in new orientations; another rest in the same orientation does not count")
+
+
+def chi2_check(chi2_dof: float, limit: float) -> dict:
+    """chi2/dof against its limit, saying what a large value means (not "add rests")."""
+    factor = float(np.sqrt(max(chi2_dof, 0.0)))
+    return _check("chi2_dof", chi2_dof, limit, chi2_dof <= limit,
+                  f"chi2/dof is {chi2_dof:.3g}: the rests disagree with the model {factor:.1f}x beyond their own noise",
+                  "this is not cured by more rests: look for motion or drift in the rests (a hand on the board, "
+                  "a soft surface), a filtered or averaged output (its rests understate their noise), a part that is "
+                  "not linear over +-1 g, or a temperature change during the session; if the part's output is known "
+                  f"to be filtered, raise --max-chi2-dof (today {limit:g})")
+
+
+def bias_advice(bias_raw: float, bias_g: float, axis: str, counts: bool, nominal_offset) -> str:
+    """What a too-large bias most likely means: an unsigned ADC's mid-scale only for counts that
+    sit near a power of two with no nominal offset given; otherwise a real offset or wrong units."""
+    if counts and nominal_offset is None and bias_raw > 0:
+        mid = 2.0 ** round(np.log2(bias_raw))
+        if abs(bias_raw / mid - 1) < 0.1 and bias_g > 1.0:
+            return (f"the zero-g reading of {axis} is about {bias_raw:.0f} counts, the middle of an unsigned "
+                    f"ADC's range: pass --nominal-offset {mid:.0f} (or {mid:.0f},{mid:.0f},{mid:.0f})")
+    limit = np.ceil(bias_g * 10) / 10
+    return (f"a {bias_g:.2f} g offset on {axis} in signed data is not an unsigned-ADC problem: check --units "
+            f"(and --lsb-per-g) and that nothing pressed on the board; if the part really has this offset, "
+            f"raise the gate with --max-bias {limit:g}")

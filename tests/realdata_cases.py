@@ -1,7 +1,7 @@
 """Every sample recording in ../shared/realdata, with the reading options it needs.
 
 One list shared by the pinned-detection test and the script that writes its fixture
-(``python -m tests.realdata_cases``), so both read each file exactly the same way.
+(``python -m tests.realdata_cases`` compares, ``--write`` rewrites), so both read each file exactly the same way.
 """
 
 from __future__ import annotations
@@ -69,15 +69,25 @@ def run_case(realdata: Path, name: str) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    """Write the fixture from today's code (deliberately: say in the commit what moved)."""
+    """Print today's results; with --write, rewrite the fixture from them (deliberately: say in
+    the commit what moved and by how much)."""
+    write = "--write" in argv
+    argv = [a for a in argv if a != "--write"]
     realdata = Path(argv[0]) if argv else Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
     data = {name: run_case(realdata, name) for name in cases()}
-    FIXTURE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    if write:
+        FIXTURE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    pinned = json.loads(FIXTURE.read_text())
     for name, d in data.items():
         if "unreadable" in d:
             print(f"{name:22s} unreadable: {d['unreadable']}")
             continue
-        print(f"{name:22s} rests {len(d['rests']):4d}  chi2/dof {d.get('chi2_dof', float('nan')):8.3f}  "
+        p = pinned.get(name, {})
+        moved = ""
+        if "params" in d and "params" in p:
+            moved = f"  moved {max(abs(d['params'][k] - v) / p['sigma'][k] for k, v in p['params'].items()):.3f} sigma"
+        same = "same rests" if d.get("rests") == p.get("rests") else f"rests changed (pinned {len(p.get('rests', []))})"
+        print(f"{name:22s} {same:24s}{moved:20s} rests {len(d['rests']):4d}  chi2/dof {d.get('chi2_dof', float('nan')):8.3f}  "
               f"{'refused: ' + d['refused'] if 'refused' in d else ('passed' if d['passed'] else 'gate failed')}")
     return 0
 

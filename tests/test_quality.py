@@ -240,3 +240,54 @@ def test_calibrating_from_the_command_line_does_not_import_scipy_optimize(tmp_pa
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def _check_named(cal, name):
+    return next(c for c in cal.quality["checks"] if c["name"] == name)
+
+
+def test_rests_that_disagree_with_the_model_far_beyond_their_noise_fail_the_chi2_gate_by_default(rng):
+    poses = poses_for(spread_directions(24, rng), rng)
+    for p in poses:  # motion in every rest: each mean off by ~8x its own noise
+        p.mean = p.mean + rng.normal(size=3) * 8 * np.sqrt(np.diag(p.mean_cov))
+    cal = calibrate_poses(poses)
+    chi2 = _check_named(cal, "chi2_dof")
+    assert not chi2["pass"] and chi2["limit"] == quality.Gates().max_chi2_dof
+    assert "beyond their own noise" in chi2["reason"] and "filtered" in chi2["advice"]
+    assert "more rests" in chi2["advice"] and "add rests" not in chi2["advice"]
+    for c in cal.quality["checks"]:
+        assert "add rests" not in c["advice"], c
+
+
+def test_rests_known_only_by_their_means_are_not_judged_on_an_assumed_noise(rng):
+    from calib_engine.poses import poses_from_means
+
+    means = draw_means(spread_directions(20, rng), covs(20, sd=(2e-2,) * 3, n=(1,)), rng)
+    cal = calibrate_poses(poses_from_means(means))
+    assert "chi2_dof" not in [c["name"] for c in cal.quality["checks"]]
+
+
+def test_one_rest_split_in_six_counts_as_one_direction_in_the_poses_gate(rng):
+    d = spread_directions(9, rng)
+    split = np.vstack([d, np.repeat(d[:1], 5, axis=0)])  # 14 rests, 9 directions
+    cal = calibrate_poses(poses_for(split, rng))
+    poses = _check_named(cal, "poses")
+    assert not poses["pass"] and poses["value"] == 9
+    assert "9 distinct directions among 14 rests" in poses["reason"]
+
+
+def test_a_half_g_offset_in_signed_data_is_not_blamed_on_an_unsigned_adc(rng):
+    cal = calibrate_poses(poses_for(spread_directions(20, rng), rng, shift=np.array([0.5, 0.0, 0.0])))
+    bias = _check_named(cal, "bias")
+    assert not bias["pass"]
+    assert "unsigned" in bias["advice"] and "not an unsigned-ADC problem" in bias["advice"]
+    assert "--nominal-offset" not in bias["advice"] and "--max-bias 0.6" in bias["advice"]
+
+
+def test_counts_at_the_middle_of_an_unsigned_adc_name_the_nominal_offset_to_pass(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    for p in poses:
+        p.mean = p.mean * 2048 + 2048
+        p.mean_cov = p.mean_cov * 2048**2
+    cal = calibrate_poses(poses, input_units="counts", lsb_per_g=2048)
+    assert "--nominal-offset 2048" in _check_named(cal, "bias")["advice"]

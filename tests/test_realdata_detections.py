@@ -2,7 +2,7 @@
 
 The fixture (tests/fixtures/realdata_detections.json) holds, per file of ../shared/realdata,
 the sample ranges of the rests found, the chosen multiplier and the calibration that follows.
-It is rewritten only deliberately (``python -m tests.realdata_cases``), with a note in the
+It is rewritten only deliberately (``python -m tests.realdata_cases --write``), with a note in the
 commit saying what moved and by how much.
 """
 
