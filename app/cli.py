@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.cli_devices",
     "app.cli_bench",
     "app.cli_export",
+    "app.cli_board",
     "app.cli_batch",
     "app.cli_gui",
 )

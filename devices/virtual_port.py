@@ -186,6 +186,21 @@ class VirtualSerialPort:
             view = view[n:]
         return True
 
+    def _service_input(self) -> None:
+        """Hand what the host wrote to the board (the calibration protocol); a board with nothing
+        to stream still answers."""
+        m = self.master
+        if m is None:
+            return
+        try:
+            data = os.read(m, 4096)
+        except (BlockingIOError, OSError):
+            return
+        if data:
+            self.board.receive(data)
+            if self.board.done or self.paused.is_set():
+                self._write_all(self.board.take_replies())
+
     def _run(self) -> None:
         b = self.board
         done_at = started = time.monotonic()
@@ -202,17 +217,20 @@ class VirtualSerialPort:
                 if b.done:
                     if time.monotonic() - done_at > self.linger_s:
                         break
+                    self._service_input()
                     self._stop.wait(0.02)
                     continue
-                # a reader just connected: settle, then stream in real time from here
+                # a reader just connected (an Arduino resets when its port opens): settle, then
+                # stream in real time from here
                 self.readers += 1
                 self._stop.wait(self.settle_s)
-                b.send_header_again()
+                b.reset()
                 t0 = time.monotonic()
                 sent0 = b.sent
                 while not self._stop.is_set() and not b.done:
                     if self.wait_for_reader and not self.reader_connected():
                         break
+                    self._service_input()
                     if self.paused.is_set():
                         self._stop.wait(0.005)
                         t0, sent0 = time.monotonic(), b.sent

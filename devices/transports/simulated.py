@@ -30,6 +30,7 @@ import numpy as np
 
 from calib_engine.simulate import PRESETS, BoardSimulator
 
+from ..calproto import CAL_COUNTS_PER_G, BoardCalibration
 from ..faults import FaultInjector
 from ..parsers.binary import FLAG_TEMP, FLAG_TIME, OVERHEAD, PAYLOAD_LEN, TYPE_BASE, encode_frames
 from .base import Transport
@@ -75,6 +76,10 @@ class SimulatedBoard:
         self.lock = threading.Lock()
         self.sent = 0
         self._header_due = header and wire == "text"
+        # the calibration protocol (devices/calproto.py): raw is what this wire carries
+        self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}", raw_units="counts" if wire == "binary" else "g",
+                                    lsb_per_g=self.lsb_per_g if wire == "binary" else 0.0)
+        self._replies = bytearray()  # protocol replies waiting for the next record boundary
 
     @property
     def wall_rate(self) -> float:
@@ -101,17 +106,41 @@ class SimulatedBoard:
         """A new reader connected: start with the header, as a board that was reset would."""
         self._header_due = self.wire == "text"
 
+    def reset(self) -> None:
+        """Power-on (opening the port resets an Arduino): the stored calibration becomes active,
+        output raw, the header is sent again."""
+        with self.lock:
+            self.cal.reset()
+            self._replies.clear()
+        self.send_header_again()
+
+    def receive(self, data: bytes) -> None:
+        """Bytes the host wrote; protocol replies go out before the next record."""
+        with self.lock:
+            self._replies += self.cal.receive(data)
+
+    def take_replies(self) -> bytes:
+        with self.lock:
+            out = bytes(self._replies)
+            self._replies.clear()
+        return out
+
     def produce(self, n: int) -> bytes:
         """Encode the next ``n`` samples (fewer when ``count`` runs out)."""
         if self.count is not None:
             n = min(n, self.count - self.sent)
-        head = b""
+        head = self.take_replies()
         if self._header_due:
-            head, self._header_due = TEXT_HEADER, False
+            head, self._header_due = head + TEXT_HEADER, False
         if n <= 0:
             return head
         with self.lock:
             t, raw, temp = self.sim.generate(n)
+            corrected = self.cal.mode == "CAL"
+            if self.wire == "binary":
+                raw = np.clip(np.rint(raw), -32768, 32767)
+            if corrected:  # the board's own float32 apply, in g (binary: 1/8192 g counts)
+                raw = self.cal.output(raw) * (CAL_COUNTS_PER_G if self.wire == "binary" else 1.0)
         first = self.sent
         self.sent += n
         if self.wire == "binary":
@@ -187,6 +216,7 @@ class SimTransport(Transport):
         return self._open
 
     def open(self) -> None:
+        self.board.reset()
         self._open = True
         # the wall time sample 0 was due: a reopened board carries on where it left off
         self._t0 = time.monotonic() - (self.board.sent / self.board.wall_rate if self.realtime else 0.0)
@@ -202,7 +232,7 @@ class SimTransport(Transport):
         b = self.board
         if b.done:
             self.finished = True
-            return b""
+            return b.take_replies()
         if not self.realtime:
             return b.produce(max(UNPACED_BATCH, int(b.rate * max(self.chunk_s, timeout))))
         rate = b.wall_rate  # samples per wall second
@@ -224,7 +254,8 @@ class SimTransport(Transport):
         self._cancel.set()
 
     def write(self, data: bytes) -> int:
-        return len(data)  # a simulated board accepts commands and ignores them
+        self.board.receive(data)  # the calibration protocol; other bytes are ignored
+        return len(data)
 
     def close(self) -> None:
         self._open = False

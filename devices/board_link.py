@@ -1,0 +1,217 @@
+"""The host end of the board calibration protocol (``devices/calproto.py``) over any transport.
+
+``BoardLink`` sends one command at a time and waits for its reply, skipping the samples the board
+keeps streaming and retrying while a freshly opened board is still in its boot loader.
+``write_calibration`` is ``accelcal write``: the calibration converted to the numbers the board
+applies (its raw units in, g out), sent, read back and compared bit for bit, then stored.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib_engine.calibration import Calibration
+
+from . import calproto
+from .calproto import Hello, ProtocolError
+from .transports.base import Transport
+
+REPLY = {"HELLO": ("HELLO",), "GET": ("CAL",), "SET": ("ACK", "NAK"), "STORE": ("ACK", "NAK"),
+         "MODE": ("ACK", "NAK"), "CLEAR": ("ACK", "NAK")}
+
+
+class ProtocolTap(Transport):
+    """A transport that takes the protocol's reply lines out of what it reads: the samples go on
+    to whoever reads (a :class:`~devices.stream.SampleStream` and its parser, which never see
+    a reply), the replies to a queue a :class:`BoardLink` waits on. So the board can be
+    commanded while it streams, from the GUI or the CLI, through one open port."""
+
+    def __init__(self, inner: Transport):
+        super().__init__()
+        self.inner = inner
+        self.kind = inner.kind
+        self.reconnectable = inner.reconnectable
+        self.replies: queue.Queue[tuple[str, list[str]]] = queue.Queue()
+        self._held = b""
+
+    @property
+    def description(self) -> str:
+        return self.inner.description
+
+    @property
+    def is_open(self) -> bool:
+        return self.inner.is_open
+
+    def open(self) -> None:
+        """Open the port, unless it is open already: reopening a serial port resets an Arduino,
+        which would undo a mode just set (a stream started on a tap the link used keeps it)."""
+        if self.inner.is_open:
+            return
+        self._held = b""
+        self.inner.open()
+
+    def read(self, timeout: float) -> bytes:
+        data = self.inner.read(timeout)
+        self.finished = self.inner.finished
+        if self.kind != "bytes":
+            return data
+        if not data and not self._held:
+            return b""
+        rest, msgs, self._held = calproto.split_messages(self._held + data)
+        if self._held and not data:  # a quiet line: what was held is not a message after all
+            rest, self._held = rest + self._held, b""
+        for m in msgs:
+            self.replies.put(m)
+        return rest
+
+    def write(self, data: bytes) -> int:
+        return self.inner.write(data)
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def cancel_read(self) -> None:
+        self.inner.cancel_read()
+
+    def defaults(self) -> dict:
+        return self.inner.defaults()
+
+    def info(self) -> dict:
+        return self.inner.info()
+
+    def __getattr__(self, name):  # set_direction, set_tour, board ... of the simulated board
+        return getattr(self.inner, name)
+
+
+class BoardLink:
+    """Commands to a board through a :class:`ProtocolTap`. With ``pump`` (nobody else reads the
+    port) the link reads it itself and drops the samples; without, a running SampleStream on the
+    same tap reads and the link only waits for the replies."""
+
+    def __init__(self, tap: ProtocolTap, pump: bool = True, timeout_s: float = 1.0, boot_s: float = 3.0):
+        self.tap = tap
+        self.pump = pump
+        self.timeout_s = timeout_s
+        self.boot_s = boot_s  # how long a board may stay silent after its port opens (Arduino boot loader)
+        self.hello_info: Hello | None = None
+
+    def _next_reply(self, wait_s: float):
+        if self.pump:
+            self.tap.read(min(wait_s, 0.05))
+        try:
+            return self.tap.replies.get(timeout=0 if self.pump else min(wait_s, 0.05))
+        except queue.Empty:
+            return None
+
+    def request(self, verb: str, *fields: str, timeout_s: float | None = None) -> list[str]:
+        """Send one command and return the fields of its reply (NAK raises); a command that is
+        not answered is sent again every 0.25 s until ``timeout_s`` (default: the link's)."""
+        msg = calproto.encode(verb, *fields)
+        wanted = REPLY[verb]
+        limit = self.timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + limit
+        resend = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= deadline:
+                raise ProtocolError(f"the board did not answer {verb} within {limit:g} s: does its firmware "
+                                    "speak the AccelCal calibration protocol (devices/firmware/PROTOCOL.md)?")
+            if now >= resend:
+                self.tap.write(msg)
+                resend = now + 0.25
+            reply = self._next_reply(deadline - now)
+            if reply is None:
+                continue
+            rverb, rfields = reply
+            if rverb not in wanted or (rverb in ("ACK", "NAK") and (not rfields or rfields[0] != verb)):
+                continue  # an answer to an earlier, resent command
+            if rverb == "NAK":
+                raise ProtocolError(f"the board refused {verb}: {','.join(rfields[1:]) or 'no reason given'}")
+            return rfields[1:] if rverb == "ACK" else rfields
+
+    def hello(self) -> Hello:
+        """Who the board is; waits out a board that resets when its port opens."""
+        self.hello_info = Hello.parse(self.request("HELLO", timeout_s=self.boot_s))
+        if self.hello_info.version != calproto.VERSION:
+            raise ProtocolError(f"the board speaks calibration protocol version {self.hello_info.version}; "
+                                f"this AccelCal speaks version {calproto.VERSION}")
+        return self.hello_info
+
+    def get(self) -> tuple[np.ndarray, np.ndarray]:
+        fields = self.request("GET")
+        if not fields or fields[0] != str(calproto.CAL_FORMAT):
+            raise ProtocolError(f"the board sent calibration format {fields[:1]}, expected {calproto.CAL_FORMAT}")
+        return calproto.parse_cal(fields[1:])
+
+    def set(self, matrix: np.ndarray, offset: np.ndarray) -> None:
+        self.request("SET", str(calproto.CAL_FORMAT), *calproto.cal_fields(matrix, offset))
+
+    def store(self) -> None:
+        self.request("STORE")
+
+    def mode(self, mode: str) -> None:
+        self.request("MODE", mode)
+
+
+def board_numbers(cal: Calibration, hello: Hello) -> tuple[np.ndarray, np.ndarray]:
+    """The matrix and offset a board applies to its own raw stream so that it outputs g.
+
+    ``a = M (y - o)`` of the calibration maps ``input_units`` to ``output_units``; the board's
+    raw units are what HELLO says (counts at its LSB/g, or g), its output is always g.
+    """
+    m, o = np.asarray(cal.matrix, float), np.asarray(cal.offset, float)
+    if cal.output_units == "m/s^2":
+        m = m / float(cal.gravity)  # |a| = gravity at rest in m/s^2 is 1 g
+    elif cal.output_units != "g":
+        raise ValueError(f"a board outputs g; this calibration outputs {cal.output_units!r}")
+    if cal.input_units == hello.raw_units:
+        return m, o
+    if cal.input_units == "g" and hello.raw_units == "counts" and hello.lsb_per_g > 0:
+        lsb = hello.lsb_per_g  # y_g = y_counts / lsb
+        return m / lsb, o * lsb
+    if cal.input_units == "counts" and hello.raw_units == "g":
+        lsb = cal.lsb_per_g
+        if not lsb:
+            raise ValueError("the calibration is in counts with no LSB/g, and this board streams g: "
+                             "recalibrate from the board's own stream")
+        return m * lsb, o / lsb
+    raise ValueError(f"the calibration's input is {cal.input_units!r} but the board streams "
+                     f"{hello.raw_units!r}: recalibrate from the board's own stream")
+
+
+@dataclass
+class WriteReport:
+    """What ``accelcal write`` did: the numbers sent (float32), the echo, the mismatches."""
+
+    board_id: str
+    sent: tuple[np.ndarray, np.ndarray]
+    echo: tuple[np.ndarray, np.ndarray]
+    stored: bool
+
+    @property
+    def mismatches(self) -> list[tuple[str, float, float]]:
+        names = [f"M[{i}][{j}]" for i in range(3) for j in range(3)] + [f"o[{i}]" for i in range(3)]
+        sent = np.concatenate([self.sent[0].reshape(9), self.sent[1]])
+        echo = np.concatenate([self.echo[0].reshape(9), self.echo[1]])
+        return [(n, float(s), float(e)) for n, s, e in zip(names, sent, echo) if s != e]
+
+    @property
+    def exact(self) -> bool:
+        return not self.mismatches
+
+
+def write_calibration(link: BoardLink, cal: Calibration, store: bool = True) -> WriteReport:
+    """Set the calibration, read it back, and store it only when the echo is exact."""
+    hello = link.hello_info or link.hello()
+    m, o = calproto.as_float32(*board_numbers(cal, hello))
+    link.set(m, o)
+    echo = link.get()
+    report = WriteReport(hello.board_id, (m, o), echo, stored=False)
+    if report.exact and store:
+        link.store()
+        report.stored = True
+    return report

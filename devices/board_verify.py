@@ -1,0 +1,176 @@
+"""``accelcal verify``'s work, shared with the GUI: new rests of a board's corrected output
+checked against the calibration's predicted uncertainty.
+
+A board that speaks the calibration protocol (``devices/calproto.py``) is switched to corrected
+output (g) while the rests are collected and put back in the mode it was in; a board without it
+streams raw samples and the calibration is applied on the host. Either way each rest's mean is
+taken back to the calibration's own input units, so ``calib_engine.verification.verify_rests``
+judges it with the calibration's covariance, the rest's noise and the fit's own scatter.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from calib_engine.calibration import Calibration
+from calib_engine.detection import DetectorConfig, OnlineDetector
+from calib_engine.poses import Pose
+from calib_engine.verification import Verification, verify_rests
+
+from . import calproto
+from .board_link import BoardLink, ProtocolTap, board_numbers
+from .calproto import ProtocolError
+from .stream import SampleStream
+from .urls import make_parser_for, open_transport, parse_url
+
+DISTINCT_DEG = 20.0  # a verification rest counts only when it points this far from the earlier ones
+
+
+@dataclass
+class BoardVerification:
+    """What ``accelcal verify`` found: how the board was checked, the rests, the verdict."""
+
+    verification: Verification
+    board_id: str | None
+    on_board: bool  # True: the board's own corrected output; False: applied on the host
+    holds_calibration: bool | None  # the board's numbers equal the calibration's (None: not asked)
+    rests: list[Pose] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        d = self.verification.to_dict()
+        d.update(board_id=self.board_id, corrected_on="board" if self.on_board else "host",
+                 holds_calibration=self.holds_calibration,
+                 directions=[list(map(float, p.mean / np.linalg.norm(p.mean))) for p in self.rests])
+        return d
+
+
+def open_tap(url: str, **overrides) -> ProtocolTap:
+    """The device at ``url`` opened behind a :class:`ProtocolTap`."""
+    spec = parse_url(url, **{k: v for k, v in overrides.items() if v is not None})
+    tap = ProtocolTap(open_transport(spec))
+    tap.open()
+    tap.spec = spec  # kept for the parser the stream will need
+    return tap
+
+
+def _to_input_units(cal: Calibration, corrected_g: np.ndarray, cov_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A corrected rest mean (g) and its covariance, as the raw mean that gives it under ``cal``."""
+    one_g = float(cal.gravity) if cal.output_units == "m/s^2" else 1.0
+    inv = np.linalg.inv(np.asarray(cal.matrix, float))
+    raw = cal.offset + inv @ (corrected_g * one_g)
+    j = inv * one_g
+    return raw, j @ cov_g @ j.T
+
+
+def _distinct(poses: list[Pose], p: Pose) -> bool:
+    u = p.mean / np.linalg.norm(p.mean)
+    cos = np.cos(np.radians(DISTINCT_DEG))
+    return all(float(u @ (q.mean / np.linalg.norm(q.mean))) < cos for q in poses)
+
+
+def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Callable[[np.ndarray], np.ndarray],
+                  detector: DetectorConfig | None = None,
+                  progress: Callable[[str], None] | None = None) -> list[Pose]:
+    """Rests (in g) from a running stream until ``count`` distinct ones or ``duration_s``."""
+    sub = stream.subscribe("verify")
+    online: OnlineDetector | None = None
+    pending_t: list[np.ndarray] = []
+    pending_a: list[np.ndarray] = []
+    rests: list[Pose] = []
+    t_end = time.monotonic() + duration_s
+    next_note = 0.0
+    while len(rests) < count and time.monotonic() < t_end:
+        batch = sub.pull(timeout=0.1)
+        if not len(batch):
+            if not stream.running:
+                break
+            continue
+        acc = to_g(batch.acc)
+        if online is None:
+            pending_t.append(batch.t)
+            pending_a.append(acc)
+            t = np.concatenate(pending_t)
+            if len(t) >= 2 and t[-1] - t[0] >= 1.0:
+                online = OnlineDetector(detector, rate_hz=(len(t) - 1) / (t[-1] - t[0]))
+                found = online.feed(t, np.concatenate(pending_a))
+            else:
+                continue
+        else:
+            found = online.feed(batch.t, acc)
+        for p in found:
+            if _distinct(rests, p):
+                rests.append(p)
+                if progress:
+                    progress(f"rest {len(rests)}/{count} captured: |a| = {np.linalg.norm(p.mean):.5f} g")
+        if progress and time.monotonic() >= next_note and online is not None:
+            hold = ""
+            if online.still:
+                need = online.config.min_rest_s - online.still_duration
+                hold = f"hold still: {need:.1f} s more" if need > 0 else "hold still"
+            progress(f"{len(rests)}/{count} rests; {hold or 'turn the board to a new orientation and hold it'}")
+            next_note = time.monotonic() + 1.0
+    return rests
+
+
+def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float = 120.0, k: float | None = None,
+                 protocol: bool | None = None, progress: Callable[[str], None] | None = None,
+                 **url_overrides) -> BoardVerification:
+    """Collect ``rests`` new rests from the board at ``url`` and check them against ``cal``.
+
+    ``protocol``: True requires the calibration protocol, False never uses it (the host applies
+    ``cal`` to the raw stream), None asks the board and falls back to the host when it is silent.
+    """
+    tap = open_tap(url, **url_overrides)
+    link = BoardLink(tap, pump=True)
+    hello = None
+    try:
+        if protocol is not False:
+            try:
+                hello = link.hello()
+            except ProtocolError:
+                if protocol:
+                    raise
+        holds = None
+        parser_opts: dict = {}
+        if hello is not None:
+            want = calproto.as_float32(*board_numbers(cal, hello))
+            got = link.get()
+            holds = bool(np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]))
+            link.mode("CAL")
+            if hello.raw_units == "counts":
+                parser_opts = {"units": "counts", "lsb_per_g": float(calproto.CAL_COUNTS_PER_G)}
+            else:
+                parser_opts = {"units": "g"}
+        spec = parse_url(url, **{**{k2: v for k2, v in url_overrides.items() if v is not None}, **parser_opts})
+        stream = SampleStream(spec, transport=tap, parser=make_parser_for(spec, tap), reconnect=False)
+        try:
+            stream.start()
+            if hello is not None:
+                def to_g(acc: np.ndarray) -> np.ndarray:
+                    return acc / calproto.CAL_COUNTS_PER_G if hello.raw_units == "counts" else acc
+            else:
+                def to_g(acc: np.ndarray) -> np.ndarray:
+                    a = cal.apply(acc)
+                    return a / float(cal.gravity) if cal.output_units == "m/s^2" else a
+            got_rests = collect_rests(stream, rests, duration_s, to_g, progress=progress)
+        finally:
+            if hello is not None and hello.mode != "CAL" and stream.running:
+                try:  # back to the mode it was in, while the stream still reads the replies
+                    BoardLink(tap, pump=False).mode(hello.mode)
+                except ProtocolError:
+                    pass  # it comes back raw at its next reset anyway
+            stream.stop()
+    finally:
+        tap.close()
+    means, covs = [], []
+    for p in got_rests:
+        m, c = _to_input_units(cal, p.mean, p.mean_cov)
+        means.append(m)
+        covs.append(c)
+    kw = {} if k is None else {"k": k}
+    ver = verify_rests(cal, np.array(means).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3), **kw)
+    return BoardVerification(ver, hello.board_id if hello else None, hello is not None, holds, got_rests)
