@@ -125,11 +125,12 @@ def build_sketch(out_dir: Path, jobs: int = 4) -> tuple[Path, Size]:
     out_dir.mkdir(parents=True, exist_ok=True)
     core = ARDUINO_AVR / "cores" / "arduino"
     wire = ARDUINO_AVR / "libraries" / "Wire" / "src"
-    includes = [core, ARDUINO_AVR / "variants" / "standard", wire, SKETCH]
+    eeprom = ARDUINO_AVR / "libraries" / "EEPROM" / "src"
+    includes = [core, ARDUINO_AVR / "variants" / "standard", wire, eeprom, SKETCH]
     # The IDE puts '#include <Arduino.h>' on top of the .ino; the sketch needs no generated prototypes.
     sketch_cpp = out_dir / "mpu6050_stream.ino.cpp"
     sketch_cpp.write_text('#include <Arduino.h>\n#line 1 "mpu6050_stream.ino"\n' + (SKETCH / "mpu6050_stream.ino").read_text())
-    ours = [(sketch_cpp, True), (SKETCH / "accelcal_frame.c", True)]
+    ours = [(sketch_cpp, True), (SKETCH / "accelcal_frame.c", True), (SKETCH / "accelcal_protocol.c", True)]
     theirs = [(p, False) for p in _core_sources()]
     objs = []
     tasks = []

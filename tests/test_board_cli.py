@@ -6,8 +6,11 @@ board.
 """
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+import tty
 from pathlib import Path
 
 import numpy as np
@@ -18,29 +21,73 @@ from calib_engine.calibration import Calibration
 
 PY = [sys.executable, "-m", "app"]
 SEED = 3
+FIRMWARE = Path(__file__).resolve().parents[1] / "devices" / "firmware"
+CC = shutil.which("gcc") or shutil.which("cc")
+
+
+class Board:
+    """A board on a virtual serial port in a process of its own; ``reset()`` power-cycles it."""
+
+    def __init__(self, kind: str, folder: Path):
+        self.kind, self.folder = kind, folder
+        self.path = str(folder / "port")
+        self.proc: subprocess.Popen | None = None
+        if kind == "firmware":
+            self.exe = folder / "host_board"
+            subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{FIRMWARE}",
+                            str(FIRMWARE / "host_board.c"), str(FIRMWARE / "mpu6050_stream" / "accelcal_protocol.c"),
+                            str(FIRMWARE / "mpu6050_stream" / "accelcal_frame.c"),
+                            "-lm", "-o", str(self.exe)], check=True, capture_output=True)
+        self.start()
+
+    def start(self) -> None:
+        if self.kind == "sim":
+            self.proc = subprocess.Popen(PY + ["sim", "--pty", "--seed", str(SEED), "--speed", "20", "--rest", "1.6",
+                                               "--link", self.path], stdout=subprocess.PIPE, text=True)
+            assert self.proc.stdout.readline().strip()
+            return
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        tty.setraw(master)
+        link = Path(self.path)
+        if link.is_symlink():
+            link.unlink()
+        link.symlink_to(os.ttyname(slave))
+        os.close(slave)
+        self.proc = subprocess.Popen([str(self.exe), str(self.folder / "eeprom.bin"), "HOST-BOARD-1", "20"],
+                                     stdin=master, stdout=master)
+        os.close(master)
+
+    def reset(self) -> None:
+        """The simulated board resets whenever its port is opened, as an Arduino does; the
+        firmware on the host is restarted (its EEPROM is a file)."""
+        if self.kind == "firmware":
+            self.stop()
+            self.start()
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module", params=["sim", "firmware"])
+def board(request, tmp_path_factory):
+    """The same suite against the simulated board (Python) and the example firmware's protocol
+    code (C, accelcal_protocol.c) built for this computer: both must speak exactly one protocol."""
+    if request.param == "firmware" and CC is None:
+        pytest.skip("no C compiler")
+    b = Board(request.param, tmp_path_factory.mktemp(request.param))
+    yield b
+    b.stop()
 
 
 @pytest.fixture(scope="module")
-def board_cal(tmp_path_factory) -> Path:
-    """A real calibration of the simulated board (seed 3), from its own stream."""
+def board_cal(board, tmp_path_factory) -> Path:
+    """A real calibration of the board, made live from its own stream."""
     out = tmp_path_factory.mktemp("cal") / "cal.json"
-    assert main(["calibrate", f"sim://?seed={SEED}&speed=max&rest=2", "--out", str(out)]) == 0
+    opts = ["--lsb-per-g", "16384"] if board.kind == "firmware" else []
+    assert main(["calibrate", board.path, "--out", str(out), *opts]) == 0
     return out
-
-
-@pytest.fixture(scope="module")
-def board(tmp_path_factory):
-    """The simulated board on a virtual serial port in its own process, 20x time (one for the
-    module: every test writes the calibration it needs first)."""
-    link = tmp_path_factory.mktemp("board") / "board"
-    sim = subprocess.Popen(PY + ["sim", "--pty", "--seed", str(SEED), "--speed", "20", "--rest", "1.6",
-                                 "--link", str(link)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert sim.stdout.readline().strip()
-        yield str(link)
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
 
 
 @pytest.fixture
@@ -63,7 +110,7 @@ def scaled(cal_path: Path, factor: float, tmp_path: Path) -> Path:
 
 @pytest.mark.slow
 def test_write_echoes_every_number_exactly_and_exits_0(board, board_cal, run):
-    proc = run("write", board, str(board_cal))
+    proc = run("write", board.path, str(board_cal))
     assert proc.returncode == 0, proc.stderr
     assert "all 12 numbers echoed exactly" in proc.stdout and "stored" in proc.stdout
 
@@ -74,8 +121,9 @@ def test_a_written_calibration_is_still_on_the_board_after_it_resets(board, boar
     from devices.board_verify import open_tap
     from devices.calproto import as_float32
 
-    assert run("write", board, str(board_cal)).returncode == 0
-    tap = open_tap(board)  # opening the port again resets the board, as an Arduino's does
+    assert run("write", board.path, str(board_cal)).returncode == 0
+    board.reset()
+    tap = open_tap(board.path)
     try:
         link = BoardLink(tap)
         hello = link.hello()
@@ -89,8 +137,8 @@ def test_a_written_calibration_is_still_on_the_board_after_it_resets(board, boar
 
 @pytest.mark.slow
 def test_verify_passes_with_the_right_calibration_on_the_board(board, board_cal, tmp_path, run):
-    assert run("write", board, str(board_cal)).returncode == 0
-    proc = run("verify", board, "--cal", str(board_cal), "--rests", "5", "--duration", "60",
+    assert run("write", board.path, str(board_cal)).returncode == 0
+    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "5", "--duration", "60", "--k", "4",
                "--json", str(tmp_path / "v.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "the board's own corrected output" in proc.stdout and "verification PASSED" in proc.stdout
@@ -101,30 +149,37 @@ def test_verify_passes_with_the_right_calibration_on_the_board(board, board_cal,
 @pytest.mark.slow
 def test_verify_fails_with_exit_3_when_the_board_holds_a_2_percent_scale_error(board, board_cal, tmp_path, run):
     wrong = scaled(board_cal, 1.02, tmp_path)
-    assert run("write", board, str(wrong)).returncode == 0
-    proc = run("verify", board, "--cal", str(wrong), "--rests", "4", "--duration", "60")
+    assert run("write", board.path, str(wrong)).returncode == 0
+    proc = run("verify", board.path, "--cal", str(wrong), "--rests", "4", "--duration", "60")
     assert proc.returncode == 3, proc.stdout + proc.stderr
     assert "verification FAILED" in proc.stdout and "FAIL" in proc.stdout
 
 
 @pytest.mark.slow
 def test_verify_on_the_host_applies_the_calibration_to_the_raw_stream(board, board_cal, run):
-    proc = run("verify", board, "--cal", str(board_cal), "--rests", "4", "--duration", "60", "--apply-on", "host")
+    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "4", "--duration", "60", "--k", "4",
+               "--apply-on", "host")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "raw output corrected on this computer" in proc.stdout
 
 
 @pytest.mark.slow
 def test_verify_says_when_the_board_holds_other_numbers_than_the_file(board, board_cal, tmp_path, run):
-    assert run("write", board, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0
-    proc = run("verify", board, "--cal", str(board_cal), "--rests", "3", "--duration", "60")
+    assert run("write", board.path, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0
+    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "3", "--duration", "60")
     assert "the board holds other numbers than" in proc.stdout
 
 
-def test_write_to_a_port_that_does_not_exist_exits_1(tmp_path, board_cal, run):
-    proc = run("write", str(tmp_path / "no-such-port"), str(board_cal), "--timeout", "0.5")
+@pytest.fixture
+def plain_cal(tmp_path) -> Path:
+    return Calibration(matrix=np.eye(3), offset=np.zeros(3)).save(tmp_path / "identity.json")
+
+
+def test_write_to_a_port_that_does_not_exist_exits_1(tmp_path, plain_cal, run):
+    proc = run("write", str(tmp_path / "no-such-port"), str(plain_cal), "--timeout", "0.5")
     assert proc.returncode == 1, proc.stderr
+    assert "no-such-port" in proc.stderr
 
 
-def test_verify_refuses_zero_rests_as_bad_usage(board_cal):
-    assert main(["verify", "sim://", "--cal", str(board_cal), "--rests", "0"]) == 2
+def test_verify_refuses_zero_rests_as_bad_usage(plain_cal):
+    assert main(["verify", "sim://", "--cal", str(plain_cal), "--rests", "0"]) == 2

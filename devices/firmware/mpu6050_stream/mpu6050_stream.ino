@@ -9,12 +9,17 @@
  *   't'  text lines  "t_us,ax,ay,az,temp"  after a header "us,ax,ay,az,temp"  (raw counts, degC)
  *   'b'  AccelCal binary frames (accelcal_frame.h): int16 counts, 0.01 degC, microsecond stamp
  *   '1'..'9'  sample rate 100..900 Hz, '0' 1000 Hz
+ * and lines starting with '$': AccelCal's calibration protocol (accelcal_protocol.h,
+ * devices/firmware/PROTOCOL.md): `accelcal write` sets the calibration and stores it in EEPROM,
+ * `accelcal verify` switches the output to corrected g (text: 6 decimals; binary: 1/8192 g).
  * Record with:  accelcal record serial:///dev/ttyACM0?baud=250000 --out session.csv --lsb-per-g 16384
  * (format auto-detected; +-2 g range = 16384 counts per g).
  */
+#include <EEPROM.h>
 #include <Wire.h>
 
 #include "accelcal_frame.h"
+#include "accelcal_protocol.h"
 
 static const uint32_t BAUD = 250000;
 static const uint8_t MPU_ADDR = 0x68;
@@ -26,6 +31,13 @@ struct Sample {
   uint32_t t_us;
 };
 
+// EEPROM: the calibration image at 0, the board id at 64 ("AC" + 8 hex digits, made at first boot)
+static const int EE_CAL = 0;
+static const int EE_ID = 64;
+static const uint8_t ID_MAGIC = 0xA5;
+
+static accelcal_proto_t proto;
+static char board_id[12];
 static bool binary_mode = false;
 static uint32_t period_us = 5000;  // 200 Hz
 static uint32_t next_us = 0;
@@ -85,6 +97,98 @@ static void send_text(const Sample *s) {
   Serial.print(line);
 }
 
+// ---- calibration: the protocol, EEPROM and the corrected output ---------------------------
+
+static void send_reply(void *user, const char *line, size_t len) {
+  (void)user;
+  Serial.write((const uint8_t *)line, len);
+}
+
+static int store_image(void *user, const uint8_t *blob, size_t len) {
+  (void)user;
+  for (size_t i = 0; i < len; i++) {
+    EEPROM.update(EE_CAL + (int)i, blob[i]);
+  }
+  for (size_t i = 0; i < len; i++) {
+    if (EEPROM.read(EE_CAL + (int)i) != blob[i]) {
+      return -1;
+    }
+  }
+  return 0;
+}
+
+static const char HEX_DIGITS[] = "0123456789ABCDEF";
+
+// The board's id: kept in EEPROM; made once from timer jitter and floating-pin noise.
+static void load_board_id() {
+  uint8_t raw[4];
+  if (EEPROM.read(EE_ID) != ID_MAGIC) {
+    uint32_t seed = micros();
+    for (uint8_t i = 0; i < 32; i++) {
+      seed = seed * 1664525u + 1013904223u + (uint32_t)analogRead(A0) + micros();
+    }
+    EEPROM.update(EE_ID, ID_MAGIC);
+    for (uint8_t i = 0; i < 4; i++) {
+      EEPROM.update(EE_ID + 1 + i, (uint8_t)(seed >> (8 * i)));
+    }
+  }
+  for (uint8_t i = 0; i < 4; i++) {
+    raw[i] = EEPROM.read(EE_ID + 1 + i);
+  }
+  board_id[0] = 'A';
+  board_id[1] = 'C';
+  for (uint8_t i = 0; i < 4; i++) {
+    board_id[2 + 2 * i] = HEX_DIGITS[raw[i] >> 4];
+    board_id[3 + 2 * i] = HEX_DIGITS[raw[i] & 0x0F];
+  }
+  board_id[10] = 0;
+}
+
+static void load_calibration() {
+  uint8_t blob[ACCELCAL_BLOB_SIZE];
+  for (int i = 0; i < ACCELCAL_BLOB_SIZE; i++) {
+    blob[i] = EEPROM.read(EE_CAL + i);
+  }
+  accelcal_proto_load(&proto, blob, sizeof blob);
+}
+
+// The sample as the board sends it in CAL mode: int16 counts of 1/8192 g (binary) or g (text).
+static void correct(const Sample *s, float g[3]) {
+  const float raw[3] = {(float)s->ax, (float)s->ay, (float)s->az};
+  accelcal_proto_apply(&proto, raw, g);
+}
+
+static int16_t to_cal_counts(float g) {
+  const float v = g * (float)ACCELCAL_CAL_COUNTS_PER_G;
+  if (v >= 32767.0f) return 32767;
+  if (v <= -32768.0f) return -32768;
+  return (int16_t)(v < 0.0f ? v - 0.5f : v + 0.5f);
+}
+
+static void send_corrected_binary(const Sample *s) {
+  float g[3];
+  correct(s, g);
+  Sample c = *s;
+  c.ax = to_cal_counts(g[0]);
+  c.ay = to_cal_counts(g[1]);
+  c.az = to_cal_counts(g[2]);
+  send_binary(&c);
+}
+
+static void send_corrected_text(const Sample *s) {
+  float g[3];
+  char a[3][14];
+  char line[72];
+  correct(s, g);
+  for (uint8_t k = 0; k < 3; k++) {
+    accelcal_format_micro(a[k], g[k]);
+  }
+  const int t_abs = abs((int)s->temp_centi);
+  snprintf(line, sizeof line, "%lu,%s,%s,%s,%s%d.%02d\n", (unsigned long)s->t_us, a[0], a[1], a[2],
+           s->temp_centi < 0 ? "-" : "", t_abs / 100, t_abs % 100);
+  Serial.print(line);
+}
+
 // ---- commands from the host -------------------------------------------------------------
 
 static void handle_command(char c) {
@@ -101,7 +205,10 @@ static void handle_command(char c) {
 
 static void handle_commands() {
   while (Serial.available() > 0) {
-    handle_command((char)Serial.read());
+    const char c = (char)Serial.read();
+    if (!accelcal_proto_feed(&proto, c)) {  // not inside a '$' line: a one-letter command
+      handle_command(c);
+    }
   }
 }
 
@@ -115,6 +222,9 @@ void setup() {
   mpu_write(0x1A, 0x01);  // CONFIG: DLPF 184 Hz
   mpu_write(0x19, 0x00);  // SMPLRT_DIV: 1 kHz internal rate
   mpu_write(0x1C, 0x00);  // ACCEL_CONFIG: +-2 g (16384 LSB/g)
+  load_board_id();
+  accelcal_proto_init(&proto, board_id, "counts", 16384u, send_reply, store_image, NULL);
+  load_calibration();  // the stored calibration is active from power-on; the output starts raw
   print_header();
   next_us = micros();
 }
@@ -132,9 +242,10 @@ void loop() {
     return;
   }
   s.t_us = now;
+  const bool corrected = proto.mode == ACCELCAL_MODE_CAL;
   if (binary_mode) {
-    send_binary(&s);
+    corrected ? send_corrected_binary(&s) : send_binary(&s);
   } else {
-    send_text(&s);
+    corrected ? send_corrected_text(&s) : send_text(&s);
   }
 }
