@@ -66,16 +66,39 @@ def _to_input_units(cal: Calibration, corrected_g: np.ndarray, cov_g: np.ndarray
     return raw, j @ cov_g @ j.T
 
 
+def _board_output_in_g(batch) -> np.ndarray:
+    return batch.acc / calproto.CAL_COUNTS_PER_G if batch.units == "counts" else batch.acc
+
+
+def _host_apply(cal: Calibration) -> Callable:
+    """The calibration applied here to a raw stream, as g; the stream's units must be the
+    calibration's input units (g and counts convert with the calibration's LSB/g)."""
+    one_g = float(cal.gravity) if cal.output_units == "m/s^2" else 1.0
+
+    def to_g(batch) -> np.ndarray:
+        acc, units = batch.acc, batch.units
+        if units != cal.input_units:
+            lsb = cal.lsb_per_g
+            if {units, cal.input_units} == {"g", "counts"} and lsb:
+                acc = acc * lsb if units == "g" else acc / lsb
+            else:
+                raise ValueError(f"the board streams {units} but the calibration's input is {cal.input_units}: "
+                                 "give the stream's units in the URL (?units=...) or recalibrate from this board")
+        return cal.apply(acc) / one_g
+    return to_g
+
+
 def _distinct(poses: list[Pose], p: Pose) -> bool:
     u = p.mean / np.linalg.norm(p.mean)
     cos = np.cos(np.radians(DISTINCT_DEG))
     return all(float(u @ (q.mean / np.linalg.norm(q.mean))) < cos for q in poses)
 
 
-def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Callable[[np.ndarray], np.ndarray],
+def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Callable,
                   detector: DetectorConfig | None = None,
                   progress: Callable[[str], None] | None = None) -> list[Pose]:
-    """Rests (in g) from a running stream until ``count`` distinct ones or ``duration_s``."""
+    """Rests (in g: ``to_g(batch)`` converts each batch) from a running stream until ``count``
+    distinct ones or ``duration_s``."""
     sub = stream.subscribe("verify")
     online: OnlineDetector | None = None
     pending_t: list[np.ndarray] = []
@@ -89,7 +112,7 @@ def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Cal
             if not stream.running:
                 break
             continue
-        acc = to_g(batch.acc)
+        acc = to_g(batch)
         if online is None:
             pending_t.append(batch.t)
             pending_a.append(acc)
@@ -141,21 +164,13 @@ def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float =
             got = link.get()
             holds = bool(np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]))
             link.mode("CAL")
-            if hello.raw_units == "counts":
-                parser_opts = {"units": "counts", "lsb_per_g": float(calproto.CAL_COUNTS_PER_G)}
-            else:
-                parser_opts = {"units": "g"}
+            # corrected text is g, corrected binary frames are counts of 1/8192 g
+            parser_opts = {"lsb_per_g": float(calproto.CAL_COUNTS_PER_G)}
         spec = parse_url(url, **{**{k2: v for k2, v in url_overrides.items() if v is not None}, **parser_opts})
         stream = SampleStream(spec, transport=tap, parser=make_parser_for(spec, tap), reconnect=False)
         try:
             stream.start()
-            if hello is not None:
-                def to_g(acc: np.ndarray) -> np.ndarray:
-                    return acc / calproto.CAL_COUNTS_PER_G if hello.raw_units == "counts" else acc
-            else:
-                def to_g(acc: np.ndarray) -> np.ndarray:
-                    a = cal.apply(acc)
-                    return a / float(cal.gravity) if cal.output_units == "m/s^2" else a
+            to_g = _board_output_in_g if hello is not None else _host_apply(cal)
             got_rests = collect_rests(stream, rests, duration_s, to_g, progress=progress)
         finally:
             if hello is not None and hello.mode != "CAL" and stream.running:
