@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.cli_bench",
     "app.cli_export",
     "app.cli_history",
+    "app.cli_board",
     "app.cli_batch",
     "app.cli_certificate",
     "app.cli_gui",
