@@ -11,6 +11,7 @@ BENCHMARKS: dict[str, str] = {
     "detection": "calib_engine.bench_detection",
     "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
+    "firmware": "devices.bench_firmware",
     "batch": "calib_engine.production.bench_batch",
     "store": "calib_engine.production.bench_store",
     "gui": "app.bench_gui",

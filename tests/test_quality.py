@@ -190,3 +190,104 @@ def test_ready_with_a_single_rest_in_counts_says_what_is_missing():
 
     ok, why = ready(poses_from_means(np.array([[32768.0, 32768.0, 49152.0]])), "counts")
     assert not ok and "distinct directions" in why
+
+
+def _random_caps(rng, count):
+    """Direction sets of 3-60 rests inside caps of 20-140 deg half-angle: hemispheres and not."""
+    for _ in range(count):
+        c = rng.normal(size=3)
+        d = rng.normal(size=(int(rng.integers(3, 60)), 3))
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        d = d[d @ (c / np.linalg.norm(c)) > np.cos(np.radians(rng.uniform(20, 140)))]
+        if len(d):
+            yield d
+
+
+def test_hemisphere_check_in_numpy_gives_the_linear_programme_s_verdict(rng):
+    decided = total = 0
+    for d in _random_caps(rng, 300):
+        total += 1
+        numpy_answer = quality._hemisphere_by_nearest_point(d)
+        if numpy_answer is None:
+            continue
+        decided += 1
+        axis, margin = numpy_answer
+        lp_axis, lp_margin = quality._hemisphere_by_lp(d)
+        if (axis is None) != (lp_axis is None):
+            # only at the limit, where the LP's box-constrained axis is the less exact one
+            assert axis is not None and abs(lp_margin - np.arcsin(quality.HEMISPHERE_MARGIN)) < np.radians(0.5)
+        if axis is not None:  # a real certificate: every direction is that far to the axis's side
+            assert np.min(d @ axis) >= np.sin(margin) - 1e-12 > quality.HEMISPHERE_MARGIN
+            assert margin > lp_margin - np.radians(1.0)
+    assert decided >= 0.95 * total  # the LP fallback is for the rare set whose margin sits at the limit
+
+
+def test_calibrating_from_the_command_line_does_not_import_scipy_optimize(tmp_path):
+    import subprocess
+    import sys
+
+    from calib_engine.simulate import simulate_recording
+
+    rec, _ = simulate_recording(seed=3, units="g")
+    path = tmp_path / "session.csv"
+    rows = np.column_stack([rec.t, rec.acc])
+    path.write_text("t,ax,ay,az\n" + "\n".join(",".join(f"{v:.6f}" for v in r) for r in rows) + "\n")
+    code = (
+        "import sys\nfrom app.cli import main\n"
+        f"rc = main(['calibrate', {str(path)!r}, '--out', {str(tmp_path / 'cal.json')!r}])\n"
+        "assert rc == 0, rc\n"
+        "print(sorted(m for m in sys.modules if m.startswith('scipy.optimize')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def _check_named(cal, name):
+    return next(c for c in cal.quality["checks"] if c["name"] == name)
+
+
+def test_rests_that_disagree_with_the_model_far_beyond_their_noise_fail_the_chi2_gate_by_default(rng):
+    poses = poses_for(spread_directions(24, rng), rng)
+    for p in poses:  # motion in every rest: each mean off by ~8x its own noise
+        p.mean = p.mean + rng.normal(size=3) * 8 * np.sqrt(np.diag(p.mean_cov))
+    cal = calibrate_poses(poses)
+    chi2 = _check_named(cal, "chi2_dof")
+    assert not chi2["pass"] and chi2["limit"] == quality.Gates().max_chi2_dof
+    assert "beyond their own noise" in chi2["reason"] and "filtered" in chi2["advice"]
+    assert "more rests" in chi2["advice"] and "add rests" not in chi2["advice"]
+    for c in cal.quality["checks"]:
+        assert "add rests" not in c["advice"], c
+
+
+def test_rests_known_only_by_their_means_are_not_judged_on_an_assumed_noise(rng):
+    from calib_engine.poses import poses_from_means
+
+    means = draw_means(spread_directions(20, rng), covs(20, sd=(2e-2,) * 3, n=(1,)), rng)
+    cal = calibrate_poses(poses_from_means(means))
+    assert "chi2_dof" not in [c["name"] for c in cal.quality["checks"]]
+
+
+def test_one_rest_split_in_six_counts_as_one_direction_in_the_poses_gate(rng):
+    d = spread_directions(9, rng)
+    split = np.vstack([d, np.repeat(d[:1], 5, axis=0)])  # 14 rests, 9 directions
+    cal = calibrate_poses(poses_for(split, rng))
+    poses = _check_named(cal, "poses")
+    assert not poses["pass"] and poses["value"] == 9
+    assert "9 distinct directions among 14 rests" in poses["reason"]
+
+
+def test_a_half_g_offset_in_signed_data_is_not_blamed_on_an_unsigned_adc(rng):
+    cal = calibrate_poses(poses_for(spread_directions(20, rng), rng, shift=np.array([0.5, 0.0, 0.0])))
+    bias = _check_named(cal, "bias")
+    assert not bias["pass"]
+    assert "unsigned" in bias["advice"] and "not an unsigned-ADC problem" in bias["advice"]
+    assert "--nominal-offset" not in bias["advice"] and "--max-bias 0.6" in bias["advice"]
+
+
+def test_counts_at_the_middle_of_an_unsigned_adc_name_the_nominal_offset_to_pass(rng):
+    poses = poses_for(spread_directions(20, rng), rng)
+    for p in poses:
+        p.mean = p.mean * 2048 + 2048
+        p.mean_cov = p.mean_cov * 2048**2
+    cal = calibrate_poses(poses, input_units="counts", lsb_per_g=2048)
+    assert "--nominal-offset 2048" in _check_named(cal, "bias")["advice"]
