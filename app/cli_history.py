@@ -111,14 +111,11 @@ def run_history_import(args: argparse.Namespace) -> int:
 
 def run_history_devices(args: argparse.Namespace) -> int:
     with _store(args) as s:
-        devices = s.devices()
+        devices = s.device_summary()
         if not devices:
             print(f"no calibrations stored in {s.where}")
-        for d in devices:
-            entries = s.entries(d)
-            warn_skipped(entries.skipped)
-            latest = entries[-1].created.isoformat() if entries else "none readable"
-            print(f"{d}\t{len(entries)} calibration(s), latest {latest}")
+        for d, n, latest in devices:
+            print(f"{d}\t{n} calibration(s), latest {latest.isoformat()}")
     return EXIT_OK
 
 

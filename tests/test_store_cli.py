@@ -44,10 +44,12 @@ def test_history_add_list_drift_at_on_either_back_end(store_url, tmp_path, capsy
     h = ["history", "--store", store_url]
     assert main([*h, "add", str(tmp_path / "1.json"), str(tmp_path / "2.json"), "--station", "s1"]) == EXIT_OK
     assert main([*h, "list", "board-7"]) == EXIT_OK
+    assert main([*h, "devices"]) == EXIT_OK
+    assert "board-7\t2 calibration(s), latest 2026-02-05T10:00:00+00:00" in capsys.readouterr().out
     assert main([*h, "drift", "board-7"]) == EXIT_OK
     assert main([*h, "at", "board-7", "2026-01-20", "--out", str(tmp_path / "inforce.json")]) == EXIT_OK
     out = capsys.readouterr().out
-    assert "Mahalanobis" in out and "\ts1\t" in out
+    assert "Mahalanobis" in out and "record 1\ts1" in out
     assert Calibration.load(tmp_path / "inforce.json").created.startswith("2026-01-05")
     assert main([*h, "at", "board-7", "2025-12-31"]) == EXIT_USAGE
     assert main(["history", "list", "board-7", "--store", store_url]) == EXIT_OK  # --store after the action too

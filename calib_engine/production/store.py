@@ -207,7 +207,6 @@ class _SQLite:
             path = path[1:]  # sqlite:///rel.db -> rel.db, sqlite:////abs.db -> /abs.db
         self.path = Path(unquote(path.split("?", 1)[0]))
         self.url = url
-        self.lost_connection_errors: tuple[type[BaseException], ...] = ()
 
     def connect(self):
         try:
@@ -552,6 +551,12 @@ class Store:
 
     def devices(self) -> list[str]:
         return [r[0] for r in self._rows(f"SELECT DISTINCT device FROM {TABLE} ORDER BY device")]
+
+    def device_summary(self) -> list[tuple[str, int, _dt.datetime]]:
+        """(device, records, latest created) for every device, from the index alone (no document is read)."""
+        rows = self._rows(f"SELECT device, COUNT(*), MAX(created_us) FROM {TABLE} GROUP BY device ORDER BY device")
+        epoch = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
+        return [(d, int(n), epoch + _dt.timedelta(microseconds=int(us))) for d, n, us in rows]
 
     def count(self) -> int:
         return int(self._rows(f"SELECT COUNT(*) FROM {TABLE}")[0][0])
