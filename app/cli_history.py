@@ -4,7 +4,10 @@
 The store is ``--store URL``, else ``$ACCELCAL_STORE``, else the per-user SQLite file
 (calib_engine.production.store). ``--history DIR`` (earlier versions: a JSON folder) still works:
 DIR is then a folder that holds the SQLite file ``accelcal.db``; ``history import DIR`` moves an
-old JSON folder into the store.
+old JSON folder into the store. Station and operator default to ``$ACCELCAL_STATION`` (else the
+host name) and ``$ACCELCAL_OPERATOR`` (else the login name). When the store cannot take a
+calibration that was not written to a file, it is kept in ``$ACCELCAL_UNSTORED`` (else the data
+folder's ``unstored/``) and the message says how to add it later.
 """
 
 from __future__ import annotations

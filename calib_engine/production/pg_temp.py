@@ -66,7 +66,7 @@ class TempPostgres:
         self.root = Path(tempfile.mkdtemp(prefix="accelcal-pg-"))
         self.socket_dir.mkdir()
         if os.geteuid() == 0:
-            runuser = shutil.which("runuser")
+            runuser = shutil.which("runuser") or shutil.which("runuser", path="/usr/sbin:/sbin")
             if not runuser:
                 raise PostgresUnavailable("running as root needs runuser (util-linux) to start PostgreSQL as 'postgres'")
             shutil.chown(self.root, "postgres")
