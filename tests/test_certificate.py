@@ -126,3 +126,20 @@ def test_the_pdf_certificate_renders_to_a_page_image_and_its_text_reads_back(tmp
         assert item.replace("ﬁ", "fi") in text.replace("ﬁ", "fi"), item
     for name in ("sx", "sy", "sz", "sxy", "sxz", "syz", "bx", "by", "bz"):
         assert re.search(rf"^\s*{name}\s+-?\d", text, re.M), name
+
+
+def test_batch_writes_a_pdf_and_an_html_certificate_per_calibrated_board(tmp_path, capsys):
+    from calib_engine.session_io import write_session
+    from calib_engine.simulate import simulate_recording
+
+    rec, _ = simulate_recording(seed=5)
+    rec.metadata["device"] = "jig-1"
+    write_session(tmp_path / "in" / "jig1.csv", rec)
+    (tmp_path / "in" / "bad.csv").write_text("t,ax,ay,az\n0,0,0,1\n")
+    main(["batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--quiet", "--station", "line-3",
+          "--store", str(tmp_path / "store")])
+    folder = tmp_path / "out" / "jig-1"
+    assert (folder / "certificate.pdf").read_bytes().startswith(b"%PDF")
+    page = (folder / "certificate.html").read_text()
+    assert "line-3" in page and "record 1 of the record store" in page
+    assert not (tmp_path / "out" / "bad" / "certificate.html").exists()  # no calibration, no certificate
