@@ -1552,7 +1552,11 @@ class SessionWriter:
                 raise
             view = view[n:]
         if self._fsync:
-            os.fsync(self._fd)
+            try:
+                os.fsync(self._fd)
+            except OSError as e:
+                e.written = len(data)  # every byte reached the file; only the sync failed: nothing to repeat
+                raise
 
     def _unwritten_rows(self) -> int:
         """Samples queued but not whole in the file (a row cut by the error counts as not written)."""

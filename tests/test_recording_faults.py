@@ -116,3 +116,22 @@ def test_live_calibrate_refuses_an_unwritable_out_before_it_records(out, tmp_pat
     target = out.format(tmp=tmp_path)  # an existing folder is not a file either
     assert main(["calibrate", "sim://?seed=1", "--out", target]) == 1
     assert target.split("/cal.json")[0] in capsys.readouterr().err
+
+
+def test_a_failed_fsync_after_a_whole_write_repeats_nothing(tmp_path, monkeypatch):
+    real_fsync, calls = os.fsync, []
+
+    def fsync_fails_once(fd):
+        calls.append(fd)
+        if len(calls) == 2:  # the header's sync passes, the first batch's fails
+            raise OSError(errno.EIO, "Input/output error")
+        return real_fsync(fd)
+
+    monkeypatch.setattr(session_io.os, "fsync", fsync_fails_once)
+    w = SessionWriter(tmp_path / "s.csv", META, flush_interval_s=10)
+    t, acc = next(_batches(1, 100))
+    w.write(t, acc)
+    with pytest.raises(OSError, match=r"0 sample\(s\) of 100 not written"):
+        w.flush()
+    w.close()
+    np.testing.assert_array_equal(read_session(tmp_path / "s.csv").t, t)
