@@ -301,8 +301,10 @@ class ResultWriter:
                 info = info_from_record(self.history.add(cal, station=self.station, operator=self.operator))
             except OSError as e:  # store.StoreError: unreachable server, full disk, ...
                 problems.append(f"not stored in the record store ({e}); its calibration.json is in {folder}")
-        if info is None:
-            info = info_from_calibration(cal, self.station, self.operator)
+        if info is None:  # not stored: the same station and operator a record would have had
+            from .store import default_operator, default_station
+
+            info = info_from_calibration(cal, self.station or default_station(), self.operator or default_operator())
         html = certificate_html(cal, info)
         try:
             write_text_atomic(path / "certificate.html", html)
