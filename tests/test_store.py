@@ -63,16 +63,22 @@ def test_a_calibration_whose_document_fails_validation_is_refused_before_anythin
     assert store.count() == 0
 
 
-def _writer(url: str, seed: int, barrier) -> None:
+def _writer(url: str, cal: Calibration, barrier) -> None:
     barrier.wait()
     with open_store(url) as s:
-        s.add(_cal(seed=seed % 7 + 1, device=f"board-{seed % 5}", created=f"2026-01-{seed % 28 + 1:02d}T10:{seed:02d}:00+00:00"))
+        s.add(cal)
 
 
 def test_forty_concurrent_writer_processes_lose_nothing(store_url):
     open_store(store_url).close()
     barrier = FORK.Barrier(40)
-    procs = [FORK.Process(target=_writer, args=(store_url, i, barrier)) for i in range(40)]
+    base = {k: _cal(seed=k) for k in range(1, 8)}  # solved once here, not in every writer
+    cals = []
+    for i in range(40):
+        cal = Calibration.from_dict(base[i % 7 + 1].to_dict())
+        cal.device, cal.created = {"id": f"board-{i % 5}"}, f"2026-01-{i % 28 + 1:02d}T10:{i:02d}:00+00:00"
+        cals.append(cal)
+    procs = [FORK.Process(target=_writer, args=(store_url, cals[i], barrier)) for i in range(40)]
     for p in procs:
         p.start()
     for p in procs:
