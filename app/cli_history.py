@@ -133,8 +133,9 @@ def _entries_or_fail(s: Store, device: str):
 
 def run_history_list(args: argparse.Namespace) -> int:
     with _store(args) as s:
+        entries = _entries_or_fail(s, args.device)
         print("record\tcreated\tpass\tposes\trms_residual\tstation\toperator\tverified\tsupersedes")
-        for e in _entries_or_fail(s, args.device):
+        for e in entries:
             q = e.calibration.quality
             verified = "-" if e.verification is None else ("passed" if e.verification.get("passed") else "FAILED")
             print(f"{e.id}\t{e.created.isoformat()}\t{'yes' if e.passed else 'NO'}\t{q.get('poses', '')}\t"
