@@ -299,7 +299,7 @@ class ResultWriter:
         if self.history is not None:
             try:
                 info = info_from_record(self.history.add(cal, station=self.station, operator=self.operator))
-            except OSError as e:  # store.StoreError: unreachable server, full disk, ...
+            except (OSError, ValueError) as e:  # store.StoreError (unreachable server, full disk), a refused document
                 problems.append(f"not stored in the record store ({e}); its calibration.json is in {folder}")
         if info is None:  # not stored: the same station and operator a record would have had
             from .store import default_operator, default_station
