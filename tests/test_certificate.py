@@ -73,6 +73,18 @@ def test_gates_and_verification_residuals_are_listed_and_decide_the_verdict(stor
     assert ">FAIL<" in page and "verification FAILED" in page
 
 
+def test_the_verification_of_accelcal_verify_is_shown_rest_by_rest_in_mg(store):
+    # the shape of calib_engine.verification.Verification.to_dict (plus BoardVerification's keys)
+    ver = {"passed": False, "k": 3.0, "rms_mg": 1.2, "max_abs_mg": 2.9, "corrected_on": "board",
+           "rests": [{"residual_mg": 0.41, "sigma_mg": 0.5, "limit_mg": 1.5, "passed": True},
+                     {"residual_mg": -2.9, "sigma_mg": 0.5, "limit_mg": 1.5, "passed": False}]}
+    rec = _stored(store, ver)
+    page = certificate_html(rec.load(), info_from_record(rec))
+    assert "2 rest(s) of the corrected output, residual |a| - g in mg (limit k = 3 sigma), corrected on the board" in page
+    assert re.search(r"<td>2</td><td[^>]*>-2.9</td><td[^>]*>0.5</td><td[^>]*>5.80</td><td[^>]*>1.5</td><td><b>FAIL</b>", page)
+    assert ">FAIL<" in page and "verification FAILED" in page
+
+
 def test_an_unverified_board_says_so_and_a_failed_gate_fails_the_certificate(store):
     rec = _stored(store)
     assert "Not verified" in certificate_html(rec.load(), info_from_record(rec))

@@ -108,20 +108,34 @@ def parameter_rows(cal: Calibration) -> list[tuple[str, float, float | None, flo
     return rows
 
 
-def _residual_rows(verification: Mapping) -> list[tuple]:
+def _residual_rows(verification: Mapping) -> tuple[str | None, list[tuple]]:
+    """(units, rows of rest, residual, sigma, |residual|/sigma, limit, result) from a verification.
+
+    Two shapes: ``accelcal verify``'s (calib_engine.verification ``Verification.to_dict``: "rests"
+    of residual_mg, sigma_mg, limit_mg, passed), and a plain "residuals" list (dicts of pose,
+    residual, sigma, or bare numbers) in ``units``.
+    """
     rows = []
-    for k, r in enumerate(verification.get("residuals") or [], start=1):
-        if isinstance(r, Mapping):
-            res, sig = r.get("residual"), r.get("sigma")
-            label = r.get("pose", k)
-        else:
-            res, sig, label = r, None, k
+    if verification.get("rests"):
+        units = "mg"
+        items = [(k, r.get("residual_mg"), r.get("sigma_mg"), r.get("limit_mg"), r.get("passed"))
+                 for k, r in enumerate(verification["rests"], start=1) if isinstance(r, Mapping)]
+    else:
+        units = verification.get("units")
+        items = []
+        for k, r in enumerate(verification.get("residuals") or [], start=1):
+            if isinstance(r, Mapping):
+                items.append((r.get("pose", k), r.get("residual"), r.get("sigma"), r.get("limit"), r.get("passed")))
+            else:
+                items.append((k, r, None, None, None))
+    for label, res, sig, lim, ok in items:
         try:
             z = abs(float(res)) / float(sig) if sig else None
         except (TypeError, ValueError, ZeroDivisionError):
             z = None
-        rows.append((_e(label), _num(res), _num(sig), "-" if z is None else f"{z:.2f}"))
-    return rows
+        rows.append((_e(label), _num(res), _num(sig), "-" if z is None else f"{z:.2f}", _num(lim),
+                     "-" if ok is None else ("pass" if ok else "<b>FAIL</b>")))
+    return units, rows
 
 
 def verdict(cal: Calibration, verification: Mapping | None) -> bool:
@@ -188,13 +202,16 @@ def certificate_html(cal: Calibration, info: CertificateInfo | None = None) -> s
     if ver is None:
         parts.append("<p>Not verified: no rests of the board's corrected output were checked after calibration.</p>")
     else:
-        rows = _residual_rows(ver)
-        units = ver.get("units", cal.output_units)
+        units, rows = _residual_rows(ver)
+        units = units or cal.output_units
         parts.append(f"<p>{'Passed' if ver.get('passed') else '<b>FAILED</b>'}: {len(rows)} rest(s) of the corrected "
                      f"output, residual |a| - g in {_e(units)}"
+                     + (f" (limit k = {_num(ver['k'], 3)} sigma)" if ver.get("k") is not None else "")
+                     + (f", corrected on the {_e(ver['corrected_on'])}" if ver.get("corrected_on") else "")
                      + (f", verified {_e(ver.get('verified_at'))}" if ver.get("verified_at") else "") + ".</p>")
         if rows:
-            parts.append(_table(("rest", "residual", "sigma", "|residual|/sigma"), rows, right=(1, 2, 3)))
+            parts.append(_table(("rest", "residual", "sigma", "|residual|/sigma", "limit", "result"), rows,
+                                right=(1, 2, 3, 4)))
     parts += [
         "<h2>Result</h2>",
         f"<p><b>{'PASS' if ok else 'FAIL'}</b>: "

@@ -470,8 +470,9 @@ class Store:
     def attach_verification(self, record_id: int, verification: Mapping) -> Record:
         """Attach a verification result (a JSON object) to a record; replaces an earlier one.
 
-        Shape the certificate reads: ``{"passed": bool, "units": "g", "residuals": [{"pose": 1,
-        "residual": r, "sigma": s}, ...]}`` (numbers alone also work); other keys are kept.
+        The certificate reads ``accelcal verify``'s ``Verification.to_dict()`` ({"passed", "k",
+        "rests": [{"residual_mg", "sigma_mg", "limit_mg", "passed"}, ...]}) or {"passed", "units",
+        "residuals": [{"pose", "residual", "sigma"}, ...]}; other keys are kept as they are.
         """
         if not isinstance(verification, Mapping):
             raise TypeError("a verification is a JSON object (a dict)")
