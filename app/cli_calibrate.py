@@ -221,10 +221,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.history is not None:
         stored = History(args.history or None).add(cal)
         print(f"stored in the device history: {stored}")
-    from calib_engine.exporters import export
+    from calib_engine.exporters import ExportError, export
 
     for fmt, path in exports:
-        for warning in export(cal, fmt, path) or []:
+        try:
+            result = export(cal, fmt, path)
+        except ExportError as e:  # e.g. offsets the autopilot refuses: the message says why and what to pass
+            saved = f" (the calibration is in {args.out}: `accelcal export` takes the options)" if args.out else ""
+            raise InputError(f"--export {fmt}:{path}: {e}{saved}") from None
+        for warning in result or []:
             print(f"warning: {warning}", file=sys.stderr)
         print(f"wrote {path} ({fmt})")
     return EXIT_OK if cal.passed else EXIT_GATE

@@ -226,3 +226,18 @@ def test_export_of_every_realdata_calibration_writes_every_format(realdata, tmp_
             err = capsys.readouterr().err
         assert code == EXIT_OK, (fmt, err)
         assert "Traceback" not in err and (tmp_path / f"out.{fmt}").stat().st_size > 0
+
+
+def test_calibrate_export_that_the_autopilot_would_refuse_is_a_usage_error_not_a_traceback(tmp_path, capsys):
+    import numpy as np
+
+    from calib_engine.simulate import SensorErrors
+
+    errors = SensorErrors(matrix=np.eye(3), bias=np.array([0.5, 0.0, 0.0]), noise_sd=np.full(3, 1e-3))
+    rec, _ = simulate_recording(errors=errors, seed=5)
+    write_session(tmp_path / "s.csv", rec)
+    code = main(["calibrate", str(tmp_path / "s.csv"), "--out", str(tmp_path / "c.json"),
+                 "--export", f"ardupilot:{tmp_path / 'c.param'}"])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE and "INS_ACCOFFS_X" in err and "accelcal export" in err
+    assert Calibration.load(tmp_path / "c.json").offset[0] == pytest.approx(0.5, abs=0.01)

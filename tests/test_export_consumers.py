@@ -322,3 +322,16 @@ def test_ros_yaml_honours_lsb_per_g_when_the_calibration_has_none():
     raw = counts_at(DIAG_S, OFFSET, orientations_14())
     text, _ = render(cal, "ros-yaml", lsb_per_g=LSB)
     assert one_constant(imu_calib_apply(text, raw), cal.apply(raw)) == pytest.approx(GRAVITY_MSS / LOCAL_G)
+
+
+def test_px4_names_a_tiny_offset_it_will_not_apply_and_its_error_in_mg():
+    b = np.array([5.0, -3.0, 4.0])  # 0.3 mg: |offset| about 0.004 m/s^2, inside PX4's 0.01
+    cal = calibration(b=b)
+    text, warnings = render(cal, "px4")
+    [w] = [w for w in warnings if "will not apply" in w]
+    assert "CAL_ACC0_XOFF..ZOFF" in w
+    stated_mg = float(w.split("error of up to ")[1].split()[0])
+    raw = counts_at(DIAG_S, b, orientations_14())
+    px4 = px4_accel(qgc_read(text), raw)
+    worst_mg = 1000 * np.max(np.linalg.norm(px4 - cal.apply(raw) * GRAVITY_MSS / LOCAL_G, axis=1)) / GRAVITY_MSS
+    assert worst_mg == pytest.approx(stated_mg, rel=1e-3)
