@@ -30,14 +30,9 @@ Every comment is escaped (``text_safety.py``): no input string can start a param
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..calibration import Calibration
-from .diagonal import diagonal_fit
-from .driver_units import (NO_CROSS_AXIS, TURN_WARN_DEG, check_int, driver_calibration, frame_turn_deg, frame_turn_warning, int32,
-                           offset_limits)
+from .driver_units import check_int, int32, offset_limits, scale_offset_export
 from .identity import device_id
-from .rotations import lookup
 from .text_safety import comment_text, safe_line
 
 SUFFIX = ".param"
@@ -53,23 +48,11 @@ def render(cal: Calibration, instance: int = 0, gravity: float | None = None, ls
            ardupilot_device_id: int | None = None, rotation: str | int | None = None, force: bool = False,
            **_: object) -> tuple[str, list[str]]:
     """The .param text and its warnings (what ArduPilot drops, will not accept, or needs)."""
-    from .errors import ExportError
-
     instance = check_int(instance, "--instance (ArduPilot accelerometer: 0 = INS_ACC, 1 = INS_ACC2, 2 = INS_ACC3)", 0, 2)
-    rot_no, rot_name, rot = lookup(rotation, "ardupilot") if rotation is not None else (0, "NONE", np.eye(3))
-    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
-    fit = diagonal_fit(drv.cal)
-    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
-        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
+    fit = scale_offset_export(cal, "ardupilot", "GRAVITY_MSS", lsb_per_g, rotation, gravity)
+    drv, warnings = fit.drv, fit.warnings
     off_name, scal_name = PREFIXES[instance]
     id_name = ID_NAMES[instance]
-    warnings = [fit.warning("m/s^2", "ArduPilot")]
-    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
-    if turn >= TURN_WARN_DEG:
-        warnings.append(frame_turn_warning("ArduPilot", turn, NO_CROSS_AXIS))
-    if gravity:
-        warnings.append(f"--gravity {float(gravity):.6g} is not used: ArduPilot's g is GRAVITY_MSS = 9.80665 m/s^2 "
-                        "and the local gravity cancels out of its offsets and scales")
     warnings += offset_limits([f"{off_name}_{a}" for a in "XYZ"], fit.offset, OFFSET_LIMIT, "ArduPilot",
                               "INS_ACCOFFS @Range in AP_InertialSensor.cpp", force)
     for axis, s in zip("XYZ", fit.scale):
@@ -90,14 +73,12 @@ def render(cal: Calibration, instance: int = 0, gravity: float | None = None, ls
             f"the detected id there at boot: Mission Planner's Full Parameter List, or MAVProxy 'param show "
             f"{id_name}') and export again with --ardupilot-device-id <that number>"
         )
-    frame = ("the calibration's axes" if rot_no == 0 else
-             f"the calibration's axes turned by ROTATION_{rot_name} ({rot_no})")
     comments = [
         f"AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}",
         f"ArduPilot applies: accel = (v - {off_name}) * {scal_name} per axis, v = the driver's m/s^2 "
         "(AP_InertialSensor_Backend::_rotate_and_correct_accel)",
         drv.convention(),
-        f"frame: {frame}; ArduPilot applies these after the sensor's own rotation and before AHRS_ORIENTATION",
+        f"frame: {fit.frame}; ArduPilot applies these after the sensor's own rotation and before AHRS_ORIENTATION",
         *(f"WARNING: {w}" for w in warnings),
     ]
     lines = [safe_line(f"# {c}") for c in comments]

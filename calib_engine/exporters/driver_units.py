@@ -164,3 +164,39 @@ def offset_limits(names: list[str], offsets: np.ndarray, limit: float, autopilot
     if not force:
         raise ExportError(f"{reason}. Refused: pass --force to export it anyway")
     return [f"{reason} (exported because --force was given)"]
+
+
+@dataclass
+class ScaleOffsetExport:
+    """What an autopilot's per-axis scale+offset parameters hold of a calibration, and the warnings."""
+
+    drv: DriverCalibration
+    scale: np.ndarray
+    offset: np.ndarray
+    rotation_number: int
+    frame: str  # which frame the numbers are in, for the file's comment
+    warnings: list[str]
+
+
+def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g: float | None = None,
+                        rotation: str | int | None = None, gravity: float | None = None) -> ScaleOffsetExport:
+    """The calibration on the driver's m/s^2 (turned by ``rotation``), its diagonal fit
+    (``diagonal.diagonal_fit``), and the warnings every scale+offset autopilot export shares."""
+    from .diagonal import diagonal_fit
+    from .rotations import lookup
+
+    number, name, rot = lookup(rotation, autopilot) if rotation is not None else (0, "NONE", np.eye(3))
+    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
+    fit = diagonal_fit(drv.cal)
+    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
+    label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]
+    warnings = [fit.warning("m/s^2", label)]
+    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
+    if turn >= TURN_WARN_DEG:
+        warnings.append(frame_turn_warning(label, turn, NO_CROSS_AXIS))
+    if gravity:
+        warnings.append(f"--gravity {float(gravity):.6g} is not used: {label}'s g is {g_name} = 9.80665 m/s^2 "
+                        "and the local gravity cancels out of its offsets and scales")
+    frame = "the calibration's axes" if number == 0 else f"the calibration's axes turned by ROTATION_{name} ({number})"
+    return ScaleOffsetExport(drv, fit.scale, fit.offset, number, frame, warnings)

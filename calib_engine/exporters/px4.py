@@ -36,11 +36,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..calibration import Calibration
-from .diagonal import diagonal_fit
-from .driver_units import (DRIVER_G, NO_CROSS_AXIS, TURN_WARN_DEG, check_int, driver_calibration, frame_turn_deg,
-                           frame_turn_warning, int32, offset_limits)
+from .driver_units import DRIVER_G, check_int, int32, offset_limits, scale_offset_export
 from .identity import device_id
-from .rotations import lookup
 from .text_safety import comment_text, safe_line
 
 SUFFIX = ".params"
@@ -75,23 +72,11 @@ def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None
            lsb_per_g: float | None = None, rotation: str | int | None = None, qgc_vehicle_id: int = 1,
            force: bool = False, **_: object) -> tuple[str, list[str]]:
     """The .params text and its warnings (what PX4 drops, will not apply, or needs)."""
-    from .errors import ExportError
-
     instance = check_int(instance, "--instance (PX4 calibration slot CAL_ACC0..CAL_ACC3)", 0, 3)
     vehicle = check_int(qgc_vehicle_id, "--qgc-vehicle-id (MAVLink system id of the vehicle)", 1, 255)
-    rot_no, rot_name, rot = lookup(rotation, "px4") if rotation is not None else (0, "NONE", np.eye(3))
-    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
-    fit = diagonal_fit(drv.cal)
-    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
-        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
+    fit = scale_offset_export(cal, "px4", "CONSTANTS_ONE_G", lsb_per_g, rotation, gravity)
+    drv, warnings = fit.drv, fit.warnings
     p = f"CAL_ACC{instance}_"
-    warnings = [fit.warning("m/s^2", "PX4")]
-    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
-    if turn >= TURN_WARN_DEG:
-        warnings.append(frame_turn_warning("PX4", turn, NO_CROSS_AXIS))
-    if gravity:
-        warnings.append(f"--gravity {float(gravity):.6g} is not used: PX4's g is CONSTANTS_ONE_G = 9.80665 m/s^2 "
-                        "and the local gravity cancels out of its offsets and scales")
     warnings += offset_limits([f"{p}{a}OFF" for a in "XYZ"], fit.offset, OFFSET_LIMIT, "PX4",
                               "what PX4's own calibration accepts", force)
     for axis, s in zip("XYZ", fit.scale):
@@ -107,13 +92,11 @@ def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None
             "keep the vehicle's current value or pass --px4-device-id (the sensor's DEVICE_ID, "
             "e.g. from 'listener sensor_accel' in the PX4 shell)"
         )
-    frame = ("the calibration's axes" if rot_no == 0 else
-             f"the calibration's axes turned by ROTATION_{rot_name} ({rot_no})")
     comments = [
         f"AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}",
         f"PX4 applies: accel = (v - {p}OFF) .* {p}SCALE, v = the driver's m/s^2 (calibration::Accelerometer::Correct)",
         drv.convention(),
-        f"frame: {frame}; PX4 applies these after the driver's rotation and before SENS_BOARD_ROT",
+        f"frame: {fit.frame}; PX4 applies these after the driver's rotation and before SENS_BOARD_ROT",
         *(f"WARNING: {w}" for w in warnings),
         "",
         "Vehicle-Id Component-Id Name Value Type",
