@@ -31,6 +31,7 @@ import numpy as np
 from ..calibration import Calibration
 from ..recording import STANDARD_GRAVITY
 from .errors import ExportError
+from .text_safety import finite_number
 from .units import local_gravity
 
 DRIVER_G = STANDARD_GRAVITY  # ArduPilot GRAVITY_MSS, PX4 CONSTANTS_ONE_G
@@ -65,9 +66,9 @@ def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g
                        rotation: np.ndarray | None = None) -> DriverCalibration:
     """``cal`` restated on the driver's m/s^2 with the gravity convention of the module docstring."""
     rot = np.eye(3) if rotation is None else np.asarray(rotation, float)
-    lsb = lsb_per_g or cal.lsb_per_g
+    lsb = finite_number(lsb_per_g or cal.lsb_per_g)
     if cal.input_units == "counts":
-        if not lsb or not np.isfinite(lsb) or lsb <= 0:
+        if lsb is None or lsb <= 0:
             raise ExportError(
                 "the calibration's input is raw counts of unknown scale (no lsb_per_g): give the LSB per g "
                 "the autopilot's driver uses for this sensor (e.g. --lsb-per-g 16384)"
@@ -79,13 +80,13 @@ def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g
     elif cal.input_units == "m/s^2":
         k_in, note = 1.0, "readings in m/s^2 as the driver gives them (counts x 9.80665 / LSB)"
     else:
-        raise ExportError(f"unknown input units {str(cal.input_units)[:40]!r}: use 'g', 'm/s^2' or 'counts'")
+        raise ExportError(f"unknown input units {ascii(str(cal.input_units)[:40])}: use 'g', 'm/s^2' or 'counts'")
     if cal.output_units == "g":
         out_per_g = 1.0
     elif cal.output_units == "m/s^2":
         out_per_g = local_gravity(cal)
     else:
-        raise ExportError(f"unknown output units {str(cal.output_units)[:40]!r}: use 'g' or 'm/s^2'")
+        raise ExportError(f"unknown output units {ascii(str(cal.output_units)[:40])}: use 'g' or 'm/s^2'")
     factor = float(consumer_g) / out_per_g
     m = rot @ (np.asarray(cal.matrix, float) * (factor / k_in)) @ rot.T
     b = rot @ (np.asarray(cal.offset, float) * k_in)
@@ -130,11 +131,13 @@ def check_int(value: object, option: str, lo: int, hi: int) -> int:
     if isinstance(value, bool):
         value = None
     try:
-        number = int(str(value).strip(), 0) if isinstance(value, str) else int(value)  # type: ignore[arg-type]
+        text = str(value).strip()
+        hex_given = isinstance(value, str) and text.lower().startswith(("0x", "-0x"))
+        number = int(text, 16 if hex_given else 10) if isinstance(value, str) else int(value)  # type: ignore[arg-type]
         if isinstance(value, float) and value != number:
             raise ValueError
     except (TypeError, ValueError, OverflowError):
-        raise ExportError(f"{option}: {str(value)[:40]!r} is not an integer ({lo}..{hi})") from None
+        raise ExportError(f"{option}: {ascii(str(value)[:40])} is not an integer ({lo}..{hi})") from None
     if not lo <= number <= hi:
         raise ExportError(f"{option}: {number} is out of range ({lo}..{hi})")
     return number

@@ -44,7 +44,7 @@ def units_per_g(units: str, g_local: float, lsb_per_g: float | None) -> float:
                 "give the sensor's LSB per g (e.g. --lsb-per-g 16384) to convert it"
             )
         return float(lsb_per_g)
-    raise UnitError(f"unknown units {units!r}: use 'g', 'm/s^2' or 'counts'")
+    raise UnitError(f"unknown units {ascii(str(units)[:40])}: use 'g', 'm/s^2' or 'counts'")
 
 
 def convert(
