@@ -31,7 +31,7 @@ Every comment is escaped (``text_safety.py``): no input string can start a param
 from __future__ import annotations
 
 from ..calibration import Calibration
-from .driver_units import check_int, int32, offset_limits, scale_offset_export
+from .driver_units import check_int, int32, known_device_id, offset_limits, scale_offset_export
 from .identity import device_id
 from .text_safety import comment_text, safe_line
 
@@ -63,10 +63,8 @@ def render(cal: Calibration, instance: int = 0, gravity: float | None = None, ls
     if all(float(o) == 0.0 for o in offsets):
         warnings.append(f"{off_name}_X/Y/Z are all exactly 0: ArduPilot reads that as never calibrated "
                         "('3D Accel calibration needed')")
-    dev = ardupilot_device_id if ardupilot_device_id is not None else (cal.device or {}).get("ardupilot_device_id")
-    if dev is not None:
-        dev = check_int(dev, "--ardupilot-device-id", 1, (1 << 32) - 1)
-    else:
+    dev = known_device_id(ardupilot_device_id, cal, "ardupilot_device_id", "--ardupilot-device-id")
+    if dev is None:
         warnings.append(
             f"{id_name} not written: ArduPilot refuses to arm ('3D Accel calibration needed') until {id_name} "
             f"holds the id of the accelerometer it detects. Connect the vehicle, read {id_name} (ArduPilot puts "

@@ -143,6 +143,13 @@ def check_int(value: object, option: str, lo: int, hi: int) -> int:
     return number
 
 
+def known_device_id(explicit: object, cal: Calibration, key: str, option: str) -> int | None:
+    """The sensor's 32-bit device id from the option, else ``cal.device[key]``; None when neither."""
+    device = cal.device if isinstance(cal.device, dict) else {}
+    value = explicit if explicit is not None else device.get(key)
+    return None if value is None else check_int(value, option, 1, (1 << 32) - 1)
+
+
 def int32(device_id: int) -> int:
     """A 32-bit device id as the signed INT32 parameter value that holds it (ids >= 2^31 wrap)."""
     return device_id - (1 << 32) if device_id >= (1 << 31) else device_id

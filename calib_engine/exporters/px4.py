@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..calibration import Calibration
-from .driver_units import DRIVER_G, check_int, int32, offset_limits, scale_offset_export
+from .driver_units import DRIVER_G, check_int, int32, known_device_id, offset_limits, scale_offset_export
 from .identity import device_id
 from .text_safety import comment_text, safe_line
 
@@ -83,10 +83,8 @@ def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None
         if not SCALE_RANGE[0] <= s <= SCALE_RANGE[1]:
             warnings.append(f"{p}{axis}SCALE = {s:.4g} is outside PX4's range 0.1..3.0")
     warnings += [w.replace("CAL_ACCn_", p) for w in dead_band(fit.offset, fit.scale)]
-    dev = px4_device_id if px4_device_id is not None else (cal.device or {}).get("px4_device_id")
-    if dev is not None:
-        dev = check_int(dev, "--px4-device-id", 1, (1 << 32) - 1)
-    else:
+    dev = known_device_id(px4_device_id, cal, "px4_device_id", "--px4-device-id")
+    if dev is None:
         warnings.append(
             f"{p}ID not written: PX4 uses these values only for the sensor whose DEVICE_ID equals {p}ID; "
             "keep the vehicle's current value or pass --px4-device-id (the sensor's DEVICE_ID, "
