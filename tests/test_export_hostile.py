@@ -169,3 +169,12 @@ def test_units_no_consumer_knows_are_refused_not_written():
         with pytest.raises(ExportError, match="units"):
             render(planted("output_units", "g\n#define EVIL 1"), fmt)
     assert np.isfinite(BASE.matrix).all()
+
+
+@pytest.mark.parametrize("fmt", ["imu_tk", "ros-yaml", "ardupilot", "px4"])
+def test_a_non_finite_matrix_is_refused_not_written_as_nan(fmt):
+    cal = copy.deepcopy(BASE)
+    cal.matrix = cal.matrix.copy()
+    cal.matrix[0, 0] = np.nan
+    with pytest.raises((ExportError, ValueError)):
+        render(cal, fmt)

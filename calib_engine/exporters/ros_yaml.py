@@ -25,6 +25,7 @@ import numpy as np
 
 from ..calibration import Calibration, CalibrationFileError
 from .driver_units import DRIVER_G, driver_calibration
+from .errors import ExportError
 from .identity import device_id
 from .text_safety import comment_text, safe_line, yaml_string, yaml_unquote
 
@@ -41,6 +42,8 @@ def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | No
         warnings.append(f"imu_calib works on sensor_msgs/Imu in m/s^2: {drv.convention()}")
     sm = drv.matrix
     bias = sm @ drv.offset
+    if not (np.all(np.isfinite(sm)) and np.all(np.isfinite(bias))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     nums = lambda xs: "[" + ", ".join(repr(float(x)) for x in xs) + "]"  # noqa: E731
     text = (
         f"# AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}\n"
