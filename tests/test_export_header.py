@@ -347,7 +347,8 @@ def test_hostile_text_is_still_readable_in_the_comment():
     from calib_engine.exporters.c_header import comment_text
 
     assert comment_text("*/ x /*") == '"*\\/ x /\\*"'
-    assert comment_text("a\nb\u202e") == '"a\\x0Ab\\u202E"'
+    assert comment_text("a\nb\u202e") == '"a\\x0ab\\u202e"'
     assert comment_text("line\\") == '"line\\\\"'
     assert comment_text("??/") == '"?\\?/"'
-    assert comment_text("A" * 500).endswith('(cut, 500 characters)')
+    assert comment_text("A" * 500).endswith('...(+340 chars)"')
+    assert comment_text("///") == '"/\\/\\/"'

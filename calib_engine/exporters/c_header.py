@@ -44,6 +44,7 @@ import numpy as np
 
 from ..calibration import Calibration
 from .identity import c_identifier, device_id
+from .text_safety import MAX_TEXT, ascii_escape, finite_number
 from .units import UnitError, local_gravity
 
 SUFFIX = ".h"
@@ -54,7 +55,6 @@ COEF_BITS = 30  # |matrix_q| < 2^30
 D_MAX = 2**31 - 1  # clamp of the offset-free input, so the int64 sums cannot overflow
 FULL_SCALE_G = 16.0
 MAX_PREFIX = 40  # longer device names get a shortened prefix with a hash (C99 guarantees 63 characters)
-MAX_TEXT = 160  # characters of one text value shown in the comment
 MAX_UNITS = 64  # bytes of a units string literal (C99 promises string literals of 4095 bytes)
 
 
@@ -73,44 +73,32 @@ _PAIRS = {("*", "/"), ("/", "*"), ("/", "/"), ("?", "?")}
 
 
 def comment_text(value: object, limit: int = MAX_TEXT) -> str:
-    """Any value as text that is safe inside a C or C++ comment, quoted.
+    """Any value as text that is safe inside a C or C++ comment, in double quotes.
 
-    Printable ASCII stays as it is, except a backslash (shown as ``\\\\``); a control character
-    (C0, DEL, C1, every kind of line break) is shown as ``\\xHH`` and any other non-ASCII
-    character (bidi controls included) as ``\\uXXXX``; a backslash is put between the two
-    characters of ``*/``, ``/*``, ``//`` and ``??`` (a trigraph start). The result is in double
-    quotes, so it never ends with a backslash, and has at most ``limit`` characters of the value.
+    ``text_safety.ascii_escape`` leaves printable ASCII only (no line break of any kind, no
+    control, no bidi character; a backslash doubled, long text cut), and a backslash is put
+    between the two characters of ``*/``, ``/*``, ``//`` and ``??`` (a trigraph start), so the
+    text can neither end the comment nor splice the next line; the closing quote keeps a
+    backslash from ever ending the line.
     """
-    text = str(value)
-    cut = len(text) > limit
     out: list[str] = []
     prev = ""
-    for ch in text[:limit]:
-        o = ord(ch)
-        if ch == "\\":
-            piece = "\\\\"
-        elif 0x20 <= o < 0x7F:
-            piece = ("\\" if (prev, ch) in _PAIRS else "") + ch
-        elif o < 0x20 or 0x7F <= o <= 0x9F:
-            piece = f"\\x{o:02X}"
-        elif o <= 0xFFFF:
-            piece = f"\\u{o:04X}"
-        else:
-            piece = f"\\U{o:08X}"
-        out.append(piece)
-        prev = piece[-1]
-    return '"' + "".join(out) + '"' + (f" (cut, {len(text)} characters)" if cut else "")
+    for ch in ascii_escape(value, limit):
+        if (prev, ch) in _PAIRS:
+            out.append("\\")
+        out.append(ch)
+        prev = ch
+    return '"' + "".join(out) + '"'
 
 
 def comment_value(value: object) -> str:
     """A number formatted by us, or else the value as quoted comment text."""
     if isinstance(value, bool):
         return "yes" if value else "no"
-    if isinstance(value, int) and abs(value) < 10**15:
-        return str(value)
-    if isinstance(value, float) and math.isfinite(value):
-        return f"{value:.6g}"
-    return comment_text(value)
+    if isinstance(value, int):
+        return str(value) if abs(value) < 10**15 else comment_text(value)
+    x = finite_number(value)
+    return f"{x:.6g}" if x is not None else comment_text(value)
 
 
 def c_string(value: object, limit: int = MAX_UNITS) -> str:
