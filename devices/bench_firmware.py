@@ -33,12 +33,6 @@ def bench_calibration(lsb_per_g: float) -> Calibration:
                        lsb_per_g=lsb_per_g, device={"id": "bench"})
 
 
-def readings(n: int, seed: int) -> np.ndarray:
-    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
-    rng = np.random.default_rng(seed)
-    return np.vstack([corners, rng.integers(-32768, 32768, (max(n - len(corners), 0), 3))])
-
-
 def _table(head: list[str], rows: list[list[str]]) -> None:
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     print("  ".join(h.ljust(w) for h, w in zip(head, widths)))
@@ -59,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         print("cannot run: not installed: " + ", ".join(absent))
         return 1
     cal = bench_calibration(args.lsb_per_g)
-    raw = readings(args.samples, args.seed)
+    raw = fb.int16_readings(args.samples, args.seed)
     exact = cal.apply(raw.astype(float))
     with tempfile.TemporaryDirectory(prefix="accelcal-bench-fw-") as tmp:
         work = Path(tmp)

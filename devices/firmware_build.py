@@ -145,6 +145,13 @@ def build_sketch(out_dir: Path, jobs: int = 4) -> tuple[Path, Size]:
     return elf, avr_size(elf)
 
 
+def int16_readings(n: int, seed: int) -> np.ndarray:
+    """``n`` int16 readings that cover the raw range: every corner of the int16 cube, zero, then random."""
+    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
+    rng = np.random.default_rng(seed)
+    return np.vstack([corners, [[0, 0, 0]], rng.integers(-32768, 32768, (max(n - 9, 0), 3))])
+
+
 def header_for(cal: Calibration, name: str = "cal") -> str:
     """The calibration's C header with device name ``name`` (so the functions are ``<name>_apply...``)."""
     text, _ = c_header.render(cal, name=name)

@@ -13,6 +13,7 @@ from calib_engine.calibration import Calibration
 from calib_engine.exporters import ExportError, export, render
 from calib_engine.exporters.c_header import FixedPoint, Int16Path
 from calib_engine.exporters.identity import c_identifier
+from devices.firmware_build import int16_readings
 from tests.accelcal_apply import accelcal_apply
 from tests.export_fixtures import make_calibration
 
@@ -140,13 +141,6 @@ def test_header_comment_names_device_date_solver_residual_and_sigma(tmp_path):
 
 # ---- the 8-bit integer path (int16 counts in, Q15.16 out) ----------------------------------------------
 
-def _int16_extremes_and_random(n: int = 300, seed: int = 5) -> np.ndarray:
-    """Every corner of the int16 cube, zero, and random int16 readings."""
-    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
-    rng = np.random.default_rng(seed)
-    return np.vstack([corners, [[0, 0, 0], [-1, 1, -1]], rng.integers(-32768, 32768, (n, 3))])
-
-
 def _run_i16(tmp_path, cal, raw: np.ndarray) -> np.ndarray:
     header, _ = render(cal, "header")
     ident = c_identifier(cal.device["id"])
@@ -177,14 +171,14 @@ def _counts_calibration(lsb_per_g: float, out_units: str, offset_g=(0.021, -0.01
 @needs_cc
 def test_int16_path_is_bit_identical_to_its_python_model_over_the_whole_int16_range(tmp_path):
     cal = make_calibration("counts")
-    raw = _int16_extremes_and_random()
+    raw = int16_readings(300, 5)
     np.testing.assert_array_equal(_run_i16(tmp_path, cal, raw), Int16Path(cal).apply(raw))
 
 
 @needs_cc
 def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(tmp_path):
     cal = make_calibration("counts")
-    raw = _int16_extremes_and_random()
+    raw = int16_readings(300, 5)
     header, _ = render(cal, "header")
     bound = _i16_max_err(header)
     got = _run_i16(tmp_path, cal, raw) / 2.0**16
@@ -202,7 +196,7 @@ def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(
 ])
 def test_int16_path_holds_its_bound_for_any_sensitivity_and_offset(tmp_path, lsb_per_g, out_units, offset_g):
     cal = _counts_calibration(lsb_per_g, out_units, offset_g)
-    raw = _int16_extremes_and_random(200)
+    raw = int16_readings(200, 5)
     path = Int16Path(cal)
     got = _run_i16(tmp_path, cal, raw)
     np.testing.assert_array_equal(got, path.apply(raw))

@@ -20,13 +20,6 @@ def _needs(*what: str):
     return pytest.mark.skipif(bool(absent), reason="not installed: " + ", ".join(absent))
 
 
-def _readings(n: int = 150, seed: int = 11) -> np.ndarray:
-    """Corners of the int16 cube, zero and random int16 readings."""
-    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
-    rng = np.random.default_rng(seed)
-    return np.vstack([corners, [[0, 0, 0]], rng.integers(-32768, 32768, (n, 3))])
-
-
 @_needs("avr", "arduino")
 def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_an_uno(tmp_path):
     elf, size = fb.build_sketch(tmp_path / "sketch")
@@ -38,7 +31,7 @@ def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_a
 @_needs("avr")
 def test_the_int16_path_keeps_its_tables_in_flash_on_avr(tmp_path):
     cal = make_calibration("counts")
-    elf, size = fb.build_header_check(cal, _readings(4), tmp_path, only="i16")
+    elf, size = fb.build_header_check(cal, fb.int16_readings(9, 11), tmp_path, only="i16")
     flash_syms = fb.avr_symbols(elf)
     assert {"cal_i16_h", "cal_i16_l", "cal_i16_ch"} <= flash_syms["flash"]
     assert not {s for s in flash_syms["ram"] if s.startswith("cal_")}
@@ -66,7 +59,7 @@ def avr_run(tmp_path_factory):
     if absent:
         pytest.skip("not installed: " + ", ".join(absent))
     cal = make_calibration("counts")
-    raw = _readings()
+    raw = fb.int16_readings(160, 11)
     work = tmp_path_factory.mktemp("simavr")
     return cal, raw, fb.run_header_on_avr(cal, raw, work), accelcal_apply(cal, raw, work / "cli")
 
