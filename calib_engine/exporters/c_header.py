@@ -286,11 +286,12 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[s
         "",
         f"static inline void {ident}_apply_i16(const int16_t raw[3], int32_t out[3])",
         "{",
+        "    const int16_t r0 = raw[0], r1 = raw[1], r2 = raw[2]; /* read once: out may alias raw */",
         "    int32_t t;",
     ]
     for i in range(3):
-        h = [f"(int32_t){rom16}(&{ident}_i16_h[{i}][{j}]) * raw[{j}]" for j in range(3)]
-        lo = [f"{ident}_i16_lo({macro}_ROM_U16(&{ident}_i16_l[{i}][{j}]), raw[{j}])" for j in range(3)]
+        h = [f"(int32_t){rom16}(&{ident}_i16_h[{i}][{j}]) * r{j}" for j in range(3)]
+        lo = [f"{ident}_i16_lo({macro}_ROM_U16(&{ident}_i16_l[{i}][{j}]), r{j})" for j in range(3)]
         lines += [
             f"    t = {h[0]} + {h[1]}",
             f"        + {h[2]} - {rom32}(&{ident}_i16_ch[{i}])",
