@@ -226,6 +226,14 @@ def test_a_non_finite_number_is_refused_not_written_as_c():
         render(cal, "header")
 
 
+@pytest.mark.parametrize("lsb_per_g", ["16384\n#define X", float("inf"), -16384.0, [1]])
+def test_an_lsb_per_g_that_is_no_positive_number_is_refused(lsb_per_g):
+    cal = make_calibration("counts")
+    cal.lsb_per_g = lsb_per_g
+    with pytest.raises(ExportError, match="lsb_per_g"):
+        render(cal, "header")
+
+
 # ---- no input becomes code: hostile strings in every text field the header writes ----------------------
 
 CXX = shutil.which("g++")

@@ -58,11 +58,11 @@ MAX_PREFIX = 40  # longer device names get a shortened prefix with a hash (C99 g
 MAX_UNITS = 64  # bytes of a units string literal (C99 promises string literals of 4095 bytes)
 
 
-def _f(x: float, field: str = "value") -> str:
-    """A float literal of ours; a non-finite number cannot become C and is refused."""
-    x = float(x)
-    if not math.isfinite(x):
-        raise UnitError(f"{field} is {x}: a C header needs finite numbers")
+def _f(value: object, field: str = "value") -> str:
+    """A float literal of ours; anything but a finite number cannot become C and is refused."""
+    x = finite_number(value)
+    if x is None:
+        raise UnitError(f"{field} is {ascii_escape(value, 40)}: a C header needs finite numbers")
     s = f"{x:.9g}"
     if not any(c in s for c in ".e"):
         s += ".0"
@@ -310,6 +310,9 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     for what, values in (("matrix", np.ravel(cal.matrix)), ("offset", np.ravel(cal.offset))):
         for v in values:
             _f(v, what)
+    per_g = finite_number(cal.lsb_per_g)
+    if cal.lsb_per_g is not None and not (per_g is not None and per_g > 0):
+        raise UnitError(f"lsb_per_g is {ascii_escape(cal.lsb_per_g, 40)}: counts per g must be a positive number")
     fx = FixedPoint(cal, full_scale_g)
     warnings: list[str] = []
     i16: Int16Path | None = None
