@@ -8,7 +8,8 @@ max over N int16 readings including the rails, less the call overhead of an empt
 microseconds at 16 MHz, speed against the float path, flash and RAM of a program that uses only
 that path (and 8 readings), and the worst error against the calibration's exact apply over the
 same readings. Last, the example sketch's flash and RAM for an Arduino Uno. Needs gcc-avr, avr-libc, libsimavr-dev (and arduino-core-avr for
-the sketch row); exit 1 naming what is missing.
+the sketch row); exit 1 naming what is missing, or when the int16 path misses its target (faster
+than float, no RAM, within its stated bound).
 """
 
 from __future__ import annotations
@@ -78,10 +79,13 @@ def main(argv: list[str] | None = None) -> int:
                      f"{s['net_median'] / fb.F_CPU * 1e6:.1f}", f"{base / s['net_median']:.2f}x",
                      str(sizes[key].flash), str(sizes[key].ram), f"{errors[key]:.3g}", bound])
     _table(["path", "net cycles", "min", "max", "us", "vs float", "flash B", "RAM B", "max |err| g", "stated bound g"], rows)
+    i16, flt = run.summary("i16")["net_median"], run.summary("float")["net_median"]
+    met = i16 < flt and sizes["i16"].ram == 0 and errors["i16"] <= bounds["i16"]
+    print(f"target (int16 path faster than float, no RAM, within its bound): {'met' if met else 'MISSED'}")
     if sketch is not None:
         print(f"mpu6050_stream sketch for Arduino Uno: flash {sketch.flash} of {fb.UNO_FLASH} bytes, "
               f"RAM {sketch.ram} of {fb.UNO_RAM} bytes (static; the stack comes on top)")
-    return 0
+    return 0 if met else 1
 
 
 if __name__ == "__main__":

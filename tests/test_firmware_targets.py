@@ -21,9 +21,11 @@ def _needs(*what: str):
 
 
 @_needs("avr", "arduino")
-def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_an_uno(tmp_path):
+def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_an_uno(tmp_path, capsys):
     elf, size = fb.build_sketch(tmp_path / "sketch")
-    print(f"\nmpu6050_stream for ATmega328P: flash {size.flash} of {fb.UNO_FLASH} bytes, RAM {size.ram} of {fb.UNO_RAM} bytes")
+    with capsys.disabled():  # the size goes into the test log (avr-size), not only into an assertion
+        print(f" [mpu6050_stream for ATmega328P: flash {size.flash} of {fb.UNO_FLASH} bytes, "
+              f"RAM {size.ram} of {fb.UNO_RAM} bytes] ", end="")
     assert elf.stat().st_size > 0
     assert 0 < size.flash <= fb.UNO_FLASH and 0 < size.ram <= fb.UNO_RAM * 3 // 4  # room left for the stack
 
