@@ -59,7 +59,7 @@ def missing(*what: str) -> list[str]:
         out.append("gcc-avr/avr-libc/binutils-avr (avr-gcc, avr-size, avr-nm, avr/io.h)")
     if "arduino" in what and not (ARDUINO_AVR / "cores" / "arduino" / "Arduino.h").is_file():
         out.append(f"arduino-core-avr ({ARDUINO_AVR}/cores/arduino)")
-    if "arm" in what and not (shutil.which("arm-none-eabi-gcc") and _arm_has_libc()):
+    if "arm" in what and not (shutil.which("arm-none-eabi-gcc") and shutil.which("arm-none-eabi-nm") and _arm_has_libc()):
         out.append("gcc-arm-none-eabi/libnewlib-arm-none-eabi (arm-none-eabi-gcc, stdint.h)")
     if "simavr" in what and not ((SIMAVR_INCLUDE / "sim_avr.h").is_file() and (shutil.which("cc") or shutil.which("gcc"))):
         out.append("libsimavr-dev (sim_avr.h) and a host C compiler")
@@ -259,3 +259,8 @@ def arm_compile_header(header: str, work: Path, body: str) -> Path:
     obj = work / "use_cal.o"
     _run(["arm-none-eabi-gcc", *ARM_FLAGS, "-std=c99", f"-I{work}", "-c", src, "-o", obj])
     return obj
+
+
+def arm_undefined_symbols(obj: Path) -> set[str]:
+    """Symbols an ARM object needs from elsewhere (a soft-float or double helper would show here)."""
+    return set(_run(["arm-none-eabi-nm", "-u", obj]).stdout.split()) - {"U"}

@@ -52,7 +52,7 @@ def test_the_header_compiles_for_cortex_m4f_with_double_promotion_and_conversion
     {i16}
 }}"""
     obj = fb.arm_compile_header(header, tmp_path, body)
-    assert obj.stat().st_size > 0
+    assert fb.arm_undefined_symbols(obj) == set()  # all in FPU instructions: no double or soft-float helper
 
 
 @pytest.fixture(scope="module")
