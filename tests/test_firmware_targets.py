@@ -101,3 +101,12 @@ def test_the_firmware_benchmark_prints_cycles_flash_and_ram_per_apply_path(capsy
     rows = {ln.split(" (")[0]: ln.split() for ln in out.splitlines() if ln.startswith("bench_apply")}
     assert set(rows) == {"bench_apply", "bench_apply_i16", "bench_apply_q"}
     assert all(int(r[-9]) > 0 for r in rows.values())  # net cycles of every path
+
+
+def test_a_missing_toolchain_is_named_by_its_debian_package(monkeypatch, tmp_path):
+    monkeypatch.setattr(fb.shutil, "which", lambda name: None)
+    monkeypatch.setattr(fb, "ARDUINO_AVR", tmp_path / "no-core")
+    monkeypatch.setattr(fb, "SIMAVR_INCLUDE", tmp_path / "no-simavr")
+    absent = " ".join(fb.missing("avr", "arduino", "arm", "simavr"))
+    for package in ("gcc-avr", "avr-libc", "arduino-core-avr", "gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "libsimavr-dev"):
+        assert package in absent
