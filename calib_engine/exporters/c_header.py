@@ -55,6 +55,7 @@ COEF_BITS = 30  # |matrix_q| < 2^30
 D_MAX = 2**31 - 1  # clamp of the offset-free input, so the int64 sums cannot overflow
 FULL_SCALE_G = 16.0
 MAX_PREFIX = 40  # longer device names get a shortened prefix with a hash (C99 guarantees 63 characters)
+KNOWN_UNITS = ("g", "m/s^2", "counts")  # written bare in the comment; any other units string quoted and escaped
 MAX_UNITS = 64  # bytes of a units string literal (C99 promises string literals of 4095 bytes)
 
 
@@ -256,7 +257,8 @@ def _rom_block(macro: str) -> list[str]:
     ]
 
 
-def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[str]:
+def _int16_lines(ident: str, macro: str, p: Int16Path, out_units_text: str) -> list[str]:
+    """The int16 path: its bound, flash tables and apply function (out_units_text is already comment-safe)."""
     def table(name: str, ctype: str, rows) -> str:
         body = ",\n".join("    {" + ", ".join(str(int(v)) + ("u" if ctype[0] == "u" else "") for v in row) + "}"
                           for row in rows)
@@ -266,7 +268,7 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[s
     rom16, rom32 = f"{macro}_ROM_I16", f"{macro}_ROM_I32"
     lines = [
         "",
-        f"/* 8-bit integer path ({ident}_apply_i16): raw int16 counts in, Q15.16 of {comment_text(out_units)} out.",
+        f"/* 8-bit integer path ({ident}_apply_i16): raw int16 counts in, Q15.16 of {out_units_text} out.",
         f" * Within {macro}_I16_MAX_ERR of the exact M (raw - offset) for every int16 input:",
         f" * A = round(M 2^{p.qm}) = H 2^16 + L, CH = round(M offset 2^{p.qm - 16}),",
         " * t = sum H raw + sum floor(L raw / 2^16) - CH, out = round(t / 2^%d)." % p.n,
@@ -327,7 +329,7 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     q = cal.quality if isinstance(cal.quality, dict) else {}
     solver = cal.solver if isinstance(cal.solver, dict) else {}
     src = cal.source if isinstance(cal.source, dict) else {}
-    u_in, u_out = comment_text(cal.input_units), comment_text(cal.output_units)
+    u_in, u_out = (u if u in KNOWN_UNITS else comment_text(u) for u in (cal.input_units, cal.output_units))
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     lines = [
         "/*",
@@ -389,7 +391,7 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
         )
     lines.append("}")
     if i16 is not None:
-        lines += [""] + _rom_block(macro) + _int16_lines(ident, macro, i16, cal.output_units)
+        lines += [""] + _rom_block(macro) + _int16_lines(ident, macro, i16, u_out)
     qrows = ",\n".join("    {" + ", ".join(f"{int(v)}" for v in row) + "}" for row in fx.matrix_q)
     lines += [
         "",
