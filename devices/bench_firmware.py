@@ -7,9 +7,9 @@ Rows, one per apply path of the exported header (``<id>_apply`` float, ``<id>_ap
 max over N int16 readings including the rails, less the call overhead of an empty function),
 microseconds at 16 MHz, speed against the float path, flash and RAM of a program that uses only
 that path (and 8 readings), and the worst error against the calibration's exact apply over the
-same readings. Last, the example sketch's flash and RAM for an Arduino Uno. Needs gcc-avr, avr-libc, libsimavr-dev (and arduino-core-avr for
-the sketch row); exit 1 naming what is missing, or when the int16 path misses its target (faster
-than float, no RAM, within its stated bound).
+same readings. Last, the example sketch's flash and RAM for an Arduino Uno. Needs gcc-avr,
+avr-libc, libsimavr-dev (and arduino-core-avr for the sketch row); exit 1 naming what is missing,
+or when the int16 path misses its target (faster than float, no RAM, within its stated bound).
 """
 
 from __future__ import annotations

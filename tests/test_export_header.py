@@ -8,6 +8,8 @@ import subprocess
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from calib_engine.calibration import Calibration
 from calib_engine.exporters import ExportError, export, render
@@ -354,3 +356,21 @@ def test_hostile_text_is_still_readable_in_the_comment():
     assert comment_text("??/") == '"?\\?/"'
     assert comment_text("A" * 500).endswith('...(+340 chars)"')
     assert comment_text("///") == '"/\\/\\/"'
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(lsb_per_g=st.floats(40.0, 65536.0), out_si=st.booleans(),
+       scale=st.lists(st.floats(0.8, 1.25), min_size=3, max_size=3),
+       cross=st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=3),
+       offset_g=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+def test_int16_path_never_overflows_int32_and_holds_its_bound_for_any_plausible_calibration(
+        lsb_per_g, out_si, scale, cross, offset_g):
+    g = 9.80665 if out_si else 1.0
+    s = np.diag(scale) + np.array([[0, cross[0], cross[1]], [cross[0], 0, cross[2]], [cross[1], cross[2], 0]])
+    cal = Calibration(matrix=s * g / lsb_per_g, offset=np.array(offset_g) * lsb_per_g, input_units="counts",
+                      output_units="m/s^2" if out_si else "g", gravity=g, lsb_per_g=lsb_per_g)
+    path = Int16Path(cal)
+    raw = int16_readings(40, 1)
+    got = path.apply(raw)  # the model asserts every int32 intermediate stays in range
+    assert np.abs(got / 2.0**16 - cal.apply(raw.astype(float))).max() <= path.max_error
+    assert path.max_error < 4 * 2.0**-16 * g  # a few output LSB at worst, for the coarsest sensors

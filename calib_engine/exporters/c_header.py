@@ -234,7 +234,8 @@ class Int16Path:
         for k, r in enumerate(raw.tolist()):
             for i in range(3):
                 t = sum(self.h[i][j] * r[j] + ((self.l[i][j] * r[j]) >> self.SPLIT) for j in range(3)) - self.ch[i]
-                assert abs(t) + 2 ** (self.n - 1) < 2**31
+                if abs(t) + 2 ** (self.n - 1) >= 2**31:  # cannot happen by the choice of QM; checked, not assumed
+                    raise OverflowError(f"int16 path: t = {t} overflows int32 for raw {r}")
                 out[k, i] = (t + 2 ** (self.n - 1)) >> self.n
         return out
 
