@@ -4,6 +4,13 @@
 ``covariance`` is the 9x9 covariance of the symmetric-gauge parameters
 [sx, sy, sz, sxy, sxz, syz, bx, by, bz] of that same matrix and offset (so in the file's own
 units), from which the sigma of either gauge follows.
+
+Model ``diagonal`` (``a = diag(s) (y - b)``, fitted on its own): the matrix is diagonal, the
+covariance is 6x6 over [sx, sy, sz, bx, by, bz], and the cross-axis terms are *unknown*: the
+file writes them as null in ``params``, leaves them out of ``sigma`` and says so in ``note``.
+
+Reading validates every field (``calibration_schema``): a bad file raises CalibrationFileError
+naming the field path and what was expected.
 """
 
 from __future__ import annotations
@@ -18,14 +25,13 @@ import numpy as np
 
 from . import models
 from .atomic import write_text_atomic
+from .calibration_schema import FORMAT, FORMAT_VERSION, CalibrationFileError, validate
 from .poses import Pose
 
-FORMAT = "accelcal.calibration"
-FORMAT_VERSION = 1
+__all__ = ["FORMAT", "FORMAT_VERSION", "Calibration", "CalibrationFileError", "DIAGONAL_NOTE"]
 
-
-class CalibrationFileError(ValueError):
-    """A calibration file that cannot be read: the message says what and where."""
+DIAGONAL_NOTE = ("model 'diagonal': 3 scales and 3 biases fitted, a = diag(s) (raw - b); the cross-axis "
+                 "terms sxy, sxz, syz were not estimated and are unknown (not zero)")
 
 
 @dataclass
@@ -55,8 +61,21 @@ class Calibration:
             self.created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
     # -- the two gauges -------------------------------------------------------------------
+    @property
+    def is_diagonal(self) -> bool:
+        """Fitted with the 6-parameter diagonal model (cross-axis terms unknown)."""
+        return self.model == "diagonal"
+
     def in_model(self, model: str) -> "Calibration":
-        """The same calibration with its matrix in the ``symmetric`` or ``upper-triangular`` gauge."""
+        """The same calibration with its matrix in the ``symmetric`` or ``upper-triangular`` gauge.
+
+        A diagonal calibration is the same matrix in both gauges and stays model "diagonal"
+        (its cross-axis terms are unknown, so no gauge may present them as fitted zeros).
+        """
+        if self.is_diagonal:
+            if model not in models.FILE_MODELS:
+                raise ValueError(f"unknown model {model!r}: use 'symmetric' or 'upper-triangular'")
+            return Calibration(**self.__dict__)
         if model == "symmetric":
             m = models.to_symmetric(self.matrix)
         elif model == "upper-triangular":
@@ -71,16 +90,24 @@ class Calibration:
         return models.sb_to_theta(models.to_symmetric(self.matrix), self.offset)
 
     def params(self, model: str | None = None) -> dict[str, float]:
+        """Parameter values in gauge ``model`` (default the file's); a diagonal calibration gives
+        only its six (sx, sy, sz or kx, ky, kz, and bx, by, bz): the cross-axis terms are unknown."""
         model = model or self.model
         th = self.theta()
+        if self.is_diagonal:
+            names = ("kx", "ky", "kz") if model == "upper-triangular" else ("sx", "sy", "sz")
+            return dict(zip(names + ("bx", "by", "bz"), map(float, th[[0, 1, 2, 6, 7, 8]])))
         if model == "symmetric":
             return dict(zip(models.PARAM_NAMES, map(float, th)))
         vec = models.upper_to_vector(models.to_upper(self.matrix), self.offset)
         return dict(zip(models.UPPER_PARAM_NAMES, map(float, vec)))
 
     def param_covariance(self, model: str | None = None) -> np.ndarray | None:
+        """Covariance of ``params(model)``, in the same order (6x6 for a diagonal calibration)."""
         if self.covariance is None:
             return None
+        if self.is_diagonal:
+            return self.covariance
         jac = models.gauge_jacobian(self.theta(), model or self.model)
         return jac @ self.covariance @ jac.T
 
@@ -88,7 +115,10 @@ class Calibration:
         cov = self.param_covariance(model)
         if cov is None:
             return {}
-        names = models.PARAM_NAMES if (model or self.model) == "symmetric" else models.UPPER_PARAM_NAMES
+        if self.is_diagonal:
+            names = tuple(self.params(model))
+        else:
+            names = models.PARAM_NAMES if (model or self.model) == "symmetric" else models.UPPER_PARAM_NAMES
         return dict(zip(names, map(float, np.sqrt(np.clip(np.diag(cov), 0, None)))))
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
@@ -120,6 +150,10 @@ class Calibration:
             "created": self.created,
             "source": self.source,
         }
+        if self.is_diagonal:
+            d["params"] = {**d["params"], **{n: None for n in models.CROSS_PARAM_NAMES}}
+            d["unknown_params"] = list(models.CROSS_PARAM_NAMES)
+            d["note"] = DIAGONAL_NOTE
         if self.extra:
             d["extra"] = self.extra
         return _jsonable(d)
@@ -133,48 +167,18 @@ class Calibration:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "calibration") -> "Calibration":
-        try:
-            return cls._from_dict(d, where)
-        except CalibrationFileError:
-            raise
-        except KeyError as e:
-            raise CalibrationFileError(f"{where}: missing key {e.args[0]!r}") from e
-        except (ValueError, TypeError) as e:
-            raise CalibrationFileError(f"{where}: a value has the wrong type or shape ({e})") from e
-
-    @classmethod
-    def _from_dict(cls, d: dict, where: str) -> "Calibration":
-        if not isinstance(d, dict):
-            raise CalibrationFileError(f"{where}: top level must be a JSON object")
-        if d.get("format") != FORMAT:
-            raise CalibrationFileError(f"{where}: 'format' is {d.get('format')!r}, expected {FORMAT!r}")
-        version = d.get("format_version")
-        if not isinstance(version, int):
-            raise CalibrationFileError(f"{where}: 'format_version' missing or not an integer")
-        if version > FORMAT_VERSION:
-            raise CalibrationFileError(
-                f"{where}: format_version {version} is newer than this AccelCal reads "
-                f"({FORMAT_VERSION}); upgrade AccelCal to read it"
-            )
-        for key in ("matrix", "offset"):
-            if key not in d:
-                raise CalibrationFileError(f"{where}: missing required key {key!r}")
-        matrix = np.asarray(d["matrix"], dtype=float)
-        offset = np.asarray(d["offset"], dtype=float)
-        if matrix.shape != (3, 3):
-            raise CalibrationFileError(f"{where}: 'matrix' must be 3x3, got shape {matrix.shape}")
-        if offset.shape != (3,):
-            raise CalibrationFileError(f"{where}: 'offset' must have 3 numbers, got shape {offset.shape}")
+        """The calibration in parsed JSON ``d``; CalibrationFileError (naming the field) if invalid."""
+        validate(d, where)
         cov = d.get("covariance")
         return cls(
-            matrix=matrix,
-            offset=offset,
+            matrix=np.asarray(d["matrix"], dtype=float),
+            offset=np.asarray(d["offset"], dtype=float),
             input_units=d.get("input_units", "g"),
             output_units=d.get("output_units", "g"),
             model=d.get("model", "symmetric"),
             covariance=None if cov is None else np.asarray(cov, float),
             gravity=float(d.get("gravity", 1.0)),
-            lsb_per_g=d.get("lsb_per_g"),
+            lsb_per_g=None if d.get("lsb_per_g") is None else float(d["lsb_per_g"]),
             solver=d.get("solver", {}),
             quality=d.get("quality", {}),
             poses=[Pose.from_dict(p) for p in d.get("poses", [])],

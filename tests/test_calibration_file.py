@@ -134,7 +134,7 @@ def test_a_matrix_of_strings_is_refused_naming_the_problem(cal, tmp_path):
     d["matrix"] = [["a", "b", "c"]] * 3
     path = tmp_path / "m.json"
     path.write_text(json.dumps(d))
-    with pytest.raises(CalibrationFileError, match="wrong type"):
+    with pytest.raises(CalibrationFileError, match=r"matrix\[0\]\[0\]: expected a finite number, got 'a'"):
         Calibration.load(path)
 
 
@@ -143,7 +143,7 @@ def test_a_pose_without_its_mean_is_refused_naming_the_key(cal, tmp_path):
     del d["poses"][0]["mean"]
     path = tmp_path / "p.json"
     path.write_text(json.dumps(d))
-    with pytest.raises(CalibrationFileError, match="'mean'"):
+    with pytest.raises(CalibrationFileError, match=r"poses\[0\]\.mean: expected 3 numbers"):
         Calibration.load(path)
 
 
