@@ -48,8 +48,9 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     """Options of the solve and its gates (shared with batch)."""
     g = p.add_argument_group("solving")
     g.add_argument("--solver", choices=METHODS, default="gnls", help="gnls (default), lm or gn")
-    g.add_argument("--model", choices=("symmetric", "upper-triangular"), default="symmetric",
-                   help="gauge of the matrix written to the file")
+    g.add_argument("--model", choices=("symmetric", "upper-triangular", "diagonal"), default="symmetric",
+                   help="symmetric or upper-triangular: the 9-parameter fit, in that gauge; diagonal: only 3 scales "
+                   "and 3 biases (enough for box-face sessions and scale+offset consumers; cross-axis terms unknown)")
     g.add_argument("--output-units", choices=("g", "m/s^2"), help="units of the calibrated output")
     g.add_argument("--nominal-offset", help="x,y,z raw reading of zero g (an unsigned ADC: 32768,32768,32768)")
     g.add_argument("--refit-without-outliers", action="store_true", help="drop rests flagged as outliers and fit again")

@@ -153,7 +153,7 @@ def drift_between(before: Entry, after: Entry) -> Drift:
         c2 = convert(c2, input_units=c1.input_units, output_units=c1.output_units)
     d = c2.theta() - c1.theta()
     z = maha = p = None
-    if c1.covariance is not None and c2.covariance is not None:
+    if c1.covariance is not None and c2.covariance is not None and c1.covariance.shape == c2.covariance.shape == (9, 9):
         cov = c1.covariance + c2.covariance
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
         z = {n: float(v / s) if s > 0 else float("inf") for n, v, s in zip(PARAM_NAMES, d, sd)}

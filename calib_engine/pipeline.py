@@ -16,7 +16,7 @@ from . import quality
 from .calibration import Calibration
 from .detection import DetectionResult, DetectorConfig, detect_offline
 from .errors import CalibrationError
-from .models import to_symmetric, to_upper
+from .models import FILE_MODELS, fit_model, to_symmetric, to_upper
 from .poses import Pose, stack
 from .recording import STANDARD_GRAVITY, Recording
 from .solvers import METHODS, SolveResult, solve
@@ -28,7 +28,9 @@ class CalibrateOptions:
 
     solver: str = "gnls"
     output_units: str | None = None
-    model: str = "symmetric"  # gauge of the matrix written to the file
+    # "symmetric"/"upper-triangular": the 9-parameter fit, written in that gauge; "diagonal": the
+    # 6-parameter fit a = diag(s) (raw - b) (box-face sessions; cross-axis terms unknown)
+    model: str = "symmetric"
     gates: quality.Gates = field(default_factory=quality.Gates)
     refit_without_outliers: bool = False
     nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
@@ -40,8 +42,8 @@ class CalibrateOptions:
             raise ValueError(f"unknown solver {self.solver!r}: choose one of {', '.join(METHODS)}")
         if self.output_units not in (None, "g", "m/s^2"):
             raise ValueError(f"output units must be 'g' or 'm/s^2', got {self.output_units!r}")
-        if self.model not in ("symmetric", "upper-triangular"):
-            raise ValueError(f"model must be 'symmetric' or 'upper-triangular', got {self.model!r}")
+        if self.model not in FILE_MODELS:
+            raise ValueError(f"model must be one of {', '.join(map(repr, FILE_MODELS))}, got {self.model!r}")
 
 
 def _input_scale(units: str, lsb_per_g: float | None, gravity: float) -> float | None:
@@ -76,6 +78,7 @@ def ready(
     gravity: float = STANDARD_GRAVITY,
     nominal_offset=None,
     min_poses: int = 12,
+    model: str = "symmetric",
 ) -> tuple[bool, str]:
     """(True, why) when these rests would pass ``calibrate_poses``'s identifiability checks and
     number at least ``min_poses``; else (False, what is missing and what pose to add).
@@ -90,7 +93,7 @@ def ready(
     means, _ = stack(used)
     directions = rough_directions(means, input_units == "counts", nominal_offset)
     try:
-        info = quality.check_identifiable(directions)
+        info = check_coverage(directions, model)
     except CalibrationError as e:
         return False, str(e)
     if len(used) < min_poses:
@@ -116,12 +119,13 @@ def calibrate_poses(
             advice="hold the sensor still for a few seconds in each orientation, then turn it",
         )
     directions = rough_directions(means, input_units == "counts", opts.nominal_offset)
-    coverage = quality.check_identifiable(directions)
+    fit = fit_model(opts.model)
+    coverage = check_coverage(directions, opts.model)
 
     output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")
     out_g = gravity if output_units == "m/s^2" else 1.0
     have_covs = bool(np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0))
-    result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g)
+    result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g, model=fit)
     conditioning = quality.check_conditioning(result)
     index = [i for i, p in enumerate(poses) if p.enabled]  # position in ``poses`` of each fitted rest
     flagged = quality.outliers(result)
@@ -129,13 +133,13 @@ def calibrate_poses(
     refit_note = ""
     if opts.refit_without_outliers and len(flagged):
         keep = np.setdiff1d(np.arange(len(used)), flagged)
-        if len(keep) - quality.N_PARAMS < quality.MIN_DOF:
+        if len(keep) - result.n_params < quality.MIN_DOF:
             refit_note = (f"not refitted without the outlier rests: {len(keep)} rests would leave "
-                          f"{len(keep) - quality.N_PARAMS} degrees of freedom (at least {quality.MIN_DOF} needed)")
+                          f"{len(keep) - result.n_params} degrees of freedom (at least {quality.MIN_DOF} needed)")
         else:
-            coverage = quality.check_identifiable(directions[keep])
+            coverage = check_coverage(directions[keep], opts.model)
             result = _solve_checked(means[keep], covs[keep] if have_covs else None, opts.solver, out_g,
-                                    init=result.theta)
+                                    init=result.theta, model=fit)
             conditioning = quality.check_conditioning(result)
             removed = [index[int(i)] for i in flagged]
             for i in removed:
@@ -144,7 +148,7 @@ def calibrate_poses(
             flagged = np.zeros(0, dtype=int)
 
     checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset)
-    matrix = to_symmetric(result.matrix) if opts.model == "symmetric" else to_upper(result.matrix)
+    matrix = model_matrix(result.matrix, opts.model)
     qual = {
         "poses": len(index),
         "rms_residual": result.rms,
@@ -178,9 +182,23 @@ def calibrate_poses(
     )
 
 
-def _solve_checked(means, covs, method: str, gravity: float, init=None) -> SolveResult:
+def check_coverage(directions: np.ndarray, model: str = "symmetric") -> dict:
+    """The identifiability check of the model being fitted (9 parameters, or the diagonal 6)."""
+    if fit_model(model) == "diagonal":
+        return quality.check_identifiable_diagonal(directions)
+    return quality.check_identifiable(directions)
+
+
+def model_matrix(matrix: np.ndarray, model: str) -> np.ndarray:
+    """The fitted matrix as the file writes it: the gauge asked for, or the diagonal model's own."""
+    if model == "diagonal":
+        return np.diag(np.diag(matrix))
+    return to_symmetric(matrix) if model == "symmetric" else to_upper(matrix)
+
+
+def _solve_checked(means, covs, method: str, gravity: float, init=None, model: str = "symmetric") -> SolveResult:
     """Solve, then refuse a result that is undetermined (conditioning) or unconverged, in that order."""
-    result = solve(means, covs, method=method, gravity=gravity, init=init)
+    result = solve(means, covs, method=method, gravity=gravity, init=init, model=model)
     quality.check_conditioning(result)
     if not result.converged:
         raise CalibrationError(

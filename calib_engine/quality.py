@@ -120,7 +120,8 @@ def check_identifiable(directions: np.ndarray) -> dict:
             f"within {BOX_FACE_ANGLE_DEG:.0f} deg of an axis): they never identify the cross-axis terms "
             "sxy, sxz, syz (only the 6 scales and biases of a reduced model)",
             advice=f"add tilted rests between the faces, e.g. \"{describe_direction(np.array([1.0, 1.0, 1.0]))}\", "
-            "and at least 9 well-spread directions in all",
+            "and at least 9 well-spread directions in all; or fit only the 6 scales and biases with "
+            "--model diagonal (the cross-axis terms then stay unknown)",
             details=info,
         )
     if info["distinct_directions"] < 9:
@@ -130,12 +131,61 @@ def check_identifiable(directions: np.ndarray) -> dict:
             "well-spread directions",
             advice="add rests in new orientations"
             + (f", starting with {', '.join(missing_faces)} up" if missing_faces else "")
-            + "; 12 or more directions spread over the whole sphere give a good fit",
+            + "; 12 or more directions spread over the whole sphere give a good fit"
+            + ("; or fit only the 6 scales and biases with --model diagonal (needs 6 well-spread directions)"
+               if info["distinct_directions"] >= DIAGONAL_MIN_DIRECTIONS else ""),
             details=info,
         )
     smallest = min(info["scatter_eigenvalues"])
     if smallest < MIN_SCATTER_EIGENVALUE:
         normal = np.linalg.eigh(unit(directions).T @ unit(directions))[1][:, 0]
+        worst = int(np.argmax(np.abs(normal)))
+        raise CalibrationError(
+            f"the directions lie close to one plane (smallest scatter eigenvalue {smallest:.3f}, limit "
+            f"{MIN_SCATTER_EIGENVALUE}): nothing is known along {axis_phrase(normal)}, so "
+            f"s{AXES[worst].lower()} and b{AXES[worst].lower()} cannot be determined",
+            advice=f"add rests such as \"{describe_direction(normal)}\" and \"{describe_direction(-normal)}\"",
+            details=info,
+        )
+    if info["one_hemisphere"]:
+        axis = np.asarray(info["hemisphere_axis"])
+        worst = int(np.argmax(np.abs(axis)))
+        raise CalibrationError(
+            f"every pose lies in one hemisphere (all directions at least {info['hemisphere_margin_deg']:.0f} deg to "
+            f"the side of {axis_phrase(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
+            f"separated from its scale s{AXES[worst].lower()}",
+            advice=f"add rests in the other hemisphere, e.g. \"{describe_direction(-axis)}\"",
+            details=info,
+        )
+    return info
+
+
+DIAGONAL_MIN_DIRECTIONS = 6
+
+
+def check_identifiable_diagonal(directions: np.ndarray) -> dict:
+    """Raise CalibrationError when these directions cannot determine the diagonal model's six
+    parameters (3 scales, 3 biases).
+
+    Six well-spread directions suffice (the six box faces do); directions near one plane leave
+    the scale and bias along its normal unknown, and one hemisphere still confounds the bias of
+    the axis it leans on with that axis's scale.
+    """
+    info = analyse_directions(directions)
+    if info["distinct_directions"] < DIAGONAL_MIN_DIRECTIONS:
+        missing = [k for k, seen in info["axes_seen"].items() if not seen]
+        raise CalibrationError(
+            f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
+            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the diagonal model's 6 parameters "
+            f"need at least {DIAGONAL_MIN_DIRECTIONS} well-spread directions",
+            advice="add rests in new orientations" + (f", starting with {', '.join(missing)} up" if missing else "")
+            + "; the six faces of a box (each axis up and down) are enough",
+            details=info,
+        )
+    d = unit(directions)
+    smallest = min(info["scatter_eigenvalues"])
+    if smallest < MIN_SCATTER_EIGENVALUE:
+        normal = np.linalg.eigh(d.T @ d)[1][:, 0]
         worst = int(np.argmax(np.abs(normal)))
         raise CalibrationError(
             f"the directions lie close to one plane (smallest scatter eigenvalue {smallest:.3f}, limit "
@@ -164,12 +214,12 @@ def check_conditioning(result: SolveResult) -> dict:
     cond = float(w[-1] / w[0]) if w[0] > 0 else float("inf")
     rank = int(np.sum(w > w[-1] * 1e-12))
     out = {"rank": rank, "condition": cond}
-    if rank < 9 or cond > MAX_CONDITION:
+    if rank < result.n_params or cond > MAX_CONDITION:
         weak = v[:, w <= max(w[-1] / MAX_CONDITION, w[0])]  # the (near-)null space
         share = np.sum(weak**2, axis=1)  # how much of each parameter lies in it
-        names = [PARAM_NAMES[i] for i in np.flatnonzero(share > 0.1)]
+        names = [result.param_names[i] for i in np.flatnonzero(share > 0.1)]
         raise CalibrationError(
-            f"the poses do not determine every parameter: the normal matrix has rank {rank} of 9 and condition "
+            f"the poses do not determine every parameter: the normal matrix has rank {rank} of {result.n_params} and condition "
             f"{cond:.3g} (limit {MAX_CONDITION:.0g}); {', '.join(names)} cannot be known from these rests",
             advice="add rests in orientations not yet covered (see the coverage map / guidance)",
             details=out,
@@ -185,7 +235,7 @@ def outliers(result: SolveResult, limit: float = OUTLIER_SIGMA) -> np.ndarray:
     own robust scatter (1.4826 MAD of the normalised residuals) when that is larger, so that a
     generally rough noise model does not flag every pose.
     """
-    if len(result.residuals) - N_PARAMS < MIN_DOF:
+    if len(result.residuals) - result.n_params < MIN_DOF:
         return np.zeros(0, dtype=int)
     z = result.normalized_residuals if np.all(np.isfinite(result.sigma_r)) else result.residuals
     scale = max(1.4826 * float(np.median(np.abs(z - np.median(z)))), 1.0 if np.all(np.isfinite(result.sigma_r)) else 0.0)
@@ -236,6 +286,8 @@ def evaluate_gates(
     they cause, |S (b - nominal_offset)| in g.
     """
     s, b = theta_to_sb(result.theta)
+    sigma = result.sigma9  # NaN for what the model does not estimate (diagonal: cross-axis terms)
+    diagonal = result.model == "diagonal"
     off = np.zeros(3) if nominal_offset is None else np.asarray(nominal_offset, float)
     checks = []
     k = len(result.residuals)
@@ -252,13 +304,14 @@ def evaluate_gates(
                              "check the input units / lsb_per_g, or the part is damaged"))
     cross = np.array([s[0, 1] / np.sqrt(diag[0] * diag[1]), s[0, 2] / np.sqrt(diag[0] * diag[2]), s[1, 2] / np.sqrt(diag[1] * diag[2])])
     worst = int(np.argmax(np.abs(cross)))
-    cross_sigma = result.sigma[3 + worst] / np.sqrt(diag[[0, 0, 1]][worst] * diag[[1, 2, 2]][worst])
+    cross_sigma = sigma[3 + worst] / np.sqrt(diag[[0, 0, 1]][worst] * diag[[1, 2, 2]][worst])
     poorly_known = cross_sigma > abs(cross[worst]) / 3
-    checks.append(_check("cross_axis", abs(cross[worst]), gates.max_cross_axis, abs(cross[worst]) <= gates.max_cross_axis,
-                         f"cross-axis term {PARAM_NAMES[3 + worst]} is {100 * cross[worst]:.2f} % of the scale"
-                         + (f" +- {100 * cross_sigma:.2f} %: poorly determined" if poorly_known else ""),
-                         "add rests tilted between the axes to pin it down" if poorly_known else
-                         "check that the sensor is mounted square and the axes are wired as declared"))
+    if not diagonal:  # the diagonal model has no cross-axis terms to judge
+        checks.append(_check("cross_axis", abs(cross[worst]), gates.max_cross_axis, abs(cross[worst]) <= gates.max_cross_axis,
+                             f"cross-axis term {PARAM_NAMES[3 + worst]} is {100 * cross[worst]:.2f} % of the scale"
+                             + (f" +- {100 * cross_sigma:.2f} %: poorly determined" if poorly_known else ""),
+                             "add rests tilted between the axes to pin it down" if poorly_known else
+                             "check that the sensor is mounted square and the axes are wired as declared"))
     bias_g = np.abs(s @ (b - off)) / output_g
     worst = int(np.argmax(bias_g))
     checks.append(_check("bias", bias_g[worst], gates.max_bias_g, bias_g[worst] <= gates.max_bias_g,
@@ -268,12 +321,13 @@ def evaluate_gates(
     checks.append(_check("rms_residual", rms_g, gates.max_rms_residual_g, rms_g <= gates.max_rms_residual_g,
                          f"RMS of |a| - g after calibration is {1000 * rms_g:.2f} mg",
                          "some rests were not still (remove them) or the sensor moved during a rest"))
-    sig_scale = result.sigma[:6] / np.r_[diag, np.sqrt(diag[[0, 0, 1]] * diag[[1, 2, 2]])]
+    sig_scale = sigma[:6] / np.r_[diag, np.sqrt(diag[[0, 0, 1]] * diag[[1, 2, 2]])]
+    sig_scale = sig_scale[:3] if diagonal else sig_scale
     worst = int(np.argmax(sig_scale))
     checks.append(_check("sigma_scale", sig_scale[worst], gates.max_sigma_scale, sig_scale[worst] <= gates.max_sigma_scale,
                          f"sigma of {PARAM_NAMES[worst]} is {100 * sig_scale[worst]:.3f} % of the scale",
                          "add rests in well-spread orientations or hold each rest longer"))
-    sig_b = np.abs(s @ np.diag(result.sigma[6:9])).max(axis=0) / output_g
+    sig_b = np.abs(s @ np.diag(sigma[6:9])).max(axis=0) / output_g
     worst = int(np.argmax(sig_b))
     checks.append(_check("sigma_bias", sig_b[worst], gates.max_sigma_bias_g, sig_b[worst] <= gates.max_sigma_bias_g,
                          f"sigma of b{'xyz'[worst]} is {1000 * sig_b[worst]:.2f} mg",

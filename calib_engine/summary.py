@@ -10,7 +10,9 @@ from .models import split_tk, to_upper
 _GROUPS = (("scale", ("sx", "sy", "sz")), ("cross-axis", ("sxy", "sxz", "syz")), ("bias", ("bx", "by", "bz")))
 
 
-def _pm(value: float, sigma: float | None) -> str:
+def _pm(value: float | None, sigma: float | None) -> str:
+    if value is None:
+        return "unknown"
     if sigma is None or not np.isfinite(sigma):
         return f"{value: .8g}"
     return f"{value: .8g} +- {sigma:.2g}"
@@ -50,17 +52,19 @@ def format_summary(cal: Calibration) -> str:
     sym, sym_sig = cal.params("symmetric"), cal.sigma("symmetric")
     lines.append("symmetric gauge (Hassan & Bao): M = S symmetric")
     for group, names in _GROUPS:
-        cells = [f"{n} = {_pm(sym[n], sym_sig.get(n))}" for n in names]
+        cells = [f"{n} = {_pm(sym.get(n), sym_sig.get(n))}" for n in names]
         lines.append(f"  {group:<10} " + "   ".join(cells))
-    upper = to_upper(cal.matrix)
-    t, k = split_tk(upper)
-    up_sig = cal.sigma("upper-triangular")
-    lines.append("upper-triangular gauge (imu_tk): M = T K")
-    lines.append("  K diag     " + "   ".join(f"{n} = {_pm(k[i, i], up_sig.get(n))}" for i, n in enumerate(("kx", "ky", "kz"))))
-    lines.append(
-        "  T upper    "
-        + "   ".join(f"{n} = {_pm(v, up_sig.get(n))}" for n, v in (("txy", t[0, 1]), ("txz", t[0, 2]), ("tyz", t[1, 2])))
-    )
+    if cal.model == "diagonal":  # no cross-axis terms were fitted: nothing to show in another gauge
+        lines.append("  diagonal model: only scales and biases were fitted; the cross-axis terms are unknown (not zero)")
+    else:
+        t, k = split_tk(to_upper(cal.matrix))
+        up_sig = cal.sigma("upper-triangular")
+        lines.append("upper-triangular gauge (imu_tk): M = T K")
+        lines.append("  K diag     " + "   ".join(f"{n} = {_pm(k[i, i], up_sig.get(n))}" for i, n in enumerate(("kx", "ky", "kz"))))
+        lines.append(
+            "  T upper    "
+            + "   ".join(f"{n} = {_pm(v, up_sig.get(n))}" for n, v in (("txy", t[0, 1]), ("txz", t[0, 2]), ("tyz", t[1, 2])))
+        )
     rms_before = q.get("rms_residual_before")
     before = f" (before: {rms_before:.4g})" if rms_before is not None else ""
     lines.append(f"RMS of |a| - g: {q.get('rms_residual', float('nan')):.4g} {cal.output_units}{before}")

@@ -12,6 +12,8 @@ The local gravity is the calibration's own ``gravity`` when its output is m/s^2;
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..calibration import Calibration
@@ -64,10 +66,13 @@ def convert(
     r = k_out / k_in
     cov = None
     if cal.covariance is not None:
-        jac = np.diag([r] * 6 + [k_in] * 3)
+        jac = np.diag([r] * (len(cal.covariance) - 3) + [k_in] * 3)  # 9 params, or the diagonal model's 6
         cov = jac @ cal.covariance @ jac.T
     extra = dict(cal.extra or {})
     extra.setdefault("local_gravity", g_local)
+    poses = [dataclasses.replace(p, mean=p.mean * k_in, cov=p.cov * k_in**2, mean_cov=p.mean_cov * k_in**2,
+                                 batch_mean_cov=None if p.batch_mean_cov is None else p.batch_mean_cov * k_in**2)
+             for p in cal.poses]  # the rests are raw readings: they move into the new input units too
     return Calibration(
         **{
             **cal.__dict__,
@@ -79,5 +84,6 @@ def convert(
             "gravity": float(cal.gravity) * k_out,
             "lsb_per_g": lsb,
             "extra": extra,
+            "poses": poses,
         }
     )
