@@ -32,6 +32,7 @@ OUTLIER_SIGMA = 4.0
 # Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
 # meaningless: with K - 9 = 1 every residual is nearly zero by construction.
 MIN_DOF = 3
+DIAGONAL_MIN_DIRECTIONS = 6  # the diagonal model's 6 parameters: six box faces are enough
 
 AXES = ("X", "Y", "Z")
 
@@ -136,6 +137,12 @@ def check_identifiable(directions: np.ndarray) -> dict:
                if info["distinct_directions"] >= DIAGONAL_MIN_DIRECTIONS else ""),
             details=info,
         )
+    _refuse_plane_or_hemisphere(directions, info)
+    return info
+
+
+def _refuse_plane_or_hemisphere(directions: np.ndarray, info: dict) -> None:
+    """Directions near one plane, or all in one hemisphere, leave a scale and bias unknown (any model)."""
     smallest = min(info["scatter_eigenvalues"])
     if smallest < MIN_SCATTER_EIGENVALUE:
         normal = np.linalg.eigh(unit(directions).T @ unit(directions))[1][:, 0]
@@ -157,10 +164,6 @@ def check_identifiable(directions: np.ndarray) -> dict:
             advice=f"add rests in the other hemisphere, e.g. \"{describe_direction(-axis)}\"",
             details=info,
         )
-    return info
-
-
-DIAGONAL_MIN_DIRECTIONS = 6
 
 
 def check_identifiable_diagonal(directions: np.ndarray) -> dict:
@@ -182,28 +185,7 @@ def check_identifiable_diagonal(directions: np.ndarray) -> dict:
             + "; the six faces of a box (each axis up and down) are enough",
             details=info,
         )
-    d = unit(directions)
-    smallest = min(info["scatter_eigenvalues"])
-    if smallest < MIN_SCATTER_EIGENVALUE:
-        normal = np.linalg.eigh(d.T @ d)[1][:, 0]
-        worst = int(np.argmax(np.abs(normal)))
-        raise CalibrationError(
-            f"the directions lie close to one plane (smallest scatter eigenvalue {smallest:.3f}, limit "
-            f"{MIN_SCATTER_EIGENVALUE}): nothing is known along {axis_phrase(normal)}, so "
-            f"s{AXES[worst].lower()} and b{AXES[worst].lower()} cannot be determined",
-            advice=f"add rests such as \"{describe_direction(normal)}\" and \"{describe_direction(-normal)}\"",
-            details=info,
-        )
-    if info["one_hemisphere"]:
-        axis = np.asarray(info["hemisphere_axis"])
-        worst = int(np.argmax(np.abs(axis)))
-        raise CalibrationError(
-            f"every pose lies in one hemisphere (all directions at least {info['hemisphere_margin_deg']:.0f} deg to "
-            f"the side of {axis_phrase(axis)}): the bias b{AXES[worst].lower()} of that axis cannot be "
-            f"separated from its scale s{AXES[worst].lower()}",
-            advice=f"add rests in the other hemisphere, e.g. \"{describe_direction(-axis)}\"",
-            details=info,
-        )
+    _refuse_plane_or_hemisphere(directions, info)
     return info
 
 
