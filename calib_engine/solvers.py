@@ -96,8 +96,10 @@ class SolveResult:
 
 
 # columns of the ellipsoid fit's design: x^2, y^2, z^2, 2xy, 2xz, 2yz (then 2x, 2y, 2z)
-_CROSS_I = np.array([0, 0, 1])
-_CROSS_J = np.array([1, 2, 2])
+_DESIGN_I = np.array([0, 1, 2, 0, 0, 1])
+_DESIGN_J = np.array([0, 1, 2, 1, 2, 2])
+_DESIGN_F = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+_THETA_OF_S = np.array([0, 4, 8, 1, 2, 5])  # S.ravel()[_THETA_OF_S] = [sx, sy, sz, sxy, sxz, syz]
 # the design's smallest/largest eigenvalue of D^T D below this: too few or degenerate directions
 # (a condition number of D above about 3e6, far beyond any usable set of rests)
 _ELLIPSOID_MIN_EIG = 1e-13
@@ -109,10 +111,8 @@ def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     Solved through the 9x9 normal equations' eigen-decomposition, which also gives its rank.
     Returns None when the fit is not an ellipsoid (too few or degenerate directions).
     """
-    k = len(means)
-    design = np.empty((k, 9))
-    np.multiply(means, means, out=design[:, 0:3])
-    np.multiply(2.0 * means[:, _CROSS_I], means[:, _CROSS_J], out=design[:, 3:6])
+    design = np.empty((len(means), 9))
+    np.multiply(means[:, _DESIGN_I], means[:, _DESIGN_J] * _DESIGN_F, out=design[:, 0:6])
     np.multiply(2.0, means, out=design[:, 6:9])
     lam, vec = np.linalg.eigh(design.T @ design)
     if not lam[-1] > 0 or lam[0] <= _ELLIPSOID_MIN_EIG * lam[-1]:
@@ -129,7 +129,10 @@ def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     if not np.isfinite(scale) or scale <= 0:
         return None
     s = (v * np.sqrt(e / scale)) @ v.T
-    return sb_to_theta(s, centre)
+    theta = np.empty(9)
+    theta[:6] = s.ravel()[_THETA_OF_S]
+    theta[6:] = centre
+    return theta
 
 
 def axis_ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
@@ -154,7 +157,8 @@ def _normalise(means: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Centre, spread (RMS distance from the centre) and the means centred and scaled by them."""
     centre = means.sum(axis=0) / len(means)
     d = means - centre
-    spread = float(np.sqrt(np.einsum("ki,ki->", d, d) / len(d)))
+    flat = d.ravel()
+    spread = float(np.sqrt((flat @ flat) / len(d)))
     if not np.isfinite(spread) or spread == 0:
         spread = 1.0
     return centre, spread, d / spread
@@ -318,6 +322,8 @@ def solve(
     cost = float(r @ (w * r))
     history = [cost]
     converged = False
+    polish_scale = float(theta @ theta) ** 0.5 + 1.0
+
     at_point = None  # (J^T W J, J^T W r) at theta, when the loop ends with them in hand
     lam = None
     nu = 2.0
@@ -378,6 +384,11 @@ def solve(
             if abs(old_cost - cost_t) <= ftol * max(old_cost, 1e-300) or small_step:
                 converged, message = True, "relative cost change or step below tolerance"
                 break
+            undamped = alpha == 1.0 if method == "gn" else lam <= 1e-3  # a full GN step, or barely damped
+            if undamped and float(step @ step) ** 0.5 <= POLISH_START * polish_scale:
+                # A (nearly) undamped step this small: the rest is the polish's Gauss-Newton steps.
+                converged, message = True, "step within the Gauss-Newton polish range"
+                break
         elif small_step or (lam is not None and lam > 1e16):
             # No step of any size improves the cost: the current point is the minimum.
             converged, message = True, "no further decrease possible"
@@ -392,7 +403,8 @@ def solve(
     else:
         normal = (jac.T * w) @ jac
     dof = k - n_params
-    var_r = variances_at(ev, covs)
+    # gnls's weights are 1/sigma_k^2 at this very point; the other solvers need them computed
+    var_r = 1.0 / w if fixed is None else variances_at(ev, covs)
     chi2 = float(r @ (r / var_r))
     chi2_dof = chi2 / dof if dof > 0 else float("nan")
     try:
