@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .models import _S_INDEX, free_index, param_names, sb_to_theta, symmetric_from_gram, theta_to_sb
+from .models import free_index, matrix_of, param_names, sb_to_theta, theta_to_sb
 from .residuals import Evaluation, evaluate, jacobian, variances_at
 
 METHODS: tuple[str, ...] = ("gnls", "lm", "gn")
@@ -120,7 +120,7 @@ def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     coef = vec @ ((design.sum(axis=0) @ vec) / lam)
     # x^T A x + 2 p^T x = 1 is (x - c)^T A (x - c) = 1 + c^T A c with c = -A^-1 p; one
     # eigen-decomposition A = V diag(e) V^T gives both c and S = sqrtm(A / (1 + c^T A c)).
-    e, v = np.linalg.eigh(coef[_S_INDEX].reshape(3, 3))
+    e, v = np.linalg.eigh(matrix_of(coef))
     if not e[0] > 0:
         return None
     pv = coef[6:9] @ v
