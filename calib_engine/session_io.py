@@ -75,6 +75,7 @@ import numpy as np
 
 from .atomic import write_text_atomic
 from .column_choice import choose_accelerometer, time_columns
+from .mat_reader import mat_kind, read_mat
 from .errors import InputError
 from .recording import STANDARD_GRAVITY, Recording
 from .session_preamble import find_preamble
@@ -260,6 +261,7 @@ class _Layout:
     first_data: list[str]
     skip_hint: int | None = None  # --skip-rows that would start at the table, when not guessed
     preamble: str | None = None  # what was skipped as a preamble above the table
+    mat: str | None = None  # a binary MATLAB file: which variables were read
 
 
 def _split(line: str, delimiter: str | None) -> list[str]:
@@ -730,6 +732,10 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
                 skip_bad_rows: bool) -> _Table:  # fmt: skip
     path = Path(path)
     try:
+        with open(path, "rb") as f:
+            kind = mat_kind(f.read(600))
+        if kind is not None:
+            return _read_mat_table(path, kind)
         buf = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
@@ -785,6 +791,22 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
         why = f" (line {skipped[0].line}: {skipped[0].message})" if skipped else ""
         raise InputError(f"{path}: no sample rows could be read{why}")
     return _Table(path, digest, lay, body, skipped)
+
+
+def _read_mat_table(path: Path, kind: str) -> _Table:
+    """A MAT file as the table a text copy of its numbers gives (rows numbered from 1)."""
+    names, values, note, rate = read_mat(path, kind)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    n, k = values.shape
+    if n == 0:
+        raise InputError(f"{path}: no sample rows ({note})")
+    if k < 3:
+        raise InputError(f"{path}: {note}: {k} column(s); a session needs at least 3 (ax, ay, az)")
+    meta: dict[str, str] = {"rate_hz": repr(rate)} if rate is not None else {}
+    lay = _Layout(meta, {"rate_hz": 1} if rate is not None else {}, _unique_names(names) if names else None,
+                  None, k, None, False, [True] * k, 0, 1, [repr(float(v)) for v in values[0]], mat=note)  # fmt: skip
+    body = _Body(values, [(n, 1)], {}, [], n)
+    return _Table(path, digest, lay, body, [])
 
 
 def _resolve_column(ref: ColumnRef, lay: _Layout, path: Path, what: str) -> int:
@@ -1142,6 +1164,9 @@ def read_session(
              "read.header": f"line {lay.header_line}" if lay.header_line else "none"}  # fmt: skip
     if lay.preamble:
         notes["read.preamble"] = lay.preamble
+    if lay.mat:
+        notes["read.delimiter"] = "none (MATLAB file)"
+        notes["read.mat"] = lay.mat
 
     # rate and time
     rate = float(rate_hz) if rate_hz is not None else _meta_float(lay, "rate_hz", p)
