@@ -180,19 +180,36 @@ def parse_exports(specs: list[str] | None) -> list[tuple[str, str]]:
 
 
 def _pose_means_calibration(args: argparse.Namespace, opts: CalibrateOptions):
-    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets."""
+    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets.
+
+    Such a table has no per-rest noise. The fit is made with each rest's sigma proportional to its
+    mean's norm, then every sigma is scaled so that chi2/dof = 1 (the fit's own scatter) and the
+    fit repeated: S and b do not move, and the uncertainties are the ones the scatter supports
+    rather than those of an assumed 1 mg.
+    """
     from calib_engine.pipeline import calibrate_poses
     from calib_engine.poses import poses_from_means
     from calib_engine.recording import STANDARD_GRAVITY
-    from calib_engine.session_io import read_pose_means
+    from calib_engine.session_io import read_pose_table
 
-    means = read_pose_means(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
-                            skip_rows=args.skip_rows)
-    units = args.units if args.units not in (None, "auto") else "g"
+    table = read_pose_table(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
+                            skip_rows=args.skip_rows, units=args.units)
     gravity = gravity_from_args(args) or STANDARD_GRAVITY
-    cal = calibrate_poses(poses_from_means(means), input_units=units, lsb_per_g=args.lsb_per_g,
-                          gravity=gravity, opts=opts)
-    cal.extra["input"] = "pose means (no per-rest noise: every rest weighted alike)"
+    poses = poses_from_means(table.means)
+    kwargs = dict(input_units=table.units, lsb_per_g=args.lsb_per_g, gravity=gravity, opts=opts)
+    cal = calibrate_poses(poses, **kwargs)
+    chi2 = cal.quality.get("chi2_dof")
+    unit = {"counts": "counts", "m/s^2": "m/s^2"}.get(table.units, "g")
+    if chi2 is not None and np.isfinite(chi2) and chi2 > 0:
+        for p in poses:
+            p.cov, p.mean_cov = p.cov * chi2, p.mean_cov * chi2
+        cal = calibrate_poses(poses, **kwargs)
+        sigma = 1e-3 * np.sqrt(chi2) * float(np.median(np.linalg.norm(table.means, axis=1)))
+        how = f"sigma {sigma:.3g} {unit} from the fit's own scatter: chi2/dof = 1 by construction"
+    else:
+        how = "too few rests to estimate sigma from the scatter: 1e-3 of each mean's norm assumed"
+    cal.extra["input"] = f"pose means in {table.units} ({table.units_source}); no per-rest noise: {how}"
+    print(cal.extra["input"])
     return cal
 
 

@@ -1087,6 +1087,57 @@ def _looks_like_pose_means(lay: _Layout, ch: _Choice, acc: np.ndarray) -> bool:
     return jump > _POSE_TABLE_MIN_JUMP
 
 
+def _decide_units(p: Path, lay: _Layout, acc_cols: Sequence[int], meta: Mapping[str, str], median: float,
+                  units: str | None, side_units: str | None = None, side_note: str = "") -> tuple[str, str]:
+    """The units of the acceleration columns and where they came from: the option, the file's
+    ``# units:`` line, the header's brackets, the logger's side files, else g, which is refused
+    (naming the units the data look like) when the median |a| does not fit g."""
+    header_units = None
+    if lay.names is not None:
+        bracket = {_name_key(lay.names[i])[1] for i in acc_cols}
+        if len(bracket) == 1 and (b := bracket.pop()):
+            try:
+                header_units = normalize_units(b)
+            except InputError:
+                header_units = None
+    file_units = None
+    if meta.get("units"):
+        try:
+            file_units = normalize_units(meta["units"])
+        except InputError as e:
+            raise InputError(f"{p}: line {lay.meta_lines.get('units', '?')}: {e}") from None
+    if units is not None and str(units).strip().lower() == "auto":
+        u = _guess_units(median)
+        source = f"guessed from the median |a| = {median:.4g} (--units auto)"
+    elif units is not None:
+        u = normalize_units(units)
+        source = "option"
+        stated = file_units or header_units
+        if stated and stated != u:
+            source += f" (the file says {stated})"
+            warnings.warn(f"{p}: --units {u} given, but the file says {stated}; using {u}", SessionWarning,
+                          stacklevel=3)  # fmt: skip
+    elif file_units:
+        u, source = file_units, f"file metadata (line {lay.meta_lines['units']})"
+    elif header_units:
+        u, source = header_units, f"header (line {lay.header_line})"
+    elif side_units:
+        u, source = side_units, side_note
+    else:
+        u, source = "g", "default"
+    if source == "default" and u in _PLAUSIBLE:
+        lo, hi = _PLAUSIBLE[u]
+        if not lo <= median <= hi:
+            looks = _guess_units(median)
+            raise InputError(f"{p}: no units given and the median |a| is {median:.4g}, which is not g (the default); "
+                             f"it looks like {looks}: pass --units {looks}"
+                             + (", with --lsb-per-g if known" if looks == "counts" else ""))  # fmt: skip
+    elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
+        warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning,
+                      stacklevel=3)  # fmt: skip
+    return u, source
+
+
 def read_session(
     path: str | os.PathLike,
     *,
@@ -1239,50 +1290,7 @@ def read_session(
     side_meta, side_units, side_note = _sidecar(p)
     for k, v in side_meta.items():
         meta.setdefault(k, v)
-    header_units = None
-    if lay.names is not None:
-        bracket = {_name_key(lay.names[i])[1] for i in ch.acc}
-        if len(bracket) == 1 and (b := bracket.pop()):
-            try:
-                header_units = normalize_units(b)
-            except InputError:
-                header_units = None
-    file_units = None
-    if meta.get("units"):
-        try:
-            file_units = normalize_units(meta["units"])
-        except InputError as e:
-            raise InputError(f"{p}: line {lay.meta_lines.get('units', '?')}: {e}") from None
-    median = _median_norm(acc)
-    if units is not None and str(units).strip().lower() == "auto":
-        u = _guess_units(median)
-        source = f"guessed from the median |a| = {median:.4g} (--units auto)"
-    elif units is not None:
-        u = normalize_units(units)
-        source = "option"
-        stated = file_units or header_units
-        if stated and stated != u:
-            source += f" (the file says {stated})"
-            warnings.warn(f"{p}: --units {u} given, but the file says {stated}; using {u}", SessionWarning,
-                          stacklevel=2)  # fmt: skip
-    elif file_units:
-        u, source = file_units, f"file metadata (line {lay.meta_lines['units']})"
-    elif header_units:
-        u, source = header_units, f"header (line {lay.header_line})"
-    elif side_units:
-        u, source = side_units, side_note
-    else:
-        u, source = "g", "default"
-    if source == "default" and u in _PLAUSIBLE:
-        lo, hi = _PLAUSIBLE[u]
-        if not lo <= median <= hi:
-            looks = _guess_units(median)
-            raise InputError(f"{p}: no units given and the median |a| is {median:.4g}, which is not g (the default); "
-                             f"it looks like {looks}: pass --units {looks}"
-                             + (", with --lsb-per-g if known" if looks == "counts" else ""))  # fmt: skip
-    elif u in _PLAUSIBLE and not _PLAUSIBLE[u][0] <= median <= _PLAUSIBLE[u][1] and source != "option":
-        warnings.warn(f"{p}: units are {u} ({source}) but the median |a| is {median:.4g}", SessionWarning,
-                      stacklevel=2)  # fmt: skip
+    u, source = _decide_units(p, lay, ch.acc, meta, _median_norm(acc), units, side_units, side_note)
     notes["read.units_source"] = source
 
     lsb = float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p)
@@ -1316,18 +1324,30 @@ def read_session(
                      metadata=meta, source=str(p), sha256=table.sha256)  # fmt: skip
 
 
-def read_pose_means(
+@dataclass
+class PoseTable:
+    """A table of static-pose means: ``means`` (K, 3) in ``units``, and where the units came from."""
+
+    means: np.ndarray
+    units: str
+    units_source: str
+
+
+def read_pose_table(
     path: str | os.PathLike,
     *,
     columns: Sequence[ColumnRef] | str | None = None,
     delimiter: str | None = None,
     skip_rows: int | None = None,
-) -> np.ndarray:
-    """Read a table of static-pose mean vectors (one pose per row) as a (K, 3) array.
+    units: str | None = None,
+) -> PoseTable:
+    """Read a table of static-pose mean vectors (one pose per row), with its units.
 
     Columns are chosen like ``read_session``'s (names such as x_mean/ax/acc_x, or ``columns=``);
-    a headerless table must have exactly 3 columns. Units are whatever the file holds
-    (hassan2020's innalabs_*pose_means_g.csv: g). Bad rows are an InputError naming the line.
+    a headerless table must have exactly 3 columns. Units are decided like a sample file's: the
+    option, the file's ``# units:`` line or header brackets (``x_mean (g)``), else g, which is
+    refused when the means do not look like g ("it looks like counts: pass --units counts").
+    Bad rows are an InputError naming the line.
     """
     table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=False)
     lay, p = table.layout, table.path
@@ -1350,7 +1370,20 @@ def read_pose_means(
     bad = np.flatnonzero(~np.isfinite(means).all(axis=1))
     if len(bad):
         raise InputError(f"{p}: line {int(table.body.lines[bad[0]])}: a pose mean that is not a finite number")
-    return np.ascontiguousarray(means)
+    u, source = _decide_units(p, lay, idx, lay.meta, _median_norm(means), units)
+    return PoseTable(np.ascontiguousarray(means), u, source)
+
+
+def read_pose_means(
+    path: str | os.PathLike,
+    *,
+    columns: Sequence[ColumnRef] | str | None = None,
+    delimiter: str | None = None,
+    skip_rows: int | None = None,
+) -> np.ndarray:
+    """The (K, 3) means of ``read_pose_table``, in whatever units the file holds (hassan2020's
+    innalabs_*pose_means_g.csv: g); the units are not checked."""
+    return read_pose_table(path, columns=columns, delimiter=delimiter, skip_rows=skip_rows, units="auto").means
 
 
 # ----------------------------------------------------------------------------------------------
