@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import stat
 import sys
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 
 from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
+from calib_engine.detection import DetectorConfig
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
 from calib_engine.history import History
@@ -24,6 +26,31 @@ from calib_engine.summary import format_summary
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 
 
+def _number(kind=float, low: float | None = None, strict: bool = True, high: float | None = None):
+    """An argparse type: a number of ``kind`` above ``low`` (or at least it, with strict=False)
+    and at most ``high``, so a bad value is a usage error (exit 2) before any work is done."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if kind is float and not np.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        if low is not None and (value <= low if strict else value < low):
+            raise argparse.ArgumentTypeError(f"{text} must be {'>' if strict else '>='} {low:g}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{text} must be <= {high:g}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POSITIVE = _number(float, 0.0)
+NON_NEGATIVE = _number(float, 0.0, strict=False)
+
+
 def add_input_options(p: argparse.ArgumentParser) -> None:
     """Options that say how to read a recording (shared with batch)."""
     g = p.add_argument_group("reading the recording")
@@ -31,16 +58,18 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--time-column", help="the time column by name or index (default: detected)")
     g.add_argument("--units", choices=("g", "m/s^2", "counts", "auto"),
                    help="units of the acceleration columns (default: from the file, else g)")
-    g.add_argument("--lsb-per-g", type=float, help="counts per g, for --units counts")
+    g.add_argument("--lsb-per-g", type=POSITIVE, help="counts per g, for --units counts")
     g.add_argument("--delimiter", help="column separator (default: detected)")
-    g.add_argument("--rate", type=float, help="sample rate in Hz when the file has no time column")
-    g.add_argument("--skip-rows", type=int, help="ignore this many leading lines")
+    g.add_argument("--rate", type=POSITIVE, help="sample rate in Hz when the file has no time column")
+    g.add_argument("--skip-rows", type=_number(int, 0, strict=False),
+                   help="ignore this many leading lines (default: a preamble above the header is found by itself)")
     g.add_argument("--skip-bad-rows", action="store_true",
                    help="skip unparsable rows (counted and reported) instead of stopping at the first")
-    g.add_argument("--time-scale", type=float, help="seconds per unit of the time column (0.001 for ms)")
+    g.add_argument("--time-scale", type=POSITIVE, help="seconds per unit of the time column (0.001 for ms)")
     grav = g.add_mutually_exclusive_group()
-    grav.add_argument("--gravity", type=float, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
-    grav.add_argument("--latitude", type=float, help="compute local gravity from latitude (deg) and --height")
+    grav.add_argument("--gravity", type=POSITIVE, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
+    grav.add_argument("--latitude", type=_number(float, -90.0, strict=False, high=90.0),
+                      help="compute local gravity from latitude (deg) and --height")
     g.add_argument("--height", type=float, default=0.0, help="height in metres, with --latitude")
 
 
@@ -53,17 +82,20 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--output-units", choices=("g", "m/s^2"), help="units of the calibrated output")
     g.add_argument("--nominal-offset", help="x,y,z raw reading of zero g (an unsigned ADC: 32768,32768,32768)")
     g.add_argument("--refit-without-outliers", action="store_true", help="drop rests flagged as outliers and fit again")
-    g.add_argument("--min-rest", type=float, help="shortest rest to use, seconds")
+    g.add_argument("--min-rest", type=NON_NEGATIVE, metavar="SECONDS",
+                   help="shortest pause counted as a rest, in seconds, from the first to the last still window "
+                   f"(default: {DetectorConfig().min_rest_s:g})")
     d = quality.Gates()
     gates = p.add_argument_group("quality gates")
-    gates.add_argument("--min-poses", type=int, default=d.min_poses)
-    gates.add_argument("--max-scale-error", type=float, default=d.max_scale_error, help="|s - 1|, fraction")
-    gates.add_argument("--max-cross-axis", type=float, default=d.max_cross_axis, help="fraction of the scale")
-    gates.add_argument("--max-bias", type=float, default=d.max_bias_g, help="g")
-    gates.add_argument("--max-rms", type=float, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
-    gates.add_argument("--max-sigma-scale", type=float, default=d.max_sigma_scale, help="fraction")
-    gates.add_argument("--max-sigma-bias", type=float, default=d.max_sigma_bias_g, help="g")
-    gates.add_argument("--max-chi2-dof", type=float, default=None)
+    gates.add_argument("--min-poses", type=_number(int, 1, strict=False), default=d.min_poses,
+                       help="fewest rests (default: %(default)s)")
+    gates.add_argument("--max-scale-error", type=NON_NEGATIVE, default=d.max_scale_error, help="|s - 1|, fraction")
+    gates.add_argument("--max-cross-axis", type=NON_NEGATIVE, default=d.max_cross_axis, help="fraction of the scale")
+    gates.add_argument("--max-bias", type=NON_NEGATIVE, default=d.max_bias_g, help="g")
+    gates.add_argument("--max-rms", type=NON_NEGATIVE, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
+    gates.add_argument("--max-sigma-scale", type=NON_NEGATIVE, default=d.max_sigma_scale, help="fraction")
+    gates.add_argument("--max-sigma-bias", type=NON_NEGATIVE, default=d.max_sigma_bias_g, help="g")
+    gates.add_argument("--max-chi2-dof", type=POSITIVE, default=d.max_chi2_dof)
 
 
 def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:
@@ -102,8 +134,6 @@ def options_from_args(args: argparse.Namespace) -> CalibrateOptions:
     )
     detector = None
     if args.min_rest is not None:
-        from calib_engine.detection import DetectorConfig
-
         detector = DetectorConfig(min_rest_s=args.min_rest)
     return CalibrateOptions(
         solver=args.solver,
@@ -257,6 +287,37 @@ def _same_file(a: str, b: str) -> bool:
         return False
 
 
+def _read_for(cal: Calibration, args: argparse.Namespace) -> Recording:
+    """The raw session read in the units (and LSB/g) the calibration was made for, unless the
+    options say otherwise; a file that states other units is refused (its samples would be
+    calibrated as something they are not)."""
+    import warnings
+
+    from calib_engine.session_io import SessionWarning, read_session
+
+    opts = read_options(args)
+    if opts["units"] is not None:
+        rec = read_session(args.session, **opts)
+    else:
+        opts["units"] = cal.input_units
+        if opts["lsb_per_g"] is None:
+            opts["lsb_per_g"] = cal.lsb_per_g
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SessionWarning)
+            rec = read_session(args.session, **opts)
+        stated = re.search(r"\(the file says ([^)]+)\)", rec.metadata.get("read.units_source", ""))
+        if stated:
+            raise InputError(
+                f"{args.session}: samples are in {stated.group(1)} (the file says so) but {args.calibration} "
+                f"expects {cal.input_units} (pass --units {cal.input_units} if the file's units are mislabelled)"
+            )
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if rec.units != cal.input_units:
+        raise InputError(f"{args.session}: --units {rec.units} given but {args.calibration} expects {cal.input_units}")
+    return rec
+
+
 def run_apply(args: argparse.Namespace) -> int:
     from calib_engine.session_io import write_session
 
@@ -268,12 +329,7 @@ def run_apply(args: argparse.Namespace) -> int:
         cal = Calibration.load(args.calibration)
     except CalibrationFileError as e:
         raise InputError(str(e)) from None
-    rec = read_recording(args.session, args)
-    if rec.units != cal.input_units:
-        raise InputError(
-            f"{args.session}: samples are in {rec.units} but {args.calibration} expects {cal.input_units} "
-            f"(pass --units {cal.input_units} if the file's units are mislabelled)"
-        )
+    rec = _read_for(cal, args)
     out = Recording(
         t=rec.t,
         acc=cal.apply(rec.acc),
@@ -298,7 +354,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session file (CSV/TSV/space separated) or a device URL (sim://, serial://, hid://)")
     p.add_argument("--out", help="write the calibration JSON here")
     p.add_argument("--export", action="append", metavar="FORMAT:PATH", help="also export, e.g. header:cal.h (repeatable)")
-    p.add_argument("--duration", type=float, help="live only: stop recording after this many seconds")
+    p.add_argument("--duration", type=POSITIVE, help="live only: stop recording after this many seconds")
     p.add_argument("--record-to", help="live only: keep the recording in this session file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --record-to file")
     p.add_argument("--means", action="store_true",

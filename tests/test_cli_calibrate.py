@@ -163,3 +163,83 @@ def test_a_character_device_path_is_treated_as_a_serial_port():
 def test_an_unwritable_output_is_exit_1_naming_the_path(session, tmp_path, capsys):
     assert main(["calibrate", str(session[0]), "--out", "/proc/nope/cal.json"]) == 1
     assert "/proc/nope" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- options and messages speak CLI
+
+
+@pytest.fixture(scope="module")
+def counts_session(tmp_path_factory):
+    """A headerless MPU-6050 log in raw counts (16384 LSB/g) that says nothing of its units."""
+    rec, _ = simulate_recording(mpu6050(), rate_hz=100, n_poses=20, seed=5, units="counts")
+    path = tmp_path_factory.mktemp("counts") / "raw_counts.txt"
+    np.savetxt(path, np.column_stack([rec.t, np.round(rec.acc)]), fmt=["%.2f", "%d", "%d", "%d"])
+    return path
+
+
+def test_apply_takes_units_and_lsb_per_g_from_the_calibration(counts_session, tmp_path, capsys):
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(counts_session), "--units", "counts", "--lsb-per-g", "16384", "--out", str(cal)]) == 0
+    out = tmp_path / "calibrated.csv"
+    assert main(["apply", str(cal), str(counts_session), "--out", str(out)]) == 0
+    norm = np.linalg.norm(read_session(out).acc, axis=1)
+    assert np.median(norm) == pytest.approx(1.0, abs=0.01)
+
+
+def test_apply_refuses_a_file_that_states_other_units_than_the_calibration(session, tmp_path, capsys):
+    path = session[0]
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(path), "--out", str(cal)]) == 0
+    rec = read_session(path)
+    rec.acc, rec.units = rec.acc * 9.80665, "m/s^2"
+    other = tmp_path / "mps2.csv"
+    write_session(other, rec)
+    capsys.readouterr()
+    assert main(["apply", str(cal), str(other), "--out", str(tmp_path / "o.csv")]) == 2
+    assert "samples are in m/s^2 (the file says so)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["calibrate", "apply"])
+@pytest.mark.parametrize("option, value, says", [
+    ("--lsb-per-g", "0", "0 must be > 0"),
+    ("--rate", "-100", "-100 must be > 0"),
+    ("--skip-rows", "-1", "-1 must be >= 0"),
+    ("--time-scale", "nan", "'nan' is not a finite number"),
+])  # fmt: skip
+def test_bad_reading_options_are_usage_errors_at_parse_time(session, tmp_path, capsys, command, option, value, says):
+    args = [command, "cal.json", str(session[0])] if command == "apply" else [command, str(session[0])]
+    if command == "apply":
+        args += ["--out", str(tmp_path / "o.csv")]
+    assert main(args + [option, value]) == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}: {says}" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("option, value, says", [
+    ("--min-rest", "-1", "-1 must be >= 0"),
+    ("--min-poses", "-5", "-5 must be >= 1"),
+    ("--min-poses", "many", "'many' is not an integer"),
+    ("--max-bias", "-0.1", "-0.1 must be >= 0"),
+])  # fmt: skip
+def test_bad_solve_options_are_usage_errors_at_parse_time(session, capsys, option, value, says):
+    assert main(["calibrate", str(session[0]), option, value]) == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}: {says}" in err and "Traceback" not in err
+
+
+def test_min_rest_help_says_what_it_means_and_its_default(capsys):
+    assert main(["calibrate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--min-rest SECONDS shortest pause counted as a rest, in seconds" in text and "(default: 1.2)" in text
+
+
+def test_reading_errors_name_the_cli_option_not_a_keyword_argument(tmp_path, capsys):
+    p = tmp_path / "bad.csv"
+    p.write_text("t,ax,ay,az\n0,0,0,1\n0.01,0,oops,1\n0.02,0,0,1\n")
+    assert main(["calibrate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "pass --skip-bad-rows to skip bad rows" in err and "skip_bad_rows" not in err
+    p.write_text("0.1 0.2 0.9\n0.1 0.2 0.95\n0.1 0.2 0.97\n")
+    assert main(["calibrate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "--rate HZ" in err and "(rate_hz=)" not in err
