@@ -174,11 +174,12 @@ def read_options(args: argparse.Namespace) -> dict:
     }
 
 
-def read_recording(path: str, args: argparse.Namespace) -> Recording:
-    """The recording at ``path`` read with the command's input options."""
+def read_recording(path: str, args: argparse.Namespace, extra_columns: bool = True) -> Recording:
+    """The recording at ``path`` read with the command's input options (``extra_columns=False``:
+    only time, acceleration and temperature, all that calibrating needs; a long file costs less)."""
     from calib_engine.session_io import read_session
 
-    rec = read_session(path, **read_options(args))
+    rec = read_session(path, **read_options(args), extra_columns=extra_columns)
     if rec.metadata.get("read.column_evidence"):  # columns chosen by what the numbers do: say which and why
         print(f"reading {path}: {rec.metadata['read.column_evidence']}")
     return rec
@@ -261,7 +262,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.means:
         cal = _pose_means_calibration(args, opts)
     else:
-        rec = rec if live else read_recording(args.session, args)
+        rec = rec if live else read_recording(args.session, args, extra_columns=False)
         cal = calibrate_recording(rec, opts)
     with_provenance(cal, device=args.device, session=None if live else args.session)
     print(format_summary(cal))

@@ -66,10 +66,11 @@ import os
 import re
 import threading
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -480,12 +481,16 @@ class _Problem:
 
 
 class _Body:
-    """Parsed rows: ``values`` (n, ncols) float (NaN in text columns), ``text`` columns by index,
-    and each row's 1-based line number (``lines``, built only when a message needs it)."""
+    """Parsed rows, kept by groups of columns: ``groups`` is a list of (file column indices, array
+    (n, len(indices)) float; NaN in text columns), so a long recording keeps only the columns it
+    needs, each group contiguous (the accelerometer's three as one (n, 3) array). ``text`` holds
+    text columns by index, and each row's 1-based line number is in ``lines`` (built only when a
+    message needs it)."""
 
-    def __init__(self, values: np.ndarray, segments: list[tuple[int, int | np.ndarray]],
+    def __init__(self, groups: list[tuple[tuple[int, ...], np.ndarray]], segments: list[tuple[int, int | np.ndarray]],
                  text: dict[int, list[str]], problems: list[_Problem], last_line: int) -> None:  # fmt: skip
-        self.values = values
+        self.groups = groups
+        self._where = {c: (g, k) for g, (cols, _) in enumerate(groups) for k, c in enumerate(cols)}
         self._segments = segments  # (rows, first line of consecutive lines | explicit line numbers)
         self._lines: np.ndarray | None = None
         self.text = text
@@ -494,7 +499,30 @@ class _Body:
         self.last_line = last_line  # number of lines in the file
 
     def __len__(self) -> int:
-        return len(self.values)
+        return len(self.groups[0][1]) if self.groups else 0
+
+    def col(self, j: int) -> np.ndarray:
+        """File column ``j`` as a 1-D view."""
+        g, k = self._where[j]
+        return self.groups[g][1][:, k]
+
+    def cols(self, js: Sequence[int]) -> np.ndarray:
+        """File columns ``js`` as (n, len(js)): the group itself when it is exactly those columns."""
+        for cols, arr in self.groups:
+            if cols == tuple(js):
+                return arr
+        return np.column_stack([self.col(j) for j in js]) if js else np.empty((len(self), 0))
+
+    @property
+    def values(self) -> np.ndarray:
+        """All columns (n, ncols), when all were kept as one group."""
+        if len(self.groups) != 1:
+            raise ValueError("the body kept only some columns")
+        return self.groups[0][1]
+
+    def owns(self, j: int) -> bool:
+        """Whether column ``j`` is a group of its own (a contiguous array the reader may hand out)."""
+        return len(self.groups[self._where[j][0]][0]) == 1
 
     @property
     def lines(self) -> np.ndarray:
@@ -509,10 +537,10 @@ class _Body:
         return seg + n - 1 if isinstance(seg, int) else int(seg[-1])
 
     def drop(self, idx: np.ndarray) -> None:
-        keep = np.ones(len(self.values), dtype=bool)
+        keep = np.ones(len(self), dtype=bool)
         keep[idx] = False
         lines = self.lines[keep]
-        self.values = self.values[keep]
+        self.groups = [(cols, arr[keep]) for cols, arr in self.groups]
         self._segments, self._lines = [(len(lines), lines)], lines
         for j, vals in self.text.items():
             self.text[j] = [v for v, k in zip(vals, keep) if k]
@@ -664,8 +692,42 @@ def _quote(s: str, limit: int = 60) -> str:
     return repr(s if len(s) <= limit else s[:limit] + "...")
 
 
-def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
-    n = len(buf)
+class _Rows:
+    """Growing output arrays, one per group of kept columns; memory only for the rows read.
+
+    The first size is an estimate from the file size; beyond it the arrays are grown in place
+    (``ndarray.resize``: a large block is remapped, not copied) and cut to the rows at the end.
+    """
+
+    def __init__(self, keep: list[tuple[int, ...]], rows: int) -> None:
+        self.keep = keep
+        self.arrays = [np.empty((max(rows, 16), len(cols))) for cols in keep]
+        self.filled = 0
+
+    def add(self, vals: np.ndarray) -> None:
+        m = len(vals)
+        if self.filled + m > len(self.arrays[0]):
+            size = max(self.filled + m, int(len(self.arrays[0]) * 1.25) + 1024)
+            for arr in self.arrays:
+                arr.resize((size, arr.shape[1]), refcheck=False)
+        for cols, arr in zip(self.keep, self.arrays):
+            if len(cols) == vals.shape[1] and cols == tuple(range(len(cols))):
+                arr[self.filled : self.filled + m] = vals
+            else:
+                for k, c in enumerate(cols):
+                    arr[self.filled : self.filled + m, k] = vals[:, c]
+        self.filled += m
+
+    def done(self) -> list[tuple[tuple[int, ...], np.ndarray]]:
+        for arr in self.arrays:
+            arr.resize((self.filled, arr.shape[1]), refcheck=False)
+        return list(zip(self.keep, self.arrays))
+
+
+def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], rows: int) -> tuple[_Body, bool]:
+    """Parse the data lines, given as ``chunks`` of whole lines (the last may lack its newline),
+    into the groups of columns ``keep``; returns the body and whether the last chunk ended with a
+    newline."""
     delim_b = b"" if lay.delimiter is None else lay.delimiter.encode()
     src = delim_b + b'"'
     dst = b" " * len(src)
@@ -673,21 +735,18 @@ def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
         src, dst = src + b",", dst + b"."
     table = bytes.maketrans(src, dst)
     all_numeric = all(lay.numeric)
-    # Rows go straight into one array sized for every remaining line (no concatenation copy).
-    values = np.empty((buf.count(b"\n", lay.body_start) + 1, lay.ncols))
-    filled = 0
+    out = _Rows(keep, rows)
     segments: list[tuple[int, int | np.ndarray]] = []
     text: dict[int, list[str]] = {j: [] for j, num in enumerate(lay.numeric) if not num}
     problems: list[_Problem] = []
-    pos, line0 = lay.body_start, lay.body_line
-    while pos < n:
-        cut = min(pos + _CHUNK_BYTES, n)
-        if cut < n:
-            nl = buf.find(b"\n", cut - 1)
-            cut = n if nl < 0 else nl + 1
-        chunk = buf[pos:cut]
-        newlines = chunk.count(b"\n")
-        nlines = newlines + (0 if chunk.endswith(b"\n") else 1)
+    line0 = lay.body_line
+    ends_with_newline = True
+    for chunk in chunks:
+        if not chunk:
+            continue
+        newlines = int(np.count_nonzero(np.frombuffer(chunk, np.uint8) == 10))  # 3x bytes.count
+        ends_with_newline = chunk.endswith(b"\n")
+        nlines = newlines + (0 if ends_with_newline else 1)
         vals = None
         if all_numeric:
             vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter, lay.decimal_comma)
@@ -696,23 +755,19 @@ def _parse_body(buf: bytes, lay: _Layout, path: Path) -> _Body:
             for j, vals_j in ctext.items():
                 text[j].extend(vals_j)
         if vals is not None:
-            values[filled : filled + nlines] = vals
-            filled += nlines
+            out.add(vals)
             segments.append((nlines, line0))
         else:
-            rows, lines, ctext, cprob = _slow_chunk(chunk, line0, lay, path)
-            if rows:
-                values[filled : filled + len(rows)] = rows
-                filled += len(rows)
+            crows, lines, ctext, cprob = _slow_chunk(chunk, line0, lay, path)
+            if crows:
+                out.add(np.asarray(crows, dtype=float).reshape(len(crows), lay.ncols))
                 segments.append((len(lines), np.asarray(lines, dtype=np.int64)))
             for j, vals_j in ctext.items():
                 text[j].extend(vals_j)
             problems.extend(cprob)
         line0 += newlines
-        pos = cut
-    values = values[:filled]
-    last_line = line0 - 1 if buf.endswith(b"\n") else line0
-    return _Body(values, segments, text, problems, last_line)
+    last_line = line0 - 1 if ends_with_newline else line0
+    return _Body(out.done(), segments, text, problems, last_line), ends_with_newline
 
 
 # ----------------------------------------------------------------------------------------------
@@ -728,37 +783,172 @@ class _Table:
     skipped: list[_Problem]
 
 
+class _Source:
+    """A text file read in blocks of whole lines, as the reader sees it: its SHA-256 taken on the
+    way (by a helper thread: hashlib releases the GIL, so it costs the parse no time on a second
+    core), a UTF-8 BOM dropped, CR and CRLF line ends made LF, zero bytes at the very end counted
+    and dropped (an unclean shutdown), any other zero byte an error naming its line."""
+
+    def __init__(self, path: Path, f) -> None:
+        self.path, self.f = path, f
+        self.size = os.fstat(f.fileno()).st_size
+        self.sha = hashlib.sha256()
+        threaded = self.size > 4 * _CHUNK_BYTES  # a thread is worth starting for long files only
+        self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256") if threaded else None
+        self._hashed: Future | None = None
+        self.zeros = 0  # zero bytes held back: trailing so far
+        self.offset = 0  # raw bytes read so far
+        self.last = b""  # the last byte handed out
+        self._first, self._cr, self.eof = True, False, False
+
+    def digest(self) -> str:
+        if self._hashed is not None:
+            self._hashed.result()
+        return self.sha.hexdigest()
+
+    def close(self) -> None:
+        if self._hasher is not None:
+            self._hasher.shutdown(wait=True)
+
+    def _zero_byte(self, at: int) -> InputError:
+        """The error for a zero byte at raw offset ``at`` (its line counted only now)."""
+        self.f.seek(0)
+        line = self.f.read(at).count(b"\n") + 1
+        return InputError(f"{self.path}: line {line}: a zero byte: this is not a text session file")
+
+    def blocks(self):
+        while True:
+            raw = self.f.read(_CHUNK_BYTES)
+            if not raw:
+                break
+            if not raw.endswith(b"\n"):  # complete the last line (a CR-only file: at most 1 MiB more)
+                raw += self.f.readline(1 << 20)
+            start, self.offset = self.offset, self.offset + len(raw)
+            if self._hasher is not None:
+                self._hashed = self._hasher.submit(self.sha.update, raw)
+            else:
+                self.sha.update(raw)
+            b = raw
+            if self._first:
+                self._first = False
+                if b.startswith(b"\xef\xbb\xbf"):
+                    b = b[3:]
+            if self._cr:
+                b, self._cr = b"\r" + b, False
+            if b.endswith(b"\r"):
+                b, self._cr = b[:-1], True
+            if b"\r" in b:
+                b = b.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+            if self.zeros and b.strip(b"\x00"):
+                raise self._zero_byte(start - self.zeros)
+            stripped = b.rstrip(b"\x00")
+            if b"\x00" in stripped:
+                raise self._zero_byte(start + raw.index(b"\x00"))
+            self.zeros += len(b) - len(stripped)
+            if stripped:
+                self.last = stripped[-1:]
+                yield stripped
+        if self._cr:
+            self._cr = False
+            self.last = b"\n"
+            yield b"\n"
+        self.eof = True
+
+
+def _line_chunks(pending: bytes, more) -> Iterator[bytes]:
+    """Chunks of whole lines of about ``_CHUNK_BYTES`` (the last one may lack its newline)."""
+    size = _CHUNK_BYTES
+    while len(pending) >= size and (nl := pending.find(b"\n", size - 1)) >= 0:
+        yield pending[: nl + 1]
+        pending = pending[nl + 1 :]
+    if pending.endswith(b"\n"):
+        yield pending
+        pending = b""
+    for block in more:
+        if not pending and block.endswith(b"\n") and len(block) <= 2 * size:
+            yield block  # the common case: a block of whole lines, passed on without a copy
+            continue
+        pending = pending + block if pending else block
+        while len(pending) >= size:
+            nl = pending.find(b"\n", size - 1)
+            if nl < 0:
+                break
+            yield pending[: nl + 1]
+            pending = pending[nl + 1 :]
+    while len(pending) >= size and (nl := pending.find(b"\n", size - 1)) >= 0:
+        yield pending[: nl + 1]
+        pending = pending[nl + 1 :]
+    if pending:
+        yield pending
+
+
+_HEAD_BYTES = 1 << 20  # the leading part looked at for the layout (grown when it holds no data row)
+
+
 def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: int | None,
-                skip_bad_rows: bool) -> _Table:  # fmt: skip
+                skip_bad_rows: bool, plan=None) -> _Table:  # fmt: skip
+    """Read a text (or MAT) table. ``plan(layout)`` may name the groups of columns to keep
+    (e.g. [(1, 2, 3), (0,)]) so a long recording holds only those; default: all columns."""
     path = Path(path)
     try:
-        with open(path, "rb") as f:
-            kind = mat_kind(f.read(600))
-        if kind is not None:
-            return _read_mat_table(path, kind)
-        buf = path.read_bytes()
+        f = open(path, "rb")
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a folder, not a session file") from None
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    digest = hashlib.sha256(buf).hexdigest()
-    if buf.startswith(b"\xef\xbb\xbf"):
-        buf = buf[3:]
-    zeros = len(buf) - len(buf.rstrip(b"\x00"))
-    if zeros:
-        buf = buf.rstrip(b"\x00")
-    if b"\r" in buf:
-        buf = buf.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    if b"\x00" in buf:
-        bad_line = buf.count(b"\n", 0, buf.index(b"\x00")) + 1
-        raise InputError(f"{path}: line {bad_line}: a zero byte: this is not a text session file")
-    lay = _scan_layout(buf, path, delimiter, int(skip_rows or 0))
-    body = _parse_body(buf, lay, path)
+    try:
+        with f:
+            kind = mat_kind(f.read(600))
+            if kind is not None:
+                return _read_mat_table(path, kind)
+            f.seek(0)
+            src = _Source(path, f)
+            try:
+                return _read_text_table(path, src, delimiter, skip_rows, skip_bad_rows, plan)
+            finally:
+                src.close()
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
 
+
+def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows: int | None, skip_bad_rows: bool,
+                     plan) -> _Table:  # fmt: skip
+    blocks = src.blocks()
+    parts: list[bytes] = []
+    have = 0
+    want = _HEAD_BYTES
+    while True:
+        for b in blocks:
+            parts.append(b)
+            have += len(b)
+            if have >= want:
+                break
+        buf = b"".join(parts)
+        parts = [buf]
+        head = buf if src.eof else buf[: buf.rfind(b"\n") + 1]
+        try:
+            lay = _scan_layout(head, path, delimiter, int(skip_rows or 0))
+            break
+        except InputError:
+            if src.eof:
+                raise
+            want *= 4  # the data rows start further down: look at more
+    keep = plan(lay) if plan is not None else None
+    keep = keep or [tuple(range(lay.ncols))]
+    body_bytes = len(buf) - lay.body_start
+    if src.eof:
+        rows = buf.count(b"\n", lay.body_start) + 1
+    else:
+        per_row = body_bytes / max(1, buf.count(b"\n", lay.body_start))
+        rows = int((src.size - lay.body_start) / per_row * 1.02) + 1024
+    body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks), lay, path, keep, rows)
+    del buf, parts, head
+    digest = src.digest()
+    zeros = src.zeros
     skipped: list[_Problem] = []
-    unterminated = not buf.endswith(b"\n")
+    unterminated = src.last != b"\n"
     last_line = body.last_line
     problems = body.problems
     if unterminated and problems and problems[-1].line == last_line:
@@ -805,7 +995,7 @@ def _read_mat_table(path: Path, kind: str) -> _Table:
     meta: dict[str, str] = {"rate_hz": repr(rate)} if rate is not None else {}
     lay = _Layout(meta, {"rate_hz": 1} if rate is not None else {}, _unique_names(names) if names else None,
                   None, k, None, False, [True] * k, 0, 1, [repr(float(v)) for v in values[0]], mat=note)  # fmt: skip
-    body = _Body(values, [(n, 1)], {}, [], n)
+    body = _Body([(tuple(range(k)), values)], [(n, 1)], {}, [], n)
     return _Table(path, digest, lay, body, [])
 
 
@@ -1138,6 +1328,77 @@ def _decide_units(p: Path, lay: _Layout, acc_cols: Sequence[int], meta: Mapping[
     return u, source
 
 
+_TIME_BLOCK = 1 << 20  # rows per block when checking a long time column (no full-length temporaries)
+
+
+def _check_time_steps(t: np.ndarray, scale: float, p: Path, lay: _Layout, ch: _Choice, body: _Body,
+                      check_scale: bool) -> None:  # fmt: skip
+    """Refuse a time column that goes backwards or repeats too often (naming the line and the way
+    out), warn about rare repeats, and ask for --time-scale when the steps cannot be seconds.
+    ``t`` is in the column's own units (``scale`` seconds each); checked block by block."""
+    n = len(t)
+    back_n = same_n = 0
+    back_first = -1
+    same_first: list[int] = []
+    first_tick = last_tick = -1
+    for a in range(0, n - 1, _TIME_BLOCK):
+        d = np.diff(t[a : min(a + _TIME_BLOCK + 1, n)])
+        back = np.flatnonzero(d < 0)
+        if len(back) and back_first < 0:
+            back_first = a + int(back[0])
+        back_n += len(back)
+        same = np.flatnonzero(d == 0)
+        if len(same_first) < _MAX_LISTED:
+            same_first.extend((same[: _MAX_LISTED - len(same_first)] + a).tolist())
+        same_n += len(same)
+        moving = np.flatnonzero(d > 0)
+        if len(moving):
+            first_tick = a + int(moving[0]) + 1 if first_tick < 0 else first_tick
+            last_tick = a + int(moving[-1]) + 1
+    label = _col_label(lay, ch.time) if ch.time is not None else "t"
+    raw = body.col(ch.time) if ch.time is not None else t
+    if back_n:
+        r = back_first + 1
+        dt = np.diff(t[:r])
+        before = dt[dt > 0]
+        est = f"{1.0 / (float(np.median(before)) * scale):.6g}" if len(before) else "HZ"
+        raise InputError(
+            f"{p}: line {int(body.lines[r])}: time goes backwards ({label} "
+            f"{float(raw[r])!r} after {float(raw[r - 1])!r}; {back_n} such step(s)); to "
+            f"number the rows at a fixed rate instead, pass --time-column none --rate {est} "
+            f"({est} Hz is the median rate before this line)"
+        )
+    if same_n > _MAX_REPEATED_TIME * (n - 1):
+        r = same_first[0] + 1
+        if first_tick >= 0 and last_tick > first_tick and t[last_tick] > t[first_tick]:
+            rows, span = int(last_tick - first_tick), float(t[last_tick] - t[first_tick]) * scale
+        else:
+            rows, span = n - 1, float(t[-1] - t[0]) * scale
+        est = f"{rows / span:.6g}" if span > 0 else "HZ"
+        why = (f"{est} Hz: {rows} rows in {span:g} s of the clock" if span > 0
+               else "give the rate the sensor was sampled at")  # fmt: skip
+        raise InputError(
+            f"{p}: line {int(body.lines[r])}: time does not increase ({label} "
+            f"{float(raw[r])!r} again; {same_n} of {n - 1} steps are zero: the time column is "
+            f"coarser than the sample interval, e.g. whole seconds); to number the rows at a fixed rate "
+            f"instead, pass --time-column none --rate {est} ({why})"
+        )
+    if same_n:
+        listed = ", ".join(str(int(body.lines[i + 1])) for i in same_first)
+        warnings.warn(f"{p}: {same_n} repeated time value(s) in {label} (lines {listed}"
+                      f"{', ...' if same_n > _MAX_LISTED else ''}); kept", SessionWarning, stacklevel=3)  # fmt: skip
+    if ch.time_kind == "time" and check_scale:
+        if n <= _TIME_BLOCK:
+            med = float(np.median(np.diff(t))) * scale
+        else:  # a long recording: the median step of 64 blocks spread over it
+            starts = np.linspace(0, n - 4097, 64).astype(int)
+            med = float(np.median(np.concatenate([np.diff(t[a : a + 4097]) for a in starts]))) * scale
+        if med > 10.0:
+            raise InputError(f"{p}: time column {label} steps by {med:g} per sample: if it is "
+                             "not in seconds, give --time-scale: 0.001 for ms, 1e-6 for us, "
+                             "1e-9 for ns")  # fmt: skip
+
+
 def read_session(
     path: str | os.PathLike,
     *,
@@ -1151,6 +1412,7 @@ def read_session(
     skip_rows: int | None = None,
     skip_bad_rows: bool = False,
     time_scale: float | None = None,
+    extra_columns: bool = True,
 ) -> Recording:
     """Read a session file (DESIGN.md format, or a comma/semicolon/tab/space-separated table).
 
@@ -1172,31 +1434,51 @@ def read_session(
     - ``skip_rows``: leading lines to ignore before anything else (junk preambles).
     - ``skip_bad_rows``: skip malformed rows in the middle instead of raising (see the module doc).
     - ``time_scale``: seconds per unit of the time column, when its name does not say (ms, us, ns).
+    - ``extra_columns``: keep the other columns in ``Recording.columns`` (True), or read only the
+      time, the three acceleration columns and a temperature (False: a long recording then costs
+      about 32 bytes a sample, read in chunks; what calibrating needs).
 
     Returns a Recording with ``sha256`` of the file bytes, ``source`` the path, ``metadata`` the
     ``# key: value`` lines plus the reader's ``read.*`` notes, ``temp`` a temperature column if
     named so, and every other column in ``columns`` (numbers as float arrays, text as str arrays).
     Raises InputError naming the file and the line for anything it cannot read.
     """
-    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows)
+    p = Path(path)
+    chosen: list[_Choice] = []
+
+    def hints(lay: _Layout) -> tuple[str | None, float | None]:
+        stated = units if units is not None and str(units).strip().lower() != "auto" else lay.meta.get("units")
+        try:
+            stated = normalize_units(stated) if stated else None
+        except InputError:
+            stated = None
+        return stated, (float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p))
+
+    def plan(lay: _Layout) -> list[tuple[int, ...]] | None:
+        """Choose the columns before the body is read when the layout alone decides them, so only
+        those are kept; a headerless file with more than 3 columns needs its numbers first."""
+        if lay.names is None and lay.ncols > 3:
+            return None
+        ch = _choose_columns(lay, p, columns, time_column, time_scale, None, *hints(lay))
+        chosen.append(ch)
+        used = {*ch.acc, ch.temp} | ({ch.time} if ch.time_kind == "time" else set())
+        if extra_columns and set(range(lay.ncols)) - used:
+            return None  # other columns to keep as well
+        return [tuple(ch.acc)] + [(j,) for j in (ch.time, ch.temp) if j is not None]
+
+    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows, plan=plan)
     lay, body, p = table.layout, table.body, table.path
-    stated = units if units is not None and str(units).strip().lower() != "auto" else lay.meta.get("units")
-    try:
-        stated = normalize_units(stated) if stated else None
-    except InputError:
-        stated = None
-    lsb_hint = float(lsb_per_g) if lsb_per_g is not None else _meta_float(lay, "lsb_per_g", p)
-    ch = _choose_columns(lay, p, columns, time_column, time_scale, body.values, stated, lsb_hint)
+    ch = chosen[0] if chosen else _choose_columns(lay, p, columns, time_column, time_scale, body.values, *hints(lay))
 
     # drop (or refuse) rows whose used values are not finite
     used = [*ch.acc] + ([ch.time] if ch.time is not None else [])  # temp may be NaN: "not measured"
-    quick = np.isfinite(body.values.sum(axis=0)[used]).all()  # a NaN or inf makes its column sum one
-    finite = None if quick else np.isfinite(body.values[:, used]).all(axis=1)
+    quick = all(np.isfinite(body.col(j).sum()) for j in used)  # a NaN or inf makes its column sum one
+    finite = None if quick else np.isfinite(body.cols(used)).all(axis=1)
     if finite is not None and not finite.all():
         bad = np.flatnonzero(~finite)
         r = int(bad[0])
-        j = next(c for c in used if not np.isfinite(body.values[r, c]))
-        msg = f"{_col_label(lay, j)} is {float(body.values[r, j])!r} (not a finite number)"
+        j = next(c for c in used if not np.isfinite(body.col(c)[r]))
+        msg = f"{_col_label(lay, j)} is {float(body.col(j)[r])!r} (not a finite number)"
         if not skip_bad_rows:
             raise InputError(f"{p}: line {int(body.lines[r])}: {msg}"
                              + (f" (and {len(bad) - 1} more such row(s))" if len(bad) > 1 else "")
@@ -1207,8 +1489,7 @@ def read_session(
         body.drop(bad)
         if len(body) == 0:
             raise InputError(f"{p}: no sample rows with finite values")
-    vals = body.values
-    n = len(vals)
+    n = len(body)
 
     meta = dict(lay.meta)
     notes = {"read.delimiter": _delimiter_name(lay.delimiter),
@@ -1224,67 +1505,36 @@ def read_session(
     if rate is not None and not (rate > 0 and math.isfinite(rate)):
         raise InputError(f"--rate must be a positive number of Hz, got {rate!r}")
     if ch.time_kind == "time":
-        t = vals[:, ch.time] * ch.time_scale if ch.time_scale != 1.0 else vals[:, ch.time].copy()
-        notes["read.time_source"] = f"{_col_label(lay, ch.time)}" + (
-            f" x {ch.time_scale:g} s" if ch.time_scale != 1.0 else " (s)")
+        t = body.col(ch.time)
+        scale = ch.time_scale
+        notes["read.time_source"] = f"{_col_label(lay, ch.time)}" + (f" x {scale:g} s" if scale != 1.0 else " (s)")
     else:
         where = (f"{_col_label(lay, ch.time)} is a sample index" if ch.time_kind == "index"
                  else "the file has no time column" if time_column is not False
                  else "--time-column none")  # fmt: skip
         if rate is None:
-            if ch.time_kind == "none" and _looks_like_pose_means(lay, ch, vals[:, list(ch.acc)]):
+            if ch.time_kind == "none" and _looks_like_pose_means(lay, ch, body.cols(ch.acc)):
                 raise InputError(f"{p}: this looks like a table of pose means ({n} rows), not samples: use "
                                  f"`accelcal calibrate --means {p}` (read_pose_means); if it really holds "
                                  "samples, give the sample rate with --rate HZ")  # fmt: skip
             raise InputError(f"{p}: {where}: give the sample rate with --rate HZ "
                              "or a '# rate_hz:' metadata line")  # fmt: skip
-        base = vals[:, ch.time] if ch.time_kind == "index" else np.arange(n, dtype=float)
-        t = base / rate
+        if ch.time_kind == "index":
+            t = body.col(ch.time) / rate
+        else:
+            t = np.arange(n, dtype=float)
+            t /= rate
+        scale = 1.0
         notes["read.time_source"] = f"{where}: t = {'index' if ch.time_kind == 'index' else 'row'} / {rate:g} Hz"
     if n > 1:
-        dt = np.diff(t)
-        back = np.flatnonzero(dt < 0)
-        if len(back):
-            r = int(back[0]) + 1
-            before = dt[: r - 1][dt[: r - 1] > 0]
-            est = f"{1.0 / float(np.median(before)):.6g}" if len(before) else "HZ"
-            raise InputError(
-                f"{p}: line {int(body.lines[r])}: time goes backwards ({_col_label(lay, ch.time)} "
-                f"{float(vals[r, ch.time])!r} after {float(vals[r - 1, ch.time])!r}; {len(back)} such step(s)); to "
-                f"number the rows at a fixed rate instead, pass --time-column none --rate {est} "
-                f"({est} Hz is the median rate before this line)"
-            )
-        same = np.flatnonzero(dt == 0)
-        if len(same) > _MAX_REPEATED_TIME * (n - 1):
-            r = int(same[0]) + 1
-            ticks = np.flatnonzero(dt > 0) + 1  # rows where the clock moves on
-            if len(ticks) >= 2 and t[ticks[-1]] > t[ticks[0]]:
-                rows, span = int(ticks[-1] - ticks[0]), float(t[ticks[-1]] - t[ticks[0]])
-            else:
-                rows, span = n - 1, float(t[-1] - t[0])
-            est = f"{rows / span:.6g}" if span > 0 else "HZ"
-            why = (f"{est} Hz: {rows} rows in {span:g} s of the clock" if span > 0
-                   else "give the rate the sensor was sampled at")  # fmt: skip
-            raise InputError(
-                f"{p}: line {int(body.lines[r])}: time does not increase ({_col_label(lay, ch.time)} "
-                f"{float(vals[r, ch.time])!r} again; {len(same)} of {n - 1} steps are zero: the time column is "
-                f"coarser than the sample interval, e.g. whole seconds); to number the rows at a fixed rate "
-                f"instead, pass --time-column none --rate {est} ({why})"
-            )
-        if len(same):
-            listed = ", ".join(str(int(body.lines[i + 1])) for i in same[:_MAX_LISTED])
-            warnings.warn(f"{p}: {len(same)} repeated time value(s) in {_col_label(lay, ch.time)} (lines {listed}"
-                          f"{', ...' if len(same) > _MAX_LISTED else ''}); kept", SessionWarning,
-                          stacklevel=2)  # fmt: skip
-        if ch.time_kind == "time" and time_scale is None:
-            med = float(np.median(dt))
-            if med > 10.0:
-                raise InputError(f"{p}: time column {_col_label(lay, ch.time)} steps by {med:g} per sample: if it is "
-                                 "not in seconds, give --time-scale: 0.001 for ms, 1e-6 for us, "
-                                 "1e-9 for ns")  # fmt: skip
+        _check_time_steps(t, scale, p, lay, ch, body, time_scale is None)
+    if ch.time_kind == "time":
+        t = t if body.owns(ch.time) else t.copy()
+        if scale != 1.0:
+            t *= scale
 
-    acc = vals[:, list(ch.acc)]
-    temp = vals[:, ch.temp].copy() if ch.temp is not None else None
+    acc = body.cols(ch.acc)
+    temp = (body.col(ch.temp) if body.owns(ch.temp) else body.col(ch.temp).copy()) if ch.temp is not None else None
 
     # units
     side_meta, side_units, side_note = _sidecar(p)
@@ -1305,8 +1555,10 @@ def read_session(
     for j in range(lay.ncols):
         if j in used_set and not (j == ch.time and ch.time_kind == "index"):
             continue
+        if not extra_columns:
+            break
         name = lay.names[j] if lay.names else f"col{j}"
-        extras[name] = np.asarray(body.text[j]) if j in body.text else vals[:, j].copy()
+        extras[name] = np.asarray(body.text[j]) if j in body.text else body.col(j).copy()
 
     labels = ["t", "ax", "ay", "az"]
     picked = [ch.time if ch.time_kind == "time" else None, *ch.acc]
@@ -1366,7 +1618,7 @@ def read_pose_table(
         idx = (0, 1, 2)
     else:
         raise InputError(f"{p}: {lay.ncols} columns and no header: choose the pose-mean columns with --columns x,y,z")
-    means = table.body.values[:, list(idx)]
+    means = np.ascontiguousarray(table.body.cols(idx))
     bad = np.flatnonzero(~np.isfinite(means).all(axis=1))
     if len(bad):
         raise InputError(f"{p}: line {int(table.body.lines[bad[0]])}: a pose mean that is not a finite number")
