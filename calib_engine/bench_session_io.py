@@ -1,20 +1,35 @@
-"""Benchmark of session-file I/O: load times, the streaming writer's CPU cost, peak memory.
+"""Benchmark of session-file I/O: read speed, the cost of the fast reader's agreement checks,
+the streaming writer's CPU cost, and the memory of long recordings.
 
-``accelcal bench session_io [--rows N] [--repeat R] [--realdata DIR]`` (or
+``accelcal bench session_io [--rows N] [--repeat R] [--realdata DIR] [--long]`` (or
 ``python -m calib_engine.bench_session_io``) prints one table row per measurement:
 
 - read imu_tk/xsens_acc.mat (51,175 rows, whitespace, counts) when the real data are present;
-- write_session and read_session of a synthetic 1-hour, 1 kHz session (3.6 M rows by default);
-- SessionWriter: CPU seconds spent in write() per second of 1 kHz data, in 50-sample batches.
+- write_session and read_session of a synthetic 1-hour, 1 kHz session (3.6 M rows by default):
+  the fast path (numpy's loadtxt), in rows/s of wall and of CPU time;
+- the fast path on one 2 MiB chunk against numpy's loadtxt alone: what its agreement checks
+  (ASCII only, strict field counts; issue 11: at most 10 %) cost, and the files it used to
+  parse with np.fromstring (a trailing delimiter on every line, every field quoted), now loadtxt
+  too after removing what the line parser strips;
+- SessionWriter: CPU seconds spent in write() per second of 1 kHz data, in 50-sample batches;
+- with ``--long``: reading 1 h and 10 h at 1 kHz with ``extra_columns=False`` (what calibrate
+  does), each in a fresh process: peak RSS, tracemalloc peak, rows/s (issue 10: 10 h below
+  1.2 GB, >= 2.5 M rows/s, memory linear in the length), and read + detect + solve of a
+  simulated 1 h, 1 kHz calibration session (goal: under 2.5 s).
 
-Targets (issue 2 / the session-I/O brief): the 1-hour file loads in a few seconds; recording at
-1 kHz costs well under 1 % of a core. Wall times are the best of ``--repeat`` runs.
+Wall times are the best of ``--repeat`` runs. On a shared machine wall time drifts with the
+load; CPU time (all threads of the process) drifts less and is printed beside it.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import json
+import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -39,11 +54,130 @@ def _best(fn, repeat: int) -> tuple[float, float, object]:
     return best
 
 
-def _synthetic(rows: int, seed: int = 1) -> Recording:
+def _synthetic(rows: int, seed: int = 1, start: int = 0) -> Recording:
     rng = np.random.default_rng(seed)
-    t = np.round(np.arange(rows) / 1000.0, 3)
+    t = np.round(np.arange(start, start + rows) / 1000.0, 3)
     acc = np.round(rng.normal(0.0, 0.004, (rows, 3)) + [0.01, -0.02, 1.0], 5)  # a 5-digit sensor
     return Recording(t=t, acc=acc, units="g", metadata={"device": "synthetic", "rate_hz": "1000"})
+
+
+def _write_long(path: Path, rows: int, block: int = 1_000_000) -> None:
+    """A long 1 kHz session written block by block (the writer never holds it whole)."""
+    with SessionWriter(path, {"device": "synthetic", "units": "g", "rate_hz": "1000"}, fsync=False,
+                       overwrite=True) as w:  # fmt: skip
+        for a in range(0, rows, block):
+            part = _synthetic(min(block, rows - a), seed=a // block + 1, start=a)
+            w.write(part.t, part.acc)
+            w.flush()
+
+
+def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
+    """What the agreement checks cost per 2 MiB chunk, against the parse they guard."""
+    from . import session_io as sio
+
+    data = path.read_bytes()[: 4 * sio._CHUNK_BYTES]
+    start = data.index(b"\nt,") + 1
+    start = data.index(b"\n", start) + 1
+    chunk = data[start : data.rfind(b"\n", 0, start + sio._CHUNK_BYTES) + 1]
+    nlines = chunk.count(b"\n")
+    trailing = chunk.replace(b"\n", b",\n")  # the fallback: a trailing delimiter on every line
+    quoted = b'"' + chunk.replace(b",", b'","').replace(b"\n", b'"\n"')[:-1]  # every field quoted
+    reps = 5
+
+    def per_call(fn) -> float:
+        """Best CPU time of one call (CPU, not wall: the comparison must survive a loaded machine)."""
+        best = float("inf")
+        for _ in range(5):
+            c0 = time.process_time()
+            for _ in range(reps):
+                fn()
+            best = min(best, (time.process_time() - c0) / reps)
+        return best
+
+    loadtxt = per_call(lambda: np.loadtxt(io.BytesIO(chunk), delimiter=",", comments=None, ndmin=2))
+    fast = per_call(lambda: sio._fast_chunk(chunk, 4, nlines, ",", False))
+    ascii_check = per_call(chunk.isascii)
+    fallback = per_call(lambda: sio._fast_chunk(trailing, 4, nlines, ",", False))
+    unquoted = per_call(lambda: sio._fast_chunk(quoted, 4, nlines, ",", False))
+    for variant in (chunk, trailing, quoted):
+        assert sio._fast_chunk(variant, 4, nlines, ",", False) is not None
+    rows = f"{nlines:,} rows, {len(chunk) / 2**20:.1f} MiB"
+    rows += " (CPU)"
+    return [
+        ("numpy loadtxt alone", rows, f"{loadtxt * 1e3:.1f} ms", f"{nlines / loadtxt / 1e6:.2f} M rows/s"),
+        ("fast path (with its checks)", rows, f"{fast * 1e3:.1f} ms",
+         f"{nlines / fast / 1e6:.2f} M rows/s; checks {max(fast - loadtxt, 0) / loadtxt * 100:.1f} % "
+         f"(ASCII {ascii_check / loadtxt * 100:.2f} %)"),
+        ("fast path, trailing ','", rows, f"{fallback * 1e3:.1f} ms", f"{nlines / fallback / 1e6:.2f} M rows/s"),
+        ('fast path, every field "quoted"', rows, f"{unquoted * 1e3:.1f} ms", f"{nlines / unquoted / 1e6:.2f} M rows/s"),
+    ]  # fmt: skip
+
+
+_CHILD = r"""
+import json, resource, sys, time, tracemalloc
+mode, path = sys.argv[1], sys.argv[2]
+from calib_engine.session_io import read_session
+if mode == "trace":
+    tracemalloc.start()
+w0, c0 = time.perf_counter(), time.process_time()
+rec = read_session(path, extra_columns=False)
+w1, c1 = time.perf_counter(), time.process_time()
+out = {"rows": len(rec), "wall": w1 - w0, "cpu": c1 - c0}
+if mode == "trace":
+    out["trace_peak"] = tracemalloc.get_traced_memory()[1]
+if mode == "solve":
+    from calib_engine.pipeline import calibrate_recording
+    cal = calibrate_recording(rec)
+    out.update(solve_wall=time.perf_counter() - w1, solve_cpu=time.process_time() - c1, rests=len(cal.poses))
+out["rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(json.dumps(out))
+"""
+
+
+def _child(mode: str, path: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([sys.executable, "-c", _CHILD, mode, str(path)], capture_output=True, text=True, env=env,
+                          check=True)  # fmt: skip
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _baseline_rss() -> int:
+    """Peak RSS of a process that only imported the reader (what every row below includes)."""
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    code = "import resource, calib_engine.session_io; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
+    return int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
+
+
+def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
+    out = []
+    base = _baseline_rss()
+    out.append(("process with the reader imported", "-", "-", f"peak RSS {base / 1e6:.0f} MB"))
+    for hours in (1, 10):
+        path = tmp / f"long_{hours}h.csv"
+        rows = hours * 3_600_000
+        _write_long(path, rows)
+        size = path.stat().st_size
+        r = _child("rss", path)
+        tr = _child("trace", path)
+        per = (r["rss"] - base) / rows
+        out.append((f"read {hours} h at 1 kHz (extra_columns=False)", f"{rows:,} rows, {size / 1e9:.2f} GB file",
+                    f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
+                    f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
+                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import), tracemalloc "
+                    f"{tr['trace_peak'] / 1e9:.3f} GB"))  # fmt: skip
+        path.unlink()
+    from .simulate import simulate_recording
+
+    rec, _ = simulate_recording(rate_hz=1000, duration_s=3600, rest_s=(3, 6), motion_s=(1, 3), seed=3)
+    path = tmp / "calibration_1h.csv"
+    write_session(path, rec, precision=6)
+    del rec
+    r = _child("solve", path)
+    total_w, total_c = r["wall"] + r["solve_wall"], r["cpu"] + r["solve_cpu"]
+    out.append(("read + detect + solve 1 h at 1 kHz", f"{r['rows']:,} rows, {r['rests']} rests",
+                f"{total_w:.2f} s wall, {total_c:.2f} s CPU",
+                f"read {r['wall']:.2f} s + detect/solve {r['solve_wall']:.2f} s wall (goal: under 2.5 s)"))  # fmt: skip
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,13 +185,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", type=int, default=3_600_000, help="rows of the synthetic session (1 h at 1 kHz)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--realdata", type=Path, default=_DEFAULT_REALDATA)
+    ap.add_argument("--long", action="store_true", help="also 1 h and 10 h long-recording rows (writes ~1.4 GB)")
     args = ap.parse_args(argv)
 
     results: list[tuple[str, str, str, str]] = []
     xsens = args.realdata / "imu_tk" / "xsens_acc.mat"
     if xsens.is_file():
         wall, cpu, rec = _best(lambda: read_session(xsens, units="counts"), max(args.repeat, 5))
-        results.append(("read xsens_acc.mat", f"{len(rec):,} rows", f"{wall * 1e3:.1f} ms", f"{cpu * 1e3:.1f} ms"))
+        results.append(("read xsens_acc.mat", f"{len(rec):,} rows", f"{wall * 1e3:.1f} ms", f"{cpu * 1e3:.1f} ms CPU"))
     else:
         results.append(("read xsens_acc.mat", "absent", "-", "-"))
 
@@ -67,13 +202,13 @@ def main(argv: list[str] | None = None) -> int:
         wall, cpu, _ = _best(lambda: write_session(path, rec), 1)
         size = path.stat().st_size / 1e6
         results.append(("write_session synthetic", f"{args.rows:,} rows, {size:.0f} MB", f"{wall:.2f} s",
-                        f"{cpu:.2f} s"))  # fmt: skip
+                        f"{cpu:.2f} s CPU"))  # fmt: skip
         del rec
         wall, cpu, back = _best(lambda: read_session(path), args.repeat)
-        rate = args.rows / wall / 1e6
-        results.append(("read_session synthetic", f"{len(back):,} rows, {rate:.2f} M rows/s", f"{wall:.2f} s",
-                        f"{cpu:.2f} s"))  # fmt: skip
+        results.append(("read_session synthetic", f"{len(back):,} rows", f"{wall:.2f} s, {args.rows / wall / 1e6:.2f} "
+                        f"M rows/s", f"{cpu:.2f} s CPU, {args.rows / cpu / 1e6:.2f} M rows/s"))  # fmt: skip
         del back
+        results.extend(_agreement_cost(path))
 
         live = Path(tmp) / "live.csv"
         seconds, batch = 60, 50
@@ -86,15 +221,17 @@ def main(argv: list[str] | None = None) -> int:
                 spent += time.process_time() - c0
         results.append(("SessionWriter.write 1 kHz", f"{seconds} s of data, batches of {batch}",
                         f"{spent / seconds * 100:.3f} % of a core", f"{spent * 1e3:.0f} ms total"))  # fmt: skip
+        if args.long:
+            results.extend(_long_rows(Path(tmp)))
 
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
-    widths = [max(len(r[i]) for r in results + [("case", "size", "wall (best)", "CPU")]) for i in range(4)]
-    head = ("case", "size", "wall (best)", "CPU")
+    head = ("case", "size", "time (best)", "rate / CPU / memory")
+    widths = [max(len(r[i]) for r in results + [head]) for i in range(4)]
     print("  ".join(h.ljust(w) for h, w in zip(head, widths)))
     print("  ".join("-" * w for w in widths))
     for r in results:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
-    print(f"peak RSS of this process: {peak:.0f} MB")
+    print(f"peak RSS of this process: {peak:.0f} MB; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     return 0
 
 

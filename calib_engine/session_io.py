@@ -38,11 +38,12 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
 Messages name the command-line option only (``--skip-bad-rows``; the keyword argument is the
 same name in snake_case): the technician reads them from ``accelcal`` or the window.
 
-The common all-numeric case is parsed in 2 MiB chunks by numpy's C parser (``np.loadtxt``,
-then ``np.fromstring`` for quoted numbers or trailing delimiters), with the exact per-line
-parser only for chunks that fail those, so errors still name their line: about 0.3 to 0.5 s
-per million 4-column rows; files with a text column (e.g. imucal's part labels) take two
-loadtxt passes (about 0.5 s per million rows).
+The common all-numeric case is parsed in 2 MiB chunks of whole lines by numpy's strict C parser
+(``np.loadtxt``; quotes around fields and trailing delimiters removed first when it refuses the
+chunk as it is), with the exact per-line parser only for chunks that fail it, so errors still
+name their line and both paths always agree (tests/test_session_fast_exact.py). The file is
+streamed: with ``extra_columns=False`` only time, acceleration and temperature are kept, about
+32 bytes a sample. ``accelcal bench session_io`` prints the speeds.
 
 The reader adds a few notes to ``Recording.metadata`` under the reserved ``read.`` prefix
 (``read.columns``, ``read.units_source``, ``read.time_source``, ``read.delimiter``,
@@ -546,63 +547,58 @@ class _Body:
             self.text[j] = [v for v, k in zip(vals, keep) if k]
 
 
-def _tokens_per_line_ok(spaced: bytes, nlines: int, ncols: int) -> bool:
-    """Whether every line of ``spaced`` (delimiters and quotes already made spaces) holds exactly
-    ``ncols`` runs of non-blank bytes.
-
-    Why: a total value count that is right can hide a short row and a later long row; the
-    rows between them would be shifted by one field. Counting per line rules that out.
-    """
-    a = np.frombuffer(spaced, np.uint8)
-    tok = a > 32
-    starts = np.flatnonzero(tok[1:] & ~tok[:-1]) + 1
-    if len(tok) and tok[0]:
-        starts = np.concatenate(([0], starts))
-    nl = np.flatnonzero(a == 10)
-    if len(nl) == nlines:
-        ends = nl
-    elif len(nl) == nlines - 1:
-        ends = np.concatenate((nl, [len(a)]))
-    else:
-        return False
-    counts = np.diff(np.searchsorted(starts, ends), prepend=0)
-    return bool(len(counts) == nlines and (counts == ncols).all())
-
-
-def _fast_chunk(chunk: bytes, ncols: int, nlines: int, table: bytes, delim: str | None,
-                decimal_comma: bool) -> np.ndarray | None:  # fmt: skip
-    """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser.
-
-    Only ASCII chunks (any other byte is either not UTF-8, which the line parser reports, or not
-    part of a number). First numpy's C loadtxt (strict: every line must have ``ncols`` numbers);
-    then, for layouts it refuses (quoted numbers, a trailing delimiter), ``np.fromstring`` on the
-    chunk with every delimiter made a space, guarded by a count of the fields on every line. Any
-    disagreement (blank or comment lines, bad rows) sends the chunk to the exact per-line parser,
-    so both paths always reach the same verdict.
-    """
-    if not chunk.isascii():
-        return None
+def _loadtxt_exact(src: bytes, delim: str | None, nlines: int, ncols: int) -> np.ndarray | None:
+    """numpy's C loadtxt on whole lines, strict: every line must hold ``ncols`` numbers, so a
+    short row and a long row can never cancel out; None when it refuses."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # "input contained no data" too
-            src = chunk.translate(_DECIMAL_COMMA) if decimal_comma else chunk
             vals = np.loadtxt(io.BytesIO(src), delimiter=delim, comments=None, ndmin=2, dtype=float)
-        if vals.shape == (nlines, ncols):
-            return vals
     except (ValueError, UserWarning, DeprecationWarning):
-        pass
-    spaced = chunk.translate(table)
-    if not _tokens_per_line_ok(spaced, nlines, ncols):
         return None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", DeprecationWarning)  # numpy < 2.3 warns instead of raising
-            vals = np.fromstring(spaced, sep=" ")
-    except (ValueError, DeprecationWarning):
+    return vals if vals.shape == (nlines, ncols) else None
+
+
+def _without_field_quotes(chunk: bytes, delim: str | None) -> bytes | None:
+    """The chunk with one double quote at each end of a field removed (``"1.5","2.5"``), or
+    None when a quote is left anywhere else (the line parser decides those)."""
+    seps = [b" ", b"\t"] if delim is None else [delim.encode()]
+    out = chunk
+    for sep in seps + [b"\n"]:
+        out = out.replace(sep + b'"', sep).replace(b'"' + sep, sep)
+    if out.startswith(b'"'):
+        out = out[1:]
+    if out.endswith(b'"'):
+        out = out[:-1]
+    return None if b'"' in out else out
+
+
+def _fast_chunk(chunk: bytes, ncols: int, nlines: int, delim: str | None, decimal_comma: bool) -> np.ndarray | None:
+    """Parse an all-numeric chunk of whole lines with numpy, or None when it needs the line parser.
+
+    Only ASCII chunks (any other byte is either not UTF-8, which the line parser reports, or not
+    part of a number), and only by numpy's strict loadtxt, which checks the field count of every
+    line: first on the chunk as it is, then, for what it refuses, with quotes around fields and
+    one trailing delimiter per line removed (what the line parser strips too). Anything else
+    (blank or comment lines, bad rows) goes to the exact per-line parser, so both paths always
+    reach the same verdict.
+    """
+    if not chunk.isascii():
         return None
-    if vals.size != nlines * ncols:
-        return None
-    return vals.reshape(nlines, ncols)
+    src = chunk.translate(_DECIMAL_COMMA) if decimal_comma else chunk
+    vals = _loadtxt_exact(src, delim, nlines, ncols)
+    if vals is not None:
+        return vals
+    if b'"' in src:
+        src = _without_field_quotes(src, delim)
+        if src is None:
+            return None
+    if delim is not None:
+        d = delim.encode()
+        src = src.replace(d + b"\n", b"\n")
+        if src.endswith(d):
+            src = src[:-1]
+    return _loadtxt_exact(src, delim, nlines, ncols)
 
 
 def _fast_text_chunk(chunk: bytes, lay: _Layout, nlines: int) -> tuple[np.ndarray, dict[int, list[str]]] | None:
@@ -728,12 +724,6 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
     """Parse the data lines, given as ``chunks`` of whole lines (the last may lack its newline),
     into the groups of columns ``keep``; returns the body and whether the last chunk ended with a
     newline."""
-    delim_b = b"" if lay.delimiter is None else lay.delimiter.encode()
-    src = delim_b + b'"'
-    dst = b" " * len(src)
-    if lay.decimal_comma:
-        src, dst = src + b",", dst + b"."
-    table = bytes.maketrans(src, dst)
     all_numeric = all(lay.numeric)
     out = _Rows(keep, rows)
     segments: list[tuple[int, int | np.ndarray]] = []
@@ -749,7 +739,7 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
         nlines = newlines + (0 if ends_with_newline else 1)
         vals = None
         if all_numeric:
-            vals = _fast_chunk(chunk, lay.ncols, nlines, table, lay.delimiter, lay.decimal_comma)
+            vals = _fast_chunk(chunk, lay.ncols, nlines, lay.delimiter, lay.decimal_comma)
         elif (got := _fast_text_chunk(chunk, lay, nlines)) is not None:
             vals, ctext = got
             for j, vals_j in ctext.items():
