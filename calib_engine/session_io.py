@@ -560,17 +560,16 @@ def _loadtxt_exact(src: bytes, delim: str | None, nlines: int, ncols: int) -> np
 
 
 def _without_field_quotes(chunk: bytes, delim: str | None) -> bytes | None:
-    """The chunk with one double quote at each end of a field removed (``"1.5","2.5"``), or
-    None when a quote is left anywhere else (the line parser decides those)."""
-    seps = [b" ", b"\t"] if delim is None else [delim.encode()]
-    out = chunk
-    for sep in seps + [b"\n"]:
-        out = out.replace(sep + b'"', sep).replace(b'"' + sep, sep)
-    if out.startswith(b'"'):
-        out = out[1:]
-    if out.endswith(b'"'):
-        out = out[:-1]
-    return None if b'"' in out else out
+    """The chunk with its double quotes deleted, when every quote touches a field's edge (a
+    delimiter, a blank or a line end on one side: ``"1.5","2.5"``), which is what the line parser
+    strips; None when a quote sits inside a field (``1"5``: the line parser decides those)."""
+    a = np.frombuffer(chunk, np.uint8)
+    inner = a > 32  # neither blank nor a line end nor the delimiter
+    if delim is not None:
+        inner &= a != ord(delim)
+    if (inner[:-2] & (a[1:-1] == 34) & inner[2:]).any():
+        return None
+    return chunk.translate(None, b'"')
 
 
 def _fast_chunk(chunk: bytes, ncols: int, nlines: int, delim: str | None, decimal_comma: bool) -> np.ndarray | None:
