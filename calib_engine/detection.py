@@ -400,6 +400,132 @@ def consistency(means: np.ndarray) -> tuple[float, str]:
 
 
 # ---------------------------------------------------------------------------------------------
+# what is not a rest: samples no accelerometer produces, drifting "rests", clipped axes
+
+# A sample is impossible when not finite or when |a| exceeds this many times the recording's
+# median |a| (about 1 g in any units): no calibration session reads 1000 g.
+IMPOSSIBLE_FACTOR = 1000.0
+# A rest's mean may wander (drift_ratio) by at most this many times its sample noise. Over the
+# ~300 rests of the realdata recordings the worst is 5.9 (a hand-held phone; xsens warming up
+# over its 50 s first rest: 4.4); a board turned at 2 deg/s wanders 10-30x its noise in a second.
+DRIFT_LIMIT = 8.0
+# The blocks of drift_ratio's second view: a quarter second, at least 8 samples.
+DRIFT_BLOCK_S = 0.25
+# A rest is clipped on an axis when at least this fraction of its samples sit exactly on the
+# recording's extreme value of that axis, or on a plausible full scale.
+CLIPPED_FRACTION = 0.5
+# Full scales of real parts: +-2/4/8/16 g, and the limits of 8- to 24-bit ADCs (signed or not).
+FULL_SCALES_G = (2.0, 4.0, 8.0, 16.0)
+ADC_LIMITS = tuple(sorted({float(v) for bits in (8, 10, 12, 14, 16, 18, 20, 24)
+                           for v in (2**bits - 1, 2 ** (bits - 1) - 1, -(2 ** (bits - 1)))}))
+
+
+def plausible_samples(x: np.ndarray) -> np.ndarray:
+    """(n,) True for samples an accelerometer can produce: finite, |a| <= IMPOSSIBLE_FACTOR x the
+    median |a| of the finite samples (no limit when that median is 0)."""
+    finite = np.all(np.isfinite(x), axis=1)
+    if not finite.any():
+        return finite
+    norm = np.sqrt(np.einsum("ij,ij->i", np.where(finite[:, None], x, 0.0), np.where(finite[:, None], x, 0.0)))
+    med = float(np.median(norm[finite]))
+    if med > 0:
+        finite &= norm <= IMPOSSIBLE_FACTOR * med
+    return finite
+
+
+def drift_ratio(seg: np.ndarray, step: np.ndarray, block: int) -> float:
+    """How far a rest's mean wanders, in units of its own sample noise (the worst axis).
+
+    Two views, the larger wins: the end-to-end change of the straight line fitted to each axis
+    over the scatter about that line (a steady drift of a short rest), and the range of the
+    means of consecutive blocks of ``block`` samples over the scatter within the blocks (a long
+    "rest" that turns, where a line fits badly). The scatter is never taken below the
+    quantisation step / sqrt 12. White noise gives about 1-2 on either view.
+    """
+    n = len(seg)
+    if n < 3:
+        return 0.0
+    q = np.where(np.isfinite(step), step, 0.0) / np.sqrt(12.0)
+    u = np.arange(n) - (n - 1) / 2.0
+    c = seg - seg.mean(axis=0)
+    slope = (u @ c) / float(u @ u)
+    resid = c - np.outer(u, slope)
+    sd = np.maximum(np.sqrt(np.sum(resid * resid, axis=0) / (n - 2)), q)
+    ratios = [_ratio(np.abs(slope) * (n - 1), sd)]
+    nb = n // block if block >= 2 else 0
+    if nb >= 2:
+        blocks = c[: nb * block].reshape(nb, block, -1)
+        means = blocks.mean(axis=1)
+        within = np.sqrt(np.sum((blocks - means[:, None, :]) ** 2, axis=(0, 1)) / (nb * (block - 1)))
+        ratios.append(_ratio(means.max(axis=0) - means.min(axis=0), np.maximum(within, q)))
+    return float(max(ratios))
+
+
+def _ratio(change: np.ndarray, sd: np.ndarray) -> float:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(sd > 0, change / sd, np.where(change > 0, np.inf, 0.0))
+    return float(np.max(r))
+
+
+def _full_scale_values(units: str | None) -> np.ndarray:
+    if units == "g":
+        v = np.array(FULL_SCALES_G)
+    elif units == "m/s^2":
+        v = np.array(FULL_SCALES_G) * 9.80665
+    else:
+        return np.array(ADC_LIMITS)
+    return np.concatenate([v, -v])
+
+
+def clipped_axes(seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, units: str | None = None) -> list[tuple[int, float]]:
+    """(axis, value) for each axis of a rest pinned at the recording's extreme (lo/hi per axis)
+    or at a plausible full scale: CLIPPED_FRACTION of its samples on exactly that value."""
+    out = []
+    n = len(seg)
+    fs = _full_scale_values(units)
+    for i in range(seg.shape[1]):
+        v = seg[:, i]
+        for ext in (hi[i], lo[i]):
+            if np.count_nonzero(v == ext) >= CLIPPED_FRACTION * n:
+                out.append((i, float(ext)))
+                break
+        else:
+            vals, counts = np.unique(v, return_counts=True)
+            j = int(np.argmax(counts))
+            if counts[j] >= CLIPPED_FRACTION * n and np.any(np.isclose(vals[j], fs, rtol=1e-3, atol=0)):
+                out.append((i, float(vals[j])))
+    return out
+
+
+@dataclass
+class _Screen:
+    """What screening a candidate's rests keeps and why it drops the others."""
+
+    kept: list[tuple[int, int]]
+    drifting: list[tuple[int, int, float]]
+    clipped: list[tuple[int, int, list[tuple[int, float]]]]
+
+
+def screen_rests(x: np.ndarray, ranges: list[tuple[int, int]], step: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 units: str | None = None, block: int = 8) -> _Screen:
+    """Drop the rests whose mean drifts beyond their noise (not rests: a slow turn) and those
+    with an axis clipped at full scale (their mean is not the reading of gravity)."""
+    out = _Screen([], [], [])
+    for a, b in ranges:
+        seg = x[a:b]
+        clip = clipped_axes(seg, lo, hi, units)
+        if clip:
+            out.clipped.append((a, b, clip))
+            continue
+        r = drift_ratio(seg, step, block)
+        if r > DRIFT_LIMIT:
+            out.drifting.append((a, b, r))
+            continue
+        out.kept.append((a, b))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 # offline
 
 
@@ -439,6 +565,7 @@ class DetectionResult:
     score_method: str = "none"
     message: str = ""
     extra: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def intervals(self) -> np.ndarray:
@@ -460,6 +587,8 @@ class DetectionResult:
             "score_method": self.score_method,
             "table": [r.to_dict() for r in self.table],
             "message": self.message,
+            **({"notes": list(self.notes)} if self.notes else {}),
+            **self.extra,
         }
 
     def format_table(self) -> str:
@@ -512,10 +641,14 @@ def detect_offline(
     config: DetectorConfig | None = None,
     temp: np.ndarray | None = None,
     rate_hz: float | None = None,
+    units: str | None = None,
 ) -> DetectionResult:
     """Find the rests of a whole recording (samples acc (n, 3) at times t) in any units.
 
     Sweeps the multiplier unless the config fixes it or the threshold; see the module docstring.
+    Samples no accelerometer produces are left out (counted; a rest around one stays whole);
+    candidate rests that drift beyond their noise or sit clipped at full scale are dropped
+    (``units`` names the full scales to look for), each said in ``notes``.
     """
     cfg = config or DetectorConfig()
     t = np.asarray(t, float)
@@ -525,9 +658,23 @@ def detect_offline(
     if len(t) != len(x):
         raise ValueError(f"t has {len(t)} samples but acc has {len(x)}")
     rate = float(rate_hz) if rate_hz else _rate(t)
+    n = len(x)
+    notes: list[str] = []
+    extra: dict = {}
+    kept_idx = None
+    good = plausible_samples(x)
+    if not good.all():
+        kept_idx = np.flatnonzero(good)
+        bad = np.flatnonzero(~good)
+        extra["rejected_samples"] = int(len(bad))
+        notes.append(f"{len(bad)} sample(s) no accelerometer produces (not finite, or |a| above "
+                     f"{IMPOSSIBLE_FACTOR:g}x the median) left out, the first at sample {int(bad[0])} "
+                     f"(t {t[bad[0]]:.3f} s)")
+        t, x = t[kept_idx], x[kept_idx]
+        temp = None if temp is None else np.asarray(temp, float)[kept_idx]
     w = cfg.window(rate)
     min_len, max_len, trim = _lengths(cfg.min_rest_s, cfg.max_rest_s, cfg.edge_trim_s, rate)
-    n = len(x)
+    nk = len(x)
     mv = MovingVariance(w)
     stat = mv.push(x)
     if cfg.noise_floor is not None:
@@ -538,7 +685,8 @@ def detect_offline(
         floor = nf.floor(minimum=mv.quantisation_floor)
     if len(stat) == 0:
         return DetectionResult([], cfg.multiplier, float("nan"), floor, w, rate, [], cfg, n,
-                               message=f"{n} samples are fewer than one detection window ({w} samples)")
+                               message=f"{n} samples are fewer than one detection window ({w} samples)",
+                               extra=extra, notes=notes)
 
     if cfg.threshold is not None:
         candidates = [(None, float(cfg.threshold))]
@@ -547,13 +695,16 @@ def detect_offline(
     else:
         candidates = [(k, k * floor) for k in cfg.multipliers]
 
+    lo, hi = (x.min(axis=0), x.max(axis=0)) if nk else (np.zeros(3), np.zeros(3))
+    block = max(int(round(DRIFT_BLOCK_S * rate)), 8)
     rows: list[SweepRow] = []
-    ranges_by_row: list[list[tuple[int, int]]] = []
+    screens: list[_Screen] = []
     for k, thr in candidates:
         seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
         runs = seg.push(stat, thr) + seg.finish()
-        ranges = _runs_to_ranges(runs, w, trim, n)
-        ranges_by_row.append(ranges)
+        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block)
+        screens.append(sc)
+        ranges = sc.kept
         samples = int(sum(b - a for a, b in ranges))
         if len(candidates) == 1:
             score, method, note = None, "none", "fixed"
@@ -564,13 +715,25 @@ def detect_offline(
             note = ""
             if not np.isfinite(score):
                 score, note = None, "not scored"
+        dropped = [f"{len(v)} {what}" for v, what in ((sc.drifting, "drifting"), (sc.clipped, "clipped")) if v]
+        if dropped:
+            note = "; ".join(filter(None, [note, "dropped " + ", ".join(dropped)]))
         rows.append(SweepRow(k, thr, len(ranges), samples, score, method, note=note))
 
     best = _choose(rows, cfg.score_tolerance)
     rows[best].chosen = True
     chosen = rows[best]
-    ranges = ranges_by_row[best]
-    poses = [pose_from_samples(t, x, a, b, temp) for a, b in ranges]
+    sc = screens[best]
+    poses = [pose_from_samples(t, x, a, b, temp) for a, b in sc.kept]
+    if kept_idx is not None:  # sample numbers of the recording as given
+        for p in poses:
+            p.i_start, p.i_end = int(kept_idx[p.i_start]), int(kept_idx[p.i_end - 1]) + 1
+    notes += _screen_notes(sc, t, kept_idx)
+    extra.update(_screen_extra(sc, t, kept_idx))
+    if len(poses) < cfg.min_poses:
+        short = _short_segments(stat, candidates[-1][1], w, trim, nk, x, mv.step, lo, hi, units, rate, cfg, block)
+        if short is not None:
+            extra["short_segments"] = short
     msg = ""
     if chosen.score is None and len(candidates) > 1:
         msg = f"no multiplier gave {cfg.min_poses} rests; kept the one with the most ({chosen.poses})"
@@ -587,7 +750,59 @@ def detect_offline(
         score=chosen.score,
         score_method=chosen.method,
         message=msg,
+        extra=extra,
+        notes=notes,
     )
+
+
+def _original(i: int, kept_idx: np.ndarray | None) -> int:
+    return int(i) if kept_idx is None else int(kept_idx[min(int(i), len(kept_idx) - 1)])
+
+
+def _screen_notes(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> list[str]:
+    notes = []
+    if sc.clipped:
+        a, b, clip = sc.clipped[0]
+        axes = ", ".join(f"{'xyz'[i]} at {v:.6g}" for i, v in clip)
+        notes.append(f"{len(sc.clipped)} rest(s) left out with an axis clipped at full scale (saturated), the first "
+                     f"at t {t[a]:.1f}-{t[b - 1]:.1f} s ({axes}): its mean is not the reading of gravity; use a "
+                     "wider range setting (e.g. +-4 g) or check the offset")
+    if sc.drifting:
+        a, b, r = sc.drifting[0]
+        notes.append(f"{len(sc.drifting)} still-looking segment(s) left out because their mean drifts beyond their "
+                     f"noise (a slow turn, not a rest), the first at t {t[a]:.1f}-{t[b - 1]:.1f} s ({r:.0f}x its noise, "
+                     f"limit {DRIFT_LIMIT:g}x)")
+    return notes
+
+
+def _screen_extra(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> dict:
+    out: dict = {}
+    if sc.clipped:
+        out["clipped_rests"] = [{"i_start": _original(a, kept_idx), "i_end": _original(b - 1, kept_idx) + 1,
+                                 "t_start": float(t[a]), "t_end": float(t[b - 1]),
+                                 "axes": {"xyz"[i]: v for i, v in clip}} for a, b, clip in sc.clipped]
+    if sc.drifting:
+        out["drifting_rests"] = [{"i_start": _original(a, kept_idx), "i_end": _original(b - 1, kept_idx) + 1,
+                                  "t_start": float(t[a]), "t_end": float(t[b - 1]), "drift_over_noise": float(r)}
+                                 for a, b, r in sc.drifting]
+    return out
+
+
+def _short_segments(stat, thr, w, trim, n, x, step, lo, hi, units, rate, cfg, block) -> dict | None:
+    """The still segments (at the most permissive threshold, screened like rests) shorter than
+    min_rest_s: how many, the longest, and the --min-rest that would keep up to min_poses."""
+    seg = StillSegmenter(w, w, None, cfg.hysteresis)
+    runs = seg.push(stat, thr) + seg.finish()
+    sc = screen_rests(x, _runs_to_ranges(runs, w, trim, n), step, lo, hi, units, block)
+    spans = np.array([(b - a + 2 * (w // 2 + trim)) / rate for a, b in sc.kept])  # back to the run's span
+    spans = spans[spans < cfg.min_rest_s]
+    if not len(spans):
+        return None
+    lengths = np.sort(spans)[::-1]
+    kth = lengths[min(cfg.min_poses, len(lengths)) - 1]
+    suggest = max(np.floor(kth * 10) / 10, 0.1)
+    return {"count": int(len(lengths)), "longest_s": float(lengths[0]), "min_rest_s": float(cfg.min_rest_s),
+            "suggested_min_rest_s": float(suggest)}
 
 
 def _choose(rows: list[SweepRow], tolerance: float) -> int:

@@ -218,7 +218,20 @@ def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal
 
 def detect(rec: Recording, opts: CalibrateOptions) -> DetectionResult:
     """Offline rest detection with the options' detector configuration (None: its defaults)."""
-    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp)
+    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp, units=rec.units)
+
+
+def refuse_short_rests(detection: DetectionResult) -> None:
+    """No rests, but still segments that only --min-rest refused: say so, and the value to pass."""
+    short = detection.extra.get("short_segments")
+    if detection.poses or not short:
+        return
+    raise CalibrationError(
+        f"{short['count']} still segment(s), all shorter than {short['min_rest_s']:g} s (the longest "
+        f"{short['longest_s']:.2f} s): --min-rest {short['suggested_min_rest_s']:g} to use them",
+        advice="or hold each rest longer: a few seconds in each orientation",
+        details={"detection": detection.summary()},
+    )
 
 
 def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) -> Calibration:
@@ -227,11 +240,22 @@ def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) ->
     if len(rec) < 2:
         raise CalibrationError(f"the recording has {len(rec)} samples", advice="record for longer")
     detection = detect(rec, opts)
+    refuse_short_rests(detection)
     try:
         cal = calibrate_poses(detection.poses, rec.units, rec.lsb_per_g, rec.gravity, opts)
     except CalibrationError as e:
         e.details.setdefault("detection", detection.summary())
+        extra = list(detection.notes)  # what the detector left out may be the true reason
+        short = detection.extra.get("short_segments")
+        if short and short["count"] > len(detection.poses):
+            extra.append(f"{short['count']} more still segment(s) were shorter than {short['min_rest_s']:g} s: "
+                         f"--min-rest {short['suggested_min_rest_s']:g} to use them")
+        if extra:
+            e.reason = f"{e.reason}; {'; '.join(extra)}"
+            e.args = (e.reason,)
         raise
+    if detection.notes:
+        cal.quality.setdefault("notes", []).extend(detection.notes)
     cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
     cal.extra["detection"] = detection.summary()
     if not cal.device and rec.metadata.get("device"):

@@ -657,3 +657,53 @@ class BoardSimulator:
         else:
             # resting where it is, one second at a time
             self._append(render_rest(self._current, max(int(round(self.rate_hz)), 2), self.rate_hz, self.env, self._rng))
+
+
+# ---------------------------------------------------------------------------------------------
+# recordings that are not calibration sessions (for the detector's refusals)
+
+
+def simulate_slow_rotation(
+    errors: SensorErrors | None = None,
+    rate_hz: float = 95.0,
+    duration_s: float = 240.0,
+    deg_per_s: float = 6.0,
+    seed: int = 0,
+    env: Environment | None = None,
+    turn_deg_per_s: float = 20.0,
+) -> Recording:
+    """A board turned slowly and steadily by hand, never pausing: the gravity direction sweeps
+    at ``deg_per_s`` along a great circle whose heading turns (``turn_deg_per_s`` rms), plus
+    hand tremor and acceleration (``env``). No
+    sample of it is a rest; a detector that finds rests here is judging stillness wrongly. The
+    gravity direction always moves at the full rate (a turn about the vertical would look still
+    to an accelerometer, rightly)."""
+    errors = errors or mpu6050()
+    env = env or Environment()
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s * rate_hz))
+    t = np.arange(n) / rate_hz
+    # gravity moves along a great circle whose heading turns slowly (a smooth random turn rate)
+    turn = _smooth_noise(rng, n, rate_hz, np.deg2rad(turn_deg_per_s), 5.0, dims=1)[:, 0] / rate_hz
+    step = np.deg2rad(deg_per_s) / rate_hz
+    d = np.empty((n, 3))
+    cur = np.array([0.0, 0.0, 1.0])
+    head = np.array([1.0, 0.0, 0.0])
+    c, s_ = np.cos(step), np.sin(step)
+    for i in range(n):
+        cur, head = c * cur + s_ * head, c * head - s_ * cur
+        side = np.cross(cur, head)
+        head = np.cos(turn[i]) * head + np.sin(turn[i]) * side
+        cur /= np.linalg.norm(cur)
+        head -= (head @ cur) * cur
+        head /= np.linalg.norm(head)
+        d[i] = cur
+    tremor = _tremor(rng, n, rate_hz, np.deg2rad(env.tremor_deg))
+    d = d + np.cross(tremor, d)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    force = d + _smooth_noise(rng, n, rate_hz, env.hand_accel_g, 0.08)
+    temp = temperature(t, env, rng)
+    raw = sense(errors, force, temp, rng)
+    return Recording(t=t, acc=raw, units="g", gravity=STANDARD_GRAVITY, temp=temp,
+                     metadata={"device": f"simulated {errors.name}", "rate_hz": f"{rate_hz:g}"},
+                     source=f"sim://slow-rotation?seed={seed}")
