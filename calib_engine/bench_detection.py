@@ -6,7 +6,14 @@ simulated MPU-6050 sessions (``calib_engine.simulate``); the input array itself 
 run (tracing slows numpy allocations a little, so time is measured on an untraced run).
 
     accelcal bench detection [--sizes 36000,360000,3600000] [--rate 1000] [--online]
+                             [--sessions 80] [--profiles noisy-50hz,quiet-100hz] [--no-accuracy]
     python -m calib_engine.bench_detection
+
+Then the cost of a session that must be refused (box faces only) beside an accepted one of
+the same length (issue 10: no more), and the accuracy profiles of
+``calib_engine.bench_accuracy_profiles``: end-to-end error against the Cramer-Rao bound beside
+the solver given the true rests, and their paired difference, the loss due to detection
+(issue 11: goal <= 0.05 on a noisy 50 Hz part with 1.5-3 s rests).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import tracemalloc
 
 import numpy as np
 
+from .bench_accuracy_profiles import PROFILES, format_results, run_profile
 from .detection import DetectorConfig, OnlineDetector, detect_offline
 from .simulate import mpu6050, simulate_recording
 
@@ -51,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=1000.0, help="sample rate of the simulated recordings (Hz)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--online", action="store_true", help="also time the online detector fed in 33 ms batches")
+    p.add_argument("--sessions", type=int, default=80, help="simulated sessions per accuracy profile")
+    p.add_argument("--profiles", default=",".join(PROFILES), help=f"accuracy profiles: {', '.join(PROFILES)}")
+    p.add_argument("--no-accuracy", action="store_true", help="only the timing tables")
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -85,7 +96,32 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"process max RSS {rss:.0f} MB (includes the simulated recordings and Python itself)")
+    print()
+    print(_refused_versus_accepted())
+    if not args.no_accuracy:
+        names = [n.strip() for n in args.profiles.split(",") if n.strip()]
+        unknown = [n for n in names if n not in PROFILES]
+        if unknown:
+            print(f"unknown profile(s) {', '.join(unknown)}: choose from {', '.join(PROFILES)}", file=sys.stderr)
+            return 2
+        print()
+        print(format_results([run_profile(PROFILES[n], args.sessions) for n in names]))
     return 0
+
+
+def _refused_versus_accepted(repeats: int = 5) -> str:
+    """Detection time of a box-faces-only session (refused later) beside a well-spread one."""
+    faces = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 4, axis=0)
+    rows = [f"{'session (100 Hz, 24 rests)':<34} {'samples':>8} {'detect ms':>10} {'rests':>6}"]
+    for name, dirs in (("well spread (accepted)", None), ("box faces only (refused)", faces)):
+        rec, _ = simulate_recording(mpu6050(), directions=dirs, n_poses=24, seed=3)
+        best = float("inf")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = detect_offline(rec.t, rec.acc)
+            best = min(best, time.perf_counter() - t0)
+        rows.append(f"{name:<34} {len(rec.t):>8d} {1e3 * best:>10.1f} {len(res.poses):>6d}")
+    return "\n".join(rows)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,11 @@ Both entry points share one core, so they find the same rests on the same stream
    pieces (bounded memory online). A pose uses only the centres of the quiet windows: the rest
    trimmed by half a window at each edge (plus ``edge_trim_s``), so no sample of a move
    leaks into a pose.
+4. Offline, what is not a rest is dropped (``screen_rests``: a mean that wanders beyond its
+   noise, an axis clipped at full scale; impossible samples never enter), and each kept rest's
+   edges can then be moved to where its own samples say the motion stops (``refine_edges``:
+   what the calibration pipeline does; off by default here so the offline and the online
+   detector find the same rests).
 
 Offline (``detect_offline``, imu_tk-like) sweeps the threshold multiplier k over
 ``multipliers`` and keeps the k whose rests fit one calibration most consistently: a
@@ -63,6 +68,9 @@ class DetectorConfig:
     window's edge, so a real pause of 1.2 s or more is kept and its pose is that minus half a
     window at each end. Shorter pauses are mostly a hand hesitating: on the ROS recording
     ``data1`` (mostly motion) 1.0 s would accept 20 such pauses, 1.2 s accepts 8.
+    ``refine_edges`` (offline; off here, on in the calibration pipeline) moves each pose's
+    edges to its samples' own change point: the poses then no longer match the online
+    detector's, and may take a few samples of a move that are indistinguishable from the rest.
     """
 
     window_s: float = 0.5
@@ -77,6 +85,7 @@ class DetectorConfig:
     edge_trim_s: float = 0.0
     floor_quantile: float = 0.05
     min_poses: int = 12
+    refine_edges: bool = False
     score_tolerance: float = 0.05
     warmup_s: float = 1.0
 
@@ -483,18 +492,76 @@ def clipped_axes(seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, units: str | N
     out = []
     n = len(seg)
     fs = _full_scale_values(units)
+    vmin, vmax = seg.min(axis=0), seg.max(axis=0)
     for i in range(seg.shape[1]):
         v = seg[:, i]
-        for ext in (hi[i], lo[i]):
-            if np.count_nonzero(v == ext) >= CLIPPED_FRACTION * n:
-                out.append((i, float(ext)))
-                break
-        else:
+        candidates = [e for e in (hi[i], lo[i]) if vmin[i] <= e <= vmax[i]]
+        near = fs[(fs >= vmin[i] * (1 - 1e-3) - 1e-12) & (fs <= vmax[i] * (1 + 1e-3) + 1e-12)] if len(fs) else fs
+        hit = next((float(e) for e in candidates if np.count_nonzero(v == e) >= CLIPPED_FRACTION * n), None)
+        if hit is None and len(near):
             vals, counts = np.unique(v, return_counts=True)
             j = int(np.argmax(counts))
-            if counts[j] >= CLIPPED_FRACTION * n and np.any(np.isclose(vals[j], fs, rtol=1e-3, atol=0)):
-                out.append((i, float(vals[j])))
+            if counts[j] >= CLIPPED_FRACTION * n and np.any(np.isclose(vals[j], near, rtol=1e-3, atol=0)):
+                hit = float(vals[j])
+        if hit is not None:
+            out.append((i, hit))
     return out
+
+
+# Edge refinement: a sample at a rest's edge belongs to the rest while its squared distance from
+# the rest's mean, summed over the axes in units of each axis's noise (chi-square, 3 dof, mean
+# 3), keeps the running evidence below a per-sample cost: EDGE_CHI2 to keep a sample inside
+# the window-centre edges, EDGE_CHI2_GROW (stricter) to take one beyond them. Measured on 80
+# simulated noisy 50 Hz sessions (``accelcal bench accuracy``): paired loss of detection
+# against the true rests 0.18 without, 0.011 with 6/6, 0.045 with 6/4; on the realdata
+# recordings 6/6 moves two calibrations by 1.05-1.1 sigma (it takes slow hand motion into the
+# rests), 6/4 by at most 0.99 sigma, 6/3 0.85 but a loss of 0.053.
+EDGE_CHI2 = 6.0
+EDGE_CHI2_GROW = 4.0
+
+
+def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step: np.ndarray) -> list[tuple[int, int]]:
+    """Move each rest's edges, by at most ``reach`` samples either way (never past a neighbour),
+    to the change point between motion and rest: the start s minimising sum_{i >= s} (z_i^2 -
+    c) over the samples around it, z_i the sample's distance from the rest's mean in units of
+    its per-axis noise (c = EDGE_CHI2 to trim, EDGE_CHI2_GROW to take samples beyond the
+    window-centre edge); the end likewise. The half-window trim of the windowed variance both
+    drops rest samples and, where a move starts or ends slowly, keeps a few of the move: the
+    samples themselves say which is which."""
+    q = np.where(np.isfinite(step), step, 0.0) / np.sqrt(12.0)
+    out = []
+    for k, (a, b) in enumerate(ranges):
+        seg = x[a:b]
+        if len(seg) < 3 or reach < 1:
+            out.append((a, b))
+            continue
+        mu = seg.mean(axis=0)
+        sd = np.maximum(seg.std(axis=0, ddof=1), q)
+        if not np.all(sd > 0):
+            out.append((a, b))
+            continue
+        lo = out[-1][1] if out else 0
+        hi = ranges[k + 1][0] if k + 1 < len(ranges) else len(x)
+        new_a = _change_point(x, mu, sd, max(a - reach, lo), a, min(a + reach, b - 2), start=True)
+        new_b = _change_point(x, mu, sd, max(b - reach, new_a + 2), b, min(b + reach, hi), start=False)
+        out.append((new_a, new_b) if new_b - new_a >= 2 else (a, b))
+    return out
+
+
+def _change_point(x, mu, sd, lo: int, edge: int, hi: int, start: bool) -> int:
+    """The best edge in [lo, hi]: inside [edge, hi] for a start (trimming) the cost per sample
+    is EDGE_CHI2, outside EDGE_CHI2_GROW (mirror for an end)."""
+    if hi <= lo:
+        return edge
+    idx = np.arange(lo, hi)
+    z = np.sum(((x[lo:hi] - mu) / sd) ** 2, axis=1)
+    inside = idx >= edge if start else idx < edge
+    z = z - np.where(inside, EDGE_CHI2, EDGE_CHI2_GROW)
+    if start:  # cost of starting at lo + j: the samples from there on
+        cost = np.concatenate([np.cumsum(z[::-1])[::-1], [0.0]])
+    else:  # cost of ending at lo + j: the samples before
+        cost = np.concatenate([[0.0], np.cumsum(z)])
+    return lo + int(np.argmin(cost))
 
 
 @dataclass
@@ -507,21 +574,24 @@ class _Screen:
 
 
 def screen_rests(x: np.ndarray, ranges: list[tuple[int, int]], step: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 units: str | None = None, block: int = 8) -> _Screen:
+                 units: str | None = None, block: int = 8, cache: dict | None = None) -> _Screen:
     """Drop the rests whose mean drifts beyond their noise (not rests: a slow turn) and those
-    with an axis clipped at full scale (their mean is not the reading of gravity)."""
+    with an axis clipped at full scale (their mean is not the reading of gravity). ``cache``
+    keeps verdicts per range across the sweep's candidates (they share most ranges)."""
     out = _Screen([], [], [])
+    cache = {} if cache is None else cache
     for a, b in ranges:
-        seg = x[a:b]
-        clip = clipped_axes(seg, lo, hi, units)
-        if clip:
-            out.clipped.append((a, b, clip))
-            continue
-        r = drift_ratio(seg, step, block)
-        if r > DRIFT_LIMIT:
-            out.drifting.append((a, b, r))
-            continue
-        out.kept.append((a, b))
+        if (a, b) not in cache:
+            seg = x[a:b]
+            clip = clipped_axes(seg, lo, hi, units)
+            cache[(a, b)] = ("clipped", clip) if clip else ("drift", drift_ratio(seg, step, block))
+        kind, val = cache[(a, b)]
+        if kind == "clipped":
+            out.clipped.append((a, b, val))
+        elif val > DRIFT_LIMIT:
+            out.drifting.append((a, b, val))
+        else:
+            out.kept.append((a, b))
     return out
 
 
@@ -697,12 +767,13 @@ def detect_offline(
 
     lo, hi = (x.min(axis=0), x.max(axis=0)) if nk else (np.zeros(3), np.zeros(3))
     block = max(int(round(DRIFT_BLOCK_S * rate)), 8)
+    verdicts: dict = {}
     rows: list[SweepRow] = []
     screens: list[_Screen] = []
     for k, thr in candidates:
         seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
         runs = seg.push(stat, thr) + seg.finish()
-        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block)
+        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts)
         screens.append(sc)
         ranges = sc.kept
         samples = int(sum(b - a for a, b in ranges))
@@ -724,7 +795,8 @@ def detect_offline(
     rows[best].chosen = True
     chosen = rows[best]
     sc = screens[best]
-    poses = [pose_from_samples(t, x, a, b, temp) for a, b in sc.kept]
+    ranges = refine_edges(x, sc.kept, w // 2 + trim + 2, mv.step) if cfg.refine_edges else sc.kept
+    poses = [pose_from_samples(t, x, a, b, temp) for a, b in ranges]
     if kept_idx is not None:  # sample numbers of the recording as given
         for p in poses:
             p.i_start, p.i_end = int(kept_idx[p.i_start]), int(kept_idx[p.i_end - 1]) + 1

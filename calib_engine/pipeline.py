@@ -8,7 +8,7 @@ output units (1 for "g", the local gravity for "m/s^2").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,6 +34,7 @@ class CalibrateOptions:
     refit_without_outliers: bool = False
     nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
     detector: DetectorConfig | None = None  # None: the detector's defaults
+    refine_edges: bool = True  # move each rest's edges to its samples' own change point
     device: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -217,8 +218,10 @@ def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal
 
 
 def detect(rec: Recording, opts: CalibrateOptions) -> DetectionResult:
-    """Offline rest detection with the options' detector configuration (None: its defaults)."""
-    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp, units=rec.units)
+    """Offline rest detection with the options' detector configuration (None: its defaults),
+    each rest's edges refined on its own samples unless ``opts.refine_edges`` is False."""
+    cfg = replace(opts.detector or DetectorConfig(), refine_edges=opts.refine_edges)
+    return detect_offline(rec.t, rec.acc, cfg, temp=rec.temp, units=rec.units)
 
 
 def refuse_short_rests(detection: DetectionResult) -> None:

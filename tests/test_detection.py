@@ -435,3 +435,23 @@ def test_a_box_faces_session_is_scored_without_running_the_solver_to_its_limit(m
     res = detect_offline(rec.t, rec.acc)
     assert len(res.poses) == len(faces)
     assert max(seen, default=0) <= detection.SCORE_MAX_ITER
+
+
+def test_refined_edges_keep_more_of_each_rest_without_taking_more_of_the_moves():
+    from calib_engine.bench_accuracy_profiles import PROFILES, _session
+    from calib_engine.pipeline import CalibrateOptions, detect
+
+    def kept_and_leaked(refine):
+        kept = leaked = total = 0
+        for seed in range(3):
+            rec, truth = _session(PROFILES["noisy-50hz"], seed)
+            got = [(p.i_start, p.i_end) for p in detect(rec, CalibrateOptions(refine_edges=refine)).poses]
+            inside = sum(max(0, min(b, d1) - max(a, d0)) for a, b in truth.rests for d0, d1 in got)
+            kept, leaked = kept + inside, leaked + sum(b - a for a, b in got) - inside
+            total += int(np.sum(truth.rests[:, 1] - truth.rests[:, 0]))
+        return kept / total, leaked
+
+    kept_before, leaked_before = kept_and_leaked(False)
+    kept_after, leaked_after = kept_and_leaked(True)
+    assert kept_before < 0.96 and kept_after > 0.975
+    assert leaked_after <= 1.2 * leaked_before
