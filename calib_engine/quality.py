@@ -52,9 +52,9 @@ class Gates:
     max_sigma_scale: float = 2e-3  # sigma of scale and cross-axis terms, relative
     max_sigma_bias_g: float = 5e-3  # sigma of each bias, in g
     # chi2/dof of the rests about the fit, in units of their own noise. Good real recordings
-    # give 0.46-8.6 (tests/fixtures/realdata_detections.json: ROS sessions 0.5-1.2, phones
-    # 2.2, the xsens MTi 8.6 with its correlated rest noise); the recordings whose rests moved
-    # or whose output is filtered give 47-625. 20 sits between, above twice the worst good one.
+    # give 0.47-9.9 (tests/fixtures/realdata_detections.json: ROS sessions 0.47-1.03, chk
+    # 1.6-2.7, phones 2.3-2.7, the xsens MTi 9.9 with its correlated rest noise); those whose
+    # rests moved or whose output is filtered give 54-674. 20 sits between, twice the worst good.
     max_chi2_dof: float | None = 20.0
 
     def to_dict(self) -> dict:

@@ -167,3 +167,21 @@ def test_the_command_line_refusal_names_the_min_rest_option(short_rests, capsys)
     assert main(["calibrate", str(short_rests)]) == 1
     err = capsys.readouterr()
     assert "all shorter than 1.2 s" in err.out + err.err and "--min-rest 0." in err.out + err.err
+
+
+# -- what |a| cannot show --------------------------------------------------------------------
+
+
+def test_a_sign_flipped_or_swapped_axis_fits_as_well_and_the_readme_says_so():
+    from pathlib import Path
+
+    rec, _ = simulate_recording(seed=7)
+    base = calibrate_recording(rec)
+    flipped = rec.acc * np.array([1.0, -1.0, 1.0])
+    swapped = rec.acc[:, [1, 0, 2]]
+    for acc in (flipped, swapped):
+        rec.acc = acc
+        cal = calibrate_recording(rec)
+        assert cal.passed and abs(cal.quality["rms_residual"] - base.quality["rms_residual"]) < 1e-6
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "sign flipped" in readme and "swapped" in readme and "cannot be seen" in readme
