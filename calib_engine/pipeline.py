@@ -8,7 +8,7 @@ output units (1 for "g", the local gravity for "m/s^2").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class CalibrateOptions:
     refit_without_outliers: bool = False
     nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
     detector: DetectorConfig | None = None  # None: the detector's defaults
+    refine_edges: bool = True  # move each rest's edges to its samples' own change point
     device: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -235,8 +236,23 @@ def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal
 
 
 def detect(rec: Recording, opts: CalibrateOptions) -> DetectionResult:
-    """Offline rest detection with the options' detector configuration (None: its defaults)."""
-    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp)
+    """Offline rest detection with the options' detector configuration (None: its defaults),
+    each rest's edges refined on its own samples unless ``opts.refine_edges`` is False."""
+    cfg = replace(opts.detector or DetectorConfig(), refine_edges=opts.refine_edges)
+    return detect_offline(rec.t, rec.acc, cfg, temp=rec.temp, units=rec.units)
+
+
+def refuse_short_rests(detection: DetectionResult) -> None:
+    """No rests, but still segments that only --min-rest refused: say so, and the value to pass."""
+    short = detection.extra.get("short_segments")
+    if detection.poses or not short:
+        return
+    raise CalibrationError(
+        f"{short['count']} still segment(s), all shorter than {short['min_rest_s']:g} s (the longest "
+        f"{short['longest_s']:.2f} s): --min-rest {short['suggested_min_rest_s']:g} to use them",
+        advice="or hold each rest longer: a few seconds in each orientation",
+        details={"detection": detection.summary()},
+    )
 
 
 def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) -> Calibration:
@@ -245,11 +261,22 @@ def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) ->
     if len(rec) < 2:
         raise CalibrationError(f"the recording has {len(rec)} samples", advice="record for longer")
     detection = detect(rec, opts)
+    refuse_short_rests(detection)
     try:
         cal = calibrate_poses(detection.poses, rec.units, rec.lsb_per_g, rec.gravity, opts)
     except CalibrationError as e:
         e.details.setdefault("detection", detection.summary())
+        extra = list(detection.notes)  # what the detector left out may be the true reason
+        short = detection.extra.get("short_segments")
+        if short and short["count"] > len(detection.poses):
+            extra.append(f"{short['count']} more still segment(s) were shorter than {short['min_rest_s']:g} s: "
+                         f"--min-rest {short['suggested_min_rest_s']:g} to use them")
+        if extra:
+            e.reason = f"{e.reason}; {'; '.join(extra)}"
+            e.args = (e.reason,)
         raise
+    if detection.notes:
+        cal.quality.setdefault("notes", []).extend(detection.notes)
     cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
     cal.extra["detection"] = detection.summary()
     if not cal.device and rec.metadata.get("device"):
