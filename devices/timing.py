@@ -9,8 +9,14 @@ which converges to the board's true rate), and never before the previous sample:
 times stay increasing and follow the host clock on average without drifting.
 
 With device timestamps, t = device time - first device time + host time of the first sample
-(seconds since the stream started, like host stamps); a device clock that jumps backwards
-(the board was reset) re-anchors at the current host time.
+(seconds since the stream started, like host stamps). A timestamp that jumps (backwards, or
+forwards by more than ``JUMP_STEPS`` typical steps) is judged by the sample after it (in the
+same batch, or the next one): when that one goes on from the old clock, the jump was one
+corrupted timestamp (``glitches``): its sample is placed one step after the previous one and
+nothing later moves. When it goes on from the jumped value, the jump was real: backwards, the
+board was reset (``resets``) and the new clock is anchored at host time; forwards, samples
+were lost and the old anchor still holds. A sample without device time (NaN among timed
+ones) is placed one typical step after the previous sample.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+
+JUMP_STEPS = 8  # a forward step longer than this many typical steps is checked against the next sample
 
 
 class Timestamper:
@@ -29,8 +37,13 @@ class Timestamper:
         self._count = 0
         self._last_t = -np.inf
         self._dev_anchor: tuple[float, float] | None = None  # (device t, host t)
-        self._last_dev = -np.inf
+        self._last_dev = np.nan  # the last device time taken as good
+        self._step = np.nan  # the typical device step (s)
+        self._suspect: float | None = None  # a jumped device time waiting for the next sample
+        self._suspect_t = np.nan  # ... and the time it was given
+        self._gap = 0  # samples since the last good device time (a step across them is not one step)
         self.resets = 0
+        self.glitches = 0
 
     def period(self) -> float | None:
         """Measured seconds per sample over the recent window (None until it is known)."""
@@ -56,21 +69,80 @@ class Timestamper:
         return t
 
     def _from_device(self, dev: np.ndarray, arrival: float) -> np.ndarray:
-        out = np.empty(len(dev))
-        prev = np.concatenate([[self._last_dev], dev[:-1]])
-        breaks = np.flatnonzero(dev < prev)  # the device clock went backwards: a board reset
-        bounds = sorted({0, *breaks.tolist(), len(dev)})
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            if self._dev_anchor is None or a in breaks:
-                if self._dev_anchor is not None:
-                    self.resets += 1
-                # the newest sample of the batch arrived at `arrival`
-                host0 = max(arrival - (dev[len(dev) - 1] - dev[a] if b == len(dev) else 0.0), self._last_t + 1e-6, 0.0)
-                self._dev_anchor = (float(dev[a]), float(host0))
+        finite = np.isfinite(dev)
+        if self._dev_anchor is None and not finite.any():
+            return self._from_host(len(dev), arrival)
+        if self._suspect is None and finite.all():
+            steps = np.diff(dev) if np.isnan(self._last_dev) else np.diff(dev, prepend=self._last_dev)
+            if np.all(steps >= 0) and not (np.isfinite(self._step) and np.any(steps > JUMP_STEPS * self._step)):
+                if self._dev_anchor is None:
+                    self._anchor(dev[0], arrival - (dev[-1] - dev[0]))
+                d0, h0 = self._dev_anchor
+                self._learn_step(steps[1:] if self._gap and len(steps) == len(dev) else steps)
+                self._last_dev = float(dev[-1])
+                self._gap = 0
+                return dev - d0 + h0
+        return self._from_device_slow(dev, finite, arrival)
+
+    def _anchor(self, dev0: float, host0: float) -> None:
+        self._dev_anchor = (float(dev0), float(max(host0, self._last_t + 1e-6, 0.0)))
+
+    def _learn_step(self, steps: np.ndarray) -> None:
+        pos = steps[steps > 0]
+        if len(pos):
+            new = float(np.median(pos))
+            w = min(1.0, len(pos) / 8)
+            self._step = new if np.isnan(self._step) else (1 - w) * self._step + w * new
+
+    def _jumped(self, d: float) -> bool:
+        prev = self._last_dev
+        if np.isnan(prev):
+            return False
+        return d < prev or (np.isfinite(self._step) and d - prev > JUMP_STEPS * self._step)
+
+    def _goes_on(self, frm: float, d: float) -> bool:
+        """True when ``d`` is a plausible next device time after ``frm``."""
+        limit = JUMP_STEPS * self._step if np.isfinite(self._step) else np.inf
+        return frm <= d <= frm + 2 * limit
+
+    def _from_device_slow(self, dev: np.ndarray, finite: np.ndarray, arrival: float) -> np.ndarray:
+        """Sample by sample: samples without device time, and jumps judged by the next sample."""
+        n = len(dev)
+        out = np.empty(n)
+        last_fin = float(dev[finite][-1]) if finite.any() else np.nan
+        step = self._step if np.isfinite(self._step) else (self.period() or 1e-3)
+        for i in range(n):
+            d = float(dev[i])
+            if not finite[i]:
+                self._gap += 1
+                out[i] = self._last_t + step if np.isfinite(self._last_t) else max(0.0, arrival - (n - 1 - i) * step)
+                self._last_t = out[i]
+                continue
+            if self._dev_anchor is None:
+                self._anchor(d, arrival - (last_fin - d))
+            if self._suspect is not None:
+                s, self._suspect = self._suspect, None
+                if self._goes_on(s, d) and not (s < self._last_dev and self._goes_on(self._last_dev, d)):
+                    if s < self._last_dev:  # the clock restarted: a board reset
+                        self.resets += 1
+                        # anchored at host time, after the suspect's own (already given) time
+                        self._anchor(s, arrival - (last_fin - s) if last_fin >= s else -np.inf)
+                    self._last_dev = s
+                elif self._goes_on(self._last_dev, d):
+                    self.glitches += 1  # one corrupted timestamp: nothing after it moves
+            if self._jumped(d):
+                self._gap += 1
+                self._suspect, self._suspect_t = d, self._last_t + step
+                out[i] = self._suspect_t
+                self._last_t = out[i]
+                continue
             d0, h0 = self._dev_anchor
-            out[a:b] = dev[a:b] - d0 + h0
-            self._last_t = float(out[b - 1])
-        self._last_dev = float(dev[-1])
+            if not np.isnan(self._last_dev) and d > self._last_dev and not self._gap:
+                self._learn_step(np.array([d - self._last_dev]))
+            self._last_dev = d
+            self._gap = 0
+            out[i] = d - d0 + h0
+            self._last_t = out[i]
         return out
 
     def _from_host(self, n: int, arrival: float) -> np.ndarray:

@@ -16,6 +16,9 @@ opened it (``streaming_s`` says how long it actually streamed to a reader).
 ``replug()`` close the pty and open a new one behind the same link: a USB cable pulled and
 plugged back in, for tests of the reconnection logic.
 
+``ScriptedPort(lines)`` plays fixed lines on a pty, one write per line (a sketch's boot banner
+then its data), for tests of what real sketches print.
+
 ``SentLog`` records every sample sent (index, t, ax, ay, az, temp, damaged) to a CSV file, in
 the values a receiver decodes, so tests can check that every sample arrived.
 """
@@ -251,3 +254,37 @@ def serve_pty(board_kwargs: dict, path_queue, log_path: str | None = None, durat
     if log:
         log.close()
     path_queue.put(("done", board.sent))
+
+
+class ScriptedPort(VirtualSerialPort):
+    """A pty board that plays fixed ``lines`` (bytes, endings included) one write per line,
+    ``interval_s`` apart, starting ``settle_s`` after a reader opens the port, like a sketch
+    that restarts when the port opens and prints its boot banner before its data. Tests of
+    what a real sketch sends (banners, headers, odd lines) over a real tty."""
+
+    def __init__(self, lines: list[bytes], interval_s: float = 0.002, settle_s: float = 0.1,
+                 linger_s: float = 10.0, link: str | Path | None = None):
+        super().__init__(None, link=link, settle_s=settle_s, linger_s=linger_s)
+        self.lines = list(lines)
+        self.interval_s = interval_s
+        self.sent_lines = 0
+
+    def _run(self) -> None:
+        try:
+            deadline = time.monotonic() + self.linger_s
+            while not self._stop.is_set() and not self.reader_connected():
+                if time.monotonic() > deadline:
+                    return
+                self._stop.wait(0.01)
+            self.readers += 1
+            self._stop.wait(self.settle_s)
+            for line in self.lines:
+                if self._stop.is_set() or not self.reader_connected() or not self._write_all(line):
+                    break
+                self.sent_lines += 1
+                self._stop.wait(self.interval_s)
+            deadline = time.monotonic() + self.linger_s
+            while not self._stop.is_set() and self.reader_connected() and time.monotonic() < deadline:
+                self._stop.wait(0.02)
+        finally:
+            self.done.set()

@@ -7,6 +7,7 @@ import pytest
 
 from devices.parsers import BinaryParser, Parsed, crc16, encode_frame, encode_frames
 from devices.parsers.binary import SYNC
+from devices.timing import Timestamper
 
 
 def frames(n=20, seed=0, temp=True, ts=True):
@@ -116,3 +117,14 @@ def test_the_microsecond_timestamp_unwraps_at_2_to_the_32():
     data = encode_frames(np.zeros((4, 3)), None, us)
     got = BinaryParser().feed(data)
     np.testing.assert_allclose(np.diff(got.device_t), 1e-3)
+
+
+def test_one_frame_without_a_timestamp_keeps_device_time_for_the_rest_of_its_batch():
+    acc, _, us, _ = frames(10)
+    data = b"".join(encode_frame(acc[i], None, None if i == 4 else int(us[i])) for i in range(10))
+    got = BinaryParser().feed(data)
+    assert got.device_t is not None and np.isnan(got.device_t[4])
+    np.testing.assert_allclose(np.delete(got.device_t, 4), np.delete(us, 4) * 1e-6)
+    # ... and the stream's times keep the device's spacing around it
+    t = Timestamper().assign(len(got), 1.0, got.device_t)
+    np.testing.assert_allclose(np.diff(t), 1e-3, atol=1e-12)

@@ -18,7 +18,8 @@ every sync pair, checks header and CRC for all candidates at once (numpy), keeps
 frames that do not overlap, and counts what it skipped: a corrupted or cut frame costs exactly
 that frame, and decoding resumes at the next sync. An incomplete frame at the end of a chunk
 stays buffered until the rest arrives. The timestamp is unwrapped across its 2^32 us (71 min)
-roll-over. The same payload (without sync, length, type and CRC) is what the default HID
+roll-over; a frame sent without one (type 0x10/0x11 among timed frames) gets NaN device time
+and the others keep theirs. The same payload (without sync, length, type and CRC) is what the default HID
 report layout carries (see ``hid_layout.py``).
 
 ``devices/firmware/accelcal_frame.c`` is the portable C encoder of these frames.
@@ -262,8 +263,12 @@ class BinaryParser(FrameParser):
         self.valid_frames += m
         self.samples += m
         dev = None
-        if np.all(dev_raw >= 0):
+        timed = dev_raw >= 0
+        if timed.all():
             dev = self._unwrap(dev_raw) * TIME_SCALE
+        elif timed.any():  # a frame without a timestamp keeps the others' device time
+            dev = np.full(m, np.nan)
+            dev[timed] = self._unwrap(dev_raw[timed]) * TIME_SCALE
         return Parsed(acc, temp, dev)
 
     def _unwrap(self, ts: np.ndarray) -> np.ndarray:

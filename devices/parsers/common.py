@@ -22,14 +22,20 @@ GARBAGE = "garbage bytes between frames"
 SHORT_REPORT = "report too short"
 WRONG_REPORT_ID = "wrong report id"
 UNDETECTED = "format not recognised"
+BANNER = "text line (e.g. a boot message)"
 
 MAX_LINE = 4096  # a "line" longer than this without an ending is garbage, not a slow line
+# A text parser that gets this many lines in a row that do not fit its layout looks at the
+# stream afresh (a board that was reset, switched format, or a layout guessed from bad lines).
+RECONFIGURE_AFTER = 10
 
 
 @dataclass
 class Parsed:
     """Samples decoded from one chunk: ``acc`` (n, 3), ``temp`` (n,) NaN when absent, and the
-    device's own timestamps ``device_t`` (n,) in seconds when it sends them, else None."""
+    device's own timestamps ``device_t`` (n,) in seconds when it sends them, else None (NaN
+    for a sample that came without one among samples that have one: the timestamper fills it
+    in from its neighbours instead of dropping device time for the whole batch)."""
 
     acc: np.ndarray
     temp: np.ndarray
@@ -49,10 +55,10 @@ class Parsed:
             return cls.empty()
         if len(parts) == 1:
             return parts[0]
-        if all(p.device_t is not None for p in parts):
-            dev = np.concatenate([p.device_t for p in parts])
+        if any(p.device_t is not None for p in parts):
+            dev = np.concatenate([p.device_t if p.device_t is not None else np.full(len(p), np.nan) for p in parts])
         else:
-            dev = None  # a mix cannot be timed by the device: fall back to host arrival
+            dev = None
         return cls(
             np.concatenate([p.acc for p in parts]),
             np.concatenate([p.temp for p in parts]),
@@ -212,31 +218,82 @@ def guess_units(acc: np.ndarray) -> str:
     return "g"
 
 
-def split_lines(buffer: bytearray, data: bytes, rejects: Rejects) -> list[bytes]:
-    """Append ``data`` to ``buffer`` and pop every complete line (LF, CR or CRLF endings).
+def is_banner(line: bytes) -> bool:
+    """True for a printable text line with letters and no number in it ("MPU6050 connection
+    successful", "Initializing I2C devices..."): what sketches print before their data."""
+    if not line.isascii() or not any(65 <= c <= 90 or 97 <= c <= 122 for c in line):
+        return False
+    if any(c < 32 and c != 9 for c in line):
+        return False
+    for tok in re.split(rb"[\s,;:=]+", line):
+        try:
+            float(tok)
+            return False
+        except ValueError:
+            pass
+    return True
 
-    Empty lines are dropped; an unterminated tail stays in ``buffer`` until its ending arrives,
-    unless it grows past ``MAX_LINE`` bytes, when it is dropped and counted (never stall).
+
+class LineSplitter:
+    """Bytes in, complete lines out (LF, CR or CRLF endings, split anywhere across chunks).
+
+    Empty lines are dropped; an unterminated tail waits for its ending. A line longer than
+    ``MAX_LINE`` bytes is dropped and counted once as ``LINE_TOO_LONG``, whether it arrives
+    whole or in pieces (its bytes are not kept: the splitter skips to the next ending), so the
+    lines given out never depend on how the stream was cut into reads.
     """
-    buffer += data
-    cut = max(buffer.rfind(b"\n"), buffer.rfind(b"\r"))
-    if cut < 0:
-        if len(buffer) > MAX_LINE:
-            rejects.add(LINE_TOO_LONG, bytes(buffer[:60]))
-            del buffer[:]
-        return []
-    complete = bytes(buffer[:cut])
-    del buffer[: cut + 1]
-    if len(buffer) > MAX_LINE:
-        rejects.add(LINE_TOO_LONG, bytes(buffer[:60]))
-        del buffer[:]
-    if b"\r" in complete:
-        complete = complete.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    lines = complete.split(b"\n")
-    out = []
-    for line in lines:
-        if len(line) > MAX_LINE:
-            rejects.add(LINE_TOO_LONG, line[:60])
-        elif line.strip():
-            out.append(line)
-    return out
+
+    def __init__(self) -> None:
+        self.buffer = bytearray()
+        self._skipping = False
+
+    def split(self, data: bytes, rejects: Rejects) -> list[bytes]:
+        if self._skipping:
+            end = _first_ending(data)
+            if end < 0:
+                return []
+            self._skipping = False
+            data = data[end:]
+        buffer = self.buffer
+        buffer += data
+        cut = max(buffer.rfind(b"\n"), buffer.rfind(b"\r"))
+        if cut < 0:
+            self._check_tail(rejects)
+            return []
+        complete = bytes(buffer[:cut])
+        del buffer[: cut + 1]
+        self._check_tail(rejects)
+        if b"\r" in complete:
+            complete = complete.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        out = []
+        for line in complete.split(b"\n"):
+            if len(line) > MAX_LINE:
+                rejects.add(LINE_TOO_LONG, line[:60])
+            elif line.strip():
+                out.append(line)
+        return out
+
+    def _check_tail(self, rejects: Rejects) -> None:
+        if len(self.buffer) > MAX_LINE:
+            rejects.add(LINE_TOO_LONG, bytes(self.buffer[:60]))
+            del self.buffer[:]
+            self._skipping = True
+
+    def take_tail(self) -> bytes:
+        """The unterminated last line (stripped), emptying the buffer: for the end of a stream."""
+        tail = bytes(self.buffer).strip()
+        del self.buffer[:]
+        skipped, self._skipping = self._skipping, False
+        return b"" if skipped else tail
+
+    def discard(self) -> bytes:
+        """Drop the unterminated tail (a lost connection); returns what was dropped."""
+        tail = bytes(self.buffer)
+        del self.buffer[:]
+        self._skipping = False
+        return tail
+
+
+def _first_ending(data: bytes) -> int:
+    ends = [i for i in (data.find(b"\n"), data.find(b"\r")) if i >= 0]
+    return min(ends) if ends else -1
