@@ -13,6 +13,7 @@ BENCHMARKS: dict[str, str] = {
     "devices": "devices.bench_devices",
     "batch": "calib_engine.bench_batch",
     "gui": "app.bench_gui",
+    "startup": "app.bench_startup",
 }
 
 

@@ -1,0 +1,110 @@
+"""Start-up: the command line imports only what the command being run needs, and its help and
+interface are the same as when every subcommand is loaded. (Times are printed by
+`accelcal bench startup`, never asserted here.)"""
+
+import argparse
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from app import bench_startup, cli
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+
+def modules_after(code: str) -> set[str]:
+    """The modules loaded once ``code`` has run in a fresh interpreter."""
+    probe = code + "\nimport sys; print(' '.join(sorted(sys.modules)))"
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=PROJECT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return set(proc.stdout.split())
+
+
+def test_importing_the_cli_imports_neither_numpy_nor_scipy_nor_any_subcommand():
+    loaded = modules_after("import app.cli")
+    assert not {m for m in loaded if m.split(".")[0] in ("numpy", "scipy")}
+    assert not loaded & set(cli.COMMAND_MODULES)
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"], []])
+def test_version_and_help_load_no_subcommand_and_no_numpy(argv):
+    loaded = modules_after(f"import app.cli\ntry:\n    app.cli.main({argv!r})\nexcept SystemExit:\n    pass")
+    assert "numpy" not in loaded and not loaded & set(cli.COMMAND_MODULES)
+
+
+def test_a_command_loads_its_own_module_only():
+    loaded = modules_after("import app.cli\ntry:\n    app.cli.main(['record', '--help'])\nexcept SystemExit:\n    pass")
+    assert loaded & set(cli.COMMAND_MODULES) == {"app.cli_devices"}
+    assert "scipy.optimize" not in loaded
+
+
+def test_the_command_table_lists_what_each_module_registers_in_order():
+    for name, commands in cli.COMMANDS.items():
+        sub = argparse.ArgumentParser().add_subparsers(metavar="COMMAND")
+        importlib.import_module(name).register(sub)
+        assert tuple((a.dest, a.help) for a in sub._choices_actions) == commands, name
+
+
+def test_the_lazy_parser_prints_the_same_help_as_the_full_one():
+    full = cli.build_parser()
+    assert cli.build_parser(None, lazy=True).format_help() == full.format_help()
+    for name, commands in cli.COMMANDS.items():
+        lazy = cli.build_parser(name, lazy=True)
+        for command, _ in commands:
+            sub = next(a for a in lazy._actions if isinstance(a, argparse._SubParsersAction))
+            ref = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction))
+            assert sub.choices[command].format_help() == ref.choices[command].format_help()
+
+
+def test_the_lazy_parser_parses_like_the_full_one():
+    argv = ["record", "sim://", "--out", "x.csv", "--duration", "2"]
+    got = cli.build_parser(cli.command_module(argv), lazy=True).parse_args(argv)
+    ref = cli.build_parser().parse_args(argv)
+    assert vars(got) == vars(ref)
+
+
+def test_an_unknown_command_is_a_usage_error_naming_the_choices(capsys):
+    assert cli.main(["calibrat"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'calibrat'" in err and "'calibrate'" in err and "'gui'" in err
+
+
+def test_version_prints_the_package_version(capsys):
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"accelcal {cli.version()}"
+
+
+IMPORTTIME = """\
+import time: self [us] | cumulative | imported package
+import time:       300 |        700 | site
+import time:      1000 |      50000 |     numpy._core
+import time:      2000 |      60000 |   numpy
+import time:       100 |        100 | app.cli
+import time:     40000 |      40000 |   calib_engine.session_io
+import time:      5000 |      45000 | calib_engine.quality
+import time:      9000 |     300000 | scipy.optimize
+"""
+
+
+def test_importtime_output_is_read_with_its_tree_depth():
+    rows = bench_startup.parse_importtime(IMPORTTIME)
+    assert rows[1] == ("numpy._core", 1000, 50000, 2) and rows[2] == ("numpy", 2000, 60000, 1)
+    assert rows[-1] == ("scipy.optimize", 9000, 300000, 0)
+
+
+def test_the_heaviest_imports_are_those_the_command_pulls_in_not_interpreter_startup():
+    top, own = bench_startup.heaviest(bench_startup.parse_importtime(IMPORTTIME), 3)
+    assert [name for name, _ in top] == ["scipy.optimize", "calib_engine.quality", "app.cli"]
+    assert [name for name, _ in own] == ["calib_engine.session_io", "scipy.optimize", "calib_engine.quality"]
+
+
+def test_bench_startup_prints_its_table_without_the_real_data(tmp_path, capsys):
+    assert "startup" in importlib.import_module("app.cli_bench").BENCHMARKS
+    assert bench_startup.main(["--repeat", "1", "--realdata", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for row in ("python -c 'import numpy'", "accelcal --version", "accelcal --help", "heaviest imports"):
+        assert row in out
+    assert "calibrate xsens_acc.mat" not in out.split("heaviest")[0]
