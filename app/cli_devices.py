@@ -12,7 +12,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from app.permissions import device_error_text
 from calib_engine.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
@@ -59,6 +58,8 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"accelcal record: {e}", file=sys.stderr)
         return EXIT_USAGE
     except DeviceError as e:
+        from app.permissions import device_error_text
+
         print(f"accelcal record: {device_error_text(e)}", file=sys.stderr)
         return EXIT_FAILED
     line = ProgressLine(sys.stderr)
