@@ -4,9 +4,9 @@ Each group of subcommands lives in its own ``app.cli_*`` module exposing
 ``register(subparsers)``; every subcommand sets ``func(args) -> exit status``.
 
 Start-up is part of the interface (``accelcal bench startup``): ``main`` imports only the
-module of the command being run. The others are listed from ``COMMANDS`` (name and one-line
-help, which ``tests/test_startup.py`` checks against what each module registers), so
-``accelcal --help`` and ``--version`` import no subcommand, numpy or the engine.
+module of the command being run (``COMMANDS`` says which module has which command), and
+``--version`` none; the top-level help, and a command name that is not in ``COMMANDS``,
+load them all, so the help and the "invalid choice" message are those of the full parser.
 """
 
 from __future__ import annotations
@@ -20,25 +20,24 @@ import warnings
 from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, InputError
 from devices.errors import DeviceError
 
-# Subcommand modules, in the order their commands appear in --help, with the commands each
-# registers and their one-line help (what --help lists without importing the module).
-COMMANDS: dict[str, tuple[tuple[str, str], ...]] = {
-    "app.cli_calibrate": (("calibrate", "calibrate from a session file or a live device"),
-                          ("apply", "apply a calibration to a session file")),
-    "app.cli_devices": (("record", "record a device stream to a session file"),
-                        ("sim", "a simulated board (on stdout, or on a virtual serial port with --pty)"),
-                        ("devices", "list serial ports and HID devices")),
-    "app.cli_bench": (("bench", "run a benchmark and print its table"),),
-    "app.cli_export": (("export", "export a calibration JSON to firmware and tool formats"),
-                       ("history", "per-device calibration history: store, list, drift, in force at a date")),
-    "app.cli_batch": (("batch", "calibrate many recordings or live devices in parallel, with a summary"),),
-    "app.cli_gui": (("gui", "start the desktop application"),),
+# Subcommand modules, in the order their commands appear in --help, and the commands each
+# registers (a command missing here still works: it only costs loading every module).
+COMMANDS: dict[str, tuple[str, ...]] = {
+    "app.cli_calibrate": ("calibrate", "apply"),
+    "app.cli_devices": ("record", "sim", "devices"),
+    "app.cli_bench": ("bench",),
+    "app.cli_export": ("export",),
+    "app.cli_history": ("history",),
+    "app.cli_board": ("write", "verify"),
+    "app.cli_batch": ("batch",),
+    "app.cli_certificate": ("certificate",),
+    "app.cli_gui": ("gui",),
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(COMMANDS)
 
 
 def version() -> str:
-    from importlib import metadata  # not at start-up: it costs more than the rest of --help
+    from importlib import metadata  # only for --version: it costs more than the whole parser
 
     try:
         return metadata.version("accelcal")
@@ -54,29 +53,48 @@ class _VersionAction(argparse._VersionAction):
         super().__call__(parser, namespace, values, option_string)
 
 
+class _HelpAction(argparse._HelpAction):
+    """Top-level ``--help``: the full parser's, whichever subcommands this one has loaded."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        build_parser().print_help()
+        parser.exit()
+
+
 def command_module(argv: list[str]) -> str | None:
-    """The module of the command ``argv`` runs (its first word that is not an option), if any."""
+    """The module of the command ``argv`` runs (its first word that is not an option), or None
+    when there is no command or one that ``COMMANDS`` does not know."""
     word = next((a for a in argv if not a.startswith("-")), None)
-    return next((m for m, cmds in COMMANDS.items() if any(name == word for name, _ in cmds)), None)
+    return next((m for m, names in COMMANDS.items() if word in names), None)
 
 
-def build_parser(only: str | None = None, *, lazy: bool = False) -> argparse.ArgumentParser:
-    """The full parser; with ``lazy``, only module ``only`` registers its commands for real and
-    every other command is a placeholder with the same name and help (enough for --help and
-    for argparse's "invalid choice" message)."""
+def build_parser(modules: tuple[str, ...] | None = None) -> argparse.ArgumentParser:
+    """The parser with every subcommand, or with only those of ``modules`` (its ``--help``
+    still prints the full parser's)."""
     parser = argparse.ArgumentParser(
         prog="accelcal",
         description="Field calibration of MEMS accelerometers: record, detect rests, solve, export.",
+        add_help=False,
     )
+    parser.add_argument("-h", "--help", action=_HelpAction, default=argparse.SUPPRESS,
+                        help="show this help message and exit")
     parser.add_argument("--version", action=_VersionAction, version="accelcal")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, commands in COMMANDS.items():
-        if not lazy or name == only:
+    for name in COMMAND_MODULES:
+        if modules is None or name in modules:
             importlib.import_module(name).register(sub)
-        else:
-            for command, help_text in commands:
-                sub.add_parser(command, help=help_text)
     return parser
+
+
+def _parser_for(argv: list[str]) -> argparse.ArgumentParser:
+    """A parser that loads what ``argv`` needs: its command's module, none for an option alone
+    (--version), all for a word that may be a command we do not list (or a typo)."""
+    module = command_module(argv)
+    if module is not None:
+        return build_parser((module,))
+    if any(not a.startswith("-") for a in argv):
+        return build_parser()
+    return build_parser(())  # no command: --version needs none, --help loads them itself
 
 
 def _format_warning(message, category, filename, lineno, line=None) -> str:
@@ -87,13 +105,13 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(command_module(argv), lazy=True)
+    parser = _parser_for(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse exits 2 on bad usage, 0 on --help/--version
         return int(e.code or 0)
     if not getattr(args, "func", None):
-        parser.print_help()
+        build_parser().print_help()
         return EXIT_USAGE
     try:
         return int(args.func(args))

@@ -14,12 +14,11 @@ from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
-from calib_engine.history import History
 from calib_engine.gravity import normal_gravity
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
-from calib_engine.summary import format_summary
+from calib_engine.production.summary import format_summary
 
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 
@@ -63,7 +62,8 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     gates.add_argument("--max-rms", type=float, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
     gates.add_argument("--max-sigma-scale", type=float, default=d.max_sigma_scale, help="fraction")
     gates.add_argument("--max-sigma-bias", type=float, default=d.max_sigma_bias_g, help="g")
-    gates.add_argument("--max-chi2-dof", type=float, default=None)
+    gates.add_argument("--max-chi2-dof", type=float, default=d.max_chi2_dof,
+                       help="chi2 of the rests about the fit per degree of freedom")
 
 
 def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:
@@ -148,7 +148,10 @@ def read_recording(path: str, args: argparse.Namespace) -> Recording:
     """The recording at ``path`` read with the command's input options."""
     from calib_engine.session_io import read_session
 
-    return read_session(path, **read_options(args))
+    rec = read_session(path, **read_options(args))
+    if rec.metadata.get("read.column_evidence"):  # columns chosen by what the numbers do: say which and why
+        print(f"reading {path}: {rec.metadata['read.column_evidence']}")
+    return rec
 
 
 def is_live(source: str) -> bool:
@@ -218,9 +221,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.out:
         cal.save(args.out)
         print(f"wrote {args.out}")
-    if args.history is not None:
-        stored = History(args.history or None).add(cal)
-        print(f"stored in the device history: {stored}")
+    from .cli_history import record_calibration
+
+    stored = record_calibration(cal, args, kept=args.out)  # after the file: a store failure loses nothing
+    if stored:
+        print(stored)
     from calib_engine.exporters import export
 
     for fmt, path in exports:
@@ -285,7 +290,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="SESSION is a table of pose means (one rest per row, e.g. a published pose set), not samples")
     p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
-                   help="also store the calibration in the device history (default folder: $ACCELCAL_HISTORY or XDG data)")
+                   help="also store the calibration in the record store (--store, else $ACCELCAL_STORE, else the "
+                   "per-user accelcal.db; DIR: the folder of an accelcal.db)")
+    from .cli_history import add_store_options
+
+    add_store_options(p)
     add_input_options(p)
     add_solve_options(p)
     p.set_defaults(func=run_calibrate)

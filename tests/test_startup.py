@@ -1,5 +1,5 @@
-"""Start-up: the command line imports only what the command being run needs, and its help and
-interface are the same as when every subcommand is loaded. (Times are printed by
+"""Start-up: the command line imports only what the command being run needs (none for
+--version), and its help and interface are the same as when every subcommand is loaded. (Times are printed by
 `accelcal bench startup`, never asserted here.)"""
 
 import argparse
@@ -29,9 +29,8 @@ def test_importing_the_cli_imports_neither_numpy_nor_scipy_nor_any_subcommand():
     assert not loaded & set(cli.COMMAND_MODULES)
 
 
-@pytest.mark.parametrize("argv", [["--version"], ["--help"], []])
-def test_version_and_help_load_no_subcommand_and_no_numpy(argv):
-    loaded = modules_after(f"import app.cli\ntry:\n    app.cli.main({argv!r})\nexcept SystemExit:\n    pass")
+def test_version_loads_no_subcommand_and_no_numpy():
+    loaded = modules_after("import app.cli\ntry:\n    app.cli.main(['--version'])\nexcept SystemExit:\n    pass")
     assert "numpy" not in loaded and not loaded & set(cli.COMMAND_MODULES)
 
 
@@ -41,29 +40,36 @@ def test_a_command_loads_its_own_module_only():
     assert "scipy.optimize" not in loaded
 
 
-def test_the_command_table_lists_what_each_module_registers_in_order():
+def test_the_command_table_names_what_each_module_registers_in_order():
     for name, commands in cli.COMMANDS.items():
         sub = argparse.ArgumentParser().add_subparsers(metavar="COMMAND")
         importlib.import_module(name).register(sub)
-        assert tuple((a.dest, a.help) for a in sub._choices_actions) == commands, name
+        assert tuple(sub.choices) == commands, name
 
 
-def test_the_lazy_parser_prints_the_same_help_as_the_full_one():
-    full = cli.build_parser()
-    assert cli.build_parser(None, lazy=True).format_help() == full.format_help()
-    for name, commands in cli.COMMANDS.items():
-        lazy = cli.build_parser(name, lazy=True)
-        for command, _ in commands:
-            sub = next(a for a in lazy._actions if isinstance(a, argparse._SubParsersAction))
-            ref = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction))
-            assert sub.choices[command].format_help() == ref.choices[command].format_help()
+def subcommands(parser: argparse.ArgumentParser) -> dict:
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+
+@pytest.mark.parametrize("module", cli.COMMAND_MODULES)
+def test_a_command_parser_built_alone_is_the_one_of_the_full_parser(module):
+    full, alone = subcommands(cli.build_parser()), subcommands(cli.build_parser((module,)))
+    assert tuple(alone) == cli.COMMANDS[module]
+    for command in alone:
+        assert alone[command].format_help() == full[command].format_help()
+
+
+def test_the_top_level_help_is_the_full_one_whatever_was_loaded(capsys):
+    full = cli.build_parser().format_help()
+    for argv in (["--help"], ["-h", "record"], []):
+        cli.main(argv)
+        assert capsys.readouterr().out == full
 
 
 def test_the_lazy_parser_parses_like_the_full_one():
     argv = ["record", "sim://", "--out", "x.csv", "--duration", "2"]
-    got = cli.build_parser(cli.command_module(argv), lazy=True).parse_args(argv)
-    ref = cli.build_parser().parse_args(argv)
-    assert vars(got) == vars(ref)
+    got = cli._parser_for(argv).parse_args(argv)
+    assert vars(got) == vars(cli.build_parser().parse_args(argv))
 
 
 def test_an_unknown_command_is_a_usage_error_naming_the_choices(capsys):

@@ -18,6 +18,7 @@ from typing import Callable
 from ..atomic import write_text_atomic
 from ..calibration import Calibration
 from . import ardupilot, c_header, csv_format, imu_tk, json_format, px4, ros_yaml
+from .errors import ExportError
 
 
 @dataclass(frozen=True)
@@ -44,10 +45,6 @@ FORMATS: dict[str, Format] = {
 }
 
 
-class ExportError(ValueError):
-    """An export that cannot be made (unknown format, missing unit information)."""
-
-
 @dataclass
 class ExportResult:
     """Where an export went and what it had to drop or convert.
@@ -72,11 +69,12 @@ def get_format(fmt: str) -> Format:
 
 def render(cal: Calibration, fmt: str, **options: object) -> tuple[str, list[str]]:
     """The export as text, and its warnings, without writing anything."""
+    from ..calibration import CalibrationFileError
     from .units import UnitError
 
     try:
         return get_format(fmt).render(cal, **options)
-    except UnitError as e:
+    except (UnitError, CalibrationFileError) as e:
         raise ExportError(f"{fmt}: {e}") from None
 
 
