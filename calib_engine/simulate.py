@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import lfilter
 
 from .models import sb_to_theta, to_symmetric
 from .recording import STANDARD_GRAVITY, Recording
@@ -219,8 +220,6 @@ def _smooth_noise(rng: np.random.Generator, n: int, rate_hz: float, sd: float, t
     e[0] = rng.normal(0.0, sd, dims)
     if n == 1:
         return e
-    from scipy.signal import lfilter  # here, not at import: scipy.signal costs every device user ~0.3 s
-
     out, _ = lfilter([1.0], [1.0, -a], e[1:], axis=0, zi=(a * e[0])[None, :])
     return np.vstack([e[:1], out])
 

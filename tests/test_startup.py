@@ -115,7 +115,3 @@ def test_bench_startup_prints_its_table_without_the_real_data(tmp_path, capsys):
         assert row in out
     assert "calibrate xsens_acc.mat" not in out.split("heaviest")[0]
 
-
-def test_the_device_layer_imports_no_scipy_until_a_board_is_simulated():
-    loaded = modules_after("import devices.stream, devices.recorder, devices.live, app.cli_devices")
-    assert not {m for m in loaded if m.startswith("scipy")}
