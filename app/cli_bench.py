@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, str] = {
     "firmware": "devices.bench_firmware",
     "batch": "calib_engine.production.bench_batch",
     "gui": "app.bench_gui",
+    "startup": "app.bench_startup",
 }
 
 
