@@ -25,22 +25,60 @@ FIRMWARE = Path(__file__).resolve().parents[1] / "devices" / "firmware"
 CC = shutil.which("gcc") or shutil.which("cc")
 
 
+def rests(board, n: int) -> str:
+    """Rests to ask of ``board``: the simulated ATmega328P runs near real time, so fewer."""
+    return str(min(n, 3) if board.kind == "simavr" else n)
+
+
+def host_logic_only(board) -> None:
+    """Tests of what the host does (not the board) need not run on the slow simulated AVR."""
+    if board.kind == "simavr":
+        pytest.skip("host-side behaviour: covered on the faster boards")
+
+
+def build_host_board(folder: Path) -> Path:
+    """The firmware's protocol code (accelcal_protocol.c) in a board program for this computer."""
+    exe = folder / "host_board"
+    subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{FIRMWARE}",
+                    str(FIRMWARE / "host_board.c"), str(FIRMWARE / "mpu6050_stream" / "accelcal_protocol.c"),
+                    str(FIRMWARE / "mpu6050_stream" / "accelcal_frame.c"), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    return exe
+
+
 class Board:
-    """A board on a virtual serial port in a process of its own; ``reset()`` power-cycles it."""
+    """A board on a virtual serial port in a process of its own; ``reset()`` power-cycles it.
+
+    ``sim``: ``accelcal sim --pty``; ``firmware``: host_board.c (the sketch's protocol code built
+    for this computer); ``simavr``: the sketch itself, built for the ATmega328P and run on simavr
+    with an MPU-6050 on its I2C bus (simavr_board.c), at the sketch's 250000 baud.
+    """
 
     def __init__(self, kind: str, folder: Path):
         self.kind, self.folder = kind, folder
         self.path = str(folder / "port")
+        self.url = f"serial://{self.path}?baud=250000" if kind == "simavr" else self.path
         self.proc: subprocess.Popen | None = None
         if kind == "firmware":
-            self.exe = folder / "host_board"
-            subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{FIRMWARE}",
-                            str(FIRMWARE / "host_board.c"), str(FIRMWARE / "mpu6050_stream" / "accelcal_protocol.c"),
-                            str(FIRMWARE / "mpu6050_stream" / "accelcal_frame.c"),
-                            "-lm", "-o", str(self.exe)], check=True, capture_output=True)
+            self.exe = build_host_board(folder)
+        if kind == "simavr":
+            from devices import firmware_build as fb
+
+            self.elf, _ = fb.build_sketch(folder / "sketch")
+            self.exe = folder / "simavr_board"
+            subprocess.run([CC, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{fb.SIMAVR_INCLUDE}",
+                            str(FIRMWARE / "simavr_board" / "simavr_board.c"), "-lsimavr", "-lm", "-lutil",
+                            "-o", str(self.exe)], check=True, capture_output=True)
         self.start()
 
     def start(self) -> None:
+        if self.kind == "simavr":
+            self.proc = subprocess.Popen([str(self.exe), str(self.elf), str(self.folder / "eeprom.bin"), self.path],
+                                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+            for line in self.proc.stdout:  # simavr says what it loaded, then the harness names the port
+                if line.strip() == self.path:
+                    return
+            raise AssertionError("simavr_board ended before opening its port")
         if self.kind == "sim":
             self.proc = subprocess.Popen(PY + ["sim", "--pty", "--seed", str(SEED), "--speed", "20", "--rest", "1.6",
                                                "--link", self.path], stdout=subprocess.PIPE, text=True)
@@ -61,7 +99,7 @@ class Board:
     def reset(self) -> None:
         """The simulated board resets whenever its port is opened, as an Arduino does; the
         firmware on the host is restarted (its EEPROM is a file)."""
-        if self.kind == "firmware":
+        if self.kind != "sim":
             self.stop()
             self.start()
 
@@ -70,12 +108,19 @@ class Board:
         self.proc.wait(timeout=10)
 
 
-@pytest.fixture(scope="module", params=["sim", "firmware"])
+@pytest.fixture(scope="module", params=["sim", "firmware", "simavr"])
 def board(request, tmp_path_factory):
-    """The same suite against the simulated board (Python) and the example firmware's protocol
-    code (C, accelcal_protocol.c) built for this computer: both must speak exactly one protocol."""
-    if request.param == "firmware" and CC is None:
+    """The same suite against the simulated board (Python), the example firmware's protocol code
+    (C) built for this computer, and the whole sketch on a simulated ATmega328P: all three must
+    speak exactly one protocol."""
+    if request.param != "sim" and CC is None:
         pytest.skip("no C compiler")
+    if request.param == "simavr":
+        from devices import firmware_build as fb
+
+        missing = fb.missing("avr", "arduino", "simavr")
+        if missing:
+            pytest.skip("not installed: " + ", ".join(missing))
     b = Board(request.param, tmp_path_factory.mktemp(request.param))
     yield b
     b.stop()
@@ -83,10 +128,19 @@ def board(request, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def board_cal(board, tmp_path_factory) -> Path:
-    """A real calibration of the board, made live from its own stream."""
+    """A real calibration of the board's sensor, made live from a board stream. The simulated
+    ATmega328P runs near real time, so its calibration comes from host_board.c at 20x, which
+    carries the same sensor (sim_sensor.h)."""
     out = tmp_path_factory.mktemp("cal") / "cal.json"
-    opts = ["--lsb-per-g", "16384"] if board.kind == "firmware" else []
-    assert main(["calibrate", board.path, "--out", str(out), *opts]) == 0
+    if board.kind == "sim":
+        assert main(["calibrate", board.path, "--out", str(out)]) == 0
+        return out
+    source = board if board.kind == "firmware" else Board("firmware", tmp_path_factory.mktemp("source"))
+    try:
+        assert main(["calibrate", source.path, "--out", str(out), "--lsb-per-g", "16384"]) == 0
+    finally:
+        if source is not board:
+            source.stop()
     return out
 
 
@@ -110,7 +164,7 @@ def scaled(cal_path: Path, factor: float, tmp_path: Path) -> Path:
 
 @pytest.mark.slow
 def test_write_echoes_every_number_exactly_and_exits_0(board, board_cal, run):
-    proc = run("write", board.path, str(board_cal))
+    proc = run("write", board.url, str(board_cal))
     assert proc.returncode == 0, proc.stderr
     assert "all 12 numbers echoed exactly" in proc.stdout and "stored" in proc.stdout
 
@@ -121,9 +175,9 @@ def test_a_written_calibration_is_still_on_the_board_after_it_resets(board, boar
     from devices.board_verify import open_tap
     from devices.calproto import as_float32
 
-    assert run("write", board.path, str(board_cal)).returncode == 0
+    assert run("write", board.url, str(board_cal)).returncode == 0
     board.reset()
-    tap = open_tap(board.path)
+    tap = open_tap(board.url)
     try:
         link = BoardLink(tap)
         hello = link.hello()
@@ -137,27 +191,28 @@ def test_a_written_calibration_is_still_on_the_board_after_it_resets(board, boar
 
 @pytest.mark.slow
 def test_verify_passes_with_the_right_calibration_on_the_board(board, board_cal, tmp_path, run):
-    assert run("write", board.path, str(board_cal)).returncode == 0
-    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "5", "--duration", "60", "--k", "4",
+    assert run("write", board.url, str(board_cal)).returncode == 0
+    proc = run("verify", board.url, "--cal", str(board_cal), "--rests", rests(board, 5), "--duration", "60", "--k", "4",
                "--json", str(tmp_path / "v.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "the board's own corrected output" in proc.stdout and "verification PASSED" in proc.stdout
     v = json.loads((tmp_path / "v.json").read_text())
-    assert v["passed"] and v["corrected_on"] == "board" and v["holds_calibration"] and len(v["rests"]) == 5
+    assert v["passed"] and v["corrected_on"] == "board" and v["holds_calibration"] and len(v["rests"]) == int(rests(board, 5))
 
 
 @pytest.mark.slow
 def test_verify_fails_with_exit_3_when_the_board_holds_a_2_percent_scale_error(board, board_cal, tmp_path, run):
     wrong = scaled(board_cal, 1.02, tmp_path)
-    assert run("write", board.path, str(wrong)).returncode == 0
-    proc = run("verify", board.path, "--cal", str(wrong), "--rests", "4", "--duration", "60")
+    assert run("write", board.url, str(wrong)).returncode == 0
+    proc = run("verify", board.url, "--cal", str(wrong), "--rests", rests(board, 4), "--duration", "60")
     assert proc.returncode == 3, proc.stdout + proc.stderr
     assert "verification FAILED" in proc.stdout and "FAIL" in proc.stdout
 
 
 @pytest.mark.slow
 def test_verify_on_the_host_applies_the_calibration_to_the_raw_stream(board, board_cal, run):
-    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "4", "--duration", "60", "--k", "4",
+    host_logic_only(board)
+    proc = run("verify", board.url, "--cal", str(board_cal), "--rests", rests(board, 4), "--duration", "60", "--k", "4",
                "--apply-on", "host")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "raw output corrected on this computer" in proc.stdout
@@ -165,8 +220,9 @@ def test_verify_on_the_host_applies_the_calibration_to_the_raw_stream(board, boa
 
 @pytest.mark.slow
 def test_verify_says_when_the_board_holds_other_numbers_than_the_file(board, board_cal, tmp_path, run):
-    assert run("write", board.path, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0
-    proc = run("verify", board.path, "--cal", str(board_cal), "--rests", "3", "--duration", "60")
+    host_logic_only(board)
+    assert run("write", board.url, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0
+    proc = run("verify", board.url, "--cal", str(board_cal), "--rests", rests(board, 3), "--duration", "60")
     assert "the board holds other numbers than" in proc.stdout
 
 

@@ -1,12 +1,12 @@
 /*
  * host_board.c - the example firmware's calibration protocol code (accelcal_protocol.c) run on a
- * computer as a board on a serial line: stdin/stdout are the line (a pty in the tests), an
- * imperfect accelerometer at rest in a tour of orientations is the sensor, a file is the EEPROM.
+ * computer as a board on a serial line: stdin/stdout are the line (a pty in the tests), the
+ * imperfect accelerometer of sim_sensor.h is the sensor, a file is the EEPROM.
  *
  *   host_board EEPROM_FILE BOARD_ID [SPEED]
  *
  * It streams "us,ax,ay,az,temp" lines at 200 Hz of board time (SPEED times faster than real
- * time): raw int16 counts at 16384 LSB/g, or, in CAL mode, the corrected g with 6 decimals, as
+ * time) from the sensor of sim_sensor.h: raw int16 counts at 16384 LSB/g, or, in CAL mode, the corrected g with 6 decimals, as
  * the sketch does. Protocol lines are answered between two sample lines. Restarting it is a
  * reset: the stored calibration comes back from the file. tests/test_board_cli.py runs the same
  * write/verify suite against it as against the simulated board.
@@ -22,6 +22,7 @@
 #include <unistd.h>
 
 #include "mpu6050_stream/accelcal_protocol.h"
+#include "sim_sensor.h"
 
 static const char *eeprom_path;
 
@@ -70,46 +71,8 @@ static double now_s(void) {
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-static uint32_t rng_state = 12345u;
-static double uniform(void) {
-    rng_state = rng_state * 1664525u + 1013904223u;
-    return (rng_state >> 8) * (1.0 / 16777216.0);
-}
-static double gauss(void) { /* Irwin-Hall: near enough to normal for sensor noise */
-    double s = 0;
-    int i;
-    for (i = 0; i < 12; i++) s += uniform();
-    return s - 6.0;
-}
-
-/* 14 well-spread rest directions (the faces, then the corners) */
-static const double TOUR[14][3] = {
-    {0, 0, 1}, {1, 0, 0}, {0, 1, 0}, {0, 0, -1}, {-1, 0, 0}, {0, -1, 0},
-    {0.577, 0.577, 0.577}, {-0.577, 0.577, 0.577}, {0.577, -0.577, 0.577}, {0.577, 0.577, -0.577},
-    {-0.577, -0.577, 0.577}, {-0.577, 0.577, -0.577}, {0.577, -0.577, -0.577}, {-0.577, -0.577, -0.577},
-};
 #define REST_S 1.6
-#define MOVE_S 0.8
 #define RATE_HZ 200.0
-
-/* the sensor's own errors: raw = K (T g) / lsb + bias, in counts */
-static void sensor(double t, double raw[3]) {
-    static const double k[3] = {1.021, 0.984, 1.012};
-    static const double bias[3] = {310.0, -205.0, 490.0};
-    double cycle = REST_S + MOVE_S, ph = fmod(t, 14 * cycle);
-    int i = (int)(ph / cycle), j;
-    double w = (ph - i * cycle - REST_S) / MOVE_S, g[3], n = 0;
-    if (w < 0) w = 0;
-    for (j = 0; j < 3; j++) {
-        g[j] = TOUR[i][j] * (1 - w) + TOUR[(i + 1) % 14][j] * w;
-        n += g[j] * g[j];
-    }
-    n = sqrt(n);
-    g[0] /= n; g[1] /= n; g[2] /= n;
-    g[0] += 0.004 * g[1] - 0.002 * g[2]; /* axis misalignment */
-    g[1] += 0.003 * g[2];
-    for (j = 0; j < 3; j++) raw[j] = k[j] * g[j] * 16384.0 + bias[j] + 6.0 * gauss();
-}
 
 int main(int argc, char **argv) {
     static accelcal_proto_t proto;
@@ -162,7 +125,7 @@ int main(int argc, char **argv) {
             char line[96];
             int k;
             board_t += 1.0 / RATE_HZ;
-            sensor(board_t, raw);
+            sim_sensor_counts(board_t, REST_S, raw);
             for (k = 0; k < 3; k++) r[k] = (float)floor(raw[k] + 0.5);
             if (proto.mode == ACCELCAL_MODE_CAL) {
                 char a[3][16];
