@@ -12,7 +12,7 @@ BENCHMARKS: dict[str, str] = {
     "session_io": "calib_engine.bench_session_io",
     "devices": "devices.bench_devices",
     "firmware": "devices.bench_firmware",
-    "batch": "calib_engine.bench_batch",
+    "batch": "calib_engine.production.bench_batch",
     "gui": "app.bench_gui",
 }
 
