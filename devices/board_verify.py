@@ -25,8 +25,9 @@ from . import calproto
 from .board_link import BoardLink, ProtocolTap, board_numbers
 from .calproto import ProtocolError
 from .stream import SampleStream
-from .urls import make_parser_for, open_transport, parse_url
+from .urls import open_transport, parse_url
 
+SETTLE_S = 0.15  # after switching the output mode, before the first sample counts
 DISTINCT_DEG = 20.0  # a verification rest counts only when it points this far from the earlier ones
 
 
@@ -49,12 +50,21 @@ class BoardVerification:
 
 
 def open_tap(url: str, **overrides) -> ProtocolTap:
-    """The device at ``url`` opened behind a :class:`ProtocolTap`."""
+    """The device at ``url`` opened behind a :class:`ProtocolTap` (nothing reads it yet)."""
     spec = parse_url(url, **{k: v for k, v in overrides.items() if v is not None})
     tap = ProtocolTap(open_transport(spec))
     tap.open()
-    tap.spec = spec  # kept for the parser the stream will need
     return tap
+
+
+def open_board_stream(url: str, reconnect: bool | None = False, **overrides) -> tuple[SampleStream, ProtocolTap]:
+    """A started SampleStream of ``url`` whose transport is a :class:`ProtocolTap`, so the board
+    can be commanded (``BoardLink(tap, pump=False)``) while its samples stream."""
+    spec = parse_url(url, **{k: v for k, v in overrides.items() if v is not None})
+    tap = ProtocolTap(open_transport(spec))
+    stream = SampleStream(spec, transport=tap, reconnect=reconnect)
+    stream.start()
+    return stream, tap
 
 
 def _to_input_units(cal: Calibration, corrected_g: np.ndarray, cov_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -64,10 +74,6 @@ def _to_input_units(cal: Calibration, corrected_g: np.ndarray, cov_g: np.ndarray
     raw = cal.offset + inv @ (corrected_g * one_g)
     j = inv * one_g
     return raw, j @ cov_g @ j.T
-
-
-def _board_output_in_g(batch) -> np.ndarray:
-    return batch.acc / calproto.CAL_COUNTS_PER_G if batch.units == "counts" else batch.acc
 
 
 def _host_apply(cal: Calibration) -> Callable:
@@ -139,48 +145,56 @@ def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Cal
     return rests
 
 
-def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float = 120.0, k: float | None = None,
-                 protocol: bool | None = None, progress: Callable[[str], None] | None = None,
-                 **url_overrides) -> BoardVerification:
-    """Collect ``rests`` new rests from the board at ``url`` and check them against ``cal``.
+def _is_binary(stream: SampleStream) -> bool:
+    return (stream.stats().format or "") == "binary"
 
-    ``protocol``: True requires the calibration protocol, False never uses it (the host applies
-    ``cal`` to the raw stream), None asks the board and falls back to the host when it is silent.
+
+def corrected_in_g(batch, binary: bool) -> np.ndarray:
+    """A board's CAL-mode output in g, whatever units its parser settled on for the raw stream:
+    text lines carry g, binary frames 1/8192 g counts (PROTOCOL.md)."""
+    return batch.acc / calproto.CAL_COUNTS_PER_G if binary else batch.acc
+
+
+def verify_on_stream(stream: SampleStream, tap: ProtocolTap, cal: Calibration, rests: int = 6,
+                     duration_s: float = 120.0, k: float | None = None, protocol: bool | None = None,
+                     progress: Callable[[str], None] | None = None) -> BoardVerification:
+    """Collect ``rests`` new rests from a running board stream and check them against ``cal``.
+
+    ``protocol``: True requires the calibration protocol (the board corrects), False never uses it
+    (``cal`` is applied here to the raw stream), None asks the board and falls back to the host.
+    The board is put back in the output mode it was in.
     """
-    tap = open_tap(url, **url_overrides)
-    link = BoardLink(tap, pump=True)
+    link = BoardLink(tap, pump=False)
     hello = None
-    try:
-        if protocol is not False:
-            try:
-                hello = link.hello()
-            except ProtocolError:
-                if protocol:
-                    raise
-        holds = None
-        parser_opts: dict = {}
-        if hello is not None:
-            want = calproto.as_float32(*board_numbers(cal, hello))
-            got = link.get()
-            holds = bool(np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]))
-            link.mode("CAL")
-            # corrected text is g, corrected binary frames are counts of 1/8192 g
-            parser_opts = {"lsb_per_g": float(calproto.CAL_COUNTS_PER_G)}
-        spec = parse_url(url, **{**{k2: v for k2, v in url_overrides.items() if v is not None}, **parser_opts})
-        stream = SampleStream(spec, transport=tap, parser=make_parser_for(spec, tap), reconnect=False)
+    if protocol is not False:
         try:
-            stream.start()
-            to_g = _board_output_in_g if hello is not None else _host_apply(cal)
-            got_rests = collect_rests(stream, rests, duration_s, to_g, progress=progress)
-        finally:
-            if hello is not None and hello.mode != "CAL" and stream.running:
-                try:  # back to the mode it was in, while the stream still reads the replies
-                    BoardLink(tap, pump=False).mode(hello.mode)
-                except ProtocolError:
-                    pass  # it comes back raw at its next reset anyway
-            stream.stop()
+            hello = link.hello()
+        except ProtocolError:
+            if protocol:
+                raise
+    holds = None
+    if hello is not None:
+        want = calproto.as_float32(*board_numbers(cal, hello))
+        got = link.get()
+        holds = bool(np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]))
+        link.mode("CAL")
+        # raw samples read in the same chunk as the ACK reach the ring just after it: let them
+        # pass before the verification subscribes, so every sample it sees is corrected
+        time.sleep(SETTLE_S)
+        binary = _is_binary(stream)
+
+        def to_g(batch) -> np.ndarray:
+            return corrected_in_g(batch, binary)
+    else:
+        to_g = _host_apply(cal)
+    try:
+        got_rests = collect_rests(stream, rests, duration_s, to_g, progress=progress)
     finally:
-        tap.close()
+        if hello is not None and hello.mode != "CAL" and stream.running:
+            try:
+                link.mode(hello.mode)
+            except ProtocolError:
+                pass  # it comes back raw at its next reset anyway
     means, covs = [], []
     for p in got_rests:
         m, c = _to_input_units(cal, p.mean, p.mean_cov)
@@ -189,3 +203,14 @@ def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float =
     kw = {} if k is None else {"k": k}
     ver = verify_rests(cal, np.array(means).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3), **kw)
     return BoardVerification(ver, hello.board_id if hello else None, hello is not None, holds, got_rests)
+
+
+def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float = 120.0, k: float | None = None,
+                 protocol: bool | None = None, progress: Callable[[str], None] | None = None,
+                 **url_overrides) -> BoardVerification:
+    """``accelcal verify``: open the board at ``url`` and :func:`verify_on_stream`."""
+    stream, tap = open_board_stream(url, **url_overrides)
+    try:
+        return verify_on_stream(stream, tap, cal, rests, duration_s, k, protocol, progress)
+    finally:
+        stream.stop()

@@ -20,7 +20,8 @@ serial: ``baud``, ``bytesize``, ``parity`` (N/E/O), ``stopbits``, ``rtscts``, ``
 ``faults`` (``garbage=P;cut=P;crc=P``), ``speed`` (time compression: the board's clock runs
 ``speed`` times faster than the wall clock, timestamps keep the nominal spacing; default 1;
 max = as fast as the reader takes them), ``rest`` (the tour's rest length in s: rests last
-rest..1.3*rest, moves 0.6-1 s when rest < 2, else 1-2 s; default rests 2-5 s). replay: ``speed`` (1 = real time; max or 0 = as fast as
+rest..1.3*rest, moves 0.6-1 s when rest < 2, else 1-2 s; default rests 2-5 s), ``part`` (another
+part of the preset's kind, with errors of its own: several boards on one jig). replay: ``speed`` (1 = real time; max or 0 = as fast as
 possible), ``loop`` (1/0). Query options that are not ours stay in a pyserial URL
 (``loop://?logging=debug``).
 """
@@ -38,7 +39,7 @@ COMMON = {"format", "units", "lsb_per_g", "columns", "delimiter", "time_unit", "
 SCHEME_OPTIONS = {
     "serial": {"baud", "bytesize", "parity", "stopbits", "rtscts", "xonxoff", "dsrdtr", "exclusive", "spy"},
     "hid": {"layout", "report_size"},
-    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults", "speed", "rest"},
+    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults", "speed", "rest", "part"},
     "replay": {"speed", "loop"},
 }
 PYSERIAL_SCHEMES = {"loop", "spy", "socket", "rfc2217", "hwgrep", "alt", "cp2110"}
@@ -76,7 +77,7 @@ def _number(key: str, value: str, kind=float):
 
 
 def _typed(key: str, value: str):
-    if key in ("baud", "bytesize", "seed", "count", "report_size"):
+    if key in ("baud", "bytesize", "seed", "count", "report_size", "part"):
         return _number(key, value, int)
     if key in ("rate", "lsb_per_g", "stopbits"):
         return _number(key, value, float)
@@ -198,7 +199,8 @@ def open_transport(spec: DeviceSpec, *, hid_module=None, serial_module=None, on_
             faults = FaultInjector.parse(o.get("faults", "").replace(";", ","), seed=o.get("seed", 1))
             return SimTransport(rate=o.get("rate", 200.0), seed=o.get("seed", 1), preset=o.get("preset", "mpu6050"),
                                 wire=o.get("wire", "text"), tour=o.get("tour", True), count=o.get("count"),
-                                faults=faults, on_sent=on_sent, speed=o.get("speed", 1.0), rest=o.get("rest"))
+                                faults=faults, on_sent=on_sent, speed=o.get("speed", 1.0), rest=o.get("rest"),
+                                part=o.get("part"))
         except ValueError as e:
             raise DeviceURLError(f"sim URL {spec.url!r}: {e}") from None
     if spec.scheme == "replay":

@@ -45,7 +45,8 @@ class SimulatedBoard:
 
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
-                 on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None):
+                 on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None,
+                 part: int | None = None):
         if not MIN_RATE <= float(rate) <= MAX_RATE:
             raise ValueError(f"simulated rate must be within {MIN_RATE:g}..{MAX_RATE:g} Hz, got {rate}")
         if preset not in PRESETS:
@@ -65,7 +66,10 @@ class SimulatedBoard:
         self.count = None if count is None else int(count)
         self.faults = faults
         self.on_sent = on_sent
-        self.errors = PRESETS[preset]()
+        if part is not None and not (isinstance(part, int) and part >= 0):
+            raise ValueError(f"sim part must be a whole number >= 0, got {part!r}")
+        self.part = part  # another part of the same kind, with its own errors (several boards on a jig)
+        self.errors = PRESETS[preset]() if part is None else PRESETS[preset](seed=10_000 + part)
         self.lsb_per_g = self.errors.lsb_per_g or 16384.0
         durations = {} if self.rest is None else {
             "rest_s": (self.rest, 1.3 * self.rest),
@@ -77,7 +81,7 @@ class SimulatedBoard:
         self.sent = 0
         self._header_due = header and wire == "text"
         # the calibration protocol (devices/calproto.py): raw is what this wire carries
-        self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}", raw_units="counts" if wire == "binary" else "g",
+        self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}" + ("" if part is None else f"-{part}"), raw_units="counts" if wire == "binary" else "g",
                                     lsb_per_g=self.lsb_per_g if wire == "binary" else 0.0)
         self._replies = bytearray()  # protocol replies waiting for the next record boundary
 
@@ -176,7 +180,9 @@ class SimulatedBoard:
         return {"format": "csv", "units": "g"}
 
     def info(self) -> dict:
-        out = {"device": f"simulated {self.errors.name} ({self.preset}, seed {self.seed})",
+        part = "" if self.part is None else f", part {self.part}"
+        out = {"device": f"simulated {self.errors.name} ({self.preset}{part}, seed {self.seed})",
+               "board_id": self.cal.board_id,
                "rate_hz": f"{self.rate:g}", "wire": self.wire}
         if self.speed != 1:
             out["speed"] = "max" if math.isinf(self.speed) else f"{self.speed:g}"
@@ -198,9 +204,10 @@ class SimTransport(Transport):
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
                  on_sent=None, realtime: bool = True, chunk_s: float = 0.01, speed: float = 1.0,
-                 rest: float | None = None):
+                 rest: float | None = None, part: int | None = None):
         super().__init__()
-        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest)
+        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest,
+                                    part=part)
         self.realtime = realtime and not math.isinf(self.board.speed)
         self.chunk_s = float(chunk_s)
         self._open = False
