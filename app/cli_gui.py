@@ -20,7 +20,9 @@ def register(subparsers) -> None:
                         "or the --demo board's tour (default 3)")
     p.add_argument("--screenshot", metavar="FILE", help="save a PNG of the window after --after seconds, then quit")
     p.add_argument("--after", type=float, default=20.0, metavar="S", help="seconds before the screenshot (default 20)")
-    p.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800)")
+    p.add_argument("--size", default=None, help="window size WxH (default: the screen's available size)")
+    p.add_argument("--tab", choices=("calibration", "poses", "verify", "export"), default=None,
+                   help="show this tab at start (for screenshots; the window never switches tabs by itself)")
     p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
     p.add_argument("--3d", dest="sphere_3d", action="store_true",
                    help="show the 3D sphere even where OpenGL is software-rendered (it is then slower)")

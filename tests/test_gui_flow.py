@@ -62,6 +62,7 @@ def settings(tmp_path):
 @pytest.fixture
 def window(qtbot, tmp_path, settings):
     w = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
+    w.ask_on_close = False  # the close guard has its own tests; here closing must not wait for a dialog
     qtbot.addWidget(w)
     w.show()
     yield w
@@ -259,8 +260,10 @@ def test_the_device_layers_simulated_board_streams_and_can_be_turned(qtbot, wind
     qtbot.waitUntil(lambda: " Hz" in c.status_text(), timeout=3000)
 
 
-def test_save_to_history_stores_the_calibration_under_its_device(qtbot, window, tmp_path):
+def test_save_to_history_stores_the_calibration_under_its_board_id(qtbot, window, tmp_path):
     window.controller.backend.history_root = tmp_path / "history"
+    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_board_id("B-0042")
     assert window.connect_device(FAST_SIM, {"units": "g"})
     qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
     window.controller.disconnect_device()
@@ -270,7 +273,8 @@ def test_save_to_history_stores_the_calibration_under_its_device(qtbot, window, 
     assert len(saved) == 1 and "Saved to the device history" in window.messages.label.text()
     from calib_engine.calibration import Calibration
 
-    assert Calibration.load(saved[0]).device["id"] == "sim"
+    assert Calibration.load(saved[0]).device["id"] == "B-0042"  # the board, not its port
+    assert saved[0].parent.name == "B-0042"
 
 
 def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot, window):
@@ -338,8 +342,11 @@ def test_residual_bars_are_numbered_by_their_pose_and_gates_read_as_the_engine_d
     np.testing.assert_allclose(x, [i + 1 for i in range(n) if i != 2])  # pose 3 was removed: no bar 3
     checks = outcome.calibration.quality["checks"]
     shown = [loaded.solve_panel.gates.item(i).text() for i in range(loaded.solve_panel.gates.count())]
-    for check in (c for c in checks if c["pass"]):
-        assert f"✔ {check['name']}: {check['display']}" in shown
+    from app.gui.solve_panel import GATE_WORDS, format_gate
+
+    for check in (c for c in checks if c["pass"]):  # gates in words, each with its value and unit
+        assert f"✔ {GATE_WORDS[check['name']]}: {format_gate(check)}" in shown
+        assert check["unit"] in format_gate(check)
 
 
 def test_a_solve_error_is_shown_as_plain_text_not_escaped_markup(qtbot, window, session_file):

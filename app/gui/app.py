@@ -35,22 +35,85 @@ def application(argv: list[str] | None = None) -> QtWidgets.QApplication:
 
 
 class DemoDriver(QtCore.QObject):
-    """Solves as rests come in (as a technician would press Ctrl+R), for ``--demo``."""
+    """The whole flow on the simulated board, as a technician would do it, for ``--demo``:
+    collect on the tour and solve once enough rests are in (the result then stays current by
+    itself); stop collecting when the target accuracy is reached ("Enough, you can stop");
+    verify on a few new orientations; export into a temporary folder. It never switches a tab."""
 
-    def __init__(self, window, every: int = 3):
+    VERIFY_DIRECTIONS = ((0.5, 0.5, 0.7), (-0.6, 0.3, -0.7), (0.3, -0.8, 0.5), (-0.5, -0.5, -0.7))
+
+    def __init__(self, window, speed: float = 3.0, export_dir: str | None = None):
         super().__init__(window)
         self.window = window
-        self.every = every
-        self._solved_at = 0
-        window.controller.posesChanged.connect(self.on_poses)
+        self.stage = "collect"
+        self.export_dir = export_dir
+        self._next = 0
+        self.turner = QtCore.QTimer(self)
+        self.turner.setInterval(int(1000 * 4.0 / max(speed, 0.1)))  # a rest plus the turn to it, in wall time
+        self.turner.timeout.connect(self._turn)
+        c = window.controller
+        c.posesChanged.connect(self.on_poses)
+        c.resultChanged.connect(self.on_result)
+        c.verificationChanged.connect(self.on_verification)
 
     @QtCore.Slot()
     def on_poses(self) -> None:
         c = self.window.controller
-        n = sum(p.enabled for p in c.poses)
-        if n >= DEMO_SOLVE_AFTER and n - self._solved_at >= self.every and not c.solving:
-            self._solved_at = n
-            self.window.solve()
+        if self.stage != "collect" or c.session is None:
+            return
+        if c.session.result is None and c.session.enabled_count >= DEMO_SOLVE_AFTER and not c.solving:
+            self.window._solve_methods(self.window.solve_panel.methods(), user=False)
+
+    @QtCore.Slot()
+    def on_result(self) -> None:
+        from app.session_model import CURRENT_PASSED
+
+        c = self.window.controller
+        if self.stage == "collect" and c.enough.reached and c.state == CURRENT_PASSED and c.connected:
+            self.stage = "verify"
+            self.window.set_tour(False)  # enough: stop collecting
+            self.window.messages.show_message(
+                "info", f"Demo: enough after {len(c.poses)} rests, the tour stops. Verifying on "
+                        f"{len(self.VERIFY_DIRECTIONS)} new orientations (Verify tab).")
+            if self.window.controller.start_verification():
+                self.window.verify_panel.set_running(True)
+                self.turner.start()
+                self._turn()
+
+    @QtCore.Slot()
+    def _turn(self) -> None:
+        import numpy as np
+
+        d = self.VERIFY_DIRECTIONS[self._next % len(self.VERIFY_DIRECTIONS)]
+        self._next += 1
+        self.window.controller.point_board(np.asarray(d, float))
+
+    @QtCore.Slot()
+    def on_verification(self) -> None:
+        c = self.window.controller
+        if self.stage != "verify" or c.verifying:
+            return
+        self.turner.stop()
+        if c.session is not None and c.session.verification is not None:
+            self.stage = "export"
+            folder = self.export_dir or tempfile.mkdtemp(prefix="accelcal-demo-")
+            self.window.export_panel.folder.setText(folder)
+            self.window.export_selected()
+            self.stage = "done"
+
+
+def fit_to_screen(window, size: tuple[int, int] | None = None) -> None:
+    """Open at the screen's available size (task bars excluded), or at ``size`` within it."""
+    screen = window.screen() or QtGui.QGuiApplication.primaryScreen()
+    avail = screen.availableGeometry() if screen is not None else QtCore.QRect(0, 0, 1280, 800)
+    # the frame (title bar, borders) is outside the size we set: leave room for it where a WM draws one
+    frame = window.frameGeometry().size() - window.geometry().size()
+    w = avail.width() - max(0, frame.width())
+    h = avail.height() - max(0, frame.height())
+    if size is not None:
+        w, h = min(size[0], w), min(size[1], h)
+    window.resize(max(w, window.minimumWidth()), max(h, window.minimumHeight()))
+    window.move(avail.topLeft())
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -83,13 +146,17 @@ def run_gui(args) -> int:
     backend = Backend()
     gl_mode = "never" if args.no_gl else ("always" if args.screenshot or args.sphere_3d else "auto")
     window = default_window(backend, allow_gl=not args.no_gl, gl_mode=gl_mode)
-    w, h = _size(args.size)
-    window.resize(w, h)
+    fit_to_screen(window, _size(args.size) if args.size else None)
     window.show()
+    if getattr(args, "tab", None):
+        names = [window.tabs.tabText(i).lower() for i in range(window.tabs.count())]
+        window.tabs.setCurrentIndex(names.index(args.tab))
+    if args.screenshot:
+        window.ask_on_close = False  # a scripted run: closing must not wait for a dialog
     if args.demo or args.screenshot and not (args.url or args.session):
         speed = 3.0 if args.speed is None else max(args.speed, 0.1)
-        window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"})
-        DemoDriver(window)
+        window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"}, board_id="sim-demo-1")
+        DemoDriver(window, speed)
     elif args.url:
         window.connect_device(args.url, window.device_panel.options())
     elif args.session:
@@ -131,8 +198,9 @@ def self_check(seconds: float = 2.0) -> int:
         window = default_window(Backend(sessions_dir=Path(tmp) / "sessions"), settings)
         window.resize(1280, 800)
         window.show()
-        t0 = time.monotonic()
+        window.ask_on_close = False  # a check, not a session: closing must not wait for a dialog
         ok = window.connect_device("sim://?seed=1&rate=500&tour=1&speed=5&rest=1.5", {"units": "g"})
+        t0 = time.monotonic()  # stream for `seconds` after connecting (opening imports can be slow)
         while ok and time.monotonic() - t0 < seconds:
             app.processEvents(QtCore.QEventLoop.AllEvents, 50)
             time.sleep(0.005)

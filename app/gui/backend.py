@@ -86,19 +86,85 @@ class Backend:
         return OnlineDetector(self.detector_config, rate_hz) if self.detector_config is not None else OnlineDetector(
             rate_hz=rate_hz)
 
-    def open_session_writer(self, url: str, stream):
+    def open_session_writer(self, url: str, stream, board: str | None = None):
         """A session writer for this connection and its path; the recovery marker is set.
 
         The file's header is written at the first batch, from the device layer's metadata
-        (units and LSB/g as the parser detected them, the transport, the stream format)."""
+        (units and LSB/g as the parser detected them, the transport, the stream format), plus
+        ``# board: ID`` so a recovered session knows its board."""
         path = session_store.new_session_path(self.sessions_dir)
         meta = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        if board:
+            meta["board"] = board
         writer = session_store.StreamSessionWriter(path, getattr(stream, "stream", stream), meta)
         session_store.mark_open(self.sessions_dir, path)
         return writer, str(path)
 
     def session_closed(self, path: str) -> None:
         session_store.mark_closed(self.sessions_dir, path)
+
+    @staticmethod
+    def reported_board_id(stream) -> str | None:
+        """The id the board reports itself (a USB serial number), None when it reports none."""
+        from app.session_model import reported_board_id
+
+        inner = getattr(stream, "stream", None)
+        try:
+            info = inner.metadata() if inner is not None else {}
+        except Exception:  # a transport without metadata reports no id
+            info = {}
+        return reported_board_id(info)
+
+    @staticmethod
+    def _file_metadata(path: str) -> dict:
+        """The session file's leading ``# key: value`` lines (DESIGN.md), without reading its samples."""
+        out: dict = {}
+        try:
+            with open(path, encoding="utf-8", errors="replace") as f:
+                for line in f:
+                    if not line.startswith("#"):
+                        break
+                    key, sep, value = line[1:].partition(":")
+                    if sep:
+                        out.setdefault(key.strip(), value.strip())
+        except OSError:  # unreadable: the file's name stands in
+            pass
+        return out
+
+    def board_of_file(self, path: str) -> str:
+        """The board a session file was recorded from (its ``# board:`` line, else its name)."""
+        from app.session_model import board_id_problem, id_from_file
+
+        board = str(self._file_metadata(path).get("board") or "").strip()
+        return board if board and board_id_problem(board) is None else id_from_file(path)
+
+    def url_of_file(self, path: str) -> str:
+        """The device URL a session file was recorded from ("" when it does not say)."""
+        return str(self._file_metadata(path).get("url") or "")
+
+    def port_of_file(self, path: str) -> str:
+        from app.session_model import port_key
+
+        url = self.url_of_file(path)
+        return port_key(url) if url else ""
+
+    def quality_gates(self):
+        from calib_engine.quality import Gates
+
+        return self.gates if self.gates is not None else Gates()
+
+    @staticmethod
+    def distinct_directions(directions: np.ndarray) -> int:
+        from calib_engine.quality import DISTINCT_ANGLE_DEG
+
+        d = np.asarray(directions, float)
+        return 0 if d.size == 0 else int(coverage.distinct_directions(d, DISTINCT_ANGLE_DEG))
+
+    @staticmethod
+    def min_rest_s(detector_config=None) -> float:
+        from calib_engine.detection import DetectorConfig
+
+        return float((detector_config or DetectorConfig()).min_rest_s)
 
     def offline_poses(self, path: str):
         """(Recording, rests) of a session file, found as ``accelcal calibrate`` finds them."""
@@ -152,8 +218,14 @@ class Backend:
         if recording is not None and len(index) == len(poses):
             cal = calibrate_recording(recording, opts)
         else:
-            cal = calibrate_poses(poses, input_units=units, lsb_per_g=lsb_per_g,
+            # only the rests in use go in: the engine would keep removed ones inside the calibration
+            # (marked disabled), and a removed rest must never travel in an exported file
+            cal = calibrate_poses([poses[i] for i in index], input_units=units, lsb_per_g=lsb_per_g,
                                   gravity=self.gravity if gravity is None else gravity, opts=opts)
+            q = cal.quality
+            for key in ("pose_index", "outliers", "removed_outliers"):  # back to the window's pose numbers
+                if isinstance(q.get(key), list):
+                    q[key] = [index[int(i)] for i in q[key]]
         residuals = np.asarray(cal.quality.get("residuals", []), float)
         history = [float(h) for h in cal.solver.get("history", [])]
         return SolveOutcome(method=method, calibration=cal, history=history, residuals=residuals, pose_index=index)

@@ -20,6 +20,7 @@ import numpy as np
 from PySide6 import QtCore
 
 from app.permissions import device_error_text
+from app.session_model import NO_RESULT, OUT_OF_DATE, Session, enough, new_board_id, port_key, reconnect_decision
 from calib_engine.pipeline import rough_directions
 
 from .acquisition import Acquisition
@@ -48,7 +49,7 @@ class Connection:
 
 
 class SessionController(QtCore.QObject):
-    """Connection, poses, coverage, guidance and solving, for one window."""
+    """Connection, the session (one board: its rests and result), guidance, solving, verifying."""
 
     frame = QtCore.Signal()  # a timer tick with something new to draw
     connectionChanged = QtCore.Signal(bool)
@@ -57,29 +58,39 @@ class SessionController(QtCore.QObject):
     posesChanged = QtCore.Signal()
     guidanceChanged = QtCore.Signal()
     solveStarted = QtCore.Signal(list)
-    solved = QtCore.Signal(list)  # list[SolveOutcome]
+    solved = QtCore.Signal(list)  # list[SolveOutcome] of the current result
     replayFinished = QtCore.Signal()
     solveDropped = QtCore.Signal()  # a solve of an earlier session finished: its result was dropped
     unitsChanged = QtCore.Signal(str)  # the stream's units, once its first batch showed them
+    sessionChanged = QtCore.Signal()  # another session (board) is shown now: every view starts over
+    resultChanged = QtCore.Signal()  # the result's state changed (solved, out of date, exported)
+    verificationChanged = QtCore.Signal()
+    poseCaptured = QtCore.Signal(int)  # number (from 1) of the rest just found
 
     def __init__(self, backend, parent: QtCore.QObject | None = None, frame_ms: int = FRAME_MS):
         super().__init__(parent)
         self.backend = backend
         self.connection: Connection | None = None
         self.ring = SampleRing(1024)
-        self.poses: list = []
-        self.outcomes: list[SolveOutcome] = []
+        self.session: Session | None = None
         self.coverage = backend.coverage_summary(np.zeros((0, 3)))
         self.suggestion = None
         self.predicted = None
+        self.enough = enough(None, 0, backend.quality_gates())
         self.last_session_path: str | None = None
-        self.recording = None  # the Recording when the poses came from a session file
-        self.device: dict = {}  # what the calibration file's "device" says (the URL we read)
         self.frames = 0
+        self.verifying = False
+        self.auto_resolve = True  # an out-of-date result is solved again in the background
+        # (session, port, board id, reported) -> ("new" | "resume" | "cancel", board id); the window
+        # asks "same board?" and gives a new id to a board that is not the same
+        self.decide_session = _decide_headless
         self._jobs: dict[int, SolveJob | CallJob] = {}
         self._replay_paths: dict[int, str] = {}  # job id -> the replayed file it re-reads
         self._job_generation: dict[int, int] = {}  # job id -> the session generation it solved
-        self.generation = 0  # bumped whenever the poses are replaced by another session's
+        self._job_keys: dict[int, tuple[str, list, str]] = {}  # job id -> (pose key, methods, model)
+        self._resolve_pending = False
+        self._last_solve: tuple[list, str] | None = None  # methods, model of the last solve asked for
+        self.generation = 0  # bumped whenever another session is shown
         self._job_ids = itertools.count(1)
         self._pool = QtCore.QThreadPool(self)
         self._pool.setMaxThreadCount(1)
@@ -90,13 +101,52 @@ class SessionController(QtCore.QObject):
         self._last_total = 0
         self._last_status = 0.0
 
+    # -- the session -----------------------------------------------------------------------------
+    @property
+    def poses(self) -> list:
+        return [] if self.session is None else self.session.poses
+
+    @property
+    def outcomes(self) -> list[SolveOutcome]:
+        """The outcomes of the current result (none when nothing is solved or it is out of date)."""
+        return [] if self.session is None else self.session.current_outcomes
+
+    @property
+    def recording(self):
+        return None if self.session is None else self.session.recording
+
+    @property
+    def device(self) -> dict:
+        conn = self.connection
+        return {} if self.session is None else self.session.device(conn.url if conn is not None else "")
+
+    def new_session(self, board_id: str, port: str = "", origin: str = "live", reported: bool = False) -> Session:
+        """Show a new session: nothing of the previous one stays (its late solves are dropped)."""
+        self.generation += 1
+        self.verifying = False
+        self._resolve_pending = False
+        self._last_solve = None
+        g = self.backend.gravity
+        self.session = Session(board_id=board_id, port=port, origin=origin, generation=self.generation,
+                               gravity=g, board_reported=reported)
+        self._update_coverage()
+        self.sessionChanged.emit()
+        self.posesChanged.emit()
+        self.resultChanged.emit()
+        return self.session
+
     # -- connection ----------------------------------------------------------------------------
     @property
     def connected(self) -> bool:
         return self.connection is not None
 
-    def connect_device(self, url: str, options: dict | None = None, record: bool = True) -> bool:
-        """Open ``url``, start reading, recording and detecting. False (with a message) on failure."""
+    def connect_device(self, url: str, options: dict | None = None, record: bool = True,
+                       board_id: str | None = None) -> bool:
+        """Open ``url``, start reading, recording and detecting. False (with a message) on failure.
+
+        The board is ``board_id`` unless it reports its own; whether this continues the session
+        shown or starts another is :attr:`decide_session`'s answer (the window asks "same board?").
+        """
         if self.connection is not None:
             self.disconnect_device()
         options = dict(options or {})
@@ -113,27 +163,38 @@ class SessionController(QtCore.QObject):
             self.message.emit("error", f"Could not open {url}: {text}")
             self.statusChanged.emit(f"not connected — {text.splitlines()[0]}")
             return False
+        is_replay = url.startswith("replay:")
+        port = port_key(url)
+        reported = self.backend.reported_board_id(stream)
+        ident = reported or board_id or new_board_id()
+        if is_replay:
+            choice = "new"
+        else:
+            choice, ident = self.decide_session(self.session, port, ident, reported is not None)
+        if choice == "cancel":
+            stream.stop()
+            self.statusChanged.emit("not connected")
+            return False
+        if choice == "resume" and self.session is not None:
+            self.session.port = port
+            self.session.origin = "live"
+        else:
+            self.new_session(ident, port, "replay" if is_replay else "live", reported is not None)
+        session = self.session
         # The parser detects units (g, m/s^2, counts) and LSB/g from the first records, so these
         # are provisional until the first batch arrives (_confirm_units), as devices.recorder does.
         units = options.get("units") or "g"
         lsb = options.get("lsb_per_g") if units == "counts" else None
         rate = float(getattr(stream, "nominal_rate_hz", 0) or 0) or 200.0
-        is_replay = url.startswith("replay:")
         writer = path = None
         if record and not is_replay:
             try:
-                writer, path = self.backend.open_session_writer(url, stream)
+                writer, path = self.backend.open_session_writer(url, stream, board=session.board_id)
             except Exception as e:
                 self.message.emit("warning", f"This session is not being recorded: {e}")
         self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
-        self.generation += 1
-        self.poses = []
-        self.outcomes = []
-        self.recording = None
-        self._units, self._lsb, self._gravity = units, lsb, self.backend.gravity
-        from .device_source import device_name
-
-        self.device = {"id": device_name(url), "url": url}
+        if not session.poses:
+            session.units, session.lsb_per_g = units, lsb
         acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
                           detector_factory=lambda r, s=stream, u=units, b=lsb: self.backend.make_detector(
                               r, getattr(s, "units", None) or u, getattr(s, "lsb_per_g", None) or b))
@@ -148,12 +209,14 @@ class SessionController(QtCore.QObject):
         self.connection = Connection(url, units, lsb, rate, acq, stream, path, is_replay)
         if path:
             self.last_session_path = path
+            session.files.append(path)
         self._last_total = 0
         self._update_coverage()
         self.posesChanged.emit()
         self.timer.start()
         self.connectionChanged.emit(True)
-        self.statusChanged.emit(f"connected to {url}")
+        resumed = " (continuing this board's session)" if choice == "resume" else ""
+        self.statusChanged.emit(f"connected to {url}{resumed}")
         return True
 
     @QtCore.Slot()
@@ -169,7 +232,8 @@ class SessionController(QtCore.QObject):
             conn.acquisition.stop()
         except Exception as e:
             self.message.emit("warning", f"Closing {conn.url}: {e}")
-        self._take_poses(conn.acquisition)
+        if self._take_poses(conn.acquisition):
+            self.posesChanged.emit()
         if conn.session_path:
             self.backend.session_closed(conn.session_path)
         self.connectionChanged.emit(False)
@@ -179,14 +243,25 @@ class SessionController(QtCore.QObject):
     def replay_session(self, path: str, speed: float = 10.0) -> bool:
         """Play a recorded session through the same pipeline (x``speed``, 0 = as fast as possible).
 
-        The live view shows the rests the online detector finds as the file plays; when it
-        ends, the rests are found again over the whole file exactly as ``accelcal calibrate``
-        does (offline, with its threshold sweep), so solving gives the command's result.
+        A replay is a new session (the file's board). The live view shows the rests the online
+        detector finds as the file plays; when it ends, the rests are found again over the whole
+        file exactly as ``accelcal calibrate`` does, so solving gives the command's result.
         """
         ok = self.connect_device(self.backend.replay_url(path, speed), {}, record=False)
         if ok and self.connection is not None:
             self.connection.replay_path = str(path)
+            self.session.board_id = self.backend.board_of_file(path)
+            self.sessionChanged.emit()
         return ok
+
+    def recover_session(self, path: str) -> None:
+        """Resume a session a crash left open: its rests are found over the file, off the GUI
+        thread; connecting the same board afterwards continues it."""
+        if self.connection is not None:
+            self.disconnect_device()
+        self.new_session(self.backend.board_of_file(path), self.backend.port_of_file(path), "recovered")
+        self.session.files.append(str(path))
+        self._finish_replay(str(path))
 
     def _finish_replay(self, path: str) -> None:
         """Find the rests over the whole file as ``accelcal calibrate`` does, off the GUI thread
@@ -197,7 +272,7 @@ class SessionController(QtCore.QObject):
         self._jobs[job_id] = job
         self._job_generation[job_id] = self.generation
         self._replay_paths[job_id] = path
-        self.statusChanged.emit(f"replay finished: finding the rests over the whole of {path}")
+        self.statusChanged.emit(f"finding the rests over the whole of {path}")
         self._pool.start(job)
 
     @QtCore.Slot(int, object)
@@ -208,13 +283,19 @@ class SessionController(QtCore.QObject):
             return  # the user has moved on to another session meanwhile
         value, error = result
         if error is not None:
-            self.message.emit("error", f"Could not read {path} again after the replay: {error}")
+            self.message.emit("error", f"Could not read {path} again: {error}")
             return
         rec, poses = value
         live = len(self.poses)
-        self.recording = rec
-        self.load_poses(poses, rec.units, rec.lsb_per_g, rec.gravity)
-        self.statusChanged.emit(f"replay finished: {live} rests found live, {len(poses)} over the whole file")
+        s = self.session
+        s.units, s.lsb_per_g, s.gravity = rec.units, rec.lsb_per_g, rec.gravity
+        s.replace_poses(poses, rec)
+        self._rests_changed()
+        if s.origin == "recovered":
+            self.statusChanged.emit(f"recovered {len(poses)} rests of board {s.board_id} from {path}; "
+                                    "connect the board to continue")
+        else:
+            self.statusChanged.emit(f"replay finished: {live} rests found live, {len(poses)} over the whole file")
         self.replayFinished.emit()
 
     # -- the frame timer -----------------------------------------------------------------------
@@ -255,16 +336,22 @@ class SessionController(QtCore.QObject):
         if (units, lsb) == (conn.units, conn.lsb_per_g):
             return
         conn.units, conn.lsb_per_g = units, lsb
-        self._units, self._lsb = units, lsb
+        if self.session is not None and not conn.is_replay:
+            self.session.units, self.session.lsb_per_g = units, lsb
         self.unitsChanged.emit(units)
         self._update_coverage()
 
     def _take_poses(self, acq: Acquisition) -> bool:
         new = acq.drain_poses()
-        if not new:
+        if not new or self.session is None:
             return False
-        self.poses.extend(new)
-        self._update_coverage()
+        if self.verifying:
+            self.session.verify_rests.extend(new)
+            self._verify()
+            return False
+        self.session.add_poses(new)
+        self._rests_changed()
+        self.poseCaptured.emit(len(self.session.poses))
         return True
 
     def status_text(self) -> str:
@@ -280,7 +367,8 @@ class SessionController(QtCore.QObject):
         if rate:
             conn.rate_hz = float(rate)
         rej = st.get("rejected", 0)
-        parts = [f"{state}", f"{conn.url}"]
+        board = f"board {self.session.board_id}" if self.session is not None else ""
+        parts = [f"{state}", board, f"{conn.url}"]
         if rate:
             text = f"{rate:.0f} Hz"
             if arriving and arriving > 1.5 * rate:
@@ -292,7 +380,7 @@ class SessionController(QtCore.QObject):
         parts.append(f"{rej} lines rejected")
         if conn.session_path:
             parts.append(f"recording to {_short_path(conn.session_path)}")
-        return " · ".join(parts)
+        return " · ".join(p for p in parts if p)
 
     # -- poses, coverage, guidance -------------------------------------------------------------
     def directions(self, enabled_only: bool = True) -> np.ndarray:
@@ -305,19 +393,28 @@ class SessionController(QtCore.QObject):
         return rough_directions(m, self.units_info()["units"] == "counts", nominal_offset=None)
 
     def cursor_direction(self) -> np.ndarray | None:
-        if self.connection is None:
-            return None
-        c = self.connection.acquisition.cursor()
+        c = self.cursor_raw()
         if c is None:
             return None
         n = np.linalg.norm(c)
         return c / n if n > 0 else None
 
+    def cursor_raw(self) -> np.ndarray | None:
+        """Mean of the newest quarter second, in the stream's raw units (None when not streaming)."""
+        if self.connection is None:
+            return None
+        return self.connection.acquisition.cursor()
+
     def set_pose_enabled(self, index: int, enabled: bool) -> None:
-        if 0 <= index < len(self.poses) and self.poses[index].enabled != enabled:
-            self.poses[index].enabled = enabled
-            self._update_coverage()
+        if self.session is not None and self.session.set_enabled(index, enabled):
+            self._rests_changed()
             self.posesChanged.emit()
+
+    def _rests_changed(self) -> None:
+        """Rests were added, removed or replaced: coverage, guidance, and the result's state."""
+        self._update_coverage()
+        self.resultChanged.emit()
+        self._resolve_if_out_of_date()
 
     def _update_coverage(self) -> None:
         d = self.directions()
@@ -327,24 +424,27 @@ class SessionController(QtCore.QObject):
         except Exception as e:  # guidance is advice: never let it break the session
             self.suggestion, self.predicted = None, None
             self.message.emit("warning", f"guidance unavailable: {e}")
+        self.enough = enough(self.predicted, self.backend.distinct_directions(d), self.backend.quality_gates())
         self.guidanceChanged.emit()
 
     def units_info(self) -> dict:
         """Units of the poses' means (and 1 g's local value) for guidance and solving."""
-        conn = self.connection
-        if conn is not None and not conn.is_replay:
-            self._units, self._lsb = conn.units, conn.lsb_per_g
-        return {"units": getattr(self, "_units", "g"), "lsb_per_g": getattr(self, "_lsb", None),
-                "gravity": getattr(self, "_gravity", self.backend.gravity)}
+        s = self.session
+        if s is None:
+            return {"units": "g", "lsb_per_g": None, "gravity": self.backend.gravity}
+        return {"units": s.units, "lsb_per_g": s.lsb_per_g,
+                "gravity": self.backend.gravity if s.gravity is None else s.gravity}
 
     def load_poses(self, poses: list, units: str = "g", lsb_per_g: float | None = None,
-                   gravity: float | None = None) -> None:
-        """Take poses from elsewhere (a session read offline, a test)."""
-        self.generation += 1
-        self.poses = list(poses)
-        self._units, self._lsb = units, lsb_per_g
-        self._gravity = self.backend.gravity if gravity is None else gravity
-        self._update_coverage()
+                   gravity: float | None = None, board_id: str = "loaded") -> None:
+        """Show a new session of poses from elsewhere (a session read offline, a test)."""
+        if self.connection is not None:
+            self.disconnect_device()
+        s = self.new_session(board_id, "", "loaded")
+        s.units, s.lsb_per_g = units, lsb_per_g
+        s.gravity = self.backend.gravity if gravity is None else gravity
+        s.replace_poses(poses)
+        self._rests_changed()
         self.posesChanged.emit()
 
     # -- solving -------------------------------------------------------------------------------
@@ -352,19 +452,29 @@ class SessionController(QtCore.QObject):
     def solving(self) -> bool:
         return any(isinstance(job, SolveJob) for job in self._jobs.values())
 
+    @property
+    def state(self) -> str:
+        return NO_RESULT if self.session is None else self.session.state
+
     def solve(self, methods: list[str], model: str = "symmetric") -> int | None:
         """Start solving with each method off the GUI thread; the result arrives as ``solved``."""
         if not self.poses:
             self.message.emit("warning", "No poses yet: hold the board still in a few orientations first.")
             return None
+        self._last_solve = (list(methods), model)
+        if self.solving:  # one at a time: the newest request runs when the current one ends
+            self._resolve_pending = True
+            return None
+        s = self.session
         info = self.units_info()
-        poses = [_copy_pose(p) for p in self.poses]  # the worker gets its own copies
+        poses = [_copy_pose(p) for p in s.poses]  # the worker gets its own copies
         job_id = next(self._job_ids)
         job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model,
-                       gravity=info["gravity"], recording=self.recording, device=dict(self.device))
+                       gravity=info["gravity"], recording=s.recording, device=self.device)
         job.signals.finished.connect(self._on_solved)
         self._jobs[job_id] = job
         self._job_generation[job_id] = self.generation
+        self._job_keys[job_id] = (s.key, list(methods), model)
         self.solveStarted.emit(list(methods))
         self._pool.start(job)
         return job_id
@@ -372,25 +482,78 @@ class SessionController(QtCore.QObject):
     @QtCore.Slot(int, object)
     def _on_solved(self, job_id: int, outcomes: list) -> None:
         self._jobs.pop(job_id, None)
+        key, methods, model = self._job_keys.pop(job_id, ("", [], "symmetric"))
         if self._job_generation.pop(job_id, self.generation) != self.generation:
             # solved poses the user has since replaced (a new connection, a loaded session)
             self.message.emit("info", "A solve of the previous session finished after it was replaced: "
                                       "its result was dropped.")
             self.solveDropped.emit()
             return
-        self.outcomes = list(outcomes)
+        self.session.take_result(outcomes, key, methods, model)
         self.solved.emit(self.outcomes)
+        self.resultChanged.emit()
+        self.verificationChanged.emit()
+        self._resolve_if_out_of_date(force=self._resolve_pending)
+
+    def _resolve_if_out_of_date(self, force: bool = False) -> None:
+        """Solve again in the background when the rests changed since the result (milliseconds)."""
+        s = self.session
+        if s is None or self._last_solve is None or s.result is None:
+            return
+        if self.solving:
+            self._resolve_pending = self._resolve_pending or s.state == OUT_OF_DATE
+            return
+        self._resolve_pending = False
+        if (force or self.auto_resolve) and s.state == OUT_OF_DATE and s.poses:
+            self.solve(*self._last_solve)
 
     def residuals_by_pose(self) -> dict[int, float]:
-        """Residual of each pose index in the first successful outcome."""
+        """Residual of each pose index in the first successful outcome of the current result."""
         first = next((o for o in self.outcomes if o.ok), None)
         if first is None:
             return {}
         return {int(i): float(r) for i, r in zip(first.pose_index, first.residuals)}
 
     def best_calibration(self):
-        first = next((o for o in self.outcomes if o.ok), None)
-        return None if first is None else first.calibration
+        """The current result's calibration: None when nothing is solved or the rests changed since."""
+        return None if self.session is None else self.session.current_calibration
+
+    # -- verification ------------------------------------------------------------------------------
+    def start_verification(self) -> bool:
+        """New rests from now on are checked against the current calibration, not added to it."""
+        if self.best_calibration() is None or self.connection is None:
+            return False
+        self.verifying = True
+        self.session.verify_rests = []
+        self.session.verification = None
+        self.verificationChanged.emit()
+        return True
+
+    def stop_verification(self) -> None:
+        self.verifying = False
+        self.verificationChanged.emit()
+
+    def _verify(self) -> None:
+        from calib_engine.verification import verify_rests
+
+        s = self.session
+        cal = s.result.calibration if s.result is not None else None
+        if cal is None or not s.verify_rests:
+            return
+        means = np.array([p.mean for p in s.verify_rests], float)
+        covs = np.array([p.mean_cov for p in s.verify_rests], float)
+        s.verification = verify_rests(cal, means, covs)
+        self.verificationChanged.emit()
+
+    def corrected_magnitude_mg(self) -> float | None:
+        """|a| - g now, through the current calibration, in mg (None without both)."""
+        cal = self.best_calibration()
+        raw = self.cursor_raw()
+        if cal is None or raw is None:
+            return None
+        a = cal.apply(raw[None, :])[0]
+        g1 = float(cal.gravity) if cal.output_units == "m/s^2" else 1.0
+        return 1000.0 * (float(np.linalg.norm(a)) - float(cal.gravity)) / g1
 
     def wait_idle(self, timeout_ms: int = 10000) -> bool:
         """Block until solve jobs finished (used on close and by the benchmark)."""
@@ -426,6 +589,12 @@ class SessionController(QtCore.QObject):
             return False
         board.set_tour(on)
         return True
+
+
+def _decide_headless(session, port: str, board_id: str, reported: bool) -> tuple[str, str]:
+    """Without a window to ask: a guessed "same board" starts a new session (never mixes boards)."""
+    choice = reconnect_decision(session, port, board_id, reported)
+    return ("new" if choice == "ask" else choice), board_id
 
 
 def _short_path(path: str) -> str:

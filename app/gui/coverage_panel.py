@@ -166,11 +166,17 @@ class CoveragePanel(QtWidgets.QWidget):
             v.set_counts(summary.counts)
             v.set_rests(rest_directions)
 
-    def show_guidance(self, suggestion, predicted) -> None:
+    def show_guidance(self, suggestion, predicted, enough=None) -> None:
+        """The next pose (★ on the sphere and in words) or, once the target accuracy is reached,
+        "Enough, you can stop" — one piece of advice, never a raw vector."""
         self._remember("set_guide", None if suggestion is None else suggestion.direction)
         for v in self.views():
             v.set_guide(None if suggestion is None else suggestion.direction)
-        self.guide.setText("—" if suggestion is None else f"★ {suggestion.text}")
+        if enough is not None and enough.reached:
+            more = "" if suggestion is None else f" More rests still help a little: ★ {suggestion.description}."
+            self.guide.setText(f"✔ {enough.text}{more}")
+        else:
+            self.guide.setText("—" if suggestion is None else f"★ {suggestion.text}")
         if not predicted:
             self.predicted.setText("<i>no rests yet</i>")
             return

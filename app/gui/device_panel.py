@@ -23,9 +23,10 @@ class DevicePanel(QtWidgets.QWidget):
     disconnectRequested = QtCore.Signal()
     deviceChosen = QtCore.Signal(str)  # a device was picked: the window loads its settings
 
-    def __init__(self, discover, parent: QtWidgets.QWidget | None = None):
+    def __init__(self, discover, parent: QtWidgets.QWidget | None = None, recent=None):
         super().__init__(parent)
         self._discover = discover
+        self._recent = recent or (lambda: [])  # () -> URLs typed before, newest first
         self.connected = False
         self.device_box = QtWidgets.QComboBox()
         self.device_box.setEditable(True)
@@ -35,6 +36,13 @@ class DevicePanel(QtWidgets.QWidget):
         self.device_box.lineEdit().setPlaceholderText("port, HID device or URL (sim://, serial://, hid://, replay://)")
         self.device_box.setToolTip("Pick a device, or type a URL such as serial:///dev/ttyUSB0?baud=115200")
         self.device_box.activated.connect(self._picked)
+        self.device_box.lineEdit().returnPressed.connect(self._toggle)  # Enter in the box connects
+        self.board_box = QtWidgets.QLineEdit()
+        self.board_box.setPlaceholderText("serial no. / asset tag")
+        self.board_box.setMaximumWidth(170)
+        self.board_box.setToolTip("Who this board is (not which port it is on): names its files, history and C "
+                                  "symbols. Remembered per port; a board that reports its serial number fills it in.")
+        self.board_box.returnPressed.connect(self._toggle)
         self.refresh_button = QtWidgets.QToolButton(text="⟳")
         self.refresh_button.setToolTip("Look for serial ports and HID devices again")
         self.refresh_button.clicked.connect(self.refresh)
@@ -70,6 +78,9 @@ class DevicePanel(QtWidgets.QWidget):
         row.addWidget(self.device_box, 3)
         row.addWidget(self.refresh_button)
         row.addSpacing(6)
+        row.addWidget(QtWidgets.QLabel("board id"))
+        row.addWidget(self.board_box)
+        row.addSpacing(6)
         row.addWidget(QtWidgets.QLabel("baud"))
         row.addWidget(self.baud_box)
         row.addWidget(QtWidgets.QLabel("format"))
@@ -99,6 +110,9 @@ class DevicePanel(QtWidgets.QWidget):
         for label, url in found:
             self.device_box.addItem(label, url)
         self.device_box.addItem("Simulated board (automatic tour)", SIM_URL)
+        for url in self._recent():
+            if self.device_box.findData(url) < 0:
+                self.device_box.addItem(url, url)
         if current:
             self.set_url(current)
 
@@ -156,9 +170,16 @@ class DevicePanel(QtWidgets.QWidget):
     def set_connected(self, connected: bool) -> None:
         self.connected = connected
         self.connect_button.setText("Disconnect" if connected else "Connect")
-        for w in (self.device_box, self.baud_box, self.format_box, self.units_box, self.refresh_button):
+        for w in (self.device_box, self.board_box, self.baud_box, self.format_box, self.units_box,
+                  self.refresh_button):
             w.setEnabled(not connected)
         self.lsb_box.setEnabled(not connected and self.units_box.currentText() == "counts")
+
+    def board_id(self) -> str:
+        return self.board_box.text().strip()
+
+    def set_board_id(self, board_id: str) -> None:
+        self.board_box.setText(board_id)
 
     def set_status(self, text: str) -> None:
         self.status.setText(text)

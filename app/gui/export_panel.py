@@ -1,9 +1,12 @@
 """Export: write the calibration in any of the engine's formats, remembering the folder, and
 add it to the device's history.
 
-Files are named ``<device>-<date>.<suffix>`` in the chosen folder (or picked one by one with
-"Save as…"); every write goes through ``calib_engine.exporters.export`` (atomic). What a format
-drops or converts (its warnings) is shown, not hidden.
+Only a current, passed result exports as it is. A current result that failed its gates needs
+"Export anyway": its files are then named ``<board>-<date>-FAILED.<suffix>`` and say FAILED
+inside (a comment where the format has comments, ``extra.export_status`` in the JSON). An
+out-of-date result (rests changed since the solve) never exports. Files are named
+``<board>-<date>.<suffix>`` in the chosen folder (or picked one by one with "Save as…");
+every write is atomic. What a format drops or converts (its warnings) is shown, not hidden.
 """
 
 from __future__ import annotations
@@ -15,15 +18,39 @@ from pathlib import Path
 from PySide6 import QtCore, QtWidgets
 
 DEFAULT_CHECKED = ("json", "header")
+FAILED_NOTE = "FAILED: this calibration did not pass its quality gates and was exported anyway"
+# how each format carries a comment line (formats absent here cannot hold one: their name says it)
+COMMENT_LINE = {"header": "/* {} */", "ardupilot": "# {}", "px4": "# {}", "ros-yaml": "# {}"}
 
 
-def default_stem(cal) -> str:
-    """``<device>-<YYYYmmdd-HHMMSS>`` from the calibration's device id (or 'accel')."""
+def write_export(cal, fmt: str, path, tag: str = ""):
+    """Write ``cal`` as ``fmt`` (atomically); a ``tag`` (FAILED) is said inside the file too."""
+    from calib_engine.atomic import write_text_atomic
+    from calib_engine.calibration import Calibration
+    from calib_engine.exporters import ExportResult, render
+
+    if not tag:
+        from calib_engine.exporters import export
+
+        return export(cal, fmt, path)
+    marked = Calibration.from_dict(cal.to_dict())
+    marked.extra = {**(marked.extra or {}), "export_status": FAILED_NOTE}
+    text, warnings = render(marked, fmt, path=path)
+    warnings = list(warnings)
+    if fmt in COMMENT_LINE:
+        text = COMMENT_LINE[fmt].format(FAILED_NOTE) + "\n" + text
+    elif fmt != "json":
+        warnings.append(f"{fmt} files hold no comment: only the file name says FAILED")
+    return ExportResult(write_text_atomic(path, text), fmt, warnings)
+
+
+def default_stem(cal, tag: str = "") -> str:
+    """``<board>-<YYYYmmdd-HHMMSS>[-TAG]`` from the calibration's board id (or 'accel')."""
     dev = ""
     if cal is not None and isinstance(cal.device, dict):
         dev = str(cal.device.get("id") or cal.device.get("name") or "")
-    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in dev).strip("_") or "accel"
-    return f"{safe}-{time.strftime('%Y%m%d-%H%M%S')}"
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in dev).strip("_.") or "accel"
+    return f"{safe}-{time.strftime('%Y%m%d-%H%M%S')}" + (f"-{tag}" if tag else "")
 
 
 class ExportPanel(QtWidgets.QWidget):
@@ -56,7 +83,10 @@ class ExportPanel(QtWidgets.QWidget):
         browse.clicked.connect(self._browse)
         self.export_button = QtWidgets.QPushButton("Export selected")
         self.export_button.setToolTip("Write the selected formats into the folder (Ctrl+E)")
-        self.export_button.clicked.connect(self.export_selected)
+        self.export_button.clicked.connect(lambda: self.export_selected())
+        self.anyway_button = QtWidgets.QPushButton("Export anyway (FAILED)")
+        self.anyway_button.setToolTip("Write a calibration that failed its gates; its files are named and marked FAILED")
+        self.anyway_button.clicked.connect(lambda: self.export_selected(anyway=True))
         self.save_as_button = QtWidgets.QPushButton("Save as…")
         self.save_as_button.clicked.connect(self.export_dialog)
         self.history_button = QtWidgets.QPushButton("Save to device history")
@@ -72,6 +102,7 @@ class ExportPanel(QtWidgets.QWidget):
         buttons = QtWidgets.QHBoxLayout()
         buttons.addWidget(self.export_button)
         buttons.addWidget(self.save_as_button)
+        buttons.addWidget(self.anyway_button)
         buttons.addStretch(1)
         buttons.addWidget(self.history_button)
         lay = QtWidgets.QVBoxLayout(self)
@@ -81,17 +112,27 @@ class ExportPanel(QtWidgets.QWidget):
         lay.addLayout(buttons)
         lay.addWidget(self.result)
         lay.addStretch(1)
+        self.permission = _nothing
         self.set_calibration(None)
 
-    def set_calibration(self, cal) -> None:
+    def set_calibration(self, cal, permission=None) -> None:
+        """Show what can be exported: ``cal`` (None: nothing) and ``permission(anyway) -> (ok, tag or
+        reason)``, the session's export guard (None: nothing may be exported)."""
         self.calibration = cal
-        for w in (self.export_button, self.save_as_button, self.history_button):
-            w.setEnabled(cal is not None)
-        if cal is None:
-            self.result.setText("solve first: nothing to export yet")
-        elif not self.last_results:
-            verdict = "passed" if cal.passed else "FAILED its quality gates"
-            self.result.setText(f"ready: {cal.solver.get('name', '?')} calibration, {verdict}")
+        self.permission = permission or _nothing
+        ok, why = self.permission(False)
+        anyway_ok, _ = self.permission(True)
+        self.export_button.setEnabled(ok)
+        self.save_as_button.setEnabled(ok)
+        self.anyway_button.setEnabled(anyway_ok and not ok)
+        self.anyway_button.setVisible(anyway_ok and not ok)
+        self.history_button.setEnabled(cal is not None and anyway_ok)
+        self.last_results = []
+        if ok:
+            self.result.setText(f"ready: {cal.solver.get('name', '?')} calibration of board "
+                                f"{(cal.device or {}).get('id', '?')}, gates passed")
+        else:
+            self.result.setText(why)
 
     @QtCore.Slot()
     def _browse(self) -> None:
@@ -102,28 +143,29 @@ class ExportPanel(QtWidgets.QWidget):
     def selected(self) -> list[str]:
         return [n for n, b in self.boxes.items() if b.isChecked()]
 
-    def export_to(self, fmt: str, path: str | os.PathLike):
-        """Write one format to ``path``; returns the engine's ExportResult (raises on failure)."""
-        from calib_engine.exporters import export
-
-        if self.calibration is None:
-            raise ValueError("there is no calibration to export yet: solve first")
-        res = export(self.calibration, fmt, path)
+    def export_to(self, fmt: str, path: str | os.PathLike, anyway: bool = False):
+        """Write one format to ``path``; returns the engine's ExportResult (raises on failure or
+        when the guard refuses: out of date, or failed without ``anyway``)."""
+        ok, tag = self.permission(anyway)
+        if self.calibration is None or not ok:
+            raise ValueError(tag or "there is no calibration to export yet: solve first")
+        res = write_export(self.calibration, fmt, path, tag)
         self.settings.set_folder("export", str(Path(path).parent))
         return res
 
-    @QtCore.Slot()
-    def export_selected(self) -> list:
+    def export_selected(self, anyway: bool = False) -> list:
         """Write every checked format into the folder; failures are reported per format."""
-        if self.calibration is None:
+        ok, tag = self.permission(anyway)
+        if self.calibration is None or not ok:
+            self.result.setText(tag)
             return []
         folder = Path(self.folder.text()).expanduser()
-        stem = default_stem(self.calibration)
+        stem = default_stem(self.calibration, tag)
         done, lines = [], []
         for name in self.selected():
             path = folder / f"{stem}{self.formats[name].suffix}"
             try:
-                res = self.export_to(name, path)
+                res = self.export_to(name, path, anyway)
             except Exception as e:  # a format that cannot carry this calibration says why
                 lines.append(f"✘ {name}: {e}")
                 continue
@@ -133,12 +175,13 @@ class ExportPanel(QtWidgets.QWidget):
         self.last_results = done
         self.result.setText("\n".join(lines) or "tick at least one format")
         if done:
-            self.exported.emit(f"Exported {len(done)} file(s) to {folder}")
+            marked = " marked FAILED" if tag else ""
+            self.exported.emit(f"Exported {len(done)} file(s){marked} to {folder}")
         return done
 
     @QtCore.Slot()
     def export_dialog(self) -> None:
-        if self.calibration is None:
+        if self.calibration is None or not self.permission(False)[0]:
             return
         filters = ";;".join(f"{n} (*{f.suffix})" for n, f in self.formats.items())
         start = str(Path(self.folder.text()) / (default_stem(self.calibration) + ".json"))
@@ -154,3 +197,8 @@ class ExportPanel(QtWidgets.QWidget):
         self.folder.setText(str(Path(path).parent))
         self.result.setText(f"✔ {name}: {res.path}")
         self.exported.emit(f"Exported {name} to {res.path}")
+
+
+
+def _nothing(anyway: bool = False) -> tuple[bool, str]:
+    return False, "solve first: nothing to export yet"

@@ -1,9 +1,11 @@
-"""The AccelCal main window: one window, one flow — connect, watch, collect, solve, export.
+"""The AccelCal main window: one board, one session, one flow — Connect, Collect, Solve, Verify, Export.
 
-Layout (fits 1280x800): the device bar on top; on the left the live plot over the coverage
-sphere with guidance; on the right the calibration (solve) and poses tabs; a status line at the
-bottom with the live rate, rejected lines and connection state. The window is a view over a
-:class:`SessionController`; it holds no engine state of its own.
+Layout (fits 1280x800 and 1366x768 with the status bar): the device bar (port, board id) on top,
+the steps under it, then a message line of fixed height (messages never move the layout; the
+status bar's "Messages" button opens all of them); on the left the live plot over the coverage
+sphere with guidance; on the right the Calibration, Poses, Verify and Export tabs, which never
+switch by themselves. The window is a view over a :class:`SessionController` and its
+:class:`app.session_model.Session`; it holds no engine state of its own.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ import time
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from app.session_model import (CURRENT_FAILED, CURRENT_PASSED, NOT_CALIBRATED, OUT_OF_DATE, board_id_problem,
+                               new_board_id, pose_feedback, reconnect_decision, refusal_text)
+
 from .controller import SessionController
 from .coverage_model import CoverageGeometry
 from .coverage_panel import CoveragePanel
@@ -23,19 +28,27 @@ from .live_plot import LivePlot
 from .poses_table import PosesTable
 from .settings import Settings
 from .solve_panel import SolvePanel, cal_one_g
+from .steps_bar import StepsBar
+from .verify_panel import VERIFY_RESTS, VerifyPanel
 
 TURN_STEP_DEG = 15.0
+MIN_SIZE = (960, 600)  # usable down to this; opens at the screen's available size up to 1440x900
+
+
+MESSAGE_HEIGHT = 40  # two lines: the message area never grows or shrinks
 
 
 class MessageBar(QtWidgets.QFrame):
-    """A dismissable one-line message above the views: errors are sentences, never dialogs of
-    tracebacks, and never block the session."""
+    """A dismissable message above the views, in a slot of fixed height: errors are sentences,
+    never dialogs of tracebacks, never block the session and stay until dismissed (✕); every
+    message is kept in :attr:`history` for the log the status bar opens."""
 
     def __init__(self, parent: QtWidgets.QWidget | None = None):
         super().__init__(parent)
         self.setObjectName("messageBar")
         self.label = QtWidgets.QLabel("")
         self.label.setWordWrap(True)
+        self.label.setTextFormat(QtCore.Qt.PlainText)
         self.label.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
         close = QtWidgets.QToolButton(text="✕")
         close.setAutoRaise(True)
@@ -54,7 +67,22 @@ class MessageBar(QtWidgets.QFrame):
         self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
                            f" #messageBar QLabel {{ color: {fg}; }}")
         self.label.setText(text)
+        self.label.setToolTip(text)
         self.show()
+        self.logged.emit(level, text)
+
+    logged = QtCore.Signal(str, str)
+
+
+class MessageSlot(QtWidgets.QWidget):
+    """The fixed-height place the message bar lives in: shown or dismissed, nothing below moves."""
+
+    def __init__(self, bar: MessageBar, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.setFixedHeight(MESSAGE_HEIGHT)
+        lay = QtWidgets.QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(bar)
 
 
 class MainWindow(QtWidgets.QMainWindow):
@@ -67,20 +95,25 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings = settings or Settings()
         self.setWindowTitle("AccelCal — accelerometer field calibration")
         self.resize(1280, 800)
-        self.setMinimumSize(1024, 700)
+        self.setMinimumSize(MIN_SIZE[0], MIN_SIZE[1])
+        self.ask_on_close = True  # closing with unexported work asks (tests and --screenshot turn it off)
+        self.user_solve = False  # the solve running was asked for by the user (its refusal is a message)
 
         backend = controller.backend
-        self.device_panel = DevicePanel(self._discover)
+        self.device_panel = DevicePanel(self._discover, recent=self.settings.recent_urls)
+        self.steps = StepsBar()
         self.messages = MessageBar()
         self.plot = LivePlot()
         self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl, gl_mode=gl_mode)
         self.solve_panel = SolvePanel()
         self.poses_table = PosesTable()
         self.export_panel = ExportPanel(backend.export_formats(), self.settings)
+        self.verify_panel = VerifyPanel()
 
         right = QtWidgets.QTabWidget()
         right.addTab(self.solve_panel, "Calibration")
         right.addTab(self.poses_table, "Poses")
+        right.addTab(self.verify_panel, "Verify")
         right.addTab(self.export_panel, "Export")
         self.tabs = right
         left = QtWidgets.QSplitter(QtCore.Qt.Vertical)
@@ -101,7 +134,8 @@ class MainWindow(QtWidgets.QMainWindow):
         lay.setContentsMargins(4, 2, 4, 0)
         lay.setSpacing(3)
         lay.addWidget(self.device_panel)
-        lay.addWidget(self.messages)
+        lay.addWidget(self.steps)
+        lay.addWidget(MessageSlot(self.messages))
         lay.addWidget(split, 1)
         self.setCentralWidget(central)
         self.status_label = self.device_panel.status
@@ -109,6 +143,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self.frame_label = QtWidgets.QLabel("")
         self.frame_label.setStyleSheet("color: palette(mid);")
         self.statusBar().addPermanentWidget(self.frame_label)
+        self.log_button = QtWidgets.QToolButton(text="Messages (0)")
+        self.log_button.setAutoRaise(True)
+        self.log_button.setToolTip("Every message of this run")
+        self.log_button.clicked.connect(self.show_log)
+        self.statusBar().addPermanentWidget(self.log_button)
+        self.messages.logged.connect(lambda *_: self.log_button.setText(f"Messages ({len(self.messages.history)})"))
+        self._captured: tuple[int, float] | None = None  # (pose number, when) for "pose captured"
+        self.controller.decide_session = self._decide_session
+        self._min_rest_s = backend.min_rest_s(backend.detector_config)
 
         self._build_actions()
         self._wire()
@@ -183,17 +226,23 @@ class MainWindow(QtWidgets.QMainWindow):
         c.solved.connect(self.on_solved)
         c.solveDropped.connect(self.on_solve_dropped)
         c.replayFinished.connect(self.on_replay_finished)
+        c.sessionChanged.connect(self.on_session)
+        c.resultChanged.connect(self.on_result)
+        c.verificationChanged.connect(self.on_verification)
+        c.poseCaptured.connect(lambda n: setattr(self, "_captured", (n, time.monotonic())))
+        self.verify_panel.startRequested.connect(self.start_verification)
+        self.verify_panel.stopRequested.connect(self.stop_verification)
         dp = self.device_panel
         dp.connectRequested.connect(self.connect_device)
         dp.disconnectRequested.connect(c.disconnect_device)
         dp.deviceChosen.connect(self._restore_device_settings)
         self.poses_table.enabledChanged.connect(c.set_pose_enabled)
         self.solve_panel.solveRequested.connect(self._solve_methods)
-        self.solve_panel.gaugeChanged.connect(lambda _g: self.export_panel.set_calibration(self._export_calibration()))
+        self.solve_panel.gaugeChanged.connect(lambda _g: self.on_result())
         self.coverage.tourToggled.connect(self.set_tour)
         self.coverage.directionPicked.connect(self.point_board)
         self.coverage.turnRequested.connect(self.turn)
-        self.export_panel.exported.connect(lambda text: self.messages.show_message("info", text))
+        self.export_panel.exported.connect(self._exported)
         self.export_panel.historyRequested.connect(self.save_history)
 
     def _discover(self):
@@ -211,6 +260,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if opts:
             self.device_panel.set_options(opts)
         self.device_panel.set_url(url)
+        self.device_panel.set_board_id(self.settings.board_id(url))
 
     @QtCore.Slot()
     def toggle_connection(self) -> None:
@@ -220,13 +270,45 @@ class MainWindow(QtWidgets.QMainWindow):
             self.connect_device(self.device_panel.url(), self.device_panel.options())
 
     @QtCore.Slot(str, dict)
-    def connect_device(self, url: str, options: dict | None = None) -> bool:
+    def connect_device(self, url: str, options: dict | None = None, board_id: str | None = None) -> bool:
+        """Connect ``url`` as the board ``board_id`` (else the board id box, else the id remembered
+        for this port, else a new one); a board that reports its serial number is that board."""
         options = dict(options or self.device_panel.options())
-        self.device_panel.set_url(url)
-        ok = self.controller.connect_device(url, options)
+        typed = board_id or self.device_panel.board_id()
+        if self.device_panel.url() != url:
+            self.device_panel.set_url(url)
+            typed = board_id or self.settings.board_id(url)
+        if typed and board_id_problem(typed):
+            self.messages.show_message("error", board_id_problem(typed))
+            return False
+        ok = self.controller.connect_device(url, options, board_id=typed or new_board_id())
         if ok:
             self.settings.set_device_options(url, options)
+            if self.device_panel.device_box.findData(url) < 0:
+                self.settings.add_recent_url(url)
+            ident = self.controller.session.board_id
+            self.settings.set_board_id(url, ident)
+            self.device_panel.set_board_id(ident)
         return ok
+
+    def _decide_session(self, session, port: str, board_id: str, reported: bool) -> tuple[str, str]:
+        """New session or the same board's: asks "same board?" when only a typed id says so."""
+        choice = reconnect_decision(session, port, board_id, reported)
+        if choice != "ask":
+            return choice, board_id
+        box = QtWidgets.QMessageBox(self)
+        box.setIcon(QtWidgets.QMessageBox.Question)
+        box.setWindowTitle("Same board?")
+        box.setText(f"Is this the same board, {session.board_id}, with its {len(session.poses)} rests?")
+        box.setInformativeText("Yes continues its session. No starts a new session under a new board id "
+                               "(nothing of the old one stays on screen; its session file is kept).")
+        box.setStandardButtons(QtWidgets.QMessageBox.Yes | QtWidgets.QMessageBox.No | QtWidgets.QMessageBox.Cancel)
+        answer = box.exec()
+        if answer == QtWidgets.QMessageBox.Yes:
+            return "resume", board_id
+        if answer == QtWidgets.QMessageBox.No:
+            return "new", new_board_id()
+        return "cancel", board_id
 
     @QtCore.Slot(str)
     def on_units(self, units: str) -> None:
@@ -242,7 +324,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.device_panel.set_connected(connected)
         conn = self.controller.connection
         if connected and conn is not None:
-            self.messages.hide()
             self.plot.rate_hz = conn.rate_hz
             from .backend import one_g
 
@@ -260,6 +341,9 @@ class MainWindow(QtWidgets.QMainWindow):
                 a.setEnabled(False)
             self.coverage.show_cursor(None)
             self.coverage.show_still(None, connected=False)
+            if self.controller.verifying:
+                self.stop_verification()
+        self.on_result()
 
     # -- per frame ---------------------------------------------------------------------------------
     @QtCore.Slot()
@@ -274,7 +358,18 @@ class MainWindow(QtWidgets.QMainWindow):
         self.coverage.show_cursor(c.cursor_direction())
         if conn is not None:
             last_t = conn.acquisition.stats.last_t
-            self.coverage.show_still(None if still is None or not np.isfinite(last_t) else max(0.0, last_t - still))
+            held = None if still is None or not np.isfinite(last_t) else max(0.0, last_t - still)
+            captured = self._captured[0] if self._captured and time.monotonic() - self._captured[1] < 1.5 else None
+            target = None if c.suggestion is None or c.verifying else c.suggestion.direction
+            if c.verifying:
+                text = "verifying: turn to a new orientation and hold it still" if held is None else \
+                    f"verifying: holding still {held:.1f} s (rest needs {self._min_rest_s:.1f} s)"
+            else:
+                text = pose_feedback(c.cursor_direction(), target, held, self._min_rest_s, captured,
+                                     enough=c.enough.reached)
+            self.coverage.still.setText(text or ("moving" if held is None else f"holding still: {held:.1f} s"))
+            if self.tabs.currentWidget() is self.verify_panel or c.verifying:
+                self.verify_panel.show_live(c.corrected_magnitude_mg())
         self._fps_frames += 1
         now = time.monotonic()
         if now - self._fps_t0 >= 1.0:
@@ -296,11 +391,42 @@ class MainWindow(QtWidgets.QMainWindow):
     @QtCore.Slot()
     def on_guidance(self) -> None:
         c = self.controller
-        self.coverage.show_guidance(c.suggestion, c.predicted)
+        self.coverage.show_guidance(c.suggestion, c.predicted, c.enough)
+        self._show_step()
+
+    def _show_step(self) -> None:
+        """The steps bar: where the technician is in the flow, and what that step asks for."""
+        c = self.controller
+        s = c.session
+        if s is None:
+            self.steps.set_step(0, "Connect a board (Ctrl+K), or pick the simulated board to try the whole flow.")
+            return
+        step = s.step(c.connected, c.enough.reached)
+        st = s.state
+        if step <= 1:
+            todo = c.enough.text if s.poses else "Hold the board still in one orientation after another."
+        elif step == 2:
+            todo = {OUT_OF_DATE: "Out of date: the rests changed since the solve — solving again…"
+                    if c.solving or c.auto_resolve else "Out of date: Solve (Ctrl+R)",
+                    NOT_CALIBRATED: "Not calibrated yet: " + c.enough.text}.get(
+                        st, "Enough, you can stop: Solve (Ctrl+R)" if c.enough.reached else c.enough.text)
+        elif step == 3:
+            todo = (f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), "
+                    "or Export.")
+        elif st == CURRENT_FAILED:
+            todo = "The calibration failed its gates: collect more rests, or Export anyway (marked FAILED)."
+        elif s.exported_key == s.key:
+            todo = f"Exported: board {s.board_id} is done. Connect the next board."
+        else:
+            v = s.verification
+            verdict = "" if v is None else ("verified, " if v.passed else "verification FAILED, ")
+            todo = f"Board {s.board_id}: {verdict}Export (Ctrl+E)."
+        self.steps.set_step(step, todo, enough=c.enough.reached and step <= 2)
 
     # -- solving -------------------------------------------------------------------------------------
     @QtCore.Slot()
     def solve(self) -> None:
+        """Solve now (the user's Ctrl+R or Solve button: a refusal is then a message)."""
         self._solve_methods(self.solve_panel.methods())
 
     @QtCore.Slot()
@@ -309,13 +435,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self._solve_methods(self.solve_panel.methods())
 
     @QtCore.Slot(list)
-    def _solve_methods(self, methods: list) -> None:
+    def _solve_methods(self, methods: list, user: bool = True) -> None:
+        self.user_solve = user
         self.controller.solve(list(methods), self.solve_panel.gauge())
 
     @QtCore.Slot(list)
     def on_solve_started(self, methods: list) -> None:
+        # the tab stays where the user put it: a solve (the demo's too) never switches it
         self.solve_panel.set_busy(True, f"solving with {', '.join(methods)} on {len(self.controller.poses)} poses…")
-        self.tabs.setCurrentWidget(self.solve_panel)
 
     @QtCore.Slot()
     def on_solve_dropped(self) -> None:
@@ -325,15 +452,45 @@ class MainWindow(QtWidgets.QMainWindow):
     @QtCore.Slot(list)
     def on_solved(self, outcomes: list) -> None:
         self.solve_panel.set_busy(False)
-        self.solve_panel.show_outcomes(outcomes)
         self.on_poses()
-        self.export_panel.set_calibration(self._export_calibration())
         failed = [o for o in outcomes if not o.ok]
-        if not failed:
-            self.messages.hide()
-        if failed and len(failed) == len(outcomes):
-            o = failed[0]
-            self.messages.show_message("warning", f"Could not calibrate: {o.error}" + (f" — {o.advice}" if o.advice else ""))
+        user, self.user_solve = self.user_solve, False
+        if not failed and self.messages.isVisible() and self.messages.label.text().startswith("Could not calibrate"):
+            self.messages.hide()  # that refusal is no longer true
+        if user and failed and len(failed) == len(outcomes):
+            self.messages.show_message("warning", refusal_text(failed[0].error, self._next_pose_text()))
+
+    def _next_pose_text(self) -> str | None:
+        s = self.controller.suggestion
+        return None if s is None else s.description
+
+    @QtCore.Slot()
+    def on_session(self) -> None:
+        """Another session is shown: every view starts over (nothing of the previous board stays)."""
+        self.solve_panel.clear()
+        self.verify_panel.show_verification(None)
+        self.verify_panel.set_running(False)
+        self.on_poses()
+        self.on_result()
+
+    @QtCore.Slot()
+    def on_result(self) -> None:
+        """The result's state: current (passed / failed), out of date, or none; export guarded by it."""
+        c = self.controller
+        s = c.session
+        st = c.state
+        self.solve_panel.next_pose = self._next_pose_text()
+        if s is None or s.result is None:
+            self.solve_panel.clear()
+        elif st == OUT_OF_DATE:
+            self.solve_panel.set_out_of_date(len(s.poses), c.auto_resolve)
+        else:
+            self.solve_panel.show_outcomes(s.result.outcomes)
+        self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
+        self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
+                                        "connect the board to verify" if st == CURRENT_PASSED else
+                                        "solve first: verification checks a passed, current calibration")
+        self._show_step()
 
     def _export_calibration(self):
         cal = self.controller.best_calibration()
@@ -342,6 +499,30 @@ class MainWindow(QtWidgets.QMainWindow):
         gauge = self.solve_panel.gauge()
         return cal if cal.model == gauge else cal.in_model(gauge)
 
+    # -- verification ----------------------------------------------------------------------------
+    @QtCore.Slot()
+    def start_verification(self) -> None:
+        if self.controller.start_verification():
+            self.verify_panel.set_running(True)
+            self.coverage.guide.setText("Verifying: turn the board to a new orientation and hold it still.")
+        else:
+            self.verify_panel.set_available(False, "connect the board and solve first")
+
+    @QtCore.Slot()
+    def stop_verification(self) -> None:
+        self.controller.stop_verification()
+        self.verify_panel.set_running(False)
+        self.on_guidance()
+
+    @QtCore.Slot()
+    def on_verification(self) -> None:
+        s = self.controller.session
+        v = None if s is None else s.verification
+        self.verify_panel.show_verification(v)
+        if v is not None and self.controller.verifying and (len(v.checks) >= VERIFY_RESTS or not v.passed):
+            self.stop_verification()
+        self._show_step()
+
     # -- export, history ---------------------------------------------------------------------------
     @QtCore.Slot()
     def export_dialog(self) -> None:
@@ -349,10 +530,21 @@ class MainWindow(QtWidgets.QMainWindow):
         self.export_panel.export_dialog()
 
     @QtCore.Slot()
+    def export_selected(self, anyway: bool = False) -> list:
+        done = self.export_panel.export_selected(anyway=anyway)
+        return done
+
+    def _exported(self, text: str) -> None:
+        if self.controller.session is not None:
+            self.controller.session.mark_exported()
+        self.messages.show_message("info", text)
+        self._show_step()
+
+    @QtCore.Slot()
     def save_history(self) -> None:
         cal = self._export_calibration()
         if cal is None:
-            self.messages.show_message("warning", "Solve first: there is no calibration to save yet.")
+            self.messages.show_message("warning", "Solve first: there is no current calibration to save.")
             return
         try:
             where = self.controller.backend.save_history(cal)
@@ -369,13 +561,16 @@ class MainWindow(QtWidgets.QMainWindow):
                                                         "Sessions (*.csv *.txt *.tsv);;All files (*)")
         if path:
             self.settings.set_folder("sessions", os.path.dirname(path))
-            self.replay_session(path, self._ask_speed())
+            speed = self._ask_speed()
+            if speed is not None:  # Cancel cancels: nothing is replayed
+                self.replay_session(path, speed)
 
-    def _ask_speed(self) -> float:
+    def _ask_speed(self) -> float | None:
+        """The replay speed chosen, or None when the dialog was cancelled."""
         items = ["×1 (real time)", "×10", "as fast as possible"]
         item, ok = QtWidgets.QInputDialog.getItem(self, "Replay speed", "Replay the session at", items, 1, False)
         if not ok:
-            return 10.0
+            return None
         return {0: 1.0, 1: 10.0, 2: 0.0}[items.index(item)]
 
     def replay_session(self, path: str, speed: float = 10.0) -> bool:
@@ -409,7 +604,13 @@ class MainWindow(QtWidgets.QMainWindow):
             return False
         session_store.dismiss(path)
         if answer == QtWidgets.QMessageBox.Open:
-            return self.replay_session(str(path), 0.0)
+            self.controller.recover_session(str(path))
+            s = self.controller.session
+            url = self.controller.backend.url_of_file(str(path))
+            if url:
+                self._restore_device_settings(url)
+            self.device_panel.set_board_id(s.board_id)
+            return True
         return False
 
     # -- the simulated board -------------------------------------------------------------------------
@@ -439,7 +640,39 @@ class MainWindow(QtWidgets.QMainWindow):
         ]
         QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", "\n".join(lines))
 
+    @QtCore.Slot()
+    def show_log(self) -> None:
+        """Every message of this run, newest last (the message line shows only the latest)."""
+        box = QtWidgets.QDialog(self)
+        box.setWindowTitle("Messages")
+        text = QtWidgets.QPlainTextEdit("\n".join(f"[{lvl}] {t}" for lvl, t in self.messages.history) or "no messages")
+        text.setReadOnly(True)
+        lay = QtWidgets.QVBoxLayout(box)
+        lay.addWidget(text)
+        buttons = QtWidgets.QDialogButtonBox(QtWidgets.QDialogButtonBox.Close)
+        buttons.rejected.connect(box.reject)
+        lay.addWidget(buttons)
+        box.resize(700, 360)
+        box.open()
+        self._log_dialog = box
+
+    def unexported_work(self) -> str | None:
+        s = self.controller.session
+        return None if s is None else s.unexported_work
+
     def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
+        work = self.unexported_work() if self.ask_on_close else None
+        if work:
+            box = QtWidgets.QMessageBox(self)
+            box.setIcon(QtWidgets.QMessageBox.Warning)
+            box.setWindowTitle("Close without exporting?")
+            box.setText(work)
+            box.setInformativeText("The session file stays on disk, but the calibration is not exported.")
+            box.setStandardButtons(QtWidgets.QMessageBox.Close | QtWidgets.QMessageBox.Cancel)
+            box.setDefaultButton(QtWidgets.QMessageBox.Cancel)
+            if box.exec() != QtWidgets.QMessageBox.Close:
+                ev.ignore()
+                return
         self.controller.shutdown()
         self.settings.sync()
         super().closeEvent(ev)

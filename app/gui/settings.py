@@ -44,6 +44,31 @@ class Settings:
             self.q.endGroup()
         self.q.setValue("last_url", url)
 
+    def board_id(self, url: str) -> str:
+        """The board id last used on this port ("" when none): the port is where, this is who."""
+        return str(self.q.value(f"boards/{device_key(url)}", "") or "")
+
+    def set_board_id(self, url: str, board_id: str) -> None:
+        self.q.setValue(f"boards/{device_key(url)}", board_id)
+
+    def recent_urls(self) -> list[str]:
+        """Device URLs typed and connected before, newest first."""
+        v = self.q.value("recent_urls", [])
+        v = [v] if isinstance(v, str) else list(v or [])
+        return [str(u) for u in v if u]
+
+    def add_recent_url(self, url: str, keep: int = 10) -> None:
+        urls = [url] + [u for u in self.recent_urls() if u != url]
+        self.q.setValue("recent_urls", urls[:keep])
+
+    def dark(self) -> str:
+        """'system', 'dark' or 'light'."""
+        v = str(self.q.value("view/palette", "system") or "system")
+        return v if v in ("system", "dark", "light") else "system"
+
+    def set_dark(self, mode: str) -> None:
+        self.q.setValue("view/palette", mode)
+
     def last_url(self) -> str:
         return str(self.q.value("last_url", "") or "")
 

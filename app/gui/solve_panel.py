@@ -15,7 +15,13 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from calib_engine.models import PARAM_NAMES, UPPER_PARAM_NAMES
 
+from app.session_model import refusal_text, vectors_in_words
+
 from .solve_worker import SolveOutcome
+
+GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cross-axis", "bias": "bias",
+              "rms_residual": "RMS residual", "sigma_scale": "scale uncertainty (1σ)",
+              "sigma_bias": "bias uncertainty (1σ)", "chi2_dof": "fit vs noise (χ²/dof)"}
 
 SOLVERS = (("gnls", "GNLS (weighted, default)"), ("lm", "Levenberg-Marquardt"), ("gn", "Gauss-Newton"))
 COMPARE = "compare"
@@ -23,14 +29,53 @@ GAUGES = (("symmetric", "symmetric S"), ("upper-triangular", "upper-triangular T
 SOLVER_COLOURS = {"gnls": "#0072B2", "lm": "#D55E00", "gn": "#009E73"}
 
 
+# rows in words, with the unit the gates use too (% for scale and cross-axis, mg for bias)
+ROW_WORDS = {"sx": "scale error x", "sy": "scale error y", "sz": "scale error z", "sxy": "cross-axis xy",
+             "sxz": "cross-axis xz", "syz": "cross-axis yz", "kx": "scale error x", "ky": "scale error y",
+             "kz": "scale error z", "txy": "misalignment xy", "txz": "misalignment xz", "tyz": "misalignment yz",
+             "bx": "bias x", "by": "bias y", "bz": "bias z"}
+
+
 def format_value_sigma(value: float, sigma: float | None, bias: bool, scale: float = 1.0) -> str:
-    """'1.00213 ± 0.00012' for scale terms, '+12.31 ± 0.40 mg'-style for biases (scale -> mg)."""
+    """'+0.213 ± 0.012' (%) for scale terms given as a fraction, '+12.31 ± 0.40' (mg) for biases
+    (``scale``: the factor to mg): one convention and one precision per kind of row."""
     if bias:
         v = value * scale
         s = "" if sigma is None or not np.isfinite(sigma) else f" ± {sigma * scale:.2f}"
         return f"{v:+.2f}{s}"
-    s = "" if sigma is None or not np.isfinite(sigma) else f" ± {sigma:.5f}"
-    return f"{value:.5f}{s}"
+    s = "" if sigma is None or not np.isfinite(sigma) else f" ± {100 * sigma:.3f}"
+    return f"{100 * value:+.3f}{s}"
+
+
+def format_gate(check: dict) -> str:
+    """A gate's value and limit with its unit, one precision per unit (% to 3 decimals, mg to 2)."""
+    from calib_engine.quality import GATE_DISPLAY
+
+    factor, unit = GATE_DISPLAY.get(check.get("name"), (1.0, check.get("unit", "")))
+    v, lim = float(check.get("value", float("nan"))) * factor, float(check.get("limit", float("nan"))) * factor
+    if check.get("name") == "poses":
+        return f"{v:.0f} (at least {lim:.0f})"
+    digits = {"%": 3, "mg": 2}.get(unit, 2)
+    u = f" {unit}" if unit else ""
+    return f"{v:.{digits}f}{u} (limit {lim:g}{u})"
+
+
+def relative_params(cal, gauge: str) -> tuple[dict, dict] | None:
+    """Scale and cross-axis terms as fractions of the nominal scale (scale as its error from 1),
+    with their sigmas; None for counts of unknown LSB/g, where no nominal scale is known."""
+    if cal.input_units == "counts" and not cal.lsb_per_g:
+        return None
+    nominal = cal_one_g(cal) * bias_scale(cal) / 1000.0  # output units per input unit, nominally
+    p, s = cal.params(gauge), cal.sigma(gauge)
+    rel, rel_s = {}, {}
+    for name, v in p.items():
+        if name.startswith("b"):
+            continue
+        per = 1.0 if name.startswith("t") else nominal  # imu_tk's T is unit-diagonal: already relative
+        rel[name] = v / per - (1.0 if name[0] in "sk" and len(name) == 2 else 0.0)
+        if name in s:
+            rel_s[name] = s[name] / per
+    return rel, rel_s
 
 
 class SolvePanel(QtWidgets.QWidget):
@@ -42,6 +87,7 @@ class SolvePanel(QtWidgets.QWidget):
     def __init__(self, parent: QtWidgets.QWidget | None = None):
         super().__init__(parent)
         self.outcomes: list[SolveOutcome] = []
+        self.next_pose: str | None = None  # the Next pose box's advice: refusals point to it, never contradict it
         self.solver_box = QtWidgets.QComboBox()
         for key, label in SOLVERS:
             self.solver_box.addItem(label, key)
@@ -149,9 +195,32 @@ class SolvePanel(QtWidgets.QWidget):
     def _param_names(self) -> tuple[str, ...]:
         return PARAM_NAMES if self.gauge() == "symmetric" else UPPER_PARAM_NAMES
 
-    def _show_param_names(self, unit: str = "mg") -> None:
+    def _show_param_names(self, unit: str = "mg", relative: bool = True) -> None:
         names = self._param_names()
-        self.params.setVerticalHeaderLabels([n + (f" ({unit})" if n.startswith("b") else "") for n in names])
+        self.params.setVerticalHeaderLabels(
+            [f"{ROW_WORDS[n]} ({n}, {unit if n.startswith('b') else ('%' if relative else 'raw')})" for n in names])
+
+    def clear(self) -> None:
+        """Nothing solved (a new session): no numbers, plots, gates or verdict of another board."""
+        self.outcomes = []
+        self.params.clearContents()
+        self.params.setColumnCount(1)
+        self.params.setHorizontalHeaderLabels(["(not solved yet)"])
+        self._show_param_names()
+        self.residual_plot.getPlotItem().clear()
+        self.convergence_plot.getPlotItem().clear()
+        self.gates.clear()
+        self.verdict.setText("")
+        self.verdict.setStyleSheet("")
+        self.status.setText("collect poses, then solve")
+        self.set_busy(False)
+
+    def set_out_of_date(self, n_poses: int, resolving: bool) -> None:
+        """The rests changed since the solve: the old numbers are not this session's result."""
+        self.clear()
+        self.verdict.setText("OUT OF DATE — solving again…" if resolving else "OUT OF DATE: Solve (Ctrl+R)")
+        self.verdict.setStyleSheet("color: #8a5300;")
+        self.status.setText(f"the rests changed since the last solve ({n_poses} now)")
 
     def show_outcomes(self, outcomes: list[SolveOutcome]) -> None:
         """Show one or several solvers' outcomes side by side."""
@@ -161,15 +230,21 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setColumnCount(len(outcomes))
         self.params.setHorizontalHeaderLabels([o.method for o in outcomes])
         first = next((o for o in outcomes if o.ok), None)
-        self._show_param_names(bias_unit(first.calibration) if first else "mg")
+        rel_first = relative_params(first.calibration, gauge) if first else ()
+        self._show_param_names(bias_unit(first.calibration) if first else "mg", rel_first is not None)
         for c, o in enumerate(outcomes):
             if o.ok:
                 cal = o.calibration
                 p = cal.params(gauge)
                 s = cal.sigma(gauge)
                 mg = bias_scale(cal)
+                rel = relative_params(cal, gauge)
                 for r, name in enumerate(names):
-                    text = format_value_sigma(p[name], s.get(name), name.startswith("b"), mg)
+                    if name.startswith("b") or rel is None:
+                        text = format_value_sigma(p[name], s.get(name), name.startswith("b"), mg) if name.startswith(
+                            "b") else f"{p[name]:.6g}" + (f" ± {s[name]:.2g}" if name in s else "")
+                    else:
+                        text = format_value_sigma(rel[0][name], rel[1].get(name), False)
                     self._set_cell(r, c, text)
             else:
                 for r in range(9):
@@ -215,7 +290,7 @@ class SolvePanel(QtWidgets.QWidget):
         first = next((o for o in outcomes if o.ok), None)
         failed = [o for o in outcomes if not o.ok]
         for o in failed:
-            item = QtWidgets.QListWidgetItem(f"✘ {o.method}: {o.error}" + (f" — {o.advice}" if o.advice else ""))
+            item = QtWidgets.QListWidgetItem(f"✘ {o.method}: " + refusal_text(o.error, self.next_pose))
             item.setForeground(QtGui.QColor("#B00020"))
             self.gates.addItem(item)
         if first is None:
@@ -228,12 +303,15 @@ class SolvePanel(QtWidgets.QWidget):
             ok = bool(check.get("pass"))
             name = check.get("name", "?")
             if ok:
-                shown = check.get("display") or f"{check.get('value', float('nan')):.4g} (limit {check.get('limit', float('nan')):.4g})"
-                text = f"✔ {name}: {shown}"
+                shown = format_gate(check)
+                text = f"✔ {GATE_WORDS.get(name, name)}: {shown}"
             else:
-                text = f"✘ {name}: {check.get('reason', '')}"
-                if check.get("advice"):
-                    text += f" — {check['advice']}"
+                text = f"✘ {GATE_WORDS.get(name, name)}: {vectors_in_words(check.get('reason', ''))}"
+                advice = check.get("advice")
+                if advice and "rest" in advice and self.next_pose:
+                    advice = f"add rests; next pose: {self.next_pose}"  # the one source of pose advice
+                if advice:
+                    text += f" — {advice}"
             item = QtWidgets.QListWidgetItem(text)
             item.setForeground(QtGui.QColor("#1B7F3B" if ok else "#B00020"))
             self.gates.addItem(item)

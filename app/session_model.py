@@ -1,0 +1,362 @@
+"""One board, one session: what the window shows, as plain Python (no Qt).
+
+A :class:`Session` is one board: its identity (a board id that is not its port), the rests
+found on it, the result solved from them and the verification rests checked against that result.
+Every result remembers the exact pose set it came from (:func:`pose_key`, a hash of the enabled
+rests), so a result whose rests have since changed is *out of date* the moment they change, and
+the export guard (:meth:`Session.export_permission`) refuses it. A new connection, a replay and a
+crash recovery each start a new session or resume one explicitly (:func:`reconnect_decision`);
+nothing of another session is kept.
+
+The window (``app/gui``) is a view over this model; the jig view of several boards (issue 13)
+holds one Session per board.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import time
+from dataclasses import dataclass, field
+from urllib.parse import urlsplit
+
+import numpy as np
+
+BOARD_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+FAILED_TAG = "FAILED"
+
+# result states, as the window words them
+NO_RESULT = "none"  # nothing solved yet in this session
+CURRENT_PASSED = "passed"  # solved from exactly the rests shown, every gate passed
+CURRENT_FAILED = "failed"  # solved from exactly the rests shown, a gate failed
+NOT_CALIBRATED = "refused"  # the last solve of these rests could not calibrate (the reason is shown)
+OUT_OF_DATE = "out-of-date"  # rests were added or removed since the solve
+
+STEPS = ("Connect", "Collect", "Solve", "Verify", "Export")
+
+
+# -- board identity --------------------------------------------------------------------------------
+def board_id_problem(text: str) -> str | None:
+    """Why ``text`` cannot be a board id (None when it can).
+
+    A board id names files, the history and C symbols, so it is a short word of letters, digits,
+    '.', '-' and '_' (a serial number, an asset tag): never a port path or a URL.
+    """
+    t = (text or "").strip()
+    if not t:
+        return "type a board id (its serial number or asset tag)"
+    if not BOARD_ID_RE.match(t):
+        return (f"board id {t!r} may hold only letters, digits, '.', '-' and '_' (up to 64, starting with a letter "
+                "or digit): it becomes file names and C symbols")
+    return None
+
+
+def reported_board_id(info: dict) -> str | None:
+    """The board's own id when its transport reports one (a USB serial number), made id-safe."""
+    usb = str((info or {}).get("usb") or "")
+    m = re.search(r"serial\s+(\S+)", usb)
+    if not m:
+        return None
+    ident = re.sub(r"[^A-Za-z0-9._-]+", "-", m.group(1)).strip("-._")[:64]
+    return ident if ident and BOARD_ID_RE.match(ident) else None
+
+
+def new_board_id(now: float | None = None) -> str:
+    """A fresh board id for a board that reports none and was given none: ``board-YYYYmmdd-HHMMSS``."""
+    return time.strftime("board-%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
+
+
+def port_key(url: str) -> str:
+    """The port a URL opens, without its options (``serial:///dev/ttyUSB0``, ``sim://``)."""
+    parts = urlsplit((url or "").strip())
+    if not parts.scheme:
+        return f"serial://{url.strip()}"
+    return f"{parts.scheme}://{parts.netloc}{parts.path}"
+
+
+def id_from_file(path: str) -> str:
+    """A board id from a session file's name, for a file whose header names no board."""
+    stem = re.sub(r"\.[^.]*$", "", str(path).replace("\\", "/").rsplit("/", 1)[-1])
+    ident = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-._")[:64]
+    return ident if ident and BOARD_ID_RE.match(ident) else "session"
+
+
+# -- the pose set a result belongs to --------------------------------------------------------------
+def pose_key(poses: list, units: str = "g", lsb_per_g: float | None = None) -> str:
+    """A hash of the enabled rests (their time span, sample count and mean) and their units.
+
+    Two pose sets with the same key give the same calibration; any rest added, removed or
+    re-enabled changes it.
+    """
+    h = hashlib.sha256()
+    h.update(f"{units}|{lsb_per_g}|".encode())
+    for p in poses:
+        if not getattr(p, "enabled", True):
+            continue
+        h.update(np.asarray([p.t_start, p.t_end, p.n], float).tobytes())
+        h.update(np.asarray(p.mean, float).tobytes())
+    return h.hexdigest()[:16]
+
+
+@dataclass
+class Result:
+    """The outcomes of one solve (one per solver) and the pose set they came from."""
+
+    outcomes: list
+    key: str
+    methods: list[str]
+    model: str = "symmetric"
+
+    @property
+    def calibration(self):
+        """The first solver's calibration (None when none could calibrate)."""
+        first = next((o for o in self.outcomes if getattr(o, "ok", False)), None)
+        return None if first is None else first.calibration
+
+
+@dataclass
+class Session:
+    """One board: its id, the port it is on, its rests, its result and its verification."""
+
+    board_id: str
+    port: str = ""
+    origin: str = "live"  # "live" | "replay" | "recovered" | "loaded"
+    generation: int = 0
+    poses: list = field(default_factory=list)
+    units: str = "g"
+    lsb_per_g: float | None = None
+    gravity: float | None = None
+    recording: object | None = None  # the Recording the poses are exactly from (a replayed file)
+    result: Result | None = None
+    exported_key: str | None = None  # pose key of the result last exported
+    files: list[str] = field(default_factory=list)  # the session files it was recorded into
+    board_reported: bool = False  # the id came from the board itself
+    verify_rests: list = field(default_factory=list)
+    verification: object | None = None  # calib_engine.verification.Verification
+
+    # -- rests ---------------------------------------------------------------------------------
+    @property
+    def key(self) -> str:
+        return pose_key(self.poses, self.units, self.lsb_per_g)
+
+    @property
+    def enabled_count(self) -> int:
+        return sum(bool(p.enabled) for p in self.poses)
+
+    def add_poses(self, new: list) -> None:
+        """Rests found live; poses from a file plus new rests are no longer that file's."""
+        if new:
+            self.poses.extend(new)
+            self.recording = None
+            self._rests_changed()
+
+    def replace_poses(self, poses: list, recording=None) -> None:
+        """The rests found again over a whole file (the end of a replay, a recovery)."""
+        self.poses = list(poses)
+        self.recording = recording
+        self._rests_changed()
+
+    def set_enabled(self, index: int, enabled: bool) -> bool:
+        if 0 <= index < len(self.poses) and self.poses[index].enabled != enabled:
+            self.poses[index].enabled = enabled
+            self._rests_changed()
+            return True
+        return False
+
+    def _rests_changed(self) -> None:
+        # a verification checks one result: when the result goes out of date, so does it
+        if self.verification is not None and self.result is not None and self.result.key != self.key:
+            self.verification = None
+            self.verify_rests = []
+
+    # -- results -------------------------------------------------------------------------------
+    def take_result(self, outcomes: list, key: str, methods: list[str], model: str = "symmetric") -> bool:
+        """Keep a solve's outcomes with the pose key it started from; True when that is still current."""
+        self.result = Result(list(outcomes), key, list(methods), model)
+        self.verification = None
+        self.verify_rests = []
+        return key == self.key
+
+    @property
+    def state(self) -> str:
+        r = self.result
+        if r is None:
+            return NO_RESULT
+        if r.key != self.key:
+            return OUT_OF_DATE
+        cal = r.calibration
+        if cal is None:
+            return NOT_CALIBRATED
+        return CURRENT_PASSED if cal.passed else CURRENT_FAILED
+
+    @property
+    def current_calibration(self):
+        """The calibration of exactly the rests shown, or None (nothing solved, or out of date)."""
+        return self.result.calibration if self.state in (CURRENT_PASSED, CURRENT_FAILED) else None
+
+    @property
+    def current_outcomes(self) -> list:
+        return list(self.result.outcomes) if self.result is not None and self.state != OUT_OF_DATE else []
+
+    def export_permission(self, anyway: bool = False) -> tuple[bool, str]:
+        """(allowed, tag or reason). A current passed result exports as it is; a current failed one
+        only ``anyway`` and tagged FAILED; an out-of-date one never (its removed rests would stay
+        inside the file): solve first."""
+        st = self.state
+        if st == CURRENT_PASSED:
+            return True, ""
+        if st == CURRENT_FAILED:
+            return (True, FAILED_TAG) if anyway else (False, "the calibration failed its quality gates: "
+                                                              "'Export anyway' writes it marked FAILED")
+        if st == OUT_OF_DATE:
+            return False, "out of date: the rests changed since the solve; Solve again"
+        if st == NOT_CALIBRATED:
+            return False, "these rests could not be calibrated: nothing to export"
+        return False, "solve first: nothing to export yet"
+
+    def mark_exported(self) -> None:
+        self.exported_key = self.result.key if self.result is not None else None
+
+    @property
+    def unexported_work(self) -> str | None:
+        """A sentence when closing now would leave work unexported (None when nothing would be lost)."""
+        if not self.poses:
+            return None
+        if self.state in (CURRENT_PASSED, CURRENT_FAILED) and self.exported_key == self.key:
+            return None
+        n = len(self.poses)
+        what = {CURRENT_PASSED: "a passed calibration", CURRENT_FAILED: "a calibration that failed its gates",
+                OUT_OF_DATE: "an out-of-date calibration"}.get(self.state, "no calibration yet")
+        return f"Board {self.board_id}: {n} rests and {what}, not exported."
+
+    # -- the flow ------------------------------------------------------------------------------
+    def step(self, connected: bool, enough: bool) -> int:
+        """Index in :data:`STEPS` of the step the technician is at now."""
+        if not self.poses and not connected:
+            return 0
+        st = self.state
+        if st not in (CURRENT_PASSED, CURRENT_FAILED):
+            return 2 if enough or st == OUT_OF_DATE or self.result is not None else 1
+        if self.verification is None and st == CURRENT_PASSED:
+            return 3
+        return 4
+
+    def device(self, url: str = "") -> dict:
+        """The calibration's ``device`` block: the board id names it, the port is only where it was."""
+        d = {"id": self.board_id}
+        if self.port:
+            d["port"] = self.port
+        if url:
+            d["url"] = url
+        return d
+
+
+def reconnect_decision(session: Session | None, port: str, board_id: str, reported: bool) -> str:
+    """'new', 'resume' or 'ask' for a connection to ``port`` of the board ``board_id``.
+
+    A board that reports its own id is known: the same id resumes, another starts anew. A typed
+    or remembered id that equals the session's is only a guess, so the window asks "same board?";
+    a recovered session resumes on its own board id (recovering it was the explicit choice).
+    """
+    if session is None or not session.poses:
+        return "new"
+    if board_id != session.board_id:
+        return "new"
+    if reported and session.board_reported:
+        return "resume"
+    if session.origin == "recovered":
+        return "resume"
+    return "ask"
+
+
+# -- "enough, you can stop" -----------------------------------------------------------------------
+@dataclass
+class Enough:
+    """Whether the rests so far reach the target accuracy, and what is still missing, in words."""
+
+    reached: bool
+    missing: list[str]
+
+    @property
+    def text(self) -> str:
+        if self.reached:
+            return "Enough, you can stop: the predicted accuracy is within every gate."
+        return "Keep going: " + "; ".join(self.missing) + "."
+
+
+def enough(predicted: dict | None, distinct_directions: int, gates) -> Enough:
+    """Target reached when the predicted 1-sigma of every parameter group is below its gate
+    (scale and cross-axis against ``max_sigma_scale``, bias against ``max_sigma_bias_g``) and the
+    rests point in at least ``min_poses`` distinct directions.
+
+    ``predicted``: :func:`calib_engine.guidance.predicted_sigma`'s groups (scale and cross-axis
+    in %, bias in mg).
+    """
+    missing = []
+    if distinct_directions < gates.min_poses:
+        missing.append(f"{distinct_directions} of {gates.min_poses} distinct orientations")
+    limits = {"scale": (100 * gates.max_sigma_scale, "%"), "cross-axis": (100 * gates.max_sigma_scale, "%"),
+              "bias": (1000 * gates.max_sigma_bias_g, "mg")}
+    for name, (limit, unit) in limits.items():
+        g = (predicted or {}).get(name)
+        if g is None or not g.identifiable:
+            missing.append(f"{name} not determined yet")
+        elif not g.worst <= limit:
+            missing.append(f"{name} ±{g.worst:.2g} {unit} (needs ±{limit:.2g} {unit})")
+    return Enough(not missing, missing)
+
+
+# -- advice in words ------------------------------------------------------------------------------
+_VECTOR = re.compile(r"\(\s*([+-]?\d*\.?\d+)\s*,\s*([+-]?\d*\.?\d+)\s*,\s*([+-]?\d*\.?\d+)\s*\)")
+
+
+def vectors_in_words(text: str) -> str:
+    """``text`` with every raw direction vector such as "(+0.58, -0.58, +0.58)" said in words."""
+    from calib_engine.guidance import describe_direction
+
+    def words(m: re.Match) -> str:
+        v = np.array([float(m.group(i)) for i in (1, 2, 3)])
+        return f"\"{describe_direction(v)}\"" if np.linalg.norm(v) > 0 else m.group(0)
+
+    return _VECTOR.sub(words, text or "")
+
+
+def refusal_text(reason: str, next_pose: str | None) -> str:
+    """A solve's refusal for the technician: its reason in words, and the one next pose to hold
+    (the same the next-pose box shows), instead of a second, different piece of advice."""
+    text = f"Could not calibrate yet: {vectors_in_words(reason)}"
+    if next_pose:
+        text += f". Next pose: {next_pose} (as in the Next pose box)"
+    return text
+
+
+def angle_deg(a, b) -> float:
+    """Angle between two directions in degrees."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def pose_feedback(cursor, target, still_s: float | None, min_rest_s: float, just_captured: int | None,
+                  near_deg: float = 12.0, enough: bool = False) -> str:
+    """What to do now, in one line: turn towards the target, hold still, or the rest was captured
+    (once there are enough rests: that you can stop)."""
+    if just_captured is not None:
+        return f"pose {just_captured} captured — " + ("enough, you can stop" if enough else "turn to the next one")
+    if cursor is None:
+        return ""
+    if enough:
+        return "enough rests: you can stop (more still help a little)"
+    if target is not None:
+        away = angle_deg(cursor, target)
+        if away > near_deg:
+            return f"{away:.0f}° away from the next pose: turn towards the ★"
+    if still_s is None:
+        return "hold still"
+    more = max(0.0, min_rest_s - still_s)
+    return f"hold still: {more:.1f} s more" if more > 0 else "hold still: capturing…"
+
+
+__all__ = ["Session", "Result", "Enough", "enough", "reconnect_decision", "pose_key", "board_id_problem",
+           "reported_board_id", "new_board_id", "port_key", "id_from_file", "vectors_in_words", "refusal_text",
+           "pose_feedback", "angle_deg", "STEPS"]

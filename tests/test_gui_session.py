@@ -1,0 +1,371 @@
+"""The window shows one board's session: no result, file or number of another session stays on
+screen or gets exported; a result is current for exactly its rests; the flow ends in an export."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pytestqt")
+
+from PySide6 import QtCore, QtWidgets  # noqa: E402
+
+from app.gui.backend import Backend  # noqa: E402
+from app.gui.main_window import MIN_SIZE, default_window  # noqa: E402
+from app.gui.settings import Settings  # noqa: E402
+from calib_engine.pipeline import CalibrateOptions, detect  # noqa: E402
+from calib_engine.session_io import read_session, write_session  # noqa: E402
+from calib_engine.simulate import simulate_recording  # noqa: E402
+
+pytestmark = pytest.mark.gui
+
+FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
+
+
+@pytest.fixture
+def settings(tmp_path):
+    return Settings(QtCore.QSettings(str(tmp_path / "settings.ini"), QtCore.QSettings.IniFormat))
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, settings):
+    w = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
+    w.ask_on_close = False
+    qtbot.addWidget(w)
+    w.show()
+    yield w
+    w.controller.shutdown()
+
+
+@pytest.fixture(scope="module")
+def session_file(tmp_path_factory):
+    rec, _ = simulate_recording(rate_hz=100.0, rest_s=(2.0, 3.0), motion_s=(1.0, 1.5), seed=4, n_poses=20)
+    path = tmp_path_factory.mktemp("sessions") / "recorded.csv"
+    write_session(path, rec)
+    return path
+
+
+def load(window, path, n=None):
+    rec = read_session(path)
+    poses = detect(rec, CalibrateOptions()).poses
+    window.controller.load_poses(poses[:n] if n else poses, rec.units, rec.lsb_per_g, rec.gravity, board_id="B-7")
+
+
+def solve(qtbot, window, method="gnls"):
+    window.solve_panel.set_method(method)
+    window.solve()
+    qtbot.waitUntil(lambda: not window.controller.solving, timeout=15000)
+    return window.controller.outcomes
+
+
+def collect_and_solve(qtbot, window, n=14):
+    c = window.controller
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(c.poses) >= n, timeout=30000)
+    c.disconnect_device()
+    assert solve(qtbot, window)[0].calibration.passed
+
+
+def shows_no_result(window) -> bool:
+    w = window
+    return ("GATES PASSED" not in w.solve_panel.verdict.text() and w.solve_panel.gates.count() == 0
+            and not w.export_panel.export_button.isEnabled() and w.export_panel.calibration is None)
+
+
+def answer(monkeypatch, button):
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: button)
+
+
+def test_reconnecting_a_new_board_shows_and_exports_nothing_of_the_old_result(qtbot, window, monkeypatch, tmp_path):
+    collect_and_solve(qtbot, window)
+    answer(monkeypatch, QtWidgets.QMessageBox.No)  # "same board?" -> no
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert window.controller.poses == [] and shows_no_result(window)
+    window.export_panel.folder.setText(str(tmp_path / "out"))
+    assert window.export_panel.export_selected() == [] and not (tmp_path / "out").exists()
+    assert window.export_panel.export_selected(anyway=True) == []
+
+
+def test_a_board_that_is_not_the_same_gets_a_new_board_id(qtbot, window, monkeypatch, session_file):
+    load(window, session_file)
+    first = window.controller.session.board_id
+    answer(monkeypatch, QtWidgets.QMessageBox.No)
+    assert window.connect_device(FAST_SIM, {"units": "g"}, board_id=first)
+    assert window.controller.session.board_id != first
+    assert window.device_panel.board_id() == window.controller.session.board_id
+
+
+def test_the_same_board_continues_its_session_and_its_result_is_solved_again(qtbot, window, monkeypatch):
+    collect_and_solve(qtbot, window)
+    c = window.controller
+    n, board = len(c.poses), c.session.board_id
+    answer(monkeypatch, QtWidgets.QMessageBox.Yes)
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert c.session.board_id == board and len(c.poses) == n
+    qtbot.waitUntil(lambda: len(c.poses) > n + 2, timeout=20000)
+    c.disconnect_device()  # (a board sped up x10 brings rests faster than a loaded machine solves)
+    qtbot.waitUntil(lambda: not c.solving and c.best_calibration() is not None, timeout=15000)
+    assert c.outcomes[0].pose_index == list(range(len(c.poses)))  # solved again on every rest, new ones included
+
+
+def test_cancel_in_same_board_connects_nothing_and_keeps_the_session(qtbot, window, monkeypatch, session_file):
+    load(window, session_file)
+    session = window.controller.session
+    answer(monkeypatch, QtWidgets.QMessageBox.Cancel)
+    assert not window.connect_device(FAST_SIM, {"units": "g"}, board_id="B-7")
+    assert window.controller.session is session and not window.controller.connected
+
+
+def test_opening_a_replay_after_a_solve_clears_the_old_result_at_once(qtbot, window, session_file):
+    load(window, session_file)
+    assert solve(qtbot, window)[0].ok
+    assert window.replay_session(str(session_file), 0.0)
+    assert shows_no_result(window) and window.controller.outcomes == []
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    assert shows_no_result(window)  # the replay's rests are there, unsolved
+    assert window.controller.session.board_id == "recorded"  # the file's board, not the earlier one
+
+
+def _crashed(window, session_file, board="B-9"):
+    folder = window.controller.backend.sessions_dir
+    folder.mkdir(parents=True, exist_ok=True)
+    crashed = folder / "session-crashed.csv"
+    text = session_file.read_text()
+    crashed.write_text(f"# board: {board}\n# url: {FAST_SIM}\n" + text)
+    (folder / "session-crashed.csv.open").write_text('{"pid": 999999999, "session": "x"}\n')
+    return crashed
+
+
+def test_crash_recovery_after_a_solve_clears_the_old_result(qtbot, window, session_file, monkeypatch):
+    load(window, session_file)
+    assert solve(qtbot, window)[0].ok
+    _crashed(window, session_file)
+    answer(monkeypatch, QtWidgets.QMessageBox.Open)
+    assert window.offer_recovery()
+    assert shows_no_result(window)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    assert shows_no_result(window) and window.controller.session.board_id == "B-9"
+
+
+def test_crash_recovery_resumes_when_the_board_is_connected_again(qtbot, window, session_file, monkeypatch):
+    _crashed(window, session_file)
+    answer(monkeypatch, QtWidgets.QMessageBox.Open)
+    assert window.offer_recovery()
+    c = window.controller
+    qtbot.waitUntil(lambda: c.recording is not None, timeout=20000)
+    recovered = len(c.poses)
+    assert recovered >= 12 and window.device_panel.board_id() == "B-9" and window.device_panel.url() == FAST_SIM
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("a recovered session resumes"))
+    assert window.connect_device(window.device_panel.url(), {"units": "g"})
+    qtbot.waitUntil(lambda: len(c.poses) > recovered, timeout=20000)
+    assert c.session.board_id == "B-9" and c.session.origin == "live"
+    c.disconnect_device()
+
+
+def test_removing_a_rest_marks_the_result_out_of_date_at_once_then_solves_it_again(qtbot, window, session_file):
+    load(window, session_file)
+    assert solve(qtbot, window)[0].ok
+    c = window.controller
+    c.set_pose_enabled(0, False)
+    assert c.state == "out-of-date" and c.best_calibration() is None
+    assert not window.export_panel.export_button.isEnabled()
+    assert "OUT OF DATE" in window.solve_panel.verdict.text()
+    qtbot.waitUntil(lambda: c.best_calibration() is not None, timeout=15000)
+    assert 0 not in c.outcomes[0].pose_index and window.export_panel.export_button.isEnabled()
+
+
+def test_an_exported_calibration_never_holds_a_removed_rest(qtbot, window, session_file, tmp_path):
+    from calib_engine.calibration import Calibration
+
+    load(window, session_file)
+    solve(qtbot, window)
+    window.controller.auto_resolve = False
+    window.controller.set_pose_enabled(3, False)
+    window.export_panel.folder.setText(str(tmp_path))
+    assert window.export_panel.export_selected() == [] and window.export_panel.export_selected(anyway=True) == []
+    solve(qtbot, window)
+    window.export_panel.boxes["json"].setChecked(True)
+    (res,) = [r for r in window.export_panel.export_selected() if r.format == "json"]
+    removed = window.controller.poses[3]
+    kept = Calibration.load(res.path).poses
+    assert len(kept) == len(window.controller.poses) - 1
+    assert not any(np.allclose(p.mean, removed.mean) for p in kept)
+
+
+def test_a_failed_result_exports_only_anyway_named_and_marked_failed(qtbot, window, session_file, tmp_path):
+    from calib_engine.quality import Gates
+
+    window.controller.backend.gates = Gates(max_rms_residual_g=1e-9)  # nothing passes this
+    load(window, session_file)
+    assert not solve(qtbot, window)[0].calibration.passed
+    panel = window.export_panel
+    panel.folder.setText(str(tmp_path))
+    for name, box in panel.boxes.items():
+        box.setChecked(name in ("json", "header"))
+    assert not panel.export_button.isEnabled() and panel.anyway_button.isEnabled()
+    assert panel.export_selected() == []
+    done = panel.export_selected(anyway=True)
+    assert len(done) == 2 and all("FAILED" in r.path.name for r in done)
+    for r in done:
+        assert "FAILED" in r.path.read_text()
+
+
+def test_closing_with_unexported_work_asks_and_cancel_keeps_the_window(qtbot, window, session_file, monkeypatch):
+    load(window, session_file)
+    window.ask_on_close = True
+    answer(monkeypatch, QtWidgets.QMessageBox.Cancel)
+    assert not window.close() and window.isVisible()
+    answer(monkeypatch, QtWidgets.QMessageBox.Close)
+    assert window.close()
+
+
+def test_closing_after_the_current_result_was_exported_does_not_ask(qtbot, window, session_file, monkeypatch, tmp_path):
+    load(window, session_file)
+    solve(qtbot, window)
+    window.export_panel.folder.setText(str(tmp_path))
+    assert window.export_panel.export_selected()
+    window.ask_on_close = True
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("nothing to lose: no question"))
+    assert window.close()
+
+
+def test_the_board_id_names_the_files_the_c_symbols_and_the_device_id(qtbot, window, session_file, tmp_path):
+    load(window, session_file)
+    window.controller.session.board_id = "SN-0042"
+    solve(qtbot, window)
+    panel = window.export_panel
+    panel.folder.setText(str(tmp_path))
+    for name, box in panel.boxes.items():
+        box.setChecked(name in ("json", "header"))
+    done = panel.export_selected()
+    assert all(r.path.name.startswith("SN-0042-") for r in done)
+    header = next(r.path for r in done if r.format == "header").read_text()
+    assert "sn_0042_" in header and "SN_0042" in header
+    from calib_engine.calibration import Calibration
+
+    assert Calibration.load(next(r.path for r in done if r.format == "json")).device["id"] == "SN-0042"
+
+
+def test_a_serial_port_path_never_becomes_the_board_id(qtbot, window):
+    from devices.virtual_port import VirtualSerialPort
+
+    port = VirtualSerialPort(None).open()
+    try:
+        assert window.connect_device(port.path, {})
+        ident = window.controller.session.board_id
+        assert "/" not in ident and "pts" not in ident and "serial" not in ident
+        assert window.controller.device["id"] == ident and window.controller.device["port"].endswith(port.path)
+        window.controller.disconnect_device()
+    finally:
+        port.stop()
+
+
+def test_a_typed_board_id_that_cannot_name_files_is_refused_with_the_reason(qtbot, window):
+    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_board_id("serial:/dev/pts/0")
+    assert not window.connect_device(FAST_SIM, {"units": "g"})
+    assert "letters, digits" in window.messages.label.text()
+
+
+def test_the_board_id_is_remembered_per_port(qtbot, window, tmp_path, settings):
+    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_board_id("IMU-12")
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    window.controller.disconnect_device()
+    again = default_window(Backend(sessions_dir=tmp_path / "s2"), settings, allow_gl=False)
+    qtbot.addWidget(again)
+    assert again.device_panel.board_id() == "IMU-12"
+    again.ask_on_close = False
+    again.close()
+
+
+def test_cancel_in_the_replay_speed_prompt_replays_nothing(qtbot, window, session_file, monkeypatch):
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(session_file), ""))
+    monkeypatch.setattr(QtWidgets.QInputDialog, "getItem", lambda *a, **k: ("", False))
+    window.open_session_dialog()
+    assert not window.controller.connected and window.controller.session is None
+
+
+def test_enter_in_the_device_box_connects_and_a_typed_url_is_remembered(qtbot, window, tmp_path, settings):
+    typed = "sim://?seed=3&rate=200&speed=10&rest=1.2"
+    window.device_panel.device_box.setEditText(typed)
+    qtbot.keyClick(window.device_panel.device_box.lineEdit(), QtCore.Qt.Key_Return)
+    assert window.controller.connected and window.controller.connection.url == typed
+    window.controller.disconnect_device()
+    again = default_window(Backend(sessions_dir=tmp_path / "s2"), settings, allow_gl=False)
+    qtbot.addWidget(again)
+    assert again.device_panel.device_box.findData(typed) >= 0
+    again.ask_on_close = False
+    again.close()
+
+
+def test_a_solve_never_switches_the_tab(qtbot, window, session_file):
+    load(window, session_file)
+    window.tabs.setCurrentWidget(window.poses_table)
+    solve(qtbot, window)
+    assert window.tabs.currentWidget() is window.poses_table
+
+
+def test_a_message_never_moves_the_views(qtbot, window):
+    before = window.tabs.geometry()
+    window.messages.show_message("error", "a long message " * 30)
+    QtWidgets.QApplication.processEvents()
+    assert window.tabs.geometry() == before and window.messages.isVisible()
+    window.messages.hide()
+    QtWidgets.QApplication.processEvents()
+    assert window.tabs.geometry() == before
+    assert window.messages.history[-1][0] == "error" and "Messages (1)" in window.log_button.text()
+
+
+@pytest.mark.parametrize("size", [(1366, 768 - 30), (1280, 800 - 30), MIN_SIZE])
+def test_the_window_fits_small_screens_with_its_status_bar(qtbot, window, size):
+    window.resize(*size)
+    QtWidgets.QApplication.processEvents()
+    assert (window.width(), window.height()) == size  # no layout forces it larger
+    bar = window.statusBar()
+    assert bar.isVisible() and bar.geometry().bottom() <= window.height()
+    assert window.tabs.height() > 250 and window.plot.height() > 100
+
+
+def test_enough_is_said_when_the_predicted_accuracy_is_within_the_gates(qtbot, window, session_file):
+    load(window, session_file, n=6)
+    assert not window.controller.enough.reached and "Enough" not in window.coverage.guide.text()
+    load(window, session_file)
+    assert window.controller.enough.reached
+    assert "Enough, you can stop" in window.coverage.guide.text()
+    assert window.steps.current == 2 and "Enough" in window.steps.todo.text()
+
+
+def test_verify_checks_new_rests_against_the_result_without_adding_them(qtbot, window):
+    collect_and_solve(qtbot, window)
+    c = window.controller
+    n = len(c.poses)
+    window.controller.session.exported_key = None
+    answer_yes = QtWidgets.QMessageBox.Yes
+    QtWidgets.QMessageBox.exec = lambda self: answer_yes  # same board: continue to verify it
+    try:
+        assert window.connect_device(FAST_SIM, {"units": "g"})
+    finally:
+        del QtWidgets.QMessageBox.exec
+    qtbot.waitUntil(lambda: c.corrected_magnitude_mg() is not None, timeout=5000)
+    assert abs(c.corrected_magnitude_mg()) < 100
+    window.start_verification()
+    assert c.verifying
+    dirs = iter([(0.5, 0.5, 0.7), (-0.6, 0.3, -0.7), (0.3, -0.8, 0.5)])
+    timer = QtCore.QTimer()
+    timer.timeout.connect(lambda: c.point_board(np.array(next(dirs, (0.0, 0.0, 1.0)))))
+    c.set_tour(False)
+    c.point_board(np.array(next(dirs)))
+    timer.start(400)
+    qtbot.waitUntil(lambda: c.session.verification is not None and len(c.session.verification.checks) >= 2,
+                    timeout=20000)
+    timer.stop()
+    assert len(c.poses) <= n + 1  # the verification rests are not in the calibration
+    v = c.session.verification
+    assert v.passed, [ch.__dict__ for ch in v.checks]
+    assert window.verify_panel.table.rowCount() == len(v.checks)
+    assert "mg" in window.verify_panel.table.horizontalHeaderItem(1).text()
+    c.disconnect_device()
