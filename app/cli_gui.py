@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
     p.add_argument("--3d", dest="sphere_3d", action="store_true",
                    help="show the 3D sphere even where OpenGL is software-rendered (it is then slower)")
+    p.add_argument("--jig", nargs="+", metavar="URL",
+                   help="a station of several boards turned together on one fixture: their device URLs, or one "
+                        "number N for N simulated boards (turned by the window, --speed times faster)")
     p.add_argument("--self-check", action="store_true",
                    help="build the window offscreen, stream the simulated board for two seconds, print one line, exit")
     p.set_defaults(func=run)

@@ -105,7 +105,7 @@ def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Cal
                   progress: Callable[[str], None] | None = None) -> list[Pose]:
     """Rests (in g: ``to_g(batch)`` converts each batch) from a running stream until ``count``
     distinct ones or ``duration_s``."""
-    sub = stream.subscribe("verify")
+    sub = stream.subscribe("verify", from_now=True)  # only what the board sends from now: corrected
     online: OnlineDetector | None = None
     pending_t: list[np.ndarray] = []
     pending_a: list[np.ndarray] = []
@@ -131,7 +131,7 @@ def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Cal
         else:
             found = online.feed(batch.t, acc)
         for p in found:
-            if _distinct(rests, p):
+            if len(rests) < count and _distinct(rests, p):
                 rests.append(p)
                 if progress:
                     progress(f"rest {len(rests)}/{count} captured: |a| = {np.linalg.norm(p.mean):.5f} g")

@@ -137,6 +137,10 @@ def run_gui(args) -> int:
     if args.self_check:
         return self_check()
     app = application()
+    if getattr(args, "jig", None):
+        from .jig_window import run_jig
+
+        return run_jig(app, args)
     from .backend import Backend
     from .logfile import start_logging
 
