@@ -33,6 +33,7 @@ NOT_CALIBRATED = "refused"  # the last solve of these rests could not calibrate 
 OUT_OF_DATE = "out-of-date"  # rests were added or removed since the solve
 
 STEPS = ("Connect", "Collect", "Solve", "Verify", "Export")
+VERIFY_RESTS = 4  # new rests a verification checks before its verdict
 
 
 # -- board identity --------------------------------------------------------------------------------
@@ -230,14 +231,24 @@ class Session:
         return f"Board {self.board_id}: {n} rests and {what}, not exported."
 
     # -- the flow ------------------------------------------------------------------------------
-    def step(self, connected: bool, enough: bool) -> int:
+    @property
+    def verified(self) -> bool | None:
+        """True/False once a verification has its verdict (every rest checked, or one failed), else None."""
+        v = self.verification
+        if v is None or not v.checks:
+            return None
+        if not v.passed:
+            return False
+        return True if len(v.checks) >= VERIFY_RESTS else None
+
+    def step(self, connected: bool, enough: bool, verifying: bool = False) -> int:
         """Index in :data:`STEPS` of the step the technician is at now."""
         if not self.poses and not connected:
             return 0
         st = self.state
         if st not in (CURRENT_PASSED, CURRENT_FAILED):
             return 2 if enough or st == OUT_OF_DATE or self.result is not None else 1
-        if self.verification is None and st == CURRENT_PASSED:
+        if st == CURRENT_PASSED and (verifying or self.verified is None) and self.exported_key != self.key:
             return 3
         return 4
 

@@ -369,3 +369,62 @@ def test_verify_checks_new_rests_against_the_result_without_adding_them(qtbot, w
     assert window.verify_panel.table.rowCount() == len(v.checks)
     assert "mg" in window.verify_panel.table.horizontalHeaderItem(1).text()
     c.disconnect_device()
+
+
+def test_the_solver_comparison_draws_each_cost_relative_to_its_own_start(qtbot, window, session_file):
+    load(window, session_file)
+    window.compare()
+    qtbot.waitUntil(lambda: not window.controller.solving, timeout=15000)
+    curves = window.solve_panel.convergence_plot.getPlotItem().listDataItems()
+    assert len(curves) == 3 and all(c.yData[0] == pytest.approx(1.0) for c in curves)
+    assert "relative" in window.solve_panel.convergence_plot.getPlotItem().titleLabel.text
+
+
+def test_residuals_of_many_rests_are_points_not_hairline_bars(qtbot, window):
+    from calib_engine.poses import poses_from_means
+
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(120, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    poses = poses_from_means(d * 1.01 + 0.01 + rng.normal(scale=1e-4, size=d.shape))
+    window.controller.load_poses(poses, "g")
+    solve(qtbot, window)
+    rp = window.solve_panel.residual_plot.getPlotItem()
+    assert not [i for i in rp.items if type(i).__name__ == "BarGraphItem"]
+    assert len(rp.listDataItems()[0].xData) == 120
+
+
+def test_the_map_has_a_legend(window):
+    text = window.coverage.legend.text()
+    assert all(word in text for word in ("rest", "next pose", "board now", "covered"))
+
+
+def test_the_window_opens_at_the_screens_available_size(qtbot, window):
+    from app.gui.app import fit_to_screen
+
+    avail = window.screen().availableGeometry()
+    fit_to_screen(window)
+    frame = window.frameGeometry().size() - window.geometry().size()
+    for got, room, least in ((window.width(), avail.width() - frame.width(), MIN_SIZE[0]),
+                             (window.height(), avail.height() - frame.height(), MIN_SIZE[1])):
+        assert got == max(room, least)  # the whole available size, title bar included; never below the minimum
+    fit_to_screen(window, (1000, 650))
+    assert window.width() <= max(1000, MIN_SIZE[0])
+
+
+def test_the_demo_stops_collecting_when_enough_then_verifies_and_exports(qtbot, window, tmp_path):
+    from app.gui.app import DEMO_URL, DemoDriver
+
+    assert window.connect_device(DEMO_URL.format(speed=10), {"units": "g"}, board_id="sim-demo-1")
+    out = tmp_path / "exports"
+    driver = DemoDriver(window, 10.0, export_dir=str(out))
+    tab = window.tabs.currentWidget()
+    c = window.controller
+    qtbot.waitUntil(lambda: driver.stage != "collect", timeout=60000)
+    assert c.enough.reached and not c.sim_board().tour and len(c.poses) < 20
+    collected = len(c.poses)
+    qtbot.waitUntil(lambda: driver.stage == "done", timeout=60000)
+    assert c.session.verified and len(c.poses) <= collected + 1
+    assert sorted(p.suffix for p in out.iterdir()) == [".h", ".json"]
+    assert window.tabs.currentWidget() is tab  # the demo never switched a tab
+    c.disconnect_device()

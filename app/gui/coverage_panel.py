@@ -16,6 +16,19 @@ from .qt import opengl_problem, software_opengl
 from .sphere_map import SphereMap
 
 
+def map_legend() -> str:
+    """The sphere's and the map's markers in words, in the colours they are drawn with."""
+    from . import sphere_colours as sc
+
+    def hexa(rgba) -> str:
+        r, g, b, _a = sc.to_qcolor_tuple(rgba)
+        return f"#{r:02x}{g:02x}{b:02x}"
+
+    items = (("●", sc.REST_MARKER, "rest"), ("★", sc.GUIDE, "next pose"), ("○", sc.CURSOR, "board now"),
+             ("■", sc.ONE, "covered once"), ("■", sc.MANY, "covered twice"))
+    return " &nbsp; ".join(f"<span style='color:{hexa(c)}'>{m}</span> {t}" for m, c, t in items)
+
+
 class CoveragePanel(QtWidgets.QWidget):
     """Sphere / map views plus the coverage, guidance and predicted-accuracy text."""
 
@@ -80,6 +93,10 @@ class CoveragePanel(QtWidgets.QWidget):
         self.info.addWidget(self.coverage_bar)
         self.small_map_slot = QtWidgets.QVBoxLayout()
         self.info.addLayout(self.small_map_slot, 2)
+        self.legend = QtWidgets.QLabel(map_legend())
+        self.legend.setToolTip("The sphere and the map: each rest's gravity direction, the next pose to hold, "
+                               "where the board points now, and the area the rests cover")
+        self.info.addWidget(self.legend)
         self.info.addWidget(QtWidgets.QLabel("<b>Next pose</b>"))
         self.info.addWidget(self.guide)
         self.info.addWidget(self.still)

@@ -392,6 +392,9 @@ class MainWindow(QtWidgets.QMainWindow):
     def on_guidance(self) -> None:
         c = self.controller
         self.coverage.show_guidance(c.suggestion, c.predicted, c.enough)
+        if c.verifying:
+            self.coverage.guide.setText("Verifying: turn the board to a new orientation and hold it still; "
+                                        "each rest is checked against the calibration (Verify tab).")
         self._show_step()
 
     def _show_step(self) -> None:
@@ -401,7 +404,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if s is None:
             self.steps.set_step(0, "Connect a board (Ctrl+K), or pick the simulated board to try the whole flow.")
             return
-        step = s.step(c.connected, c.enough.reached)
+        step = s.step(c.connected, c.enough.reached, c.verifying)
         st = s.state
         if step <= 1:
             todo = c.enough.text if s.poses else "Hold the board still in one orientation after another."
@@ -411,15 +414,15 @@ class MainWindow(QtWidgets.QMainWindow):
                     NOT_CALIBRATED: "Not calibrated yet: " + c.enough.text}.get(
                         st, "Enough, you can stop: Solve (Ctrl+R)" if c.enough.reached else c.enough.text)
         elif step == 3:
-            todo = (f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), "
-                    "or Export.")
+            n = 0 if s.verification is None else len(s.verification.checks)
+            todo = (f"Verifying: {n} of {VERIFY_RESTS} new rests checked (Verify tab)." if c.verifying else
+                    f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), or Export.")
         elif st == CURRENT_FAILED:
             todo = "The calibration failed its gates: collect more rests, or Export anyway (marked FAILED)."
         elif s.exported_key == s.key:
             todo = f"Exported: board {s.board_id} is done. Connect the next board."
         else:
-            v = s.verification
-            verdict = "" if v is None else ("verified, " if v.passed else "verification FAILED, ")
+            verdict = {None: "", True: "verified, ", False: "verification FAILED, "}[s.verified]
             todo = f"Board {s.board_id}: {verdict}Export (Ctrl+E)."
         self.steps.set_step(step, todo, enough=c.enough.reached and step <= 2)
 

@@ -26,6 +26,7 @@ GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cro
 SOLVERS = (("gnls", "GNLS (weighted, default)"), ("lm", "Levenberg-Marquardt"), ("gn", "Gauss-Newton"))
 COMPARE = "compare"
 GAUGES = (("symmetric", "symmetric S"), ("upper-triangular", "upper-triangular T·K (imu_tk)"))
+BARS_UP_TO = 60  # residuals of more rests than this are drawn as points
 SOLVER_COLOURS = {"gnls": "#0072B2", "lm": "#D55E00", "gn": "#009E73"}
 
 
@@ -125,7 +126,9 @@ class SolvePanel(QtWidgets.QWidget):
         self.convergence_plot = pg.PlotWidget()
         self.convergence_plot.setBackground(None)
         cp = self.convergence_plot.getPlotItem()
-        cp.setTitle("cost per iteration", size="9pt")
+        # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the fraction
+        # of its own starting cost, so the curves show convergence, not incomparable magnitudes
+        cp.setTitle("cost per iteration, relative to its start", size="9pt")
         cp.setLogMode(y=True)
         cp.setLabel("bottom", "iteration")
         cp.showGrid(x=True, y=True, alpha=0.25)
@@ -271,9 +274,12 @@ class SolvePanel(QtWidgets.QWidget):
             # bar k belongs to pose pose_index[k] of the list (numbered from 1 as in the poses table)
             index = o.calibration.quality.get("pose_index") or o.pose_index or range(len(o.residuals))
             x = np.asarray(index, float)[: len(o.residuals)] + 1 + (j - (len(good) - 1) / 2) * width
-            bars = pg.BarGraphItem(x=x, height=np.asarray(o.residuals) * mg, width=width,
-                                   brush=SOLVER_COLOURS.get(o.method, "#777"), pen=pg.mkPen(None))
-            rp.addItem(bars)
+            y = np.asarray(o.residuals) * mg
+            colour = SOLVER_COLOURS.get(o.method, "#777")
+            if len(x) > BARS_UP_TO:  # bars a pixel wide say nothing: points stay readable at 100+ rests
+                rp.plot(x, y, pen=None, symbol="o", symbolSize=4, symbolBrush=colour, symbolPen=None, name=o.method)
+            else:
+                rp.addItem(pg.BarGraphItem(x=x, height=y, width=width, brush=colour, pen=pg.mkPen(None)))
         rp.setLabel("left", "|a| − g (mg)")
 
     def _draw_convergence(self, outcomes: list[SolveOutcome]) -> None:
@@ -282,6 +288,7 @@ class SolvePanel(QtWidgets.QWidget):
         for o in outcomes:
             h = np.asarray([v for v in o.history if v is not None and np.isfinite(v) and v > 0], float)
             if len(h):
+                h = h / h[0]
                 cp.plot(np.arange(len(h)), h, pen=pg.mkPen(SOLVER_COLOURS.get(o.method, "#777"), width=1.5),
                         symbol="o", symbolSize=5, symbolBrush=SOLVER_COLOURS.get(o.method, "#777"), name=o.method)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
-VERIFY_RESTS = 4  # rests a verification asks for before it gives its verdict
+from app.session_model import VERIFY_RESTS
 
 GOOD, BAD = "#1B7F3B", "#B00020"
 
