@@ -23,6 +23,8 @@ def register(subparsers) -> None:
     p.add_argument("--size", default=None, help="window size WxH (default: the screen's available size)")
     p.add_argument("--tab", choices=("calibration", "poses", "verify", "export"), default=None,
                    help="show this tab at start (for screenshots; the window never switches tabs by itself)")
+    p.add_argument("--palette", choices=("system", "light", "dark"), default=None,
+                   help="colours for this run (default: the View menu's choice, else the system's)")
     p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
     p.add_argument("--3d", dest="sphere_3d", action="store_true",
                    help="show the 3D sphere even where OpenGL is software-rendered (it is then slower)")

@@ -308,11 +308,15 @@ def enough(predicted: dict | None, distinct_directions: int, gates) -> Enough:
         missing.append(f"{distinct_directions} of {gates.min_poses} distinct orientations")
     limits = {"scale": (100 * gates.max_sigma_scale, "%"), "cross-axis": (100 * gates.max_sigma_scale, "%"),
               "bias": (1000 * gates.max_sigma_bias_g, "mg")}
+    unknown = [n for n in limits if (predicted or {}).get(n) is None or not predicted[n].identifiable]
+    if unknown:
+        missing.append("no parameter determined yet" if len(unknown) == len(limits) else
+                       " and ".join(unknown) + " not determined yet")
     for name, (limit, unit) in limits.items():
         g = (predicted or {}).get(name)
-        if g is None or not g.identifiable:
-            missing.append(f"{name} not determined yet")
-        elif not g.worst <= limit:
+        if name in unknown:
+            continue
+        if not g.worst <= limit:
             missing.append(f"{name} ±{g.worst:.2g} {unit} (needs ±{limit:.2g} {unit})")
     return Enough(not missing, missing)
 

@@ -428,3 +428,33 @@ def test_the_demo_stops_collecting_when_enough_then_verifies_and_exports(qtbot, 
     assert sorted(p.suffix for p in out.iterdir()) == [".h", ".json"]
     assert window.tabs.currentWidget() is tab  # the demo never switched a tab
     c.disconnect_device()
+
+
+def _contrast(a, b) -> float:
+    """WCAG contrast ratio of two QColors."""
+    def lum(c):
+        ch = [x / 255 for x in (c.red(), c.green(), c.blue())]
+        ch = [x / 12.92 if x <= 0.03928 else ((x + 0.055) / 1.055) ** 2.4 for x in ch]
+        return 0.2126 * ch[0] + 0.7152 * ch[1] + 0.0722 * ch[2]
+    hi, lo = sorted((lum(a), lum(b)), reverse=True)
+    return (hi + 0.05) / (lo + 0.05)
+
+
+@pytest.mark.parametrize("mode", ["light", "dark"])
+def test_verdicts_hints_and_plot_axes_stay_readable_in_either_palette(qtbot, window, settings, mode):
+    from PySide6 import QtGui
+
+    from app.gui import theme
+
+    try:
+        window.set_palette(mode)
+        pal = QtWidgets.QApplication.palette()
+        bg = pal.color(QtGui.QPalette.Window)
+        assert theme.is_dark() == (mode == "dark") and settings.dark() == mode
+        for name in ("good", "bad", "warn"):
+            assert _contrast(QtGui.QColor(theme.colour(name)), bg) >= 4.5, name
+        assert _contrast(pal.color(QtGui.QPalette.Mid), bg) >= 2.5  # hints are drawn in palette(mid)
+        axis = window.solve_panel.residual_plot.getPlotItem().getAxis("left")
+        assert _contrast(axis.textPen().color(), bg) >= 4.5
+    finally:
+        window.set_palette("light")

@@ -143,9 +143,16 @@ def run_gui(args) -> int:
     start_logging()
     from .main_window import default_window
 
+    from . import theme
+    from .settings import Settings
+
+    settings = Settings()
+    theme.apply(args.palette or settings.dark(), app)  # before the window: its colours follow the palette
     backend = Backend()
     gl_mode = "never" if args.no_gl else ("always" if args.screenshot or args.sphere_3d else "auto")
-    window = default_window(backend, allow_gl=not args.no_gl, gl_mode=gl_mode)
+    window = default_window(backend, settings, allow_gl=not args.no_gl, gl_mode=gl_mode)
+    if args.palette:
+        window.palette_actions[args.palette].setChecked(True)  # this run only: not remembered
     fit_to_screen(window, _size(args.size) if args.size else None)
     window.show()
     if getattr(args, "tab", None):

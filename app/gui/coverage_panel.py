@@ -7,11 +7,10 @@ driver or PyOpenGL never crashes the window; the 2D map then shows the same data
 
 from __future__ import annotations
 
-import html
-
 import numpy as np
 from PySide6 import QtCore, QtWidgets
 
+from . import theme
 from .qt import opengl_problem, software_opengl
 from .sphere_map import SphereMap
 
@@ -68,6 +67,7 @@ class CoveragePanel(QtWidgets.QWidget):
         self.coverage_bar.setMaximumHeight(16)
         self.guide = QtWidgets.QLabel("Connect a board to start.")
         self.guide.setWordWrap(True)
+        self.guide.setTextFormat(QtCore.Qt.PlainText)
         self.guide.setObjectName("guidance")
         self.guide.setStyleSheet("#guidance { background: rgba(230,159,0,0.16); border: 1px solid rgba(230,159,0,0.6);"
                                  " border-radius: 4px; padding: 6px; }")
@@ -93,11 +93,6 @@ class CoveragePanel(QtWidgets.QWidget):
         self.info.addWidget(self.coverage_bar)
         self.small_map_slot = QtWidgets.QVBoxLayout()
         self.info.addLayout(self.small_map_slot, 2)
-        self.legend = QtWidgets.QLabel(map_legend())
-        self.legend.setToolTip("The sphere and the map: each rest's gravity direction, the next pose to hold, "
-                               "where the board points now, and the area the rests cover")
-        self.info.addWidget(self.legend)
-        self.info.addWidget(QtWidgets.QLabel("<b>Next pose</b>"))
         self.info.addWidget(self.guide)
         self.info.addWidget(self.still)
         self.info.addWidget(QtWidgets.QLabel("<b>Accuracy if you stopped now</b> (1σ, Cramér-Rao)"))
@@ -106,9 +101,16 @@ class CoveragePanel(QtWidgets.QWidget):
         self.info.addWidget(self.tour_box)
         self.info.addWidget(self.hint)
         self.main_slot = QtWidgets.QVBoxLayout()
+        self.legend = QtWidgets.QLabel(map_legend())
+        self.legend.setWordWrap(True)
+        self.legend.setToolTip("The sphere and the map: each rest's gravity direction, the next pose to hold, "
+                               "where the board points now, and the area the rests cover")
+        left = QtWidgets.QVBoxLayout()
+        left.addLayout(self.main_slot, 1)
+        left.addWidget(self.legend)  # under the big view, where the column has room for it
         lay = QtWidgets.QHBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
-        lay.addLayout(self.main_slot, 3)
+        lay.addLayout(left, 3)
         lay.addLayout(self.info, 2)
         self.map.setMinimumSize(300, 200)
         self.main_slot.addWidget(self.map)
@@ -193,11 +195,12 @@ class CoveragePanel(QtWidgets.QWidget):
             more = "" if suggestion is None else f" More rests still help a little: ★ {suggestion.description}."
             self.guide.setText(f"✔ {enough.text}{more}")
         else:
-            self.guide.setText("—" if suggestion is None else f"★ {suggestion.text}")
+            self.guide.setText("Next pose: —" if suggestion is None else f"Next pose: ★ {suggestion.text}")
         if not predicted:
             self.predicted.setText("<i>no rests yet</i>")
             return
         rows, reasons = [], []
+        bad = theme.colour("bad")
         for name in ("scale", "cross-axis", "bias"):
             g = predicted.get(name)
             if g is None:
@@ -207,11 +210,13 @@ class CoveragePanel(QtWidgets.QWidget):
                 txt = f"±{val:.2g} {g.unit}" if val < 0.1 else f"±{val:.3g} {g.unit}"
                 rows.append(f"<tr><td>{name}</td><td align='right'><b>{txt}</b></td></tr>")
             else:
-                rows.append(f"<tr><td>{name}</td><td style='color:#B00020'><b>unknown</b></td></tr>")
+                rows.append(f"<tr><td>{name}</td><td style='color:{bad}'><b>unknown</b></td></tr>")
                 if g.reason and g.reason not in reasons:  # one reason often explains every group
                     reasons.append(g.reason)
-        why = "".join(f"<p style='color:#B00020'>{html.escape(r)}</p>" for r in reasons)
-        self.predicted.setText("<table cellspacing='2'>" + "".join(rows) + "</table>" + why)
+        # why a group is unknown is said once, in the steps line ("Keep going: ..."); here on hover,
+        # so a short screen never squeezes the next-pose advice out of sight
+        self.predicted.setToolTip("\n".join(reasons))
+        self.predicted.setText("<table cellspacing='2'>" + "".join(rows) + "</table>")
 
     def show_cursor(self, direction: np.ndarray | None) -> None:
         self._remember("set_cursor", direction)

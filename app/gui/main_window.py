@@ -119,8 +119,9 @@ class MainWindow(QtWidgets.QMainWindow):
         left = QtWidgets.QSplitter(QtCore.Qt.Vertical)
         left.addWidget(self.plot)
         left.addWidget(self.coverage)
-        left.setStretchFactor(0, 5)
-        left.setStretchFactor(1, 6)
+        left.setStretchFactor(0, 3)
+        left.setStretchFactor(1, 5)
+        self._left_split = left
         left.setChildrenCollapsible(False)
         split = QtWidgets.QSplitter(QtCore.Qt.Horizontal)
         split.addWidget(left)
@@ -155,6 +156,9 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self._build_actions()
         self._wire()
+        from . import theme
+
+        theme.restyle_plots(self)
         self._restore_device_settings(self.settings.last_url() or self.device_panel.url())
         self.coverage.show_coverage(controller.coverage, np.zeros((0, 3)))
         self.coverage.show_guidance(None, None)
@@ -162,6 +166,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._fps_t0 = time.monotonic()
         self._fps_frames = 0
         self.fps = 0.0
+
+    def showEvent(self, ev: QtGui.QShowEvent) -> None:  # noqa: N802 (Qt override)
+        super().showEvent(ev)
+        if not getattr(self, "_split_set", False):  # once, at the real height: coverage gets the larger share
+            self._split_set = True
+            h = max(self._left_split.height(), 400)
+            self._left_split.setSizes([int(0.38 * h), h - int(0.38 * h)])
 
     # -- actions, menus, shortcuts ---------------------------------------------------------------
     def _action(self, text: str, slot, shortcut=None, tip: str = "") -> QtGui.QAction:
@@ -210,6 +221,17 @@ class MainWindow(QtWidgets.QMainWindow):
             act.setEnabled(False)
             board_menu.addAction(act)
             self.turn_actions.append(act)
+        view_menu = mb.addMenu("&View")
+        group = QtGui.QActionGroup(self)
+        self.palette_actions = {}
+        for mode, text in (("system", "&System colours"), ("light", "&Light"), ("dark", "&Dark")):
+            act = self._action(text, lambda _=False, m=mode: self.set_palette(m), None,
+                               f"{text.replace('&', '')} palette")
+            act.setCheckable(True)
+            group.addAction(act)
+            view_menu.addAction(act)
+            self.palette_actions[mode] = act
+        self.palette_actions[self.settings.dark()].setChecked(True)
         help_menu = mb.addMenu("&Help")
         help_menu.addAction(self._action("&Keyboard shortcuts", self.show_shortcuts, "F1"))
 
@@ -631,6 +653,19 @@ class MainWindow(QtWidgets.QMainWindow):
     def point_board(self, direction) -> None:
         if self.controller.point_board(direction):
             self.coverage.set_sim(True, False)
+
+    # -- view ----------------------------------------------------------------------------------------
+    def set_palette(self, mode: str, remember: bool = True) -> None:
+        """Light, dark, or the system's colours; every label, hint and plot follows at once."""
+        from . import theme
+
+        if remember:
+            self.settings.set_dark(mode)
+        self.palette_actions[mode].setChecked(True)
+        theme.apply(mode)
+        theme.restyle_plots(self)
+        self.on_result()
+        self.on_guidance()
 
     # -- misc ----------------------------------------------------------------------------------------
     @QtCore.Slot()

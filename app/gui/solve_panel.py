@@ -17,6 +17,7 @@ from calib_engine.models import PARAM_NAMES, UPPER_PARAM_NAMES
 
 from app.session_model import refusal_text, vectors_in_words
 
+from . import theme
 from .solve_worker import SolveOutcome
 
 GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cross-axis", "bias": "bias",
@@ -222,7 +223,7 @@ class SolvePanel(QtWidgets.QWidget):
         """The rests changed since the solve: the old numbers are not this session's result."""
         self.clear()
         self.verdict.setText("OUT OF DATE — solving again…" if resolving else "OUT OF DATE: Solve (Ctrl+R)")
-        self.verdict.setStyleSheet("color: #8a5300;")
+        self.verdict.setStyleSheet(f"color: {theme.colour('warn')};")
         self.status.setText(f"the rests changed since the last solve ({n_poses} now)")
 
     def show_outcomes(self, outcomes: list[SolveOutcome]) -> None:
@@ -298,11 +299,11 @@ class SolvePanel(QtWidgets.QWidget):
         failed = [o for o in outcomes if not o.ok]
         for o in failed:
             item = QtWidgets.QListWidgetItem(f"✘ {o.method}: " + refusal_text(o.error, self.next_pose))
-            item.setForeground(QtGui.QColor("#B00020"))
+            item.setForeground(QtGui.QColor(theme.colour("bad")))
             self.gates.addItem(item)
         if first is None:
             self.verdict.setText("NO CALIBRATION")
-            self.verdict.setStyleSheet("color: #B00020;")
+            self.verdict.setStyleSheet(f"color: {theme.colour('bad')};")
             self.status.setText(failed[0].error if failed else "")
             return
         q = first.calibration.quality
@@ -320,11 +321,11 @@ class SolvePanel(QtWidgets.QWidget):
                 if advice:
                     text += f" — {advice}"
             item = QtWidgets.QListWidgetItem(text)
-            item.setForeground(QtGui.QColor("#1B7F3B" if ok else "#B00020"))
+            item.setForeground(QtGui.QColor(theme.colour("good" if ok else "bad")))
             self.gates.addItem(item)
         passed = bool(q.get("pass"))
         self.verdict.setText(f"{first.method.upper()}: GATES PASSED" if passed else f"{first.method.upper()}: GATES FAILED")
-        self.verdict.setStyleSheet("color: #1B7F3B;" if passed else "color: #B00020;")
+        self.verdict.setStyleSheet(f"color: {theme.colour('good' if passed else 'bad')};")
         times = ", ".join(f"{o.method} {1000 * o.seconds:.0f} ms" for o in outcomes)
         rms = q.get("rms_residual")
         rms_txt = "" if rms is None else f"RMS residual {1000 * rms / cal_one_g(first.calibration):.2f} mg; "

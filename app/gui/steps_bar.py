@@ -10,6 +10,8 @@ from PySide6 import QtCore, QtWidgets
 
 from app.session_model import STEPS
 
+from . import theme
+
 
 class StepsBar(QtWidgets.QWidget):
     """Five step labels and one fixed-height line of what to do now."""
@@ -44,7 +46,7 @@ class StepsBar(QtWidgets.QWidget):
         self.current = index
         for i, lab in enumerate(self.labels):
             if i < index:
-                style = "color: #1B7F3B;"  # done
+                style = f"color: {theme.colour('good')};"  # done
                 lab.setText(f"✔ {STEPS[i]}")
             elif i == index:
                 style = ("font-weight: bold; border: 1px solid palette(highlight); border-radius: 3px;"
@@ -56,7 +58,7 @@ class StepsBar(QtWidgets.QWidget):
             lab.setStyleSheet(style)
         self.todo.setText(todo)
         self.todo.setToolTip(todo)
-        self.todo.setStyleSheet("color: #1B7F3B; font-weight: bold;" if enough else "")
+        self.todo.setStyleSheet(f"color: {theme.colour('good')}; font-weight: bold;" if enough else "")
 
 
 __all__ = ["StepsBar"]

@@ -11,7 +11,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.session_model import VERIFY_RESTS
 
-GOOD, BAD = "#1B7F3B", "#B00020"
+from . import theme
+
 
 
 class VerifyPanel(QtWidgets.QWidget):
@@ -90,7 +91,7 @@ class VerifyPanel(QtWidgets.QWidget):
                 item = QtWidgets.QTableWidgetItem(text)
                 item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
                 if col == 3:
-                    item.setForeground(QtGui.QColor(GOOD if c.passed else BAD))
+                    item.setForeground(QtGui.QColor(theme.colour("good" if c.passed else "bad")))
                 self.table.setItem(r, col, item)
         if not checks:
             self.verdict.setText("")
@@ -98,11 +99,11 @@ class VerifyPanel(QtWidgets.QWidget):
         done = len(checks) >= n_wanted
         if not verification.passed:
             self.verdict.setText(f"VERIFICATION FAILED: worst residual {verification.max_abs_mg:.2f} mg")
-            self.verdict.setStyleSheet(f"color: {BAD};")
+            self.verdict.setStyleSheet(f"color: {theme.colour('bad')};")
         elif done:
             self.verdict.setText(f"VERIFIED: {len(checks)} new rests, RMS {verification.rms_mg:.2f} mg, "
                                  f"worst {verification.max_abs_mg:.2f} mg")
-            self.verdict.setStyleSheet(f"color: {GOOD};")
+            self.verdict.setStyleSheet(f"color: {theme.colour('good')};")
         else:
             self.verdict.setText(f"{len(checks)} of {n_wanted} rests checked, all within their limits so far")
             self.verdict.setStyleSheet("")
