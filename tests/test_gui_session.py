@@ -451,9 +451,10 @@ def test_verdicts_hints_and_plot_axes_stay_readable_in_either_palette(qtbot, win
         pal = QtWidgets.QApplication.palette()
         bg = pal.color(QtGui.QPalette.Window)
         assert theme.is_dark() == (mode == "dark") and settings.dark() == mode
-        for name in ("good", "bad", "warn"):
+        for name in ("good", "bad", "warn", "hint"):  # the hint colour reaches every marked hint label
             assert _contrast(QtGui.QColor(theme.colour(name)), bg) >= 4.5, name
-        assert _contrast(pal.color(QtGui.QPalette.Mid), bg) >= 2.5  # hints are drawn in palette(mid)
+        hint = window.coverage.hint
+        assert hint.property("hint") is True and theme.colour("hint") in QtWidgets.QApplication.instance().styleSheet()
         axis = window.solve_panel.residual_plot.getPlotItem().getAxis("left")
         assert _contrast(axis.textPen().color(), bg) >= 4.5
     finally:

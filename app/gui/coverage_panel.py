@@ -81,7 +81,7 @@ class CoveragePanel(QtWidgets.QWidget):
         self.tour_box.setEnabled(False)
         self.tour_box.toggled.connect(self.tourToggled)
         self.hint = QtWidgets.QLabel("")
-        self.hint.setStyleSheet("color: palette(mid);")
+        theme.mark_hint(self.hint)
         self.hint.setWordWrap(True)
 
         self.info = QtWidgets.QVBoxLayout()

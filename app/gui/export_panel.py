@@ -17,6 +17,8 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtWidgets
 
+from . import theme
+
 DEFAULT_CHECKED = ("json", "header")
 FAILED_NOTE = "FAILED: this calibration did not pass its quality gates and was exported anyway"
 # how each format carries a comment line (formats absent here cannot hold one: their name says it)
@@ -73,7 +75,7 @@ class ExportPanel(QtWidgets.QWidget):
             box.setToolTip(fmt.description)
             desc = QtWidgets.QLabel(fmt.description)
             desc.setWordWrap(True)
-            desc.setStyleSheet("color: palette(mid);")
+            theme.mark_hint(desc)
             grid.addWidget(box, r, 0)
             grid.addWidget(desc, r, 1)
             self.boxes[name] = box

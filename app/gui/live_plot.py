@@ -13,6 +13,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from . import theme
 from .ring import SampleRing
 
 # Colour-blind-safe (Okabe-Ito) curve colours: ax, ay, az, |a|.
@@ -74,7 +75,7 @@ class LivePlot(QtWidgets.QWidget):
         self.window_box.setToolTip("Length of the time window shown")
         self.window_box.currentIndexChanged.connect(lambda _i: self.set_window(self.window_box.currentData()))
         self.info = QtWidgets.QLabel("")
-        self.info.setStyleSheet("color: palette(mid);")
+        theme.mark_hint(self.info)
 
         bar = QtWidgets.QHBoxLayout()
         bar.setContentsMargins(0, 0, 0, 0)

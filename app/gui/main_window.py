@@ -19,6 +19,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from app.session_model import (CURRENT_FAILED, CURRENT_PASSED, NOT_CALIBRATED, OUT_OF_DATE, board_id_problem,
                                new_board_id, pose_feedback, reconnect_decision, refusal_text)
 
+from . import theme
 from .controller import SessionController
 from .coverage_model import CoverageGeometry
 from .coverage_panel import CoveragePanel
@@ -142,7 +143,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.status_label = self.device_panel.status
         self.statusBar().addWidget(self.status_label, 1)
         self.frame_label = QtWidgets.QLabel("")
-        self.frame_label.setStyleSheet("color: palette(mid);")
+        theme.mark_hint(self.frame_label)
         self.statusBar().addPermanentWidget(self.frame_label)
         self.log_button = QtWidgets.QToolButton(text="Messages (0)")
         self.log_button.setAutoRaise(True)
@@ -156,8 +157,6 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self._build_actions()
         self._wire()
-        from . import theme
-
         theme.restyle_plots(self)
         self._restore_device_settings(self.settings.last_url() or self.device_panel.url())
         self.coverage.show_coverage(controller.coverage, np.zeros((0, 3)))
@@ -657,8 +656,6 @@ class MainWindow(QtWidgets.QMainWindow):
     # -- view ----------------------------------------------------------------------------------------
     def set_palette(self, mode: str, remember: bool = True) -> None:
         """Light, dark, or the system's colours; every label, hint and plot follows at once."""
-        from . import theme
-
         if remember:
             self.settings.set_dark(mode)
         self.palette_actions[mode].setChecked(True)

@@ -25,7 +25,7 @@ class StepsBar(QtWidgets.QWidget):
         for i, name in enumerate(STEPS):
             if i:
                 arrow = QtWidgets.QLabel("→")
-                arrow.setStyleSheet("color: palette(mid);")
+                theme.mark_hint(arrow)
                 row.addWidget(arrow)
             lab = QtWidgets.QLabel(f"{i + 1} {name}")
             lab.setAlignment(QtCore.Qt.AlignCenter)
@@ -53,7 +53,7 @@ class StepsBar(QtWidgets.QWidget):
                          " background: palette(alternate-base);")
                 lab.setText(f"{i + 1} {STEPS[i]}")
             else:
-                style = "color: palette(mid);"
+                style = f"color: {theme.colour('hint')};"
                 lab.setText(f"{i + 1} {STEPS[i]}")
             lab.setStyleSheet(style)
         self.todo.setText(todo)

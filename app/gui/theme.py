@@ -15,7 +15,9 @@ _COLOURS = {
     "good": ("#156B30", "#7BD88F"),
     "bad": ("#B00020", "#FF7A85"),
     "warn": ("#8a5300", "#F2B84B"),
+    "hint": ("#5c5f66", "#b4b4b8"),  # secondary text: hints, descriptions, the frame rate
 }
+HINT_PROPERTY = "hint"
 
 
 def dark_palette() -> QtGui.QPalette:
@@ -61,9 +63,18 @@ def apply(mode: str, app: QtWidgets.QApplication | None = None) -> None:
     app = app or QtWidgets.QApplication.instance()
     dark = mode == "dark" or (mode == "system" and system_is_dark())
     app.setPalette(dark_palette() if dark else app.style().standardPalette())
+    # hints are marked (mark_hint) rather than styled one by one, so a palette switch reaches them all
+    light, dark_hint = _COLOURS["hint"]
+    app.setStyleSheet(f'QLabel[{HINT_PROPERTY}="true"] {{ color: {dark_hint if dark else light}; }}')
     import pyqtgraph as pg
 
     pg.setConfigOptions(foreground=app.palette().color(QtGui.QPalette.WindowText))
+
+
+def mark_hint(label: QtWidgets.QWidget) -> QtWidgets.QWidget:
+    """Draw ``label`` as secondary text, readable on the palette in use (palette(mid) is not)."""
+    label.setProperty(HINT_PROPERTY, True)
+    return label
 
 
 def restyle_plots(root: QtWidgets.QWidget) -> None:
@@ -87,4 +98,4 @@ def restyle_plots(root: QtWidgets.QWidget) -> None:
             legend.setLabelTextColor(fg)
 
 
-__all__ = ["MODES", "apply", "colour", "dark_palette", "is_dark", "restyle_plots", "system_is_dark"]
+__all__ = ["MODES", "apply", "mark_hint", "colour", "dark_palette", "is_dark", "restyle_plots", "system_is_dark"]
