@@ -369,3 +369,93 @@ def test_verify_checks_new_rests_against_the_result_without_adding_them(qtbot, w
     assert window.verify_panel.table.rowCount() == len(v.checks)
     assert "mg" in window.verify_panel.table.horizontalHeaderItem(1).text()
     c.disconnect_device()
+
+
+def test_the_solver_comparison_draws_each_cost_relative_to_its_own_start(qtbot, window, session_file):
+    load(window, session_file)
+    window.compare()
+    qtbot.waitUntil(lambda: not window.controller.solving, timeout=15000)
+    curves = window.solve_panel.convergence_plot.getPlotItem().listDataItems()
+    assert len(curves) == 3 and all(c.yData[0] == pytest.approx(1.0) for c in curves)
+    assert "relative" in window.solve_panel.convergence_plot.getPlotItem().titleLabel.text
+
+
+def test_residuals_of_many_rests_are_points_not_hairline_bars(qtbot, window):
+    from calib_engine.poses import poses_from_means
+
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(120, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    poses = poses_from_means(d * 1.01 + 0.01 + rng.normal(scale=1e-4, size=d.shape))
+    window.controller.load_poses(poses, "g")
+    solve(qtbot, window)
+    rp = window.solve_panel.residual_plot.getPlotItem()
+    assert not [i for i in rp.items if type(i).__name__ == "BarGraphItem"]
+    assert len(rp.listDataItems()[0].xData) == 120
+
+
+def test_the_map_has_a_legend(window):
+    text = window.coverage.legend.text()
+    assert all(word in text for word in ("rest", "next pose", "board now", "covered"))
+
+
+def test_the_window_opens_at_the_screens_available_size(qtbot, window):
+    from app.gui.app import fit_to_screen
+
+    avail = window.screen().availableGeometry()
+    fit_to_screen(window)
+    frame = window.frameGeometry().size() - window.geometry().size()
+    for got, room, least in ((window.width(), avail.width() - frame.width(), MIN_SIZE[0]),
+                             (window.height(), avail.height() - frame.height(), MIN_SIZE[1])):
+        assert got == max(room, least)  # the whole available size, title bar included; never below the minimum
+    fit_to_screen(window, (1000, 650))
+    assert window.width() <= max(1000, MIN_SIZE[0])
+
+
+def test_the_demo_stops_collecting_when_enough_then_verifies_and_exports(qtbot, window, tmp_path):
+    from app.gui.app import DEMO_URL, DemoDriver
+
+    assert window.connect_device(DEMO_URL.format(speed=10), {"units": "g"}, board_id="sim-demo-1")
+    out = tmp_path / "exports"
+    driver = DemoDriver(window, 10.0, export_dir=str(out))
+    tab = window.tabs.currentWidget()
+    c = window.controller
+    qtbot.waitUntil(lambda: driver.stage != "collect", timeout=60000)
+    assert c.enough.reached and not c.sim_board().tour and len(c.poses) < 20
+    collected = len(c.poses)
+    qtbot.waitUntil(lambda: driver.stage == "done", timeout=60000)
+    assert c.session.verified and len(c.poses) <= collected + 1
+    assert sorted(p.suffix for p in out.iterdir()) == [".h", ".json"]
+    assert window.tabs.currentWidget() is tab  # the demo never switched a tab
+    c.disconnect_device()
+
+
+def _contrast(a, b) -> float:
+    """WCAG contrast ratio of two QColors."""
+    def lum(c):
+        ch = [x / 255 for x in (c.red(), c.green(), c.blue())]
+        ch = [x / 12.92 if x <= 0.03928 else ((x + 0.055) / 1.055) ** 2.4 for x in ch]
+        return 0.2126 * ch[0] + 0.7152 * ch[1] + 0.0722 * ch[2]
+    hi, lo = sorted((lum(a), lum(b)), reverse=True)
+    return (hi + 0.05) / (lo + 0.05)
+
+
+@pytest.mark.parametrize("mode", ["light", "dark"])
+def test_verdicts_hints_and_plot_axes_stay_readable_in_either_palette(qtbot, window, settings, mode):
+    from PySide6 import QtGui
+
+    from app.gui import theme
+
+    try:
+        window.set_palette(mode)
+        pal = QtWidgets.QApplication.palette()
+        bg = pal.color(QtGui.QPalette.Window)
+        assert theme.is_dark() == (mode == "dark") and settings.dark() == mode
+        for name in ("good", "bad", "warn", "hint"):  # the hint colour reaches every marked hint label
+            assert _contrast(QtGui.QColor(theme.colour(name)), bg) >= 4.5, name
+        hint = window.coverage.hint
+        assert hint.property("hint") is True and theme.colour("hint") in QtWidgets.QApplication.instance().styleSheet()
+        axis = window.solve_panel.residual_plot.getPlotItem().getAxis("left")
+        assert _contrast(axis.textPen().color(), bg) >= 4.5
+    finally:
+        window.set_palette("light")

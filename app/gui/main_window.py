@@ -19,6 +19,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from app.session_model import (CURRENT_FAILED, CURRENT_PASSED, NOT_CALIBRATED, OUT_OF_DATE, board_id_problem,
                                new_board_id, pose_feedback, reconnect_decision, refusal_text)
 
+from . import theme
 from .controller import SessionController
 from .coverage_model import CoverageGeometry
 from .coverage_panel import CoveragePanel
@@ -119,8 +120,9 @@ class MainWindow(QtWidgets.QMainWindow):
         left = QtWidgets.QSplitter(QtCore.Qt.Vertical)
         left.addWidget(self.plot)
         left.addWidget(self.coverage)
-        left.setStretchFactor(0, 5)
-        left.setStretchFactor(1, 6)
+        left.setStretchFactor(0, 3)
+        left.setStretchFactor(1, 5)
+        self._left_split = left
         left.setChildrenCollapsible(False)
         split = QtWidgets.QSplitter(QtCore.Qt.Horizontal)
         split.addWidget(left)
@@ -141,7 +143,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.status_label = self.device_panel.status
         self.statusBar().addWidget(self.status_label, 1)
         self.frame_label = QtWidgets.QLabel("")
-        self.frame_label.setStyleSheet("color: palette(mid);")
+        theme.mark_hint(self.frame_label)
         self.statusBar().addPermanentWidget(self.frame_label)
         self.log_button = QtWidgets.QToolButton(text="Messages (0)")
         self.log_button.setAutoRaise(True)
@@ -155,6 +157,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self._build_actions()
         self._wire()
+        theme.restyle_plots(self)
         self._restore_device_settings(self.settings.last_url() or self.device_panel.url())
         self.coverage.show_coverage(controller.coverage, np.zeros((0, 3)))
         self.coverage.show_guidance(None, None)
@@ -162,6 +165,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._fps_t0 = time.monotonic()
         self._fps_frames = 0
         self.fps = 0.0
+
+    def showEvent(self, ev: QtGui.QShowEvent) -> None:  # noqa: N802 (Qt override)
+        super().showEvent(ev)
+        if not getattr(self, "_split_set", False):  # once, at the real height: coverage gets the larger share
+            self._split_set = True
+            h = max(self._left_split.height(), 400)
+            self._left_split.setSizes([int(0.38 * h), h - int(0.38 * h)])
 
     # -- actions, menus, shortcuts ---------------------------------------------------------------
     def _action(self, text: str, slot, shortcut=None, tip: str = "") -> QtGui.QAction:
@@ -210,6 +220,17 @@ class MainWindow(QtWidgets.QMainWindow):
             act.setEnabled(False)
             board_menu.addAction(act)
             self.turn_actions.append(act)
+        view_menu = mb.addMenu("&View")
+        group = QtGui.QActionGroup(self)
+        self.palette_actions = {}
+        for mode, text in (("system", "&System colours"), ("light", "&Light"), ("dark", "&Dark")):
+            act = self._action(text, lambda _=False, m=mode: self.set_palette(m), None,
+                               f"{text.replace('&', '')} palette")
+            act.setCheckable(True)
+            group.addAction(act)
+            view_menu.addAction(act)
+            self.palette_actions[mode] = act
+        self.palette_actions[self.settings.dark()].setChecked(True)
         help_menu = mb.addMenu("&Help")
         help_menu.addAction(self._action("&Keyboard shortcuts", self.show_shortcuts, "F1"))
 
@@ -392,6 +413,9 @@ class MainWindow(QtWidgets.QMainWindow):
     def on_guidance(self) -> None:
         c = self.controller
         self.coverage.show_guidance(c.suggestion, c.predicted, c.enough)
+        if c.verifying:
+            self.coverage.guide.setText("Verifying: turn the board to a new orientation and hold it still; "
+                                        "each rest is checked against the calibration (Verify tab).")
         self._show_step()
 
     def _show_step(self) -> None:
@@ -401,7 +425,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if s is None:
             self.steps.set_step(0, "Connect a board (Ctrl+K), or pick the simulated board to try the whole flow.")
             return
-        step = s.step(c.connected, c.enough.reached)
+        step = s.step(c.connected, c.enough.reached, c.verifying)
         st = s.state
         if step <= 1:
             todo = c.enough.text if s.poses else "Hold the board still in one orientation after another."
@@ -411,15 +435,15 @@ class MainWindow(QtWidgets.QMainWindow):
                     NOT_CALIBRATED: "Not calibrated yet: " + c.enough.text}.get(
                         st, "Enough, you can stop: Solve (Ctrl+R)" if c.enough.reached else c.enough.text)
         elif step == 3:
-            todo = (f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), "
-                    "or Export.")
+            n = 0 if s.verification is None else len(s.verification.checks)
+            todo = (f"Verifying: {n} of {VERIFY_RESTS} new rests checked (Verify tab)." if c.verifying else
+                    f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), or Export.")
         elif st == CURRENT_FAILED:
             todo = "The calibration failed its gates: collect more rests, or Export anyway (marked FAILED)."
         elif s.exported_key == s.key:
             todo = f"Exported: board {s.board_id} is done. Connect the next board."
         else:
-            v = s.verification
-            verdict = "" if v is None else ("verified, " if v.passed else "verification FAILED, ")
+            verdict = {None: "", True: "verified, ", False: "verification FAILED, "}[s.verified]
             todo = f"Board {s.board_id}: {verdict}Export (Ctrl+E)."
         self.steps.set_step(step, todo, enough=c.enough.reached and step <= 2)
 
@@ -628,6 +652,17 @@ class MainWindow(QtWidgets.QMainWindow):
     def point_board(self, direction) -> None:
         if self.controller.point_board(direction):
             self.coverage.set_sim(True, False)
+
+    # -- view ----------------------------------------------------------------------------------------
+    def set_palette(self, mode: str, remember: bool = True) -> None:
+        """Light, dark, or the system's colours; every label, hint and plot follows at once."""
+        if remember:
+            self.settings.set_dark(mode)
+        self.palette_actions[mode].setChecked(True)
+        theme.apply(mode)
+        theme.restyle_plots(self)
+        self.on_result()
+        self.on_guidance()
 
     # -- misc ----------------------------------------------------------------------------------------
     @QtCore.Slot()

@@ -17,6 +17,7 @@ from calib_engine.models import PARAM_NAMES, UPPER_PARAM_NAMES
 
 from app.session_model import refusal_text, vectors_in_words
 
+from . import theme
 from .solve_worker import SolveOutcome
 
 GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cross-axis", "bias": "bias",
@@ -26,6 +27,7 @@ GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cro
 SOLVERS = (("gnls", "GNLS (weighted, default)"), ("lm", "Levenberg-Marquardt"), ("gn", "Gauss-Newton"))
 COMPARE = "compare"
 GAUGES = (("symmetric", "symmetric S"), ("upper-triangular", "upper-triangular T·K (imu_tk)"))
+BARS_UP_TO = 60  # residuals of more rests than this are drawn as points
 SOLVER_COLOURS = {"gnls": "#0072B2", "lm": "#D55E00", "gn": "#009E73"}
 
 
@@ -125,7 +127,9 @@ class SolvePanel(QtWidgets.QWidget):
         self.convergence_plot = pg.PlotWidget()
         self.convergence_plot.setBackground(None)
         cp = self.convergence_plot.getPlotItem()
-        cp.setTitle("cost per iteration", size="9pt")
+        # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the fraction
+        # of its own starting cost, so the curves show convergence, not incomparable magnitudes
+        cp.setTitle("cost per iteration, relative to its start", size="9pt")
         cp.setLogMode(y=True)
         cp.setLabel("bottom", "iteration")
         cp.showGrid(x=True, y=True, alpha=0.25)
@@ -219,7 +223,7 @@ class SolvePanel(QtWidgets.QWidget):
         """The rests changed since the solve: the old numbers are not this session's result."""
         self.clear()
         self.verdict.setText("OUT OF DATE — solving again…" if resolving else "OUT OF DATE: Solve (Ctrl+R)")
-        self.verdict.setStyleSheet("color: #8a5300;")
+        self.verdict.setStyleSheet(f"color: {theme.colour('warn')};")
         self.status.setText(f"the rests changed since the last solve ({n_poses} now)")
 
     def show_outcomes(self, outcomes: list[SolveOutcome]) -> None:
@@ -271,9 +275,12 @@ class SolvePanel(QtWidgets.QWidget):
             # bar k belongs to pose pose_index[k] of the list (numbered from 1 as in the poses table)
             index = o.calibration.quality.get("pose_index") or o.pose_index or range(len(o.residuals))
             x = np.asarray(index, float)[: len(o.residuals)] + 1 + (j - (len(good) - 1) / 2) * width
-            bars = pg.BarGraphItem(x=x, height=np.asarray(o.residuals) * mg, width=width,
-                                   brush=SOLVER_COLOURS.get(o.method, "#777"), pen=pg.mkPen(None))
-            rp.addItem(bars)
+            y = np.asarray(o.residuals) * mg
+            colour = SOLVER_COLOURS.get(o.method, "#777")
+            if len(x) > BARS_UP_TO:  # bars a pixel wide say nothing: points stay readable at 100+ rests
+                rp.plot(x, y, pen=None, symbol="o", symbolSize=4, symbolBrush=colour, symbolPen=None, name=o.method)
+            else:
+                rp.addItem(pg.BarGraphItem(x=x, height=y, width=width, brush=colour, pen=pg.mkPen(None)))
         rp.setLabel("left", "|a| − g (mg)")
 
     def _draw_convergence(self, outcomes: list[SolveOutcome]) -> None:
@@ -282,6 +289,7 @@ class SolvePanel(QtWidgets.QWidget):
         for o in outcomes:
             h = np.asarray([v for v in o.history if v is not None and np.isfinite(v) and v > 0], float)
             if len(h):
+                h = h / h[0]
                 cp.plot(np.arange(len(h)), h, pen=pg.mkPen(SOLVER_COLOURS.get(o.method, "#777"), width=1.5),
                         symbol="o", symbolSize=5, symbolBrush=SOLVER_COLOURS.get(o.method, "#777"), name=o.method)
 
@@ -291,11 +299,11 @@ class SolvePanel(QtWidgets.QWidget):
         failed = [o for o in outcomes if not o.ok]
         for o in failed:
             item = QtWidgets.QListWidgetItem(f"✘ {o.method}: " + refusal_text(o.error, self.next_pose))
-            item.setForeground(QtGui.QColor("#B00020"))
+            item.setForeground(QtGui.QColor(theme.colour("bad")))
             self.gates.addItem(item)
         if first is None:
             self.verdict.setText("NO CALIBRATION")
-            self.verdict.setStyleSheet("color: #B00020;")
+            self.verdict.setStyleSheet(f"color: {theme.colour('bad')};")
             self.status.setText(failed[0].error if failed else "")
             return
         q = first.calibration.quality
@@ -313,11 +321,11 @@ class SolvePanel(QtWidgets.QWidget):
                 if advice:
                     text += f" — {advice}"
             item = QtWidgets.QListWidgetItem(text)
-            item.setForeground(QtGui.QColor("#1B7F3B" if ok else "#B00020"))
+            item.setForeground(QtGui.QColor(theme.colour("good" if ok else "bad")))
             self.gates.addItem(item)
         passed = bool(q.get("pass"))
         self.verdict.setText(f"{first.method.upper()}: GATES PASSED" if passed else f"{first.method.upper()}: GATES FAILED")
-        self.verdict.setStyleSheet("color: #1B7F3B;" if passed else "color: #B00020;")
+        self.verdict.setStyleSheet(f"color: {theme.colour('good' if passed else 'bad')};")
         times = ", ".join(f"{o.method} {1000 * o.seconds:.0f} ms" for o in outcomes)
         rms = q.get("rms_residual")
         rms_txt = "" if rms is None else f"RMS residual {1000 * rms / cal_one_g(first.calibration):.2f} mg; "

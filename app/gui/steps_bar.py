@@ -10,6 +10,8 @@ from PySide6 import QtCore, QtWidgets
 
 from app.session_model import STEPS
 
+from . import theme
+
 
 class StepsBar(QtWidgets.QWidget):
     """Five step labels and one fixed-height line of what to do now."""
@@ -23,7 +25,7 @@ class StepsBar(QtWidgets.QWidget):
         for i, name in enumerate(STEPS):
             if i:
                 arrow = QtWidgets.QLabel("→")
-                arrow.setStyleSheet("color: palette(mid);")
+                theme.mark_hint(arrow)
                 row.addWidget(arrow)
             lab = QtWidgets.QLabel(f"{i + 1} {name}")
             lab.setAlignment(QtCore.Qt.AlignCenter)
@@ -44,19 +46,19 @@ class StepsBar(QtWidgets.QWidget):
         self.current = index
         for i, lab in enumerate(self.labels):
             if i < index:
-                style = "color: #1B7F3B;"  # done
+                style = f"color: {theme.colour('good')};"  # done
                 lab.setText(f"✔ {STEPS[i]}")
             elif i == index:
                 style = ("font-weight: bold; border: 1px solid palette(highlight); border-radius: 3px;"
                          " background: palette(alternate-base);")
                 lab.setText(f"{i + 1} {STEPS[i]}")
             else:
-                style = "color: palette(mid);"
+                style = f"color: {theme.colour('hint')};"
                 lab.setText(f"{i + 1} {STEPS[i]}")
             lab.setStyleSheet(style)
         self.todo.setText(todo)
         self.todo.setToolTip(todo)
-        self.todo.setStyleSheet("color: #1B7F3B; font-weight: bold;" if enough else "")
+        self.todo.setStyleSheet(f"color: {theme.colour('good')}; font-weight: bold;" if enough else "")
 
 
 __all__ = ["StepsBar"]
