@@ -5,7 +5,9 @@
 check MotionCal does, made exact), and stores it only then: exit 0 only when the board holds
 exactly what was sent. ``verify`` collects new rests of the board's corrected output (or applies
 the calibration on the host for a board without the protocol) and checks |a| - g at each
-against the calibration's predicted uncertainty: exit 0 pass, 3 fail.
+against the calibration's predicted uncertainty: exit 0 pass, 3 fail; with a record store the
+calibration can come from it (the one in force for the board's id) and the verification is kept
+with that record, for the certificate.
 """
 
 from __future__ import annotations
@@ -66,8 +68,21 @@ def run_write(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _record_for(store, device: str, cal):
+    """The newest record of ``device`` whose calibration is exactly ``cal`` (None: not stored)."""
+    import numpy as np
+
+    for rec in reversed(store.entries(device)):
+        c = rec.calibration
+        if np.array_equal(c.matrix, cal.matrix) and np.array_equal(c.offset, cal.offset):
+            return rec
+    return None
+
+
 def run_verify(args: argparse.Namespace) -> int:
-    from devices.board_verify import verify_board
+    from app.cli_history import store_from_args
+    from devices.board_link import BoardLink
+    from devices.board_verify import open_board_stream, verify_on_stream
     from devices.calproto import ProtocolError
     from devices.errors import DeviceURLError
 
@@ -80,7 +95,8 @@ def run_verify(args: argparse.Namespace) -> int:
     if not args.k > 0:
         print("accelcal verify: --k must be positive", file=sys.stderr)
         return EXIT_USAGE
-    cal = _load_cal(args.cal)
+    cal = _load_cal(args.cal) if args.cal else None
+    store = store_from_args(args, always=cal is None)  # no --cal: the calibration in force, from the store
 
     def progress(text: str) -> None:
         if not args.quiet:
@@ -88,32 +104,68 @@ def run_verify(args: argparse.Namespace) -> int:
 
     protocol = {"auto": None, "board": True, "host": False}[args.apply_on]
     try:
-        result = verify_board(args.url, cal, rests=args.rests, duration_s=args.duration, k=args.k,
-                              protocol=protocol, progress=progress, **_url_overrides(args))
+        stream, tap = open_board_stream(args.url, **_url_overrides(args))
     except DeviceURLError as e:
         print(f"accelcal verify: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except (ProtocolError, ValueError) as e:
-        print(f"accelcal verify: {e}", file=sys.stderr)
-        return EXIT_FAILED
+    record = None
+    try:
+        device = args.device
+        if device is None and protocol is not False:
+            try:
+                device = BoardLink(tap, pump=False).hello().board_id
+            except ProtocolError:
+                device = None
+        if cal is None:
+            if device is None:
+                print("accelcal verify: the board does not say who it is: give --cal CAL.json or --device ID",
+                      file=sys.stderr)
+                return EXIT_USAGE
+            with store:
+                record = store.in_force(device)
+            if record is None:
+                print(f"accelcal verify: no passed calibration of {device!r} in {store.where}: give --cal CAL.json",
+                      file=sys.stderr)
+                return EXIT_FAILED
+            cal = record.load()
+            print(f"verifying record {record.id} of {device!r} from {store.where}")
+        try:
+            result = verify_on_stream(stream, tap, cal, rests=args.rests, duration_s=args.duration, k=args.k,
+                                      protocol=protocol, progress=progress)
+        except (ProtocolError, ValueError) as e:
+            print(f"accelcal verify: {e}", file=sys.stderr)
+            return EXIT_FAILED
+    finally:
+        stream.stop()
     ver = result.verification
     who = f"board {result.board_id}" if result.board_id else args.url
     how = "the board's own corrected output" if result.on_board else "raw output corrected on this computer"
     print(f"{who}: {len(ver.checks)} new rests of {how}, each |a| - 1 g against its predicted uncertainty "
           f"(k = {ver.k:g})")
     if result.holds_calibration is False:
-        print(f"  note: the board holds other numbers than {args.cal} (run `accelcal write` to send it)")
+        print(f"  note: the board holds other numbers than {args.cal or 'the stored calibration'} "
+              "(run `accelcal write` to send it)")
     for i, c in enumerate(ver.checks, 1):
         print(f"  rest {i}: {c.residual_mg:+8.3f} mg  (limit +-{c.limit_mg:.3f} mg)  {'pass' if c.passed else 'FAIL'}")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(result.to_dict(), f, indent=2)
+        from calib_engine.atomic import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result.to_dict(), indent=2))
     if len(ver.checks) < args.rests:
         print(f"accelcal verify: only {len(ver.checks)} of {args.rests} distinct rests in {args.duration:g} s: "
               "hold the board still in more orientations, or give --duration more time", file=sys.stderr)
         return EXIT_FAILED
     verdict = "PASSED" if ver.passed else "FAILED"
     print(f"verification {verdict}: rms {ver.rms_mg:.3f} mg, worst {ver.max_abs_mg:.3f} mg")
+    if store is not None:
+        with store:
+            target = record or (_record_for(store, device, cal) if device else None)
+            if target is None:
+                print(f"  not stored: {store.where} holds no record of this calibration"
+                      + (f" for {device!r}" if device else " (the board gave no id: --device)"))
+            else:
+                store.attach_verification(target.id, result.to_dict())
+                print(f"  stored with record {target.id} of {target.device!r} in {store.where}")
     return EXIT_OK if ver.passed else EXIT_GATE
 
 
@@ -141,7 +193,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "against the calibration's predicted uncertainty. Exit 0 pass, 3 fail, 1 when not enough "
                     "rests were seen.")
     v.add_argument("url", help="device URL or serial port path")
-    v.add_argument("--cal", required=True, help="the calibration the board should hold (its uncertainty is the yardstick)")
+    v.add_argument("--cal", help="the calibration the board should hold (its uncertainty is the yardstick); "
+                                 "default: the one in force for the board in the record store")
+    v.add_argument("--device", help="the board's id in the record store (default: the id the board reports)")
     v.add_argument("--rests", type=int, default=6, help="distinct new rests to check (default 6)")
     v.add_argument("--duration", type=float, default=180.0, help="give up after this many seconds (default 180)")
     v.add_argument("--k", type=float, default=3.0, help="a rest fails beyond k predicted sigmas (default 3)")
@@ -151,4 +205,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--baud", help="serial baud rate (default 115200)")
     v.add_argument("--format", choices=FORMATS, help="stream format (default: auto-detect)")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
+    from app.cli_history import add_store_options
+
+    add_store_options(v)  # --store: keep the verification with its calibration record
     v.set_defaults(func=run_verify)

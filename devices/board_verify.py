@@ -42,9 +42,13 @@ class BoardVerification:
     rests: list[Pose] = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """JSON-ready, in the shape the record store and the certificate read (``residuals``
+        of |a| - g and their sigma per rest, in ``units``), plus every rest's check."""
         d = self.verification.to_dict()
         d.update(board_id=self.board_id, corrected_on="board" if self.on_board else "host",
-                 holds_calibration=self.holds_calibration,
+                 holds_calibration=self.holds_calibration, units="mg",
+                 residuals=[{"pose": i, "residual": c.residual_mg, "sigma": c.sigma_mg}
+                            for i, c in enumerate(self.verification.checks, 1)],
                  directions=[list(map(float, p.mean / np.linalg.norm(p.mean))) for p in self.rests])
         return d
 
@@ -203,14 +207,3 @@ def verify_on_stream(stream: SampleStream, tap: ProtocolTap, cal: Calibration, r
     kw = {} if k is None else {"k": k}
     ver = verify_rests(cal, np.array(means).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3), **kw)
     return BoardVerification(ver, hello.board_id if hello else None, hello is not None, holds, got_rests)
-
-
-def verify_board(url: str, cal: Calibration, rests: int = 6, duration_s: float = 120.0, k: float | None = None,
-                 protocol: bool | None = None, progress: Callable[[str], None] | None = None,
-                 **url_overrides) -> BoardVerification:
-    """``accelcal verify``: open the board at ``url`` and :func:`verify_on_stream`."""
-    stream, tap = open_board_stream(url, **url_overrides)
-    try:
-        return verify_on_stream(stream, tap, cal, rests, duration_s, k, protocol, progress)
-    finally:
-        stream.stop()

@@ -226,6 +226,29 @@ def test_verify_says_when_the_board_holds_other_numbers_than_the_file(board, boa
     assert "the board holds other numbers than" in proc.stdout
 
 
+@pytest.mark.slow
+def test_verify_takes_the_calibration_in_force_from_the_store_and_keeps_the_result_with_it(board, board_cal,
+                                                                                         tmp_path, run):
+    host_logic_only(board)
+    from calib_engine.production.store import open_store
+
+    store = f"sqlite:///{tmp_path / 'records.db'}"
+    assert run("write", board.url, str(board_cal)).returncode == 0
+    hello_id = run("write", board.url, str(board_cal)).stdout.split()[1].rstrip(":")
+    assert run("history", "add", str(board_cal), "--device", hello_id, "--store", store).returncode == 0
+    proc = run("verify", board.url, "--rests", rests(board, 3), "--duration", "60", "--k", "4", "--store", store)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "verifying record 1" in proc.stdout and "stored with record 1" in proc.stdout
+    with open_store(store) as s:
+        ver = s.get(1).verification
+    assert ver["passed"] and ver["units"] == "mg" and len(ver["residuals"]) == 3
+
+
+def test_verify_without_a_calibration_or_a_board_id_is_bad_usage(tmp_path, run):
+    proc = run("verify", "sim://?speed=max", "--apply-on", "host", "--store", f"sqlite:///{tmp_path / 'r.db'}")
+    assert proc.returncode == 2 and "--device" in proc.stderr
+
+
 @pytest.fixture
 def plain_cal(tmp_path) -> Path:
     return Calibration(matrix=np.eye(3), offset=np.zeros(3)).save(tmp_path / "identity.json")
