@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "store": "calib_engine.production.bench_store",
     "gui": "app.bench_gui",
     "startup": "app.bench_startup",
+    "guidance": "calib_engine.bench_guidance",
 }
 
 

@@ -424,21 +424,25 @@ def merge_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG) -> tu
         return np.zeros(0, dtype=int), np.zeros((0, 3))
     u = unit_directions(d)
     cos_lim = np.cos(np.radians(merge_deg))
-    sums: list[np.ndarray] = []
+    # group sums and their unit means, kept up to date one row at a time (O(n m), no rebuilding)
+    sums = np.zeros_like(u)
+    means = np.zeros_like(u)
+    m = 0
     labels = np.empty(len(u), dtype=int)
     for i, v in enumerate(u):
-        if sums:
-            means = np.array(sums)
-            means /= np.linalg.norm(means, axis=1)[:, None]
-            cosines = means @ v
+        if m:
+            cosines = means[:m] @ v
             j = int(np.argmax(cosines))
             if cosines[j] >= cos_lim:
-                sums[j] = sums[j] + v
+                sums[j] += v
+                means[j] = sums[j] / np.sqrt(np.sum(sums[j] * sums[j]))
                 labels[i] = j
                 continue
-        sums.append(v.copy())
-        labels[i] = len(sums) - 1
-    centres = np.array(sums)
+        sums[m] = v
+        means[m] = v / np.sqrt(np.sum(v * v))
+        labels[i] = m
+        m += 1
+    centres = sums[:m]
     return labels, centres / np.linalg.norm(centres, axis=1)[:, None]
 
 

@@ -214,12 +214,28 @@ def _information(
     return information_matrix(theta, ideal_means(theta, u), covs)
 
 
+_TERMS_CACHE: dict[tuple[bytes, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
 def _candidate_terms(theta: np.ndarray, candidates: np.ndarray, var: float) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobian rows (M, 9) and residual variances (M,) of one rest at each candidate direction."""
-    means = ideal_means(theta, coverage.unit_directions(candidates))
-    _, jac, _ = residuals_and_jacobian(theta, means)
-    resvar = residual_variances(theta, means, np.broadcast_to(var * np.eye(3), (len(means), 3, 3)))
-    return jac, resvar
+    """Jacobian rows (M, 9) and residual variances (M,) of one rest at each candidate direction.
+
+    Both depend only on theta and the candidates (the variance scales linearly with ``var``), so
+    the fixed candidate grid at a given theta is computed once: the live guidance asks again on
+    every new rest, nearly always at the nominal theta.
+    """
+    key = (np.asarray(theta, float).tobytes(), id(candidates))
+    hit = _TERMS_CACHE.get(key) if candidates is _CANDIDATES else None
+    if hit is None:
+        means = ideal_means(theta, coverage.unit_directions(candidates))
+        _, jac, _ = residuals_and_jacobian(theta, means)
+        unit = residual_variances(theta, means, np.broadcast_to(np.eye(3), (len(means), 3, 3)))
+        hit = (jac, unit)
+        if candidates is _CANDIDATES:
+            if len(_TERMS_CACHE) > 32:
+                _TERMS_CACHE.clear()
+            _TERMS_CACHE[key] = hit
+    return hit[0], hit[1] * var
 
 
 def _scaled_eig(
