@@ -90,6 +90,9 @@ class Jig:
             given = (board_ids or [None] * len(urls))[i] if board_ids else None
             bid = given if given and board_id_problem(given) is None else f"jig-{i + 1}"
             self.boards.append(JigBoard(i, url, Session(board_id=bid, port=url)))
+        # Collect, then Solve, Verify, Export: rests are added only while collecting, so a
+        # solved (and verified) result stays the result of the rests shown
+        self.collecting = True
 
     # -- connections ---------------------------------------------------------------------------
     def open_all(self) -> None:
@@ -131,12 +134,17 @@ class Jig:
 
     # -- streaming -----------------------------------------------------------------------------
     def poll(self) -> bool:
-        """Take what every board streamed since the last call; True when a rest was added."""
+        """Take what every board streamed since the last call; True when a rest was added.
+
+        Only while collecting, and not from a board busy with a task (a verification takes its
+        samples then): those samples are dropped, and the board's detector starts afresh later."""
         added = False
         for b in self.boards:
-            if b._sub is None or b.task == "verifying":  # the verification takes the samples then
-                if b._sub is not None:
-                    b._sub.pull()
+            if b._sub is None:
+                continue
+            if not self.collecting or b.task is not None:
+                b._sub.pull()
+                b._detector, b._pending = None, []
                 continue
             batch = b._sub.pull()
             if not len(batch):

@@ -55,6 +55,16 @@ def test_solve_all_gives_every_board_its_own_passed_calibration(qtbot, jig_windo
     assert min(np.abs(cals[0].matrix - c.matrix).max() for c in cals[1:]) > 1e-3
 
 
+def test_solving_ends_collecting_so_the_result_stays_that_of_the_rests_shown(qtbot, jig_window):
+    solve_all(qtbot, jig_window)
+    before = [b.session.key for b in jig_window.jig.boards]
+    for d in jig_window.tour.opening[:3]:  # the fixture turned to new rests after the solve
+        jig_window.tour._point(d)
+        qtbot.wait(250)
+    assert [b.session.key for b in jig_window.jig.boards] == before
+    assert all(jig_window.table.item(i, 4).text().startswith("PASSED") for i in range(4))
+
+
 def test_a_board_whose_rests_changed_after_the_solve_is_out_of_date(qtbot, jig_window):
     solve_all(qtbot, jig_window)
     b = jig_window.jig.boards[2]

@@ -43,11 +43,15 @@ class JigWindow(QtWidgets.QMainWindow):
         top = QtWidgets.QHBoxLayout()
         self.solve_button = QtWidgets.QPushButton("Solve all")
         self.solve_button.clicked.connect(self.solve_all)
+        self.collect_button = QtWidgets.QPushButton("Collect more")
+        self.collect_button.setToolTip("add rests again (every result then goes out of date)")
+        self.collect_button.clicked.connect(self.collect_more)
         self.export_all_button = QtWidgets.QPushButton("Export all passed")
         self.export_all_button.clicked.connect(self.export_all)
         self.folder = QtWidgets.QLineEdit(self.export_dir)
         self.folder.setToolTip("exports go here, one JSON and one C header per board, named by its board id")
         top.addWidget(self.solve_button)
+        top.addWidget(self.collect_button)
         top.addWidget(self.export_all_button)
         top.addWidget(QtWidgets.QLabel("Export folder:"))
         top.addWidget(self.folder, 1)
@@ -141,6 +145,7 @@ class JigWindow(QtWidgets.QMainWindow):
             self.buttons[b.index]["Write"].setEnabled(cal_ok and b.tap is not None)
             self.buttons[b.index]["Verify"].setEnabled(cal_ok and b.stream is not None)
         self.solve_button.setEnabled(any(b.session.poses and not b.task for b in self.jig.boards))
+        self.collect_button.setEnabled(not self.jig.collecting)
 
     def say(self, text: str) -> None:
         self.message.setText(text)
@@ -188,7 +193,14 @@ class JigWindow(QtWidgets.QMainWindow):
 
     # -- actions ------------------------------------------------------------------------------------
     @QtCore.Slot()
+    def collect_more(self) -> None:
+        self.jig.collecting = True
+        self.say("collecting rests again: turn the fixture to new orientations")
+        self.refresh()
+
+    @QtCore.Slot()
     def solve_all(self) -> None:
+        self.jig.collecting = False  # the rests solved are the rests shown, until "Collect more"
         for b in self.jig.boards:
             if b.session.poses and not b.task:
                 inputs = self.jig.solve_inputs(b)
