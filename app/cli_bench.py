@@ -15,6 +15,8 @@ BENCHMARKS: dict[str, str] = {
     "batch": "calib_engine.production.bench_batch",
     "store": "calib_engine.production.bench_store",
     "gui": "app.bench_gui",
+    "startup": "app.bench_startup",
+    "guidance": "calib_engine.bench_guidance",
 }
 
 

@@ -20,17 +20,12 @@ def _needs(*what: str):
     return pytest.mark.skipif(bool(absent), reason="not installed: " + ", ".join(absent))
 
 
-def _readings(n: int = 150, seed: int = 11) -> np.ndarray:
-    """Corners of the int16 cube, zero and random int16 readings."""
-    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
-    rng = np.random.default_rng(seed)
-    return np.vstack([corners, [[0, 0, 0]], rng.integers(-32768, 32768, (n, 3))])
-
-
 @_needs("avr", "arduino")
-def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_an_uno(tmp_path):
+def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_an_uno(tmp_path, capsys):
     elf, size = fb.build_sketch(tmp_path / "sketch")
-    print(f"\nmpu6050_stream for ATmega328P: flash {size.flash} of {fb.UNO_FLASH} bytes, RAM {size.ram} of {fb.UNO_RAM} bytes")
+    with capsys.disabled():  # the size goes into the test log (avr-size), not only into an assertion
+        print(f" [mpu6050_stream for ATmega328P: flash {size.flash} of {fb.UNO_FLASH} bytes, "
+              f"RAM {size.ram} of {fb.UNO_RAM} bytes] ", end="")
     assert elf.stat().st_size > 0
     assert 0 < size.flash <= fb.UNO_FLASH and 0 < size.ram <= fb.UNO_RAM * 3 // 4  # room left for the stack
 
@@ -38,7 +33,7 @@ def test_the_sketch_builds_for_an_atmega328p_with_werror_on_our_files_and_fits_a
 @_needs("avr")
 def test_the_int16_path_keeps_its_tables_in_flash_on_avr(tmp_path):
     cal = make_calibration("counts")
-    elf, size = fb.build_header_check(cal, _readings(4), tmp_path, only="i16")
+    elf, size = fb.build_header_check(cal, fb.int16_readings(9, 11), tmp_path, only="i16")
     flash_syms = fb.avr_symbols(elf)
     assert {"cal_i16_h", "cal_i16_l", "cal_i16_ch"} <= flash_syms["flash"]
     assert not {s for s in flash_syms["ram"] if s.startswith("cal_")}
@@ -57,7 +52,7 @@ def test_the_header_compiles_for_cortex_m4f_with_double_promotion_and_conversion
     {i16}
 }}"""
     obj = fb.arm_compile_header(header, tmp_path, body)
-    assert obj.stat().st_size > 0
+    assert fb.arm_undefined_symbols(obj) == set()  # all in FPU instructions: no double or soft-float helper
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +61,7 @@ def avr_run(tmp_path_factory):
     if absent:
         pytest.skip("not installed: " + ", ".join(absent))
     cal = make_calibration("counts")
-    raw = _readings()
+    raw = fb.int16_readings(160, 11)
     work = tmp_path_factory.mktemp("simavr")
     return cal, raw, fb.run_header_on_avr(cal, raw, work), accelcal_apply(cal, raw, work / "cli")
 
@@ -106,3 +101,12 @@ def test_the_firmware_benchmark_prints_cycles_flash_and_ram_per_apply_path(capsy
     rows = {ln.split(" (")[0]: ln.split() for ln in out.splitlines() if ln.startswith("bench_apply")}
     assert set(rows) == {"bench_apply", "bench_apply_i16", "bench_apply_q"}
     assert all(int(r[-9]) > 0 for r in rows.values())  # net cycles of every path
+
+
+def test_a_missing_toolchain_is_named_by_its_debian_package(monkeypatch, tmp_path):
+    monkeypatch.setattr(fb.shutil, "which", lambda name: None)
+    monkeypatch.setattr(fb, "ARDUINO_AVR", tmp_path / "no-core")
+    monkeypatch.setattr(fb, "SIMAVR_INCLUDE", tmp_path / "no-simavr")
+    absent = " ".join(fb.missing("avr", "arduino", "arm", "simavr"))
+    for package in ("gcc-avr", "avr-libc", "arduino-core-avr", "gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "libsimavr-dev"):
+        assert package in absent

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..calibration import Calibration
 from .identity import c_identifier, device_id
+from .text_safety import MAX_TEXT, ascii_escape, finite_number
 from .units import UnitError, local_gravity
 
 SUFFIX = ".h"
@@ -54,15 +55,15 @@ COEF_BITS = 30  # |matrix_q| < 2^30
 D_MAX = 2**31 - 1  # clamp of the offset-free input, so the int64 sums cannot overflow
 FULL_SCALE_G = 16.0
 MAX_PREFIX = 40  # longer device names get a shortened prefix with a hash (C99 guarantees 63 characters)
-MAX_TEXT = 160  # characters of one text value shown in the comment
+KNOWN_UNITS = ("g", "m/s^2", "counts")  # written bare in the comment; any other units string quoted and escaped
 MAX_UNITS = 64  # bytes of a units string literal (C99 promises string literals of 4095 bytes)
 
 
-def _f(x: float, field: str = "value") -> str:
-    """A float literal of ours; a non-finite number cannot become C and is refused."""
-    x = float(x)
-    if not math.isfinite(x):
-        raise UnitError(f"{field} is {x}: a C header needs finite numbers")
+def _f(value: object, field: str = "value") -> str:
+    """A float literal of ours; anything but a finite number cannot become C and is refused."""
+    x = finite_number(value)
+    if x is None:
+        raise UnitError(f"{field} is {ascii_escape(value, 40)}: a C header needs finite numbers")
     s = f"{x:.9g}"
     if not any(c in s for c in ".e"):
         s += ".0"
@@ -73,44 +74,32 @@ _PAIRS = {("*", "/"), ("/", "*"), ("/", "/"), ("?", "?")}
 
 
 def comment_text(value: object, limit: int = MAX_TEXT) -> str:
-    """Any value as text that is safe inside a C or C++ comment, quoted.
+    """Any value as text that is safe inside a C or C++ comment, in double quotes.
 
-    Printable ASCII stays as it is, except a backslash (shown as ``\\\\``); a control character
-    (C0, DEL, C1, every kind of line break) is shown as ``\\xHH`` and any other non-ASCII
-    character (bidi controls included) as ``\\uXXXX``; a backslash is put between the two
-    characters of ``*/``, ``/*``, ``//`` and ``??`` (a trigraph start). The result is in double
-    quotes, so it never ends with a backslash, and has at most ``limit`` characters of the value.
+    ``text_safety.ascii_escape`` leaves printable ASCII only (no line break of any kind, no
+    control, no bidi character; a backslash doubled, long text cut), and a backslash is put
+    between the two characters of ``*/``, ``/*``, ``//`` and ``??`` (a trigraph start), so the
+    text can neither end the comment nor splice the next line; the closing quote keeps a
+    backslash from ever ending the line.
     """
-    text = str(value)
-    cut = len(text) > limit
     out: list[str] = []
     prev = ""
-    for ch in text[:limit]:
-        o = ord(ch)
-        if ch == "\\":
-            piece = "\\\\"
-        elif 0x20 <= o < 0x7F:
-            piece = ("\\" if (prev, ch) in _PAIRS else "") + ch
-        elif o < 0x20 or 0x7F <= o <= 0x9F:
-            piece = f"\\x{o:02X}"
-        elif o <= 0xFFFF:
-            piece = f"\\u{o:04X}"
-        else:
-            piece = f"\\U{o:08X}"
-        out.append(piece)
-        prev = piece[-1]
-    return '"' + "".join(out) + '"' + (f" (cut, {len(text)} characters)" if cut else "")
+    for ch in ascii_escape(value, limit):
+        if (prev, ch) in _PAIRS:
+            out.append("\\")
+        out.append(ch)
+        prev = ch
+    return '"' + "".join(out) + '"'
 
 
 def comment_value(value: object) -> str:
     """A number formatted by us, or else the value as quoted comment text."""
     if isinstance(value, bool):
         return "yes" if value else "no"
-    if isinstance(value, int) and abs(value) < 10**15:
-        return str(value)
-    if isinstance(value, float) and math.isfinite(value):
-        return f"{value:.6g}"
-    return comment_text(value)
+    if isinstance(value, int):
+        return str(value) if abs(value) < 10**15 else comment_text(value)
+    x = finite_number(value)
+    return f"{x:.6g}" if x is not None else comment_text(value)
 
 
 def c_string(value: object, limit: int = MAX_UNITS) -> str:
@@ -245,7 +234,8 @@ class Int16Path:
         for k, r in enumerate(raw.tolist()):
             for i in range(3):
                 t = sum(self.h[i][j] * r[j] + ((self.l[i][j] * r[j]) >> self.SPLIT) for j in range(3)) - self.ch[i]
-                assert abs(t) + 2 ** (self.n - 1) < 2**31
+                if abs(t) + 2 ** (self.n - 1) >= 2**31:  # cannot happen by the choice of QM; checked, not assumed
+                    raise OverflowError(f"int16 path: t = {t} overflows int32 for raw {r}")
                 out[k, i] = (t + 2 ** (self.n - 1)) >> self.n
         return out
 
@@ -268,7 +258,8 @@ def _rom_block(macro: str) -> list[str]:
     ]
 
 
-def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[str]:
+def _int16_lines(ident: str, macro: str, p: Int16Path, out_units_text: str) -> list[str]:
+    """The int16 path: its bound, flash tables and apply function (out_units_text is already comment-safe)."""
     def table(name: str, ctype: str, rows) -> str:
         body = ",\n".join("    {" + ", ".join(str(int(v)) + ("u" if ctype[0] == "u" else "") for v in row) + "}"
                           for row in rows)
@@ -278,7 +269,7 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[s
     rom16, rom32 = f"{macro}_ROM_I16", f"{macro}_ROM_I32"
     lines = [
         "",
-        f"/* 8-bit integer path ({ident}_apply_i16): raw int16 counts in, Q15.16 of {comment_text(out_units)} out.",
+        f"/* 8-bit integer path ({ident}_apply_i16): raw int16 counts in, Q15.16 of {out_units_text} out.",
         f" * Within {macro}_I16_MAX_ERR of the exact M (raw - offset) for every int16 input:",
         f" * A = round(M 2^{p.qm}) = H 2^16 + L, CH = round(M offset 2^{p.qm - 16}),",
         " * t = sum H raw + sum floor(L raw / 2^16) - CH, out = round(t / 2^%d)." % p.n,
@@ -298,11 +289,12 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units: str) -> list[s
         "",
         f"static inline void {ident}_apply_i16(const int16_t raw[3], int32_t out[3])",
         "{",
+        "    const int16_t r0 = raw[0], r1 = raw[1], r2 = raw[2]; /* read once: out may alias raw */",
         "    int32_t t;",
     ]
     for i in range(3):
-        h = [f"(int32_t){rom16}(&{ident}_i16_h[{i}][{j}]) * raw[{j}]" for j in range(3)]
-        lo = [f"{ident}_i16_lo({macro}_ROM_U16(&{ident}_i16_l[{i}][{j}]), raw[{j}])" for j in range(3)]
+        h = [f"(int32_t){rom16}(&{ident}_i16_h[{i}][{j}]) * r{j}" for j in range(3)]
+        lo = [f"{ident}_i16_lo({macro}_ROM_U16(&{ident}_i16_l[{i}][{j}]), r{j})" for j in range(3)]
         lines += [
             f"    t = {h[0]} + {h[1]}",
             f"        + {h[2]} - {rom32}(&{ident}_i16_ch[{i}])",
@@ -321,6 +313,9 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     for what, values in (("matrix", np.ravel(cal.matrix)), ("offset", np.ravel(cal.offset))):
         for v in values:
             _f(v, what)
+    per_g = finite_number(cal.lsb_per_g)
+    if cal.lsb_per_g is not None and not (per_g is not None and per_g > 0):
+        raise UnitError(f"lsb_per_g is {ascii_escape(cal.lsb_per_g, 40)}: counts per g must be a positive number")
     fx = FixedPoint(cal, full_scale_g)
     warnings: list[str] = []
     i16: Int16Path | None = None
@@ -335,7 +330,7 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     q = cal.quality if isinstance(cal.quality, dict) else {}
     solver = cal.solver if isinstance(cal.solver, dict) else {}
     src = cal.source if isinstance(cal.source, dict) else {}
-    u_in, u_out = comment_text(cal.input_units), comment_text(cal.output_units)
+    u_in, u_out = (u if u in KNOWN_UNITS else comment_text(u) for u in (cal.input_units, cal.output_units))
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     lines = [
         "/*",
@@ -397,7 +392,7 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
         )
     lines.append("}")
     if i16 is not None:
-        lines += [""] + _rom_block(macro) + _int16_lines(ident, macro, i16, cal.output_units)
+        lines += [""] + _rom_block(macro) + _int16_lines(ident, macro, i16, u_out)
     qrows = ",\n".join("    {" + ", ".join(f"{int(v)}" for v in row) + "}" for row in fx.matrix_q)
     lines += [
         "",

@@ -31,6 +31,7 @@ import numpy as np
 from ..calibration import Calibration
 from ..recording import STANDARD_GRAVITY
 from .errors import ExportError
+from .text_safety import finite_number
 from .units import local_gravity
 
 DRIVER_G = STANDARD_GRAVITY  # ArduPilot GRAVITY_MSS, PX4 CONSTANTS_ONE_G
@@ -65,9 +66,9 @@ def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g
                        rotation: np.ndarray | None = None) -> DriverCalibration:
     """``cal`` restated on the driver's m/s^2 with the gravity convention of the module docstring."""
     rot = np.eye(3) if rotation is None else np.asarray(rotation, float)
-    lsb = lsb_per_g or cal.lsb_per_g
+    lsb = finite_number(lsb_per_g or cal.lsb_per_g)
     if cal.input_units == "counts":
-        if not lsb or not np.isfinite(lsb) or lsb <= 0:
+        if lsb is None or lsb <= 0:
             raise ExportError(
                 "the calibration's input is raw counts of unknown scale (no lsb_per_g): give the LSB per g "
                 "the autopilot's driver uses for this sensor (e.g. --lsb-per-g 16384)"
@@ -79,13 +80,13 @@ def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g
     elif cal.input_units == "m/s^2":
         k_in, note = 1.0, "readings in m/s^2 as the driver gives them (counts x 9.80665 / LSB)"
     else:
-        raise ExportError(f"unknown input units {str(cal.input_units)[:40]!r}: use 'g', 'm/s^2' or 'counts'")
+        raise ExportError(f"unknown input units {ascii(str(cal.input_units)[:40])}: use 'g', 'm/s^2' or 'counts'")
     if cal.output_units == "g":
         out_per_g = 1.0
     elif cal.output_units == "m/s^2":
         out_per_g = local_gravity(cal)
     else:
-        raise ExportError(f"unknown output units {str(cal.output_units)[:40]!r}: use 'g' or 'm/s^2'")
+        raise ExportError(f"unknown output units {ascii(str(cal.output_units)[:40])}: use 'g' or 'm/s^2'")
     factor = float(consumer_g) / out_per_g
     m = rot @ (np.asarray(cal.matrix, float) * (factor / k_in)) @ rot.T
     b = rot @ (np.asarray(cal.offset, float) * k_in)
@@ -130,14 +131,23 @@ def check_int(value: object, option: str, lo: int, hi: int) -> int:
     if isinstance(value, bool):
         value = None
     try:
-        number = int(str(value).strip(), 0) if isinstance(value, str) else int(value)  # type: ignore[arg-type]
+        text = str(value).strip()
+        hex_given = isinstance(value, str) and text.lower().startswith(("0x", "-0x"))
+        number = int(text, 16 if hex_given else 10) if isinstance(value, str) else int(value)  # type: ignore[arg-type]
         if isinstance(value, float) and value != number:
             raise ValueError
     except (TypeError, ValueError, OverflowError):
-        raise ExportError(f"{option}: {str(value)[:40]!r} is not an integer ({lo}..{hi})") from None
+        raise ExportError(f"{option}: {ascii(str(value)[:40])} is not an integer ({lo}..{hi})") from None
     if not lo <= number <= hi:
         raise ExportError(f"{option}: {number} is out of range ({lo}..{hi})")
     return number
+
+
+def known_device_id(explicit: object, cal: Calibration, key: str, option: str) -> int | None:
+    """The sensor's 32-bit device id from the option, else ``cal.device[key]``; None when neither."""
+    device = cal.device if isinstance(cal.device, dict) else {}
+    value = explicit if explicit is not None else device.get(key)
+    return None if value is None else check_int(value, option, 1, (1 << 32) - 1)
 
 
 def int32(device_id: int) -> int:
@@ -164,3 +174,39 @@ def offset_limits(names: list[str], offsets: np.ndarray, limit: float, autopilot
     if not force:
         raise ExportError(f"{reason}. Refused: pass --force to export it anyway")
     return [f"{reason} (exported because --force was given)"]
+
+
+@dataclass
+class ScaleOffsetExport:
+    """What an autopilot's per-axis scale+offset parameters hold of a calibration, and the warnings."""
+
+    drv: DriverCalibration
+    scale: np.ndarray
+    offset: np.ndarray
+    rotation_number: int
+    frame: str  # which frame the numbers are in, for the file's comment
+    warnings: list[str]
+
+
+def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g: float | None = None,
+                        rotation: str | int | None = None, gravity: float | None = None) -> ScaleOffsetExport:
+    """The calibration on the driver's m/s^2 (turned by ``rotation``), its diagonal fit
+    (``diagonal.diagonal_fit``), and the warnings every scale+offset autopilot export shares."""
+    from .diagonal import diagonal_fit
+    from .rotations import lookup
+
+    number, name, rot = lookup(rotation, autopilot) if rotation is not None else (0, "NONE", np.eye(3))
+    drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
+    fit = diagonal_fit(drv.cal)
+    if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
+        raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
+    label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]
+    warnings = [fit.warning("m/s^2", label)]
+    turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
+    if turn >= TURN_WARN_DEG:
+        warnings.append(frame_turn_warning(label, turn, NO_CROSS_AXIS))
+    if gravity:
+        warnings.append(f"--gravity {float(gravity):.6g} is not used: {label}'s g is {g_name} = 9.80665 m/s^2 "
+                        "and the local gravity cancels out of its offsets and scales")
+    frame = "the calibration's axes" if number == 0 else f"the calibration's axes turned by ROTATION_{name} ({number})"
+    return ScaleOffsetExport(drv, fit.scale, fit.offset, number, frame, warnings)
