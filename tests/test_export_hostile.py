@@ -49,6 +49,7 @@ FIELDS = {
 }
 # fields whose hostile values an exporter may refuse (ExportError) instead of writing them escaped
 REFUSABLE = {"input_units", "output_units", "model", "device.px4_device_id", "device.ardupilot_device_id"}
+VALIDATED = "calibration: "  # the calibration file's validation names the field it refuses (calibration_schema)
 PRINTABLE = re.compile(r"[\x20-\x7e\n]*\Z")
 
 
@@ -64,11 +65,11 @@ def cut(text: str) -> str:
 
 
 def exported(fmt: str, cal):
-    """The export's text, or None when the exporter refused the input with an ExportError."""
+    """The export's text, or the ExportError with which the exporter refused the input."""
     try:
         return render(cal, fmt)[0]
-    except ExportError:
-        return None
+    except ExportError as e:
+        return e
 
 
 def check_ardupilot(text: str, cal, tmp_path) -> None:
@@ -124,17 +125,20 @@ CHECKS = {"ardupilot": check_ardupilot, "px4": check_px4, "ros-yaml": check_ros_
 @pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("field", list(FIELDS))
 def test_every_hostile_string_in_every_field_stays_data(fmt, field, tmp_path):
-    written = 0
+    written = validated = 0
     for s in HOSTILE:
         cal = planted(field, s)
         text = exported(fmt, cal)
-        if text is None:  # refused (e.g. units it does not know, a device id that is no number)
+        if isinstance(text, ExportError):  # refused: units it does not know, a device id that is no number,
+            if VALIDATED in str(text):  # or a field the file's validation refuses, named in the message
+                validated += 1
+                continue
             assert field in REFUSABLE, (fmt, field, s)
             continue
         written += 1
         assert PRINTABLE.match(text.replace("\t", " ")), (fmt, field, s)  # no control, bidi or non-ASCII
         CHECKS[fmt](text, cal, tmp_path)
-    assert field in REFUSABLE or written == len(HOSTILE)
+    assert field in REFUSABLE or written + validated == len(HOSTILE)
 
 
 def test_a_device_id_with_newlines_injects_no_parameter_line(tmp_path):
