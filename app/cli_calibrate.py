@@ -88,7 +88,7 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     d = quality.Gates()
     gates = p.add_argument_group("quality gates")
     gates.add_argument("--min-poses", type=_number(int, 1, strict=False), default=d.min_poses,
-                       help="fewest distinct rest directions (default: %(default)s)")
+                       help="fewest distinct rest directions (default: %(default)s; the diagonal model needs 6)")
     gates.add_argument("--max-scale-error", type=NON_NEGATIVE, default=d.max_scale_error, help="|s - 1|, fraction")
     gates.add_argument("--max-cross-axis", type=NON_NEGATIVE, default=d.max_cross_axis, help="fraction of the scale")
     gates.add_argument("--max-bias", type=NON_NEGATIVE, default=d.max_bias_g, help="g")

@@ -45,7 +45,8 @@ AXES = ("X", "Y", "Z")
 class Gates:
     """Pass/fail limits; the defaults suit a consumer MEMS part (MPU-6050, LIS3DH, BMI160)."""
 
-    min_poses: int = 12
+    min_poses: int = 12  # distinct rest directions for the 9-parameter models (imu_tk asks for 12)
+    min_poses_diagonal: int = DIAGONAL_MIN_DIRECTIONS  # the diagonal model: six box faces suffice
     max_scale_error: float = 0.10  # |s_ii - 1| on the nominal scale
     max_cross_axis: float = 0.05  # |s_ij| relative to the diagonal
     max_bias_g: float = 0.2  # |S (b - nominal_offset)| in g
@@ -327,7 +328,7 @@ def evaluate_gates(
     sigma = result.sigma9  # NaN for what the model does not estimate (diagonal: cross-axis terms)
     diagonal = result.model == "diagonal"
     off = np.zeros(3) if nominal_offset is None else np.asarray(nominal_offset, float)
-    checks = [poses_check(len(result.residuals), gates, directions)]
+    checks = [poses_check(len(result.residuals), gates, directions, diagonal)]
     diag = np.diag(s)
     if input_scale is not None:
         scale = diag * input_scale / output_g
@@ -378,16 +379,18 @@ def evaluate_gates(
     return checks
 
 
-def poses_check(rests: int, gates: Gates, directions: np.ndarray | None) -> dict:
-    """The poses gate on distinct directions (GATE_DISTINCT_DEG), or on rests when none are given."""
+def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagonal: bool = False) -> dict:
+    """The poses gate on distinct directions (GATE_DISTINCT_DEG), or on rests when none are given;
+    the diagonal model's limit is its own (``min_poses_diagonal``: six faces determine it)."""
+    need = gates.min_poses_diagonal if diagonal else gates.min_poses
     if directions is None:
-        return _check("poses", rests, gates.min_poses, rests >= gates.min_poses,
-                      f"{rests} poses, fewer than the {gates.min_poses} required",
+        return _check("poses", rests, need, rests >= need,
+                      f"{rests} poses, fewer than the {need} required",
                       "collect more rests in new orientations")
     n = coverage.distinct_directions(unit(directions), GATE_DISTINCT_DEG)
-    return _check("poses", n, gates.min_poses, n >= gates.min_poses,
+    return _check("poses", n, need, n >= need,
                   f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
-                  f"direction, e.g. one rest split by a knock), fewer than the {gates.min_poses} required",
+                  f"direction, e.g. one rest split by a knock), fewer than the {need} required",
                   "collect rests in new orientations; another rest in the same orientation does not count")
 
 

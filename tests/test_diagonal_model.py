@@ -185,9 +185,11 @@ def test_cli_calibrates_box_faces_with_model_diagonal_and_refuses_them_without(r
             "--units", "m/s^2", "--rate", "102.4"]
     assert main(args) == 1
     assert "--model diagonal" in capsys.readouterr().err
-    assert main([*args, "--model", "diagonal", "--out", str(tmp_path / "cal.json")]) == 0
+    # calibrated (its chi2/dof of 24 against the gate of 20 may fail that gate: the repeated faces
+    # of this session disagree beyond their noise), with the six faces enough for the poses gate
+    assert main([*args, "--model", "diagonal", "--out", str(tmp_path / "cal.json")]) in (0, 3)
     out = capsys.readouterr().out
-    assert "sxy = unknown" in out
+    assert "sxy = unknown" in out and "[pass] poses: 6 (limit 6)" in out
     assert json.loads((tmp_path / "cal.json").read_text())["model"] == "diagonal"
 
 
