@@ -195,6 +195,7 @@ def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(
     (2048.0, "g", (0.3, -0.2, 0.1)),  # +-16 g range, large offsets
     (205.0, "m/s^2", (2.5, 2.5, 2.5)),  # 10-bit analog sensor (ADC counts 0..1023, offset ~512)
     (64.0, "m/s^2", (-150.0, 100.0, 200.0)),  # coarse sensor, huge offsets: a smaller QM is chosen
+    (21.0, "m/s^2", (0.5, -0.5, 1.0)),  # 6-bit part (MMA7660, 21 counts/g): no rounding shift left (n = 0)
 ])
 def test_int16_path_holds_its_bound_for_any_sensitivity_and_offset(tmp_path, lsb_per_g, out_units, offset_g):
     cal = _counts_calibration(lsb_per_g, out_units, offset_g)
@@ -203,6 +204,12 @@ def test_int16_path_holds_its_bound_for_any_sensitivity_and_offset(tmp_path, lsb
     got = _run_i16(tmp_path, cal, raw)
     np.testing.assert_array_equal(got, path.apply(raw))
     assert np.abs(got / 2.0**16 - cal.apply(raw.astype(float))).max() <= path.max_error
+
+
+def test_int16_path_is_refused_with_the_reason_when_a_count_is_worth_more_than_it_can_hold():
+    cal = _counts_calibration(8.0, "m/s^2")  # 1.2 m/s^2 per count
+    text, warnings = render(cal, "header")
+    assert "_apply_i16(" not in text and any("gain or offset is too large" in w for w in warnings)
 
 
 def test_int16_path_is_offered_only_for_counts_inputs():

@@ -176,11 +176,12 @@ class Int16Path:
       the floors are taken on a biased uint32, so no negative number is shifted right);
     * out = floor((t + 2^(n-1)) / 2^n), n = QM - 32, preferably 8 (shifts by 8 and 16 are byte
       moves on an 8-bit MCU): QM is 40, or the largest below it for which |H| <= 32767 and
-      |t| + 2^(n-1) < 2^31 for every int16 raw.
+      |t| + 2^(n-1) < 2^31 for every int16 raw; n = 0 (out = t) for coarse sensors of more than
+      about 0.2 output units per count (e.g. 6-bit parts in m/s^2), none beyond 0.5.
 
     ``max_error`` is the worst difference from the exact M (raw - b) over the whole int16 range,
     from the actual rounded constants: sum |A/2^QM - M| 32768 + |CH 2^16/2^QM - M b| + 3 units
-    of t (the three floors) + half an output LSB.
+    of t (the three floors) + half an output LSB (when n > 0).
     """
 
     SPLIT = 16
@@ -194,9 +195,9 @@ class Int16Path:
         if all(v == 0 for row in m for v in row):
             raise UnitError("the calibration matrix is zero")
         qm = self.SPLIT + OUT_FRAC + self.PREFERRED_N
-        while qm > self.SPLIT + OUT_FRAC and not self._fits(m, mb, qm):
+        while qm >= self.SPLIT + OUT_FRAC and not self._fits(m, mb, qm):
             qm -= 1
-        if qm == self.SPLIT + OUT_FRAC:
+        if qm < self.SPLIT + OUT_FRAC:
             raise UnitError("the calibration's gain or offset is too large for the int16 -> Q15.16 path")
         self.out_frac = OUT_FRAC
         self.lsb = 2.0**-OUT_FRAC
@@ -210,7 +211,7 @@ class Int16Path:
         t_unit = Fraction(2**self.SPLIT, s)
         err = [sum(abs(Fraction(a[i][j], s) - m[i][j]) for j in range(3)) * self.RAW_MAX
                + abs(self.ch[i] * t_unit - mb[i]) + 3 * t_unit for i in range(3)]
-        self.max_error = float(max(err)) + 0.5 * self.lsb
+        self.max_error = float(max(err)) + (0.5 * self.lsb if self.n > 0 else 0.0)
 
     def _fits(self, m, mb, qm: int) -> bool:
         s = 2**qm
@@ -221,9 +222,13 @@ class Int16Path:
             if max(abs(v) for v in h) > 32767:
                 return False
             t_max = sum(abs(v) for v in h) * self.RAW_MAX + 3 * self.RAW_MAX + abs(ch)
-            if t_max + 2 ** (n - 1) >= 2**31:
+            if t_max + self._half(n) >= 2**31:
                 return False
         return True
+
+    @staticmethod
+    def _half(n: int) -> int:
+        return 2 ** (n - 1) if n > 0 else 0
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """The same integer arithmetic as the C code, for int16 readings (for checks from Python)."""
@@ -234,9 +239,9 @@ class Int16Path:
         for k, r in enumerate(raw.tolist()):
             for i in range(3):
                 t = sum(self.h[i][j] * r[j] + ((self.l[i][j] * r[j]) >> self.SPLIT) for j in range(3)) - self.ch[i]
-                if abs(t) + 2 ** (self.n - 1) >= 2**31:  # cannot happen by the choice of QM; checked, not assumed
+                if abs(t) + self._half(self.n) >= 2**31:  # cannot happen by the choice of QM; checked, not assumed
                     raise OverflowError(f"int16 path: t = {t} overflows int32 for raw {r}")
-                out[k, i] = (t + 2 ** (self.n - 1)) >> self.n
+                out[k, i] = (t + self._half(self.n)) >> self.n
         return out
 
 
@@ -265,7 +270,7 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units_text: str) -> l
                           for row in rows)
         return f"static const {ctype} {ident}_{name}[3][3] {macro}_ROM = {{\n{body}\n}};"
 
-    half = 2 ** (p.n - 1)
+    half = p._half(p.n)
     rom16, rom32 = f"{macro}_ROM_I16", f"{macro}_ROM_I32"
     lines = [
         "",
@@ -300,7 +305,8 @@ def _int16_lines(ident: str, macro: str, p: Int16Path, out_units_text: str) -> l
             f"        + {h[2]} - {rom32}(&{ident}_i16_ch[{i}])",
             f"        + {lo[0]} + {lo[1]}",
             f"        + {lo[2]};",
-            f"    out[{i}] = (int32_t)(((uint32_t)t + UINT32_C({0x80000000 + half})) >> {p.n}) - INT32_C({2 ** (31 - p.n)});",
+            f"    out[{i}] = (int32_t)(((uint32_t)t + UINT32_C({0x80000000 + half})) >> {p.n}) - INT32_C({2 ** (31 - p.n)});"
+            if p.n > 0 else f"    out[{i}] = t;",
         ]
     lines.append("}")
     return lines
