@@ -20,10 +20,17 @@ def register(subparsers) -> None:
                         "or the --demo board's tour (default 3)")
     p.add_argument("--screenshot", metavar="FILE", help="save a PNG of the window after --after seconds, then quit")
     p.add_argument("--after", type=float, default=20.0, metavar="S", help="seconds before the screenshot (default 20)")
-    p.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800)")
+    p.add_argument("--size", default=None, help="window size WxH (default: the screen's available size)")
+    p.add_argument("--tab", choices=("calibration", "poses", "verify", "export"), default=None,
+                   help="show this tab at start (for screenshots; the window never switches tabs by itself)")
+    p.add_argument("--palette", choices=("system", "light", "dark"), default=None,
+                   help="colours for this run (default: the View menu's choice, else the system's)")
     p.add_argument("--no-gl", action="store_true", help="use the 2D coverage map instead of the 3D sphere")
     p.add_argument("--3d", dest="sphere_3d", action="store_true",
                    help="show the 3D sphere even where OpenGL is software-rendered (it is then slower)")
+    p.add_argument("--jig", nargs="+", metavar="URL",
+                   help="a station of several boards turned together on one fixture: their device URLs, or one "
+                        "number N for N simulated boards (turned by the window, --speed times faster)")
     p.add_argument("--self-check", action="store_true",
                    help="build the window offscreen, stream the simulated board for two seconds, print one line, exit")
     p.set_defaults(func=run)

@@ -8,7 +8,7 @@ output units (1 for "g", the local gravity for "m/s^2").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from .coverage import distinct_directions
 from .calibration import Calibration
 from .detection import DetectionResult, DetectorConfig, detect_offline
 from .errors import CalibrationError
-from .models import to_symmetric, to_upper
+from .models import FILE_MODELS, fit_model, to_symmetric, to_upper
 from .poses import Pose, stack
 from .recording import STANDARD_GRAVITY, Recording
 from .solvers import METHODS, SolveResult, solve
@@ -29,11 +29,14 @@ class CalibrateOptions:
 
     solver: str = "gnls"
     output_units: str | None = None
-    model: str = "symmetric"  # gauge of the matrix written to the file
+    # "symmetric"/"upper-triangular": the 9-parameter fit, written in that gauge; "diagonal": the
+    # 6-parameter fit a = diag(s) (raw - b) (box-face sessions; cross-axis terms unknown)
+    model: str = "symmetric"
     gates: quality.Gates = field(default_factory=quality.Gates)
     refit_without_outliers: bool = False
     nominal_offset: tuple[float, float, float] | None = None  # e.g. 32768 for an unsigned ADC
     detector: DetectorConfig | None = None  # None: the detector's defaults
+    refine_edges: bool = True  # move each rest's edges to its samples' own change point
     device: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -41,8 +44,8 @@ class CalibrateOptions:
             raise ValueError(f"unknown solver {self.solver!r}: choose one of {', '.join(METHODS)}")
         if self.output_units not in (None, "g", "m/s^2"):
             raise ValueError(f"output units must be 'g' or 'm/s^2', got {self.output_units!r}")
-        if self.model not in ("symmetric", "upper-triangular"):
-            raise ValueError(f"model must be 'symmetric' or 'upper-triangular', got {self.model!r}")
+        if self.model not in FILE_MODELS:
+            raise ValueError(f"model must be one of {', '.join(map(repr, FILE_MODELS))}, got {self.model!r}")
 
 
 def _input_scale(units: str, lsb_per_g: float | None, gravity: float) -> float | None:
@@ -77,6 +80,7 @@ def ready(
     gravity: float = STANDARD_GRAVITY,
     nominal_offset=None,
     min_poses: int = 12,
+    model: str = "symmetric",
 ) -> tuple[bool, str]:
     """(True, why) when these rests would pass ``calibrate_poses``'s identifiability checks and
     number at least ``min_poses``; else (False, what is missing and what pose to add).
@@ -91,7 +95,7 @@ def ready(
     means, _ = stack(used)
     directions = rough_directions(means, input_units == "counts", nominal_offset)
     try:
-        info = quality.check_identifiable(directions)
+        info = check_coverage(directions, model)
     except CalibrationError as e:
         return False, str(e)
     distinct = distinct_directions(directions, quality.GATE_DISTINCT_DEG)
@@ -119,12 +123,13 @@ def calibrate_poses(
             advice="hold the sensor still for a few seconds in each orientation, then turn it",
         )
     directions = rough_directions(means, input_units == "counts", opts.nominal_offset)
-    coverage = quality.check_identifiable(directions)
+    fit = fit_model(opts.model)
+    coverage = check_coverage(directions, opts.model)
 
     output_units = opts.output_units or ("m/s^2" if input_units == "m/s^2" else "g")
     out_g = gravity if output_units == "m/s^2" else 1.0
     have_covs = bool(np.all(np.isfinite(covs)) and np.all(np.trace(covs, axis1=1, axis2=2) > 0))
-    result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g)
+    result = _solve_checked(means, covs if have_covs else None, opts.solver, out_g, model=fit)
     conditioning = quality.check_conditioning(result)
     index = [i for i, p in enumerate(poses) if p.enabled]  # position in ``poses`` of each fitted rest
     flagged = quality.outliers(result)
@@ -133,13 +138,13 @@ def calibrate_poses(
     refit_note = ""
     if opts.refit_without_outliers and len(flagged):
         keep = np.setdiff1d(np.arange(len(used)), flagged)
-        if len(keep) - quality.N_PARAMS < quality.MIN_DOF:
+        if len(keep) - result.n_params < quality.MIN_DOF:
             refit_note = (f"not refitted without the outlier rests: {len(keep)} rests would leave "
-                          f"{len(keep) - quality.N_PARAMS} degrees of freedom (at least {quality.MIN_DOF} needed)")
+                          f"{len(keep) - result.n_params} degrees of freedom (at least {quality.MIN_DOF} needed)")
         else:
-            coverage = quality.check_identifiable(directions[keep])
+            coverage = check_coverage(directions[keep], opts.model)
             result = _solve_checked(means[keep], covs[keep] if have_covs else None, opts.solver, out_g,
-                                    init=result.theta)
+                                    init=result.theta, model=fit)
             conditioning = quality.check_conditioning(result)
             removed = [index[int(i)] for i in flagged]
             for i in removed:
@@ -150,7 +155,7 @@ def calibrate_poses(
     checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset,
                                     directions=directions[keep] if removed else directions,
                                     noise_measured=all(p.n > 1 for p in used), input_units=input_units)
-    matrix = to_symmetric(result.matrix) if opts.model == "symmetric" else to_upper(result.matrix)
+    matrix = model_matrix(result.matrix, opts.model)
     qual = {
         "poses": len(index),
         "rms_residual": result.rms,
@@ -184,9 +189,23 @@ def calibrate_poses(
     )
 
 
-def _solve_checked(means, covs, method: str, gravity: float, init=None) -> SolveResult:
+def check_coverage(directions: np.ndarray, model: str = "symmetric") -> dict:
+    """The identifiability check of the model being fitted (9 parameters, or the diagonal 6)."""
+    if fit_model(model) == "diagonal":
+        return quality.check_identifiable_diagonal(directions)
+    return quality.check_identifiable(directions)
+
+
+def model_matrix(matrix: np.ndarray, model: str) -> np.ndarray:
+    """The fitted matrix as the file writes it: the gauge asked for, or the diagonal model's own."""
+    if model == "diagonal":
+        return np.diag(np.diag(matrix))
+    return to_symmetric(matrix) if model == "symmetric" else to_upper(matrix)
+
+
+def _solve_checked(means, covs, method: str, gravity: float, init=None, model: str = "symmetric") -> SolveResult:
     """Solve, then refuse a result that is undetermined (conditioning) or unconverged, in that order."""
-    result = solve(means, covs, method=method, gravity=gravity, init=init)
+    result = solve(means, covs, method=method, gravity=gravity, init=init, model=model)
     quality.check_conditioning(result)
     if not result.converged:
         raise CalibrationError(
@@ -217,8 +236,23 @@ def _rms_before(means: np.ndarray, in_scale: float | None, out_g: float, nominal
 
 
 def detect(rec: Recording, opts: CalibrateOptions) -> DetectionResult:
-    """Offline rest detection with the options' detector configuration (None: its defaults)."""
-    return detect_offline(rec.t, rec.acc, opts.detector, temp=rec.temp)
+    """Offline rest detection with the options' detector configuration (None: its defaults),
+    each rest's edges refined on its own samples unless ``opts.refine_edges`` is False."""
+    cfg = replace(opts.detector or DetectorConfig(), refine_edges=opts.refine_edges)
+    return detect_offline(rec.t, rec.acc, cfg, temp=rec.temp, units=rec.units)
+
+
+def refuse_short_rests(detection: DetectionResult) -> None:
+    """No rests, but still segments that only --min-rest refused: say so, and the value to pass."""
+    short = detection.extra.get("short_segments")
+    if detection.poses or not short:
+        return
+    raise CalibrationError(
+        f"{short['count']} still segment(s), all shorter than {short['min_rest_s']:g} s (the longest "
+        f"{short['longest_s']:.2f} s): --min-rest {short['suggested_min_rest_s']:g} to use them",
+        advice="or hold each rest longer: a few seconds in each orientation",
+        details={"detection": detection.summary()},
+    )
 
 
 def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) -> Calibration:
@@ -227,11 +261,22 @@ def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) ->
     if len(rec) < 2:
         raise CalibrationError(f"the recording has {len(rec)} samples", advice="record for longer")
     detection = detect(rec, opts)
+    refuse_short_rests(detection)
     try:
         cal = calibrate_poses(detection.poses, rec.units, rec.lsb_per_g, rec.gravity, opts)
     except CalibrationError as e:
         e.details.setdefault("detection", detection.summary())
+        extra = list(detection.notes)  # what the detector left out may be the true reason
+        short = detection.extra.get("short_segments")
+        if short and short["count"] > len(detection.poses):
+            extra.append(f"{short['count']} more still segment(s) were shorter than {short['min_rest_s']:g} s: "
+                         f"--min-rest {short['suggested_min_rest_s']:g} to use them")
+        if extra:
+            e.reason = f"{e.reason}; {'; '.join(extra)}"
+            e.args = (e.reason,)
         raise
+    if detection.notes:
+        cal.quality.setdefault("notes", []).extend(detection.notes)
     cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
     cal.extra["detection"] = detection.summary()
     if not cal.device and rec.metadata.get("device"):
