@@ -8,6 +8,7 @@ output units (1 for "g", the local gravity for "m/s^2").
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -152,7 +153,8 @@ def calibrate_poses(
             index = [index[int(i)] for i in keep]
             flagged = np.zeros(0, dtype=int)
 
-    checks = quality.evaluate_gates(result, opts.gates, in_scale, out_g, opts.nominal_offset,
+    gates = model_gates(opts.gates, opts.model)
+    checks = quality.evaluate_gates(result, gates, in_scale, out_g, opts.nominal_offset,
                                     directions=directions[keep] if removed else directions,
                                     noise_measured=all(p.n > 1 for p in used), input_units=input_units)
     matrix = model_matrix(result.matrix, opts.model)
@@ -169,7 +171,7 @@ def calibrate_poses(
         "removed_outliers": removed,
         "rms_residual_before": _rms_before(means, in_scale, out_g, opts.nominal_offset),
         "identifiability": {**coverage, **conditioning},
-        "gates": opts.gates.to_dict(),
+        "gates": gates.to_dict(),
     }
     if refit_note:
         qual["notes"] = [refit_note]
@@ -194,6 +196,15 @@ def check_coverage(directions: np.ndarray, model: str = "symmetric") -> dict:
     if fit_model(model) == "diagonal":
         return quality.check_identifiable_diagonal(directions)
     return quality.check_identifiable(directions)
+
+
+def model_gates(gates: quality.Gates, model: str) -> quality.Gates:
+    """The gates as the fitted model reads them: the diagonal model's poses gate asks for at most
+    6 distinct directions, the six-position design it is made for (ArduPilot's, PX4's and imucal's
+    Ferraris calibrations all use six faces); everything else is judged alike."""
+    if fit_model(model) == "diagonal" and gates.min_poses > quality.DIAGONAL_MIN_DIRECTIONS:
+        return dataclasses.replace(gates, min_poses=quality.DIAGONAL_MIN_DIRECTIONS)
+    return gates
 
 
 def model_matrix(matrix: np.ndarray, model: str) -> np.ndarray:

@@ -138,7 +138,7 @@ def box_cal(rng):
 
 
 def test_box_face_session_calibrates_with_the_diagonal_model(box_cal):
-    assert box_cal.model == "diagonal" and box_cal.passed
+    assert box_cal.model == "diagonal" and box_cal.passed, box_cal.quality["checks"]
     assert np.count_nonzero(box_cal.matrix - np.diag(np.diag(box_cal.matrix))) == 0
     assert box_cal.covariance.shape == (6, 6)
     assert "cross_axis" not in [c["name"] for c in box_cal.quality["checks"]]
@@ -154,6 +154,13 @@ def test_diagonal_file_says_the_cross_axis_terms_are_unknown(box_cal, tmp_path):
     back = Calibration.load(tmp_path / "cal.json")
     assert back.model == "diagonal" and back.sigma() == pytest.approx(box_cal.sigma())
     assert back.in_model("upper-triangular").model == "diagonal"
+
+
+def test_the_diagonal_models_poses_gate_asks_for_the_six_faces_at_most(box_cal, rng):
+    poses = next(c for c in box_cal.quality["checks"] if c["name"] == "poses")
+    assert poses["limit"] == 6 and poses["pass"]
+    full = calibrate_poses(poses_for(spread_directions(16, rng), rng))
+    assert next(c for c in full.quality["checks"] if c["name"] == "poses")["limit"] == 12
 
 
 def test_a_diagonal_calibration_converts_units_with_its_6x6_covariance(box_cal):
@@ -185,9 +192,11 @@ def test_cli_calibrates_box_faces_with_model_diagonal_and_refuses_them_without(r
             "--units", "m/s^2", "--rate", "102.4"]
     assert main(args) == 1
     assert "--model diagonal" in capsys.readouterr().err
-    assert main([*args, "--model", "diagonal", "--out", str(tmp_path / "cal.json")]) == 0
+    # rest 1 of this session is a 8.6-sigma outlier (chi2/dof 24 with it, 2.5 without)
+    assert main([*args, "--model", "diagonal", "--refit-without-outliers", "--out", str(tmp_path / "cal.json")]) == 0
     out = capsys.readouterr().out
     assert "sxy = unknown" in out
+    assert "[pass] poses: 6 (limit 6)" in out
     assert json.loads((tmp_path / "cal.json").read_text())["model"] == "diagonal"
 
 

@@ -17,7 +17,9 @@ with the Gauss-Newton polish of ``solvers._polish`` added at its end. Main witho
 stopped where the cost's rounding noise begins, up to 2e-8 (relative, xsens gnls chi2/dof) short
 of the minimum along a path-dependent route, so no faster code could reproduce it to 1e-9; with
 the polish both main's and the present normal-equation solver land on the minimum (they agree
-to 1.3e-12).
+to 1.3e-12). Re-pinned after main took the rest-detection changes of issue 11 (h/data: drifting,
+clipped and short rests trimmed), which move the rest means; on the rests stored before that
+the solvers still reproduced the stored results to 1e-9.
 Regenerate (only when a change of results is intended, and say why in the commit):
 ``PYTHONPATH=. python -m tests.test_realdata_regression``.
 """
