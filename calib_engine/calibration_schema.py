@@ -23,7 +23,6 @@ INPUT_UNITS = ("g", "m/s^2", "counts")
 OUTPUT_UNITS = ("g", "m/s^2")
 MODELS = ("symmetric", "upper-triangular", "diagonal")
 MAX_CONDITION = 1e12  # a calibration matrix worse than this maps distinct readings onto one
-SOLVERS = ("gnls", "lm", "gn")
 
 
 class CalibrationFileError(InputError):
@@ -183,8 +182,8 @@ def validate(d: Any, where: str = "calibration") -> None:
 
 def _solver(c: _Check, solver: Any) -> None:
     s = c.obj(solver, "solver")
-    if "name" in s:
-        c.string(s["name"], "solver.name", SOLVERS)
+    if "name" in s:  # informational (a later version may add solvers): any string
+        c.string(s["name"], "solver.name")
     if "iterations" in s:
         c.number(s["iterations"], "solver.iterations", low=0, integer=True)
     if "converged" in s:

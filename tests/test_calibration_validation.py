@@ -58,7 +58,7 @@ def edited(valid: dict, path: list, value) -> dict:
     (["params"], [1, 2], "params", "a JSON object"),
     (["gravity"], 0, "gravity", "a finite number > 0"),
     (["lsb_per_g"], -16384, "lsb_per_g", "a finite number > 0"),
-    (["solver", "name"], "magic", "solver.name", "one of 'gnls', 'lm', 'gn'"),
+    (["solver", "name"], 7, "solver.name", "a string"),
     (["quality", "pass"], "yes", "quality.pass", "true or false"),
     (["quality", "checks", 0, "value"], "big", "quality.checks[0].value", "a finite number"),
     (["created"], "yesterday", "created", "an ISO 8601 date"),

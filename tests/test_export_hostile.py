@@ -18,6 +18,7 @@ import re
 import numpy as np
 import pytest
 
+from calib_engine.calibration import CalibrationFileError
 from calib_engine.exporters import ExportError, render
 from calib_engine.exporters.csv_format import COLUMNS
 from calib_engine.exporters.identity import device_id
@@ -49,6 +50,9 @@ FIELDS = {
 }
 # fields whose hostile values an exporter may refuse (ExportError) instead of writing them escaped
 REFUSABLE = {"input_units", "output_units", "model", "device.px4_device_id", "device.ardupilot_device_id"}
+# the JSON writer re-reads what it writes through the file's validation, which wants these to be
+# an ISO 8601 date and a number: a string there is refused, never written
+REFUSABLE_JSON = {"created", "quality.rms_residual"}
 PRINTABLE = re.compile(r"[\x20-\x7e\n]*\Z")
 
 
@@ -67,7 +71,7 @@ def exported(fmt: str, cal):
     """The export's text, or None when the exporter refused the input with an ExportError."""
     try:
         return render(cal, fmt)[0]
-    except ExportError:
+    except (ExportError, CalibrationFileError):
         return None
 
 
@@ -128,13 +132,14 @@ def test_every_hostile_string_in_every_field_stays_data(fmt, field, tmp_path):
     for s in HOSTILE:
         cal = planted(field, s)
         text = exported(fmt, cal)
+        refusable = REFUSABLE | (REFUSABLE_JSON if fmt == "json" else set())
         if text is None:  # refused (e.g. units it does not know, a device id that is no number)
-            assert field in REFUSABLE, (fmt, field, s)
+            assert field in refusable, (fmt, field, s)
             continue
         written += 1
         assert PRINTABLE.match(text.replace("\t", " ")), (fmt, field, s)  # no control, bidi or non-ASCII
         CHECKS[fmt](text, cal, tmp_path)
-    assert field in REFUSABLE or written == len(HOSTILE)
+    assert field in refusable or written == len(HOSTILE)
 
 
 def test_a_device_id_with_newlines_injects_no_parameter_line(tmp_path):
