@@ -67,7 +67,6 @@ import os
 import re
 import threading
 import warnings
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -782,9 +781,12 @@ class _Source:
         self.path, self.f = path, f
         self.size = os.fstat(f.fileno()).st_size
         self.sha = hashlib.sha256()
-        threaded = self.size > 4 * _CHUNK_BYTES  # a thread is worth starting for long files only
-        self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256") if threaded else None
-        self._hashed: Future | None = None
+        self._hasher = None
+        self._hashed = None
+        if self.size > 4 * _CHUNK_BYTES:  # a thread is worth starting for long files only
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256")
         self.zeros = 0  # zero bytes held back: trailing so far
         self.offset = 0  # raw bytes read so far
         self.last = b""  # the last byte handed out

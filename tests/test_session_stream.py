@@ -11,6 +11,7 @@ import pytest
 from calib_engine import session_io
 from calib_engine.errors import InputError
 from calib_engine.session_io import SessionWarning, read_session
+from tests.test_session_io import REAL
 
 
 def _rows(n: int, seed: int = 2) -> str:
@@ -82,3 +83,16 @@ def test_extra_columns_false_keeps_time_acceleration_and_temperature_only(tmp_pa
     np.testing.assert_array_equal(lean.acc, full.acc)
     np.testing.assert_array_equal(lean.temp, full.temp)
     assert lean.acc.flags["C_CONTIGUOUS"] and lean.t.flags["C_CONTIGUOUS"]
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("rel, opts", [r[:2] for r in REAL], ids=[r[0] for r in REAL])
+def test_every_real_recording_streams_to_the_same_numbers_in_small_blocks(realdata, monkeypatch, rel, opts):
+    whole = read_session(realdata / rel, **opts)
+    monkeypatch.setattr(session_io, "_CHUNK_BYTES", 4096)
+    monkeypatch.setattr(session_io, "_HEAD_BYTES", 8192)
+    lean = read_session(realdata / rel, extra_columns=False, **opts)
+    np.testing.assert_array_equal(lean.t, whole.t)
+    np.testing.assert_array_equal(lean.acc, whole.acc)
+    assert (lean.temp is None) == (whole.temp is None)
+    assert lean.sha256 == whole.sha256 and lean.units == whole.units
