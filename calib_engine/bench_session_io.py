@@ -13,7 +13,7 @@ the streaming writer's CPU cost, and the memory of long recordings.
   too after removing what the line parser strips;
 - SessionWriter: CPU seconds spent in write() per second of 1 kHz data, in 50-sample batches;
 - with ``--long``: reading 1 h and 10 h at 1 kHz with ``extra_columns=False`` (what calibrate
-  does), each in a fresh process: peak RSS, tracemalloc peak, rows/s (issue 10: 10 h below
+  does), each in a fresh process: peak RSS (and the tracemalloc peak for 1 h), rows/s (issue 10: 10 h below
   1.2 GB, >= 2.5 M rows/s, memory linear in the length), and read + detect + solve of a
   simulated 1 h, 1 kHz calibration session (goal: under 2.5 s).
 
@@ -158,13 +158,13 @@ def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
         _write_long(path, rows)
         size = path.stat().st_size
         r = _child("rss", path)
-        tr = _child("trace", path)
+        tr = _child("trace", path) if hours == 1 else None  # tracemalloc slows loadtxt ~10x: 1 h only
         per = (r["rss"] - base) / rows
+        traced = f", tracemalloc {tr['trace_peak'] / 1e9:.3f} GB" if tr else ""
         out.append((f"read {hours} h at 1 kHz (extra_columns=False)", f"{rows:,} rows, {size / 1e9:.2f} GB file",
                     f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
                     f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
-                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import), tracemalloc "
-                    f"{tr['trace_peak'] / 1e9:.3f} GB"))  # fmt: skip
+                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import){traced}"))  # fmt: skip
         path.unlink()
     from .simulate import simulate_recording
 
