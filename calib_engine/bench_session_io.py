@@ -114,7 +114,7 @@ def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
 
 
 _CHILD = r"""
-import json, resource, sys, time, tracemalloc
+import json, sys, time, tracemalloc
 mode, path = sys.argv[1], sys.argv[2]
 from calib_engine.session_io import read_session
 if mode == "trace":
@@ -129,7 +129,8 @@ if mode == "solve":
     from calib_engine.pipeline import calibrate_recording
     cal = calibrate_recording(rec)
     out.update(solve_wall=time.perf_counter() - w1, solve_cpu=time.process_time() - c1, rests=len(cal.poses))
-out["rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+# VmHWM: this process's own peak (ru_maxrss would include the parent's, inherited at fork)
+out["rss"] = next(int(ln.split()[1]) * 1024 for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
 print(json.dumps(out))
 """
 
@@ -144,7 +145,8 @@ def _child(mode: str, path: Path) -> dict:
 def _baseline_rss() -> int:
     """Peak RSS of a process that only imported the reader (what every row below includes)."""
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    code = "import resource, calib_engine.session_io; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
+    code = ("import calib_engine.session_io; print(next(int(ln.split()[1]) * 1024 for ln in open('/proc/self/status')"
+            " if ln.startswith('VmHWM:')))")  # fmt: skip
     return int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
 
 

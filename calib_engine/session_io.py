@@ -816,6 +816,8 @@ class _Source:
                 raw += self.f.readline(1 << 20)
             start, self.offset = self.offset, self.offset + len(raw)
             if self._hasher is not None:
+                if self._hashed is not None:
+                    self._hashed.result()  # one block in flight: memory stays bounded on a busy machine
                 self._hashed = self._hasher.submit(self.sha.update, raw)
             else:
                 self.sha.update(raw)
@@ -1319,7 +1321,7 @@ def _decide_units(p: Path, lay: _Layout, acc_cols: Sequence[int], meta: Mapping[
     return u, source
 
 
-_TIME_BLOCK = 1 << 20  # rows per block when checking a long time column (no full-length temporaries)
+_TIME_BLOCK = 1 << 16  # rows per block when checking a long time column (no full-length temporaries)
 
 
 def _check_time_steps(t: np.ndarray, scale: float, p: Path, lay: _Layout, ch: _Choice, body: _Body,
@@ -1342,10 +1344,10 @@ def _check_time_steps(t: np.ndarray, scale: float, p: Path, lay: _Layout, ch: _C
         if len(same_first) < _MAX_LISTED:
             same_first.extend((same[: _MAX_LISTED - len(same_first)] + a).tolist())
         same_n += len(same)
-        moving = np.flatnonzero(d > 0)
-        if len(moving):
-            first_tick = a + int(moving[0]) + 1 if first_tick < 0 else first_tick
-            last_tick = a + int(moving[-1]) + 1
+        moving = d > 0
+        if moving.any():
+            first_tick = a + int(np.argmax(moving)) + 1 if first_tick < 0 else first_tick
+            last_tick = a + len(d) - int(np.argmax(moving[::-1]))
     label = _col_label(lay, ch.time) if ch.time is not None else "t"
     raw = body.col(ch.time) if ch.time is not None else t
     if back_n:
@@ -1379,7 +1381,7 @@ def _check_time_steps(t: np.ndarray, scale: float, p: Path, lay: _Layout, ch: _C
         warnings.warn(f"{p}: {same_n} repeated time value(s) in {label} (lines {listed}"
                       f"{', ...' if same_n > _MAX_LISTED else ''}); kept", SessionWarning, stacklevel=3)  # fmt: skip
     if ch.time_kind == "time" and check_scale:
-        if n <= _TIME_BLOCK:
+        if n <= 1 << 20:
             med = float(np.median(np.diff(t))) * scale
         else:  # a long recording: the median step of 64 blocks spread over it
             starts = np.linspace(0, n - 4097, 64).astype(int)
