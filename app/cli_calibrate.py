@@ -16,12 +16,11 @@ from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.detection import DetectorConfig
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
-from calib_engine.history import History
 from calib_engine.gravity import normal_gravity
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
-from calib_engine.summary import format_summary
+from calib_engine.production.summary import format_summary
 
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 
@@ -77,8 +76,9 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     """Options of the solve and its gates (shared with batch)."""
     g = p.add_argument_group("solving")
     g.add_argument("--solver", choices=METHODS, default="gnls", help="gnls (default), lm or gn")
-    g.add_argument("--model", choices=("symmetric", "upper-triangular"), default="symmetric",
-                   help="gauge of the matrix written to the file")
+    g.add_argument("--model", choices=("symmetric", "upper-triangular", "diagonal"), default="symmetric",
+                   help="symmetric or upper-triangular: the 9-parameter fit, in that gauge; diagonal: only 3 scales "
+                   "and 3 biases (enough for box-face sessions and scale+offset consumers; cross-axis terms unknown)")
     g.add_argument("--output-units", choices=("g", "m/s^2"), help="units of the calibrated output")
     g.add_argument("--nominal-offset", help="x,y,z raw reading of zero g (an unsigned ADC: 32768,32768,32768)")
     g.add_argument("--refit-without-outliers", action="store_true", help="drop rests flagged as outliers and fit again")
@@ -88,14 +88,15 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     d = quality.Gates()
     gates = p.add_argument_group("quality gates")
     gates.add_argument("--min-poses", type=_number(int, 1, strict=False), default=d.min_poses,
-                       help="fewest rests (default: %(default)s)")
+                       help="fewest distinct rest directions (default: %(default)s; the diagonal model needs 6)")
     gates.add_argument("--max-scale-error", type=NON_NEGATIVE, default=d.max_scale_error, help="|s - 1|, fraction")
     gates.add_argument("--max-cross-axis", type=NON_NEGATIVE, default=d.max_cross_axis, help="fraction of the scale")
     gates.add_argument("--max-bias", type=NON_NEGATIVE, default=d.max_bias_g, help="g")
     gates.add_argument("--max-rms", type=NON_NEGATIVE, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
     gates.add_argument("--max-sigma-scale", type=NON_NEGATIVE, default=d.max_sigma_scale, help="fraction")
     gates.add_argument("--max-sigma-bias", type=NON_NEGATIVE, default=d.max_sigma_bias_g, help="g")
-    gates.add_argument("--max-chi2-dof", type=POSITIVE, default=d.max_chi2_dof)
+    gates.add_argument("--max-chi2-dof", type=POSITIVE, default=d.max_chi2_dof,
+                       help="chi2 of the rests about the fit per degree of freedom (default: %(default)s)")
 
 
 def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:
@@ -253,6 +254,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
         if args.record_to and Path(args.record_to).exists() and not args.overwrite:
             raise InputError(f"--record-to {args.record_to}: the file exists (pass --overwrite to replace it)")
+        from calib_engine.atomic import check_writable
+
+        for target in [args.out, *(path for _, path in exports)]:  # before recording: a recording cannot be repeated
+            if target:
+                check_writable(target)
         rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
                                         overwrite=args.overwrite, min_poses=opts.gates.min_poses,
                                         nominal_offset=opts.nominal_offset, gravity=gravity_from_args(args),
@@ -269,13 +275,20 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.out:
         cal.save(args.out)
         print(f"wrote {args.out}")
-    if args.history is not None:
-        stored = History(args.history or None).add(cal)
-        print(f"stored in the device history: {stored}")
-    from calib_engine.exporters import export
+    from .cli_history import record_calibration
+
+    stored = record_calibration(cal, args, kept=args.out)  # after the file: a store failure loses nothing
+    if stored:
+        print(stored)
+    from calib_engine.exporters import ExportError, export
 
     for fmt, path in exports:
-        for warning in export(cal, fmt, path) or []:
+        try:
+            result = export(cal, fmt, path)
+        except ExportError as e:  # e.g. offsets the autopilot refuses: the message says why and what to pass
+            saved = f" (the calibration is in {args.out}: `accelcal export` takes the options)" if args.out else ""
+            raise InputError(f"--export {fmt}:{path}: {e}{saved}") from None
+        for warning in result or []:
             print(f"warning: {warning}", file=sys.stderr)
         print(f"wrote {path} ({fmt})")
     return EXIT_OK if cal.passed else EXIT_GATE
@@ -362,7 +375,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="SESSION is a table of pose means (one rest per row, e.g. a published pose set), not samples")
     p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
-                   help="also store the calibration in the device history (default folder: $ACCELCAL_HISTORY or XDG data)")
+                   help="also store the calibration in the record store (--store, else $ACCELCAL_STORE, else the "
+                   "per-user accelcal.db; DIR: the folder of an accelcal.db)")
+    from .cli_history import add_store_options
+
+    add_store_options(p)
     add_input_options(p)
     add_solve_options(p)
     p.set_defaults(func=run_calibrate)

@@ -13,6 +13,7 @@ from calib_engine.detection import (
     detect_recording,
     moving_variance,
 )
+from calib_engine import detection
 from calib_engine.models import apply
 from calib_engine.simulate import low_noise, mpu6050, noisy, simulate_recording
 
@@ -403,3 +404,54 @@ def test_detection_benchmark_rejects_bad_sizes(capsys):
     from calib_engine.bench_detection import main
 
     assert main(["--sizes", "ten"]) == 2
+
+
+def _count_scoring_iterations(monkeypatch):
+    import calib_engine.solvers as solvers
+
+    seen = []
+    real = solvers.solve
+
+    def spy(*args, **kwargs):
+        res = real(*args, **kwargs)
+        seen.append(res.iterations)
+        return res
+
+    monkeypatch.setattr(solvers, "solve", spy)
+    return seen
+
+
+@pytest.mark.parametrize("jitter_deg", [0.0, 12.0])
+def test_a_box_faces_session_is_scored_without_running_the_solver_to_its_limit(monkeypatch, jitter_deg):
+    # box faces only (exact, or tilted up to 12 deg so there are more than 9 "distinct" ones):
+    # the cross-axis terms are undetermined and the scoring solve can never converge
+    from calib_engine.simulate import rotation_matrix
+
+    rng = np.random.default_rng(4)
+    faces = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 3, axis=0)
+    faces = np.array([rotation_matrix(rng.normal(size=3) * np.radians(jitter_deg) / 2) @ f for f in faces])
+    rec, _ = simulate_recording(directions=faces, seed=2)
+    seen = _count_scoring_iterations(monkeypatch)
+    res = detect_offline(rec.t, rec.acc)
+    assert len(res.poses) == len(faces)
+    assert max(seen, default=0) <= detection.SCORE_MAX_ITER
+
+
+def test_refined_edges_keep_more_of_each_rest_without_taking_more_of_the_moves():
+    from calib_engine.bench_accuracy_profiles import PROFILES, _session
+    from calib_engine.pipeline import CalibrateOptions, detect
+
+    def kept_and_leaked(refine):
+        kept = leaked = total = 0
+        for seed in range(3):
+            rec, truth = _session(PROFILES["noisy-50hz"], seed)
+            got = [(p.i_start, p.i_end) for p in detect(rec, CalibrateOptions(refine_edges=refine)).poses]
+            inside = sum(max(0, min(b, d1) - max(a, d0)) for a, b in truth.rests for d0, d1 in got)
+            kept, leaked = kept + inside, leaked + sum(b - a for a, b in got) - inside
+            total += int(np.sum(truth.rests[:, 1] - truth.rests[:, 0]))
+        return kept / total, leaked
+
+    kept_before, leaked_before = kept_and_leaked(False)
+    kept_after, leaked_after = kept_and_leaked(True)
+    assert kept_before < 0.96 and kept_after > 0.975
+    assert leaked_after <= 1.2 * leaked_before

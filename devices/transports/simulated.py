@@ -30,6 +30,7 @@ import numpy as np
 
 from calib_engine.simulate import PRESETS, BoardSimulator
 
+from ..calproto import CAL_COUNTS_PER_G, BoardCalibration
 from ..faults import FaultInjector
 from ..parsers.binary import FLAG_TEMP, FLAG_TIME, OVERHEAD, PAYLOAD_LEN, TYPE_BASE, encode_frames
 from .base import Transport
@@ -44,7 +45,8 @@ class SimulatedBoard:
 
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
-                 on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None):
+                 on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None,
+                 part: int | None = None):
         if not MIN_RATE <= float(rate) <= MAX_RATE:
             raise ValueError(f"simulated rate must be within {MIN_RATE:g}..{MAX_RATE:g} Hz, got {rate}")
         if preset not in PRESETS:
@@ -64,7 +66,10 @@ class SimulatedBoard:
         self.count = None if count is None else int(count)
         self.faults = faults
         self.on_sent = on_sent
-        self.errors = PRESETS[preset]()
+        if part is not None and not (isinstance(part, int) and part >= 0):
+            raise ValueError(f"sim part must be a whole number >= 0, got {part!r}")
+        self.part = part  # another part of the same kind, with its own errors (several boards on a jig)
+        self.errors = PRESETS[preset]() if part is None else PRESETS[preset](seed=10_000 + part)
         self.lsb_per_g = self.errors.lsb_per_g or 16384.0
         durations = {} if self.rest is None else {
             "rest_s": (self.rest, 1.3 * self.rest),
@@ -75,6 +80,10 @@ class SimulatedBoard:
         self.lock = threading.Lock()
         self.sent = 0
         self._header_due = header and wire == "text"
+        # the calibration protocol (devices/calproto.py): raw is what this wire carries
+        self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}" + ("" if part is None else f"-{part}"), raw_units="counts" if wire == "binary" else "g",
+                                    lsb_per_g=self.lsb_per_g if wire == "binary" else 0.0)
+        self._replies = bytearray()  # protocol replies waiting for the next record boundary
 
     @property
     def wall_rate(self) -> float:
@@ -101,17 +110,41 @@ class SimulatedBoard:
         """A new reader connected: start with the header, as a board that was reset would."""
         self._header_due = self.wire == "text"
 
+    def reset(self) -> None:
+        """Power-on (opening the port resets an Arduino): the stored calibration becomes active,
+        output raw, the header is sent again."""
+        with self.lock:
+            self.cal.reset()
+            self._replies.clear()
+        self.send_header_again()
+
+    def receive(self, data: bytes) -> None:
+        """Bytes the host wrote; protocol replies go out before the next record."""
+        with self.lock:
+            self._replies += self.cal.receive(data)
+
+    def take_replies(self) -> bytes:
+        with self.lock:
+            out = bytes(self._replies)
+            self._replies.clear()
+        return out
+
     def produce(self, n: int) -> bytes:
         """Encode the next ``n`` samples (fewer when ``count`` runs out)."""
         if self.count is not None:
             n = min(n, self.count - self.sent)
-        head = b""
+        head = self.take_replies()
         if self._header_due:
-            head, self._header_due = TEXT_HEADER, False
+            head, self._header_due = head + TEXT_HEADER, False
         if n <= 0:
             return head
         with self.lock:
             t, raw, temp = self.sim.generate(n)
+            corrected = self.cal.mode == "CAL"
+            if self.wire == "binary":
+                raw = np.clip(np.rint(raw), -32768, 32767)
+            if corrected:  # the board's own float32 apply, in g (binary: 1/8192 g counts)
+                raw = self.cal.output(raw) * (CAL_COUNTS_PER_G if self.wire == "binary" else 1.0)
         first = self.sent
         self.sent += n
         if self.wire == "binary":
@@ -147,7 +180,9 @@ class SimulatedBoard:
         return {"format": "csv", "units": "g"}
 
     def info(self) -> dict:
-        out = {"device": f"simulated {self.errors.name} ({self.preset}, seed {self.seed})",
+        part = "" if self.part is None else f", part {self.part}"
+        out = {"device": f"simulated {self.errors.name} ({self.preset}{part}, seed {self.seed})",
+               "board_id": self.cal.board_id,
                "rate_hz": f"{self.rate:g}", "wire": self.wire}
         if self.speed != 1:
             out["speed"] = "max" if math.isinf(self.speed) else f"{self.speed:g}"
@@ -169,9 +204,10 @@ class SimTransport(Transport):
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
                  on_sent=None, realtime: bool = True, chunk_s: float = 0.01, speed: float = 1.0,
-                 rest: float | None = None):
+                 rest: float | None = None, part: int | None = None):
         super().__init__()
-        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest)
+        self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest,
+                                    part=part)
         self.realtime = realtime and not math.isinf(self.board.speed)
         self.chunk_s = float(chunk_s)
         self._open = False
@@ -187,6 +223,7 @@ class SimTransport(Transport):
         return self._open
 
     def open(self) -> None:
+        self.board.reset()
         self._open = True
         # the wall time sample 0 was due: a reopened board carries on where it left off
         self._t0 = time.monotonic() - (self.board.sent / self.board.wall_rate if self.realtime else 0.0)
@@ -202,7 +239,7 @@ class SimTransport(Transport):
         b = self.board
         if b.done:
             self.finished = True
-            return b""
+            return b.take_replies()
         if not self.realtime:
             return b.produce(max(UNPACED_BATCH, int(b.rate * max(self.chunk_s, timeout))))
         rate = b.wall_rate  # samples per wall second
@@ -224,7 +261,8 @@ class SimTransport(Transport):
         self._cancel.set()
 
     def write(self, data: bytes) -> int:
-        return len(data)  # a simulated board accepts commands and ignores them
+        self.board.receive(data)  # the calibration protocol; other bytes are ignored
+        return len(data)
 
     def close(self) -> None:
         self._open = False
