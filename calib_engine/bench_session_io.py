@@ -13,7 +13,7 @@ the streaming writer's CPU cost, and the memory of long recordings.
   too after removing what the line parser strips;
 - SessionWriter: CPU seconds spent in write() per second of 1 kHz data, in 50-sample batches;
 - with ``--long``: reading 1 h and 10 h at 1 kHz with ``extra_columns=False`` (what calibrate
-  does), each in a fresh process: peak RSS, tracemalloc peak, rows/s (issue 10: 10 h below
+  does), each in a fresh process: peak RSS (and the tracemalloc peak for 1 h), rows/s (issue 10: 10 h below
   1.2 GB, >= 2.5 M rows/s, memory linear in the length), and read + detect + solve of a
   simulated 1 h, 1 kHz calibration session (goal: under 2.5 s).
 
@@ -114,7 +114,7 @@ def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
 
 
 _CHILD = r"""
-import json, resource, sys, time, tracemalloc
+import json, sys, time, tracemalloc
 mode, path = sys.argv[1], sys.argv[2]
 from calib_engine.session_io import read_session
 if mode == "trace":
@@ -129,7 +129,8 @@ if mode == "solve":
     from calib_engine.pipeline import calibrate_recording
     cal = calibrate_recording(rec)
     out.update(solve_wall=time.perf_counter() - w1, solve_cpu=time.process_time() - c1, rests=len(cal.poses))
-out["rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+# VmHWM: this process's own peak (ru_maxrss would include the parent's, inherited at fork)
+out["rss"] = next(int(ln.split()[1]) * 1024 for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
 print(json.dumps(out))
 """
 
@@ -144,7 +145,8 @@ def _child(mode: str, path: Path) -> dict:
 def _baseline_rss() -> int:
     """Peak RSS of a process that only imported the reader (what every row below includes)."""
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    code = "import resource, calib_engine.session_io; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
+    code = ("import calib_engine.session_io; print(next(int(ln.split()[1]) * 1024 for ln in open('/proc/self/status')"
+            " if ln.startswith('VmHWM:')))")  # fmt: skip
     return int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
 
 
@@ -158,13 +160,13 @@ def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
         _write_long(path, rows)
         size = path.stat().st_size
         r = _child("rss", path)
-        tr = _child("trace", path)
+        tr = _child("trace", path) if hours == 1 else None  # tracemalloc slows loadtxt ~10x: 1 h only
         per = (r["rss"] - base) / rows
+        traced = f", tracemalloc {tr['trace_peak'] / 1e9:.3f} GB" if tr else ""
         out.append((f"read {hours} h at 1 kHz (extra_columns=False)", f"{rows:,} rows, {size / 1e9:.2f} GB file",
                     f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
                     f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
-                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import), tracemalloc "
-                    f"{tr['trace_peak'] / 1e9:.3f} GB"))  # fmt: skip
+                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import){traced}"))  # fmt: skip
         path.unlink()
     from .simulate import simulate_recording
 
