@@ -131,8 +131,8 @@ def self_check(seconds: float = 2.0) -> int:
         window = default_window(Backend(sessions_dir=Path(tmp) / "sessions"), settings)
         window.resize(1280, 800)
         window.show()
-        t0 = time.monotonic()
         ok = window.connect_device("sim://?seed=1&rate=500&tour=1&speed=5&rest=1.5", {"units": "g"})
+        t0 = time.monotonic()  # after the connect, which imports the simulator (and scipy.signal)
         while ok and time.monotonic() - t0 < seconds:
             app.processEvents(QtCore.QEventLoop.AllEvents, 50)
             time.sleep(0.005)
