@@ -512,7 +512,7 @@ def clipped_axes(seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, units: str | N
 # the rest's mean, summed over the axes in units of each axis's noise (chi-square, 3 dof, mean
 # 3), keeps the running evidence below a per-sample cost: EDGE_CHI2 to keep a sample inside
 # the window-centre edges, EDGE_CHI2_GROW (stricter) to take one beyond them. Measured on 80
-# simulated noisy 50 Hz sessions (``accelcal bench accuracy``): paired loss of detection
+# simulated noisy 50 Hz sessions (``accelcal bench detection``): paired loss of detection
 # against the true rests 0.18 without, 0.011 with 6/6, 0.045 with 6/4; on the realdata
 # recordings 6/6 moves two calibrations by 1.05-1.1 sigma (it takes slow hand motion into the
 # rests), 6/4 by at most 0.99 sigma, 6/3 0.85 but a loss of 0.053.

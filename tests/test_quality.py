@@ -148,12 +148,17 @@ def test_ready_is_false_until_the_rests_pass_the_same_checks_as_the_solve(rng):
     assert ok and "30 rests" in why
 
 
-def test_counts_with_known_lsb_but_no_nominal_offset_are_centred_before_judging_directions(rng):
+def counts_poses(rng, lsb_per_g, zero_g):
+    """20 well-spread rests read by an ADC of lsb_per_g counts per g whose zero g is zero_g."""
     poses = poses_for(spread_directions(20, rng), rng)
     for p in poses:
-        p.mean = p.mean * 16384 + 32768
-        p.mean_cov = p.mean_cov * 16384**2
-    cal = calibrate_poses(poses, input_units="counts", lsb_per_g=16384)
+        p.mean = p.mean * lsb_per_g + zero_g
+        p.mean_cov = p.mean_cov * lsb_per_g**2
+    return poses
+
+
+def test_counts_with_known_lsb_but_no_nominal_offset_are_centred_before_judging_directions(rng):
+    cal = calibrate_poses(counts_poses(rng, 16384, 32768), input_units="counts", lsb_per_g=16384)
     assert cal.quality["identifiability"]["distinct_directions"] == 20
 
 
@@ -285,9 +290,5 @@ def test_a_half_g_offset_in_signed_data_is_not_blamed_on_an_unsigned_adc(rng):
 
 
 def test_counts_at_the_middle_of_an_unsigned_adc_name_the_nominal_offset_to_pass(rng):
-    poses = poses_for(spread_directions(20, rng), rng)
-    for p in poses:
-        p.mean = p.mean * 2048 + 2048
-        p.mean_cov = p.mean_cov * 2048**2
-    cal = calibrate_poses(poses, input_units="counts", lsb_per_g=2048)
+    cal = calibrate_poses(counts_poses(rng, 2048, 2048), input_units="counts", lsb_per_g=2048)
     assert "--nominal-offset 2048" in _check_named(cal, "bias")["advice"]
