@@ -95,6 +95,7 @@ class StreamStats:
     device: str = ""
     elapsed_s: float = 0.0
     clock_resets: int = 0
+    clock_glitches: int = 0  # single corrupted device timestamps that were ignored
 
     @property
     def rejected_total(self) -> int:
@@ -308,6 +309,7 @@ class SampleStream:
             device=self.transport.description,
             elapsed_s=self.clock(),
             clock_resets=self._stamper.resets,
+            clock_glitches=self._stamper.glitches,
         )
 
     def metadata(self) -> dict:

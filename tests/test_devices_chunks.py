@@ -5,6 +5,7 @@ a time field, over-long lines, headers, junk bytes; binary frames of every type,
 frames and garbage."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -128,39 +129,22 @@ def check(fmt: str, data: bytes, at: list[int], rejects: bool = True) -> None:
         assert dict(whole.rejects) == dict(split.rejects)
 
 
+def any_stream():
+    return st.one_of(csv_stream(), plotter_stream(), motioncal_stream(), binary_stream())
+
+
+@pytest.mark.parametrize("fmt, streams, rejects", [
+    ("csv", csv_stream, True),
+    ("plotter", plotter_stream, True),
+    ("motioncal", motioncal_stream, True),
+    ("binary", binary_stream, False),  # garbage runs are counted per read
+    ("auto", any_stream, False),
+])
 @SETTINGS
-@given(st.data())
-def test_csv_samples_do_not_depend_on_how_the_bytes_were_cut(data):
-    stream = data.draw(csv_stream())
-    check("csv", stream, data.draw(cuts(stream)))
-
-
-@SETTINGS
-@given(st.data())
-def test_plotter_samples_do_not_depend_on_how_the_bytes_were_cut(data):
-    stream = data.draw(plotter_stream())
-    check("plotter", stream, data.draw(cuts(stream)))
-
-
-@SETTINGS
-@given(st.data())
-def test_motioncal_samples_do_not_depend_on_how_the_bytes_were_cut(data):
-    stream = data.draw(motioncal_stream())
-    check("motioncal", stream, data.draw(cuts(stream)))
-
-
-@SETTINGS
-@given(st.data())
-def test_binary_samples_do_not_depend_on_how_the_bytes_were_cut(data):
-    stream = data.draw(binary_stream())
-    check("binary", stream, data.draw(cuts(stream)), rejects=False)  # garbage runs are counted per read
-
-
-@SETTINGS
-@given(st.data())
-def test_auto_samples_do_not_depend_on_how_the_bytes_were_cut(data):
-    stream = data.draw(st.one_of(csv_stream(), plotter_stream(), motioncal_stream(), binary_stream()))
-    check("auto", stream, data.draw(cuts(stream)), rejects=False)
+@given(data=st.data())
+def test_samples_do_not_depend_on_how_the_bytes_were_cut(fmt, streams, rejects, data):
+    stream = data.draw(streams())
+    check(fmt, stream, data.draw(cuts(stream)), rejects)
 
 
 def test_an_overlong_line_is_one_reject_whether_it_arrives_whole_or_byte_by_byte():

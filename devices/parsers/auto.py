@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 
 from .binary import BinaryParser
-from .common import BANNER, UNDETECTED, FrameParser, LineSplitter, Parsed, Rejects, is_banner
+from .common import BANNER, PARTIAL_AT_LOSS, UNDETECTED, FrameParser, LineSplitter, Parsed, Rejects, is_banner
 from .text import MAX_PENDING, CsvParser, MotionCalParser, PlotterParser, _LineParser, numeric_layouts
 
 _PLOTTER_PAIR = re.compile(rb"^[A-Za-z_][^:]*:[-+]?(\d|\.\d)")
@@ -160,7 +160,7 @@ class AutoParser(FrameParser):
         elif self._text:
             tail = self._splitter.discard()
             if tail.strip():
-                self.rejects.add("partial line or frame at disconnect", tail[:60])
+                self.rejects.add(PARTIAL_AT_LOSS, tail[:60])
         # Undecided bytes are kept: the same board will most likely continue the same format.
 
     # -- text -----------------------------------------------------------------------------

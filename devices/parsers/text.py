@@ -79,9 +79,6 @@ def numeric_layouts(line: bytes, delimiters=None, ncols: int | None = None) -> l
     for delim, dec in _CANDIDATES:
         if delimiters is not None and delim not in delimiters:
             continue
-        if dec and b"," not in line and (delim, False) in [(d, c) for d, c, _ in out]:
-            out.append((delim, dec, out[-1][2]))  # no comma to convert: fits both ways
-            continue
         toks = _split(line, delim, dec)
         n = len(toks)
         if (n == ncols if ncols else n >= 3) and all(_is_number(t) for t in toks):
