@@ -13,6 +13,7 @@ BENCHMARKS: dict[str, str] = {
     "devices": "devices.bench_devices",
     "firmware": "devices.bench_firmware",
     "batch": "calib_engine.production.bench_batch",
+    "store": "calib_engine.production.bench_store",
     "gui": "app.bench_gui",
     "startup": "app.bench_startup",
 }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import stat
 import sys
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 
 from calib_engine import quality
 from calib_engine.calibration import Calibration, CalibrationFileError
+from calib_engine.detection import DetectorConfig
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 from calib_engine.exporters.identity import with_provenance
 from calib_engine.gravity import normal_gravity
@@ -23,6 +25,31 @@ from calib_engine.production.summary import format_summary
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 
 
+def _number(kind=float, low: float | None = None, strict: bool = True, high: float | None = None):
+    """An argparse type: a number of ``kind`` above ``low`` (or at least it, with strict=False)
+    and at most ``high``, so a bad value is a usage error (exit 2) before any work is done."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if kind is float and not np.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        if low is not None and (value <= low if strict else value < low):
+            raise argparse.ArgumentTypeError(f"{text} must be {'>' if strict else '>='} {low:g}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{text} must be <= {high:g}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POSITIVE = _number(float, 0.0)
+NON_NEGATIVE = _number(float, 0.0, strict=False)
+
+
 def add_input_options(p: argparse.ArgumentParser) -> None:
     """Options that say how to read a recording (shared with batch)."""
     g = p.add_argument_group("reading the recording")
@@ -30,16 +57,18 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--time-column", help="the time column by name or index (default: detected)")
     g.add_argument("--units", choices=("g", "m/s^2", "counts", "auto"),
                    help="units of the acceleration columns (default: from the file, else g)")
-    g.add_argument("--lsb-per-g", type=float, help="counts per g, for --units counts")
+    g.add_argument("--lsb-per-g", type=POSITIVE, help="counts per g, for --units counts")
     g.add_argument("--delimiter", help="column separator (default: detected)")
-    g.add_argument("--rate", type=float, help="sample rate in Hz when the file has no time column")
-    g.add_argument("--skip-rows", type=int, help="ignore this many leading lines")
+    g.add_argument("--rate", type=POSITIVE, help="sample rate in Hz when the file has no time column")
+    g.add_argument("--skip-rows", type=_number(int, 0, strict=False),
+                   help="ignore this many leading lines (default: a preamble above the header is found by itself)")
     g.add_argument("--skip-bad-rows", action="store_true",
                    help="skip unparsable rows (counted and reported) instead of stopping at the first")
-    g.add_argument("--time-scale", type=float, help="seconds per unit of the time column (0.001 for ms)")
+    g.add_argument("--time-scale", type=POSITIVE, help="seconds per unit of the time column (0.001 for ms)")
     grav = g.add_mutually_exclusive_group()
-    grav.add_argument("--gravity", type=float, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
-    grav.add_argument("--latitude", type=float, help="compute local gravity from latitude (deg) and --height")
+    grav.add_argument("--gravity", type=POSITIVE, help="local gravity in m/s^2 (default: from the file, else 9.80665)")
+    grav.add_argument("--latitude", type=_number(float, -90.0, strict=False, high=90.0),
+                      help="compute local gravity from latitude (deg) and --height")
     g.add_argument("--height", type=float, default=0.0, help="height in metres, with --latitude")
 
 
@@ -47,23 +76,27 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     """Options of the solve and its gates (shared with batch)."""
     g = p.add_argument_group("solving")
     g.add_argument("--solver", choices=METHODS, default="gnls", help="gnls (default), lm or gn")
-    g.add_argument("--model", choices=("symmetric", "upper-triangular"), default="symmetric",
-                   help="gauge of the matrix written to the file")
+    g.add_argument("--model", choices=("symmetric", "upper-triangular", "diagonal"), default="symmetric",
+                   help="symmetric or upper-triangular: the 9-parameter fit, in that gauge; diagonal: only 3 scales "
+                   "and 3 biases (enough for box-face sessions and scale+offset consumers; cross-axis terms unknown)")
     g.add_argument("--output-units", choices=("g", "m/s^2"), help="units of the calibrated output")
     g.add_argument("--nominal-offset", help="x,y,z raw reading of zero g (an unsigned ADC: 32768,32768,32768)")
     g.add_argument("--refit-without-outliers", action="store_true", help="drop rests flagged as outliers and fit again")
-    g.add_argument("--min-rest", type=float, help="shortest rest to use, seconds")
+    g.add_argument("--min-rest", type=NON_NEGATIVE, metavar="SECONDS",
+                   help="shortest pause counted as a rest, in seconds, from the first to the last still window "
+                   f"(default: {DetectorConfig().min_rest_s:g})")
     d = quality.Gates()
     gates = p.add_argument_group("quality gates")
-    gates.add_argument("--min-poses", type=int, default=d.min_poses)
-    gates.add_argument("--max-scale-error", type=float, default=d.max_scale_error, help="|s - 1|, fraction")
-    gates.add_argument("--max-cross-axis", type=float, default=d.max_cross_axis, help="fraction of the scale")
-    gates.add_argument("--max-bias", type=float, default=d.max_bias_g, help="g")
-    gates.add_argument("--max-rms", type=float, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
-    gates.add_argument("--max-sigma-scale", type=float, default=d.max_sigma_scale, help="fraction")
-    gates.add_argument("--max-sigma-bias", type=float, default=d.max_sigma_bias_g, help="g")
-    gates.add_argument("--max-chi2-dof", type=float, default=d.max_chi2_dof,
-                       help="chi2 of the rests about the fit per degree of freedom")
+    gates.add_argument("--min-poses", type=_number(int, 1, strict=False), default=d.min_poses,
+                       help="fewest distinct rest directions (default: %(default)s)")
+    gates.add_argument("--max-scale-error", type=NON_NEGATIVE, default=d.max_scale_error, help="|s - 1|, fraction")
+    gates.add_argument("--max-cross-axis", type=NON_NEGATIVE, default=d.max_cross_axis, help="fraction of the scale")
+    gates.add_argument("--max-bias", type=NON_NEGATIVE, default=d.max_bias_g, help="g")
+    gates.add_argument("--max-rms", type=NON_NEGATIVE, default=d.max_rms_residual_g, help="RMS of |a| - g, in g")
+    gates.add_argument("--max-sigma-scale", type=NON_NEGATIVE, default=d.max_sigma_scale, help="fraction")
+    gates.add_argument("--max-sigma-bias", type=NON_NEGATIVE, default=d.max_sigma_bias_g, help="g")
+    gates.add_argument("--max-chi2-dof", type=POSITIVE, default=d.max_chi2_dof,
+                       help="chi2 of the rests about the fit per degree of freedom (default: %(default)s)")
 
 
 def _triple(text: str | None, option: str) -> tuple[float, float, float] | None:
@@ -102,8 +135,6 @@ def options_from_args(args: argparse.Namespace) -> CalibrateOptions:
     )
     detector = None
     if args.min_rest is not None:
-        from calib_engine.detection import DetectorConfig
-
         detector = DetectorConfig(min_rest_s=args.min_rest)
     return CalibrateOptions(
         solver=args.solver,
@@ -144,11 +175,12 @@ def read_options(args: argparse.Namespace) -> dict:
     }
 
 
-def read_recording(path: str, args: argparse.Namespace) -> Recording:
-    """The recording at ``path`` read with the command's input options."""
+def read_recording(path: str, args: argparse.Namespace, extra_columns: bool = True) -> Recording:
+    """The recording at ``path`` read with the command's input options (``extra_columns=False``:
+    only time, acceleration and temperature, all that calibrating needs; a long file costs less)."""
     from calib_engine.session_io import read_session
 
-    rec = read_session(path, **read_options(args))
+    rec = read_session(path, **read_options(args), extra_columns=extra_columns)
     if rec.metadata.get("read.column_evidence"):  # columns chosen by what the numbers do: say which and why
         print(f"reading {path}: {rec.metadata['read.column_evidence']}")
     return rec
@@ -180,19 +212,36 @@ def parse_exports(specs: list[str] | None) -> list[tuple[str, str]]:
 
 
 def _pose_means_calibration(args: argparse.Namespace, opts: CalibrateOptions):
-    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets."""
+    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets.
+
+    Such a table has no per-rest noise. The fit is made with each rest's sigma proportional to its
+    mean's norm, then every sigma is scaled so that chi2/dof = 1 (the fit's own scatter) and the
+    fit repeated: S and b do not move, and the uncertainties are the ones the scatter supports
+    rather than those of an assumed 1 mg.
+    """
     from calib_engine.pipeline import calibrate_poses
     from calib_engine.poses import poses_from_means
     from calib_engine.recording import STANDARD_GRAVITY
-    from calib_engine.session_io import read_pose_means
+    from calib_engine.session_io import read_pose_table
 
-    means = read_pose_means(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
-                            skip_rows=args.skip_rows)
-    units = args.units if args.units not in (None, "auto") else "g"
+    table = read_pose_table(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
+                            skip_rows=args.skip_rows, units=args.units)
     gravity = gravity_from_args(args) or STANDARD_GRAVITY
-    cal = calibrate_poses(poses_from_means(means), input_units=units, lsb_per_g=args.lsb_per_g,
-                          gravity=gravity, opts=opts)
-    cal.extra["input"] = "pose means (no per-rest noise: every rest weighted alike)"
+    poses = poses_from_means(table.means)
+    kwargs = dict(input_units=table.units, lsb_per_g=args.lsb_per_g, gravity=gravity, opts=opts)
+    cal = calibrate_poses(poses, **kwargs)
+    chi2 = cal.quality.get("chi2_dof")
+    unit = {"counts": "counts", "m/s^2": "m/s^2"}.get(table.units, "g")
+    if chi2 is not None and np.isfinite(chi2) and chi2 > 0:
+        for p in poses:
+            p.cov, p.mean_cov = p.cov * chi2, p.mean_cov * chi2
+        cal = calibrate_poses(poses, **kwargs)
+        sigma = 1e-3 * np.sqrt(chi2) * float(np.median(np.linalg.norm(table.means, axis=1)))
+        how = f"sigma {sigma:.3g} {unit} from the fit's own scatter: chi2/dof = 1 by construction"
+    else:
+        how = "too few rests to estimate sigma from the scatter: 1e-3 of each mean's norm assumed"
+    cal.extra["input"] = f"pose means in {table.units} ({table.units_source}); no per-rest noise: {how}"
+    print(cal.extra["input"])
     return cal
 
 
@@ -205,6 +254,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
         if args.record_to and Path(args.record_to).exists() and not args.overwrite:
             raise InputError(f"--record-to {args.record_to}: the file exists (pass --overwrite to replace it)")
+        from calib_engine.atomic import check_writable
+
+        for target in [args.out, *(path for _, path in exports)]:  # before recording: a recording cannot be repeated
+            if target:
+                check_writable(target)
         rec = record_until_calibratable(args.session, duration=args.duration, out=args.record_to,
                                         overwrite=args.overwrite, min_poses=opts.gates.min_poses,
                                         nominal_offset=opts.nominal_offset, gravity=gravity_from_args(args),
@@ -214,7 +268,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.means:
         cal = _pose_means_calibration(args, opts)
     else:
-        rec = rec if live else read_recording(args.session, args)
+        rec = rec if live else read_recording(args.session, args, extra_columns=False)
         cal = calibrate_recording(rec, opts)
     with_provenance(cal, device=args.device, session=None if live else args.session)
     print(format_summary(cal))
@@ -226,10 +280,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     stored = record_calibration(cal, args, kept=args.out)  # after the file: a store failure loses nothing
     if stored:
         print(stored)
-    from calib_engine.exporters import export
+    from calib_engine.exporters import ExportError, export
 
     for fmt, path in exports:
-        for warning in export(cal, fmt, path) or []:
+        try:
+            result = export(cal, fmt, path)
+        except ExportError as e:  # e.g. offsets the autopilot refuses: the message says why and what to pass
+            saved = f" (the calibration is in {args.out}: `accelcal export` takes the options)" if args.out else ""
+            raise InputError(f"--export {fmt}:{path}: {e}{saved}") from None
+        for warning in result or []:
             print(f"warning: {warning}", file=sys.stderr)
         print(f"wrote {path} ({fmt})")
     return EXIT_OK if cal.passed else EXIT_GATE
@@ -240,6 +299,37 @@ def _same_file(a: str, b: str) -> bool:
         return os.path.samefile(a, b)
     except OSError:
         return False
+
+
+def _read_for(cal: Calibration, args: argparse.Namespace) -> Recording:
+    """The raw session read in the units (and LSB/g) the calibration was made for, unless the
+    options say otherwise; a file that states other units is refused (its samples would be
+    calibrated as something they are not)."""
+    import warnings
+
+    from calib_engine.session_io import SessionWarning, read_session
+
+    opts = read_options(args)
+    if opts["units"] is not None:
+        rec = read_session(args.session, **opts)
+    else:
+        opts["units"] = cal.input_units
+        if opts["lsb_per_g"] is None:
+            opts["lsb_per_g"] = cal.lsb_per_g
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SessionWarning)
+            rec = read_session(args.session, **opts)
+        stated = re.search(r"\(the file says ([^)]+)\)", rec.metadata.get("read.units_source", ""))
+        if stated:
+            raise InputError(
+                f"{args.session}: samples are in {stated.group(1)} (the file says so) but {args.calibration} "
+                f"expects {cal.input_units} (pass --units {cal.input_units} if the file's units are mislabelled)"
+            )
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if rec.units != cal.input_units:
+        raise InputError(f"{args.session}: --units {rec.units} given but {args.calibration} expects {cal.input_units}")
+    return rec
 
 
 def run_apply(args: argparse.Namespace) -> int:
@@ -253,12 +343,7 @@ def run_apply(args: argparse.Namespace) -> int:
         cal = Calibration.load(args.calibration)
     except CalibrationFileError as e:
         raise InputError(str(e)) from None
-    rec = read_recording(args.session, args)
-    if rec.units != cal.input_units:
-        raise InputError(
-            f"{args.session}: samples are in {rec.units} but {args.calibration} expects {cal.input_units} "
-            f"(pass --units {cal.input_units} if the file's units are mislabelled)"
-        )
+    rec = _read_for(cal, args)
     out = Recording(
         t=rec.t,
         acc=cal.apply(rec.acc),
@@ -283,7 +368,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session file (CSV/TSV/space separated) or a device URL (sim://, serial://, hid://)")
     p.add_argument("--out", help="write the calibration JSON here")
     p.add_argument("--export", action="append", metavar="FORMAT:PATH", help="also export, e.g. header:cal.h (repeatable)")
-    p.add_argument("--duration", type=float, help="live only: stop recording after this many seconds")
+    p.add_argument("--duration", type=POSITIVE, help="live only: stop recording after this many seconds")
     p.add_argument("--record-to", help="live only: keep the recording in this session file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --record-to file")
     p.add_argument("--means", action="store_true",

@@ -59,7 +59,7 @@ def missing(*what: str) -> list[str]:
         out.append("gcc-avr/avr-libc/binutils-avr (avr-gcc, avr-size, avr-nm, avr/io.h)")
     if "arduino" in what and not (ARDUINO_AVR / "cores" / "arduino" / "Arduino.h").is_file():
         out.append(f"arduino-core-avr ({ARDUINO_AVR}/cores/arduino)")
-    if "arm" in what and not (shutil.which("arm-none-eabi-gcc") and _arm_has_libc()):
+    if "arm" in what and not (shutil.which("arm-none-eabi-gcc") and shutil.which("arm-none-eabi-nm") and _arm_has_libc()):
         out.append("gcc-arm-none-eabi/libnewlib-arm-none-eabi (arm-none-eabi-gcc, stdint.h)")
     if "simavr" in what and not ((SIMAVR_INCLUDE / "sim_avr.h").is_file() and (shutil.which("cc") or shutil.which("gcc"))):
         out.append("libsimavr-dev (sim_avr.h) and a host C compiler")
@@ -143,6 +143,13 @@ def build_sketch(out_dir: Path, jobs: int = 4) -> tuple[Path, Size]:
     elf = out_dir / "mpu6050_stream.elf"
     _run(["avr-gcc", *AVR_FLAGS, "-Wl,--gc-sections", *objs, "-o", elf, "-lm"])
     return elf, avr_size(elf)
+
+
+def int16_readings(n: int, seed: int) -> np.ndarray:
+    """``n`` int16 readings that cover the raw range: every corner of the int16 cube, zero, then random."""
+    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
+    rng = np.random.default_rng(seed)
+    return np.vstack([corners, [[0, 0, 0]], rng.integers(-32768, 32768, (max(n - 9, 0), 3))])
 
 
 def header_for(cal: Calibration, name: str = "cal") -> str:
@@ -252,3 +259,8 @@ def arm_compile_header(header: str, work: Path, body: str) -> Path:
     obj = work / "use_cal.o"
     _run(["arm-none-eabi-gcc", *ARM_FLAGS, "-std=c99", f"-I{work}", "-c", src, "-o", obj])
     return obj
+
+
+def arm_undefined_symbols(obj: Path) -> set[str]:
+    """Symbols an ARM object needs from elsewhere (a soft-float or double helper would show here)."""
+    return set(_run(["arm-none-eabi-nm", "-u", obj]).stdout.split()) - {"U"}

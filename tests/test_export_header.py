@@ -8,11 +8,14 @@ import subprocess
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from calib_engine.calibration import Calibration
 from calib_engine.exporters import ExportError, export, render
 from calib_engine.exporters.c_header import FixedPoint, Int16Path
 from calib_engine.exporters.identity import c_identifier
+from devices.firmware_build import int16_readings
 from tests.accelcal_apply import accelcal_apply
 from tests.export_fixtures import make_calibration
 
@@ -140,13 +143,6 @@ def test_header_comment_names_device_date_solver_residual_and_sigma(tmp_path):
 
 # ---- the 8-bit integer path (int16 counts in, Q15.16 out) ----------------------------------------------
 
-def _int16_extremes_and_random(n: int = 300, seed: int = 5) -> np.ndarray:
-    """Every corner of the int16 cube, zero, and random int16 readings."""
-    corners = np.array([[x, y, z] for x in (-32768, 32767) for y in (-32768, 32767) for z in (-32768, 32767)])
-    rng = np.random.default_rng(seed)
-    return np.vstack([corners, [[0, 0, 0], [-1, 1, -1]], rng.integers(-32768, 32768, (n, 3))])
-
-
 def _run_i16(tmp_path, cal, raw: np.ndarray) -> np.ndarray:
     header, _ = render(cal, "header")
     ident = c_identifier(cal.device["id"])
@@ -177,14 +173,14 @@ def _counts_calibration(lsb_per_g: float, out_units: str, offset_g=(0.021, -0.01
 @needs_cc
 def test_int16_path_is_bit_identical_to_its_python_model_over_the_whole_int16_range(tmp_path):
     cal = make_calibration("counts")
-    raw = _int16_extremes_and_random()
+    raw = int16_readings(300, 5)
     np.testing.assert_array_equal(_run_i16(tmp_path, cal, raw), Int16Path(cal).apply(raw))
 
 
 @needs_cc
 def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(tmp_path):
     cal = make_calibration("counts")
-    raw = _int16_extremes_and_random()
+    raw = int16_readings(300, 5)
     header, _ = render(cal, "header")
     bound = _i16_max_err(header)
     got = _run_i16(tmp_path, cal, raw) / 2.0**16
@@ -202,7 +198,7 @@ def test_int16_path_is_within_its_stated_bound_of_accelcal_apply_incl_the_rails(
 ])
 def test_int16_path_holds_its_bound_for_any_sensitivity_and_offset(tmp_path, lsb_per_g, out_units, offset_g):
     cal = _counts_calibration(lsb_per_g, out_units, offset_g)
-    raw = _int16_extremes_and_random(200)
+    raw = int16_readings(200, 5)
     path = Int16Path(cal)
     got = _run_i16(tmp_path, cal, raw)
     np.testing.assert_array_equal(got, path.apply(raw))
@@ -229,6 +225,14 @@ def test_a_non_finite_number_is_refused_not_written_as_c():
     cal = make_calibration("counts")
     cal.matrix[1, 2] = float("nan")
     with pytest.raises(ExportError, match="matrix is nan"):
+        render(cal, "header")
+
+
+@pytest.mark.parametrize("lsb_per_g", ["16384\n#define X", float("inf"), -16384.0, [1]])
+def test_an_lsb_per_g_that_is_no_positive_number_is_refused(lsb_per_g):
+    cal = make_calibration("counts")
+    cal.lsb_per_g = lsb_per_g
+    with pytest.raises(ExportError, match="lsb_per_g"):
         render(cal, "header")
 
 
@@ -347,7 +351,26 @@ def test_hostile_text_is_still_readable_in_the_comment():
     from calib_engine.exporters.c_header import comment_text
 
     assert comment_text("*/ x /*") == '"*\\/ x /\\*"'
-    assert comment_text("a\nb\u202e") == '"a\\x0Ab\\u202E"'
+    assert comment_text("a\nb\u202e") == '"a\\x0ab\\u202e"'
     assert comment_text("line\\") == '"line\\\\"'
     assert comment_text("??/") == '"?\\?/"'
-    assert comment_text("A" * 500).endswith('(cut, 500 characters)')
+    assert comment_text("A" * 500).endswith('...(+340 chars)"')
+    assert comment_text("///") == '"/\\/\\/"'
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(lsb_per_g=st.floats(40.0, 65536.0), out_si=st.booleans(),
+       scale=st.lists(st.floats(0.8, 1.25), min_size=3, max_size=3),
+       cross=st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=3),
+       offset_g=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+def test_int16_path_never_overflows_int32_and_holds_its_bound_for_any_plausible_calibration(
+        lsb_per_g, out_si, scale, cross, offset_g):
+    g = 9.80665 if out_si else 1.0
+    s = np.diag(scale) + np.array([[0, cross[0], cross[1]], [cross[0], 0, cross[2]], [cross[1], cross[2], 0]])
+    cal = Calibration(matrix=s * g / lsb_per_g, offset=np.array(offset_g) * lsb_per_g, input_units="counts",
+                      output_units="m/s^2" if out_si else "g", gravity=g, lsb_per_g=lsb_per_g)
+    path = Int16Path(cal)
+    raw = int16_readings(40, 1)
+    got = path.apply(raw)  # the model asserts every int32 intermediate stays in range
+    assert np.abs(got / 2.0**16 - cal.apply(raw.astype(float))).max() <= path.max_error
+    assert path.max_error < 4 * 2.0**-16 * g  # a few output LSB at worst, for the coarsest sensors
