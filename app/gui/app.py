@@ -75,8 +75,8 @@ class DemoDriver(QtCore.QObject):
             self.window.messages.show_message(
                 "info", f"Demo: enough after {len(c.poses)} rests, the tour stops. Verifying on "
                         f"{len(self.VERIFY_DIRECTIONS)} new orientations (Verify tab).")
-            if self.window.controller.start_verification():
-                self.window.verify_panel.set_running(True)
+            self.window.start_verification()
+            if c.verifying:
                 self.turner.start()
                 self._turn()
 

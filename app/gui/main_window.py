@@ -37,6 +37,11 @@ MIN_SIZE = (960, 600)  # usable down to this; opens at the screen's available si
 
 
 MESSAGE_HEIGHT = 40  # two lines: the message area never grows or shrinks
+# (background, text and border) per level, for a light and a dark palette
+MESSAGE_COLOURS = {
+    False: {"error": ("#fde7e9", "#B00020"), "warning": ("#fff4e0", "#8a5300"), "info": ("#e8f1fb", "#0b4f8a")},
+    True: {"error": ("#4a1d24", "#FF9AA4"), "warning": ("#45361a", "#F2C46B"), "info": ("#1d3347", "#9CCBFF")},
+}
 
 
 class MessageBar(QtWidgets.QFrame):
@@ -63,14 +68,20 @@ class MessageBar(QtWidgets.QFrame):
 
     def show_message(self, level: str, text: str) -> None:
         self.history.append((level, text))
-        colours = {"error": ("#fde7e9", "#B00020"), "warning": ("#fff4e0", "#8a5300"), "info": ("#e8f1fb", "#0b4f8a")}
-        bg, fg = colours.get(level, colours["info"])
-        self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
-                           f" #messageBar QLabel {{ color: {fg}; }}")
+        self.level = level
+        self.restyle()
         self.label.setText(text)
         self.label.setToolTip(text)
         self.show()
         self.logged.emit(level, text)
+
+    def restyle(self) -> None:
+        """Colours of the current level for the palette in use (again after a palette switch)."""
+        level = getattr(self, "level", "info")
+        colours = MESSAGE_COLOURS[theme.is_dark()]
+        bg, fg = colours.get(level, colours["info"])
+        self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
+                           f" #messageBar QLabel, #messageBar QToolButton {{ color: {fg}; }}")
 
     logged = QtCore.Signal(str, str)
 
@@ -661,6 +672,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.palette_actions[mode].setChecked(True)
         theme.apply(mode)
         theme.restyle_plots(self)
+        self.messages.restyle()
         self.on_result()
         self.on_guidance()
 
