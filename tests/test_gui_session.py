@@ -15,37 +15,16 @@ from PySide6 import QtCore, QtWidgets  # noqa: E402
 
 from app.gui.backend import Backend  # noqa: E402
 from app.gui.main_window import MIN_SIZE, default_window  # noqa: E402
-from app.gui.settings import Settings  # noqa: E402
 from calib_engine.pipeline import CalibrateOptions, detect  # noqa: E402
-from calib_engine.session_io import read_session, write_session  # noqa: E402
-from calib_engine.simulate import simulate_recording  # noqa: E402
+from calib_engine.session_io import read_session  # noqa: E402
 
 pytestmark = pytest.mark.gui
 
 FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
 
 
-@pytest.fixture
-def settings(tmp_path):
-    return Settings(QtCore.QSettings(str(tmp_path / "settings.ini"), QtCore.QSettings.IniFormat))
-
-
-@pytest.fixture
-def window(qtbot, tmp_path, settings):
-    w = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
-    w.ask_on_close = False
-    qtbot.addWidget(w)
-    w.show()
-    yield w
-    w.controller.shutdown()
-
-
-@pytest.fixture(scope="module")
-def session_file(tmp_path_factory):
-    rec, _ = simulate_recording(rate_hz=100.0, rest_s=(2.0, 3.0), motion_s=(1.0, 1.5), seed=4, n_poses=20)
-    path = tmp_path_factory.mktemp("sessions") / "recorded.csv"
-    write_session(path, rec)
-    return path
+# the window (closing without the close guard's dialog), its settings and a recorded session
+from tests.test_gui_flow import session_file, settings, window  # noqa: E402,F401  (fixtures)
 
 
 def load(window, path, n=None):

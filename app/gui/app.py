@@ -98,7 +98,7 @@ class DemoDriver(QtCore.QObject):
             self.stage = "export"
             folder = self.export_dir or tempfile.mkdtemp(prefix="accelcal-demo-")
             self.window.export_panel.folder.setText(folder)
-            self.window.export_selected()
+            self.window.export_panel.export_selected()
             self.stage = "done"
 
 

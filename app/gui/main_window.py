@@ -564,11 +564,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.tabs.setCurrentWidget(self.export_panel)
         self.export_panel.export_dialog()
 
-    @QtCore.Slot()
-    def export_selected(self, anyway: bool = False) -> list:
-        done = self.export_panel.export_selected(anyway=anyway)
-        return done
-
     def _exported(self, text: str) -> None:
         if self.controller.session is not None:
             self.controller.session.mark_exported()
