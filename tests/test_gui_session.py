@@ -228,6 +228,17 @@ def test_the_board_id_names_the_files_the_c_symbols_and_the_device_id(qtbot, win
     assert Calibration.load(next(r.path for r in done if r.format == "json")).device["id"] == "SN-0042"
 
 
+def test_the_autosaved_session_file_is_named_and_headed_by_its_board(qtbot, window):
+    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_board_id("IMU-3")
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 100, timeout=5000)
+    path = window.controller.connection.session_path
+    window.controller.disconnect_device()
+    assert "IMU-3" in path.rsplit("/", 1)[-1]
+    assert read_session(path).metadata.get("board") == "IMU-3"
+
+
 def test_a_serial_port_path_never_becomes_the_board_id(qtbot, window):
     from devices.virtual_port import VirtualSerialPort
 
@@ -438,3 +449,17 @@ def test_verdicts_hints_and_plot_axes_stay_readable_in_either_palette(qtbot, win
         assert _contrast(axis.textPen().color(), bg) >= 4.5
     finally:
         window.set_palette("light")
+
+
+def test_an_export_of_a_replayed_session_records_the_files_sha256(qtbot, window, session_file, tmp_path):
+    import hashlib
+
+    from calib_engine.calibration import Calibration
+
+    assert window.replay_session(str(session_file), 0.0)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    solve(qtbot, window)
+    window.export_panel.folder.setText(str(tmp_path))
+    (res,) = [r for r in window.export_panel.export_selected() if r.format == "json"]
+    assert Calibration.load(res.path).source["sha256"] == hashlib.sha256(session_file.read_bytes()).hexdigest()
+    assert not any("sha256" in w or "traced" in w for w in res.warnings)

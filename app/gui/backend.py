@@ -92,7 +92,7 @@ class Backend:
         The file's header is written at the first batch, from the device layer's metadata
         (units and LSB/g as the parser detected them, the transport, the stream format), plus
         ``# board: ID`` so a recovered session knows its board."""
-        path = session_store.new_session_path(self.sessions_dir)
+        path = session_store.new_session_path(self.sessions_dir, board)
         meta = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if board:
             meta["board"] = board

@@ -207,7 +207,7 @@ class CoveragePanel(QtWidgets.QWidget):
                 continue
             if g.identifiable:
                 val = g.worst
-                txt = f"±{val:.2g} {g.unit}" if val < 0.1 else f"±{val:.3g} {g.unit}"
+                txt = f"±{val:.{3 if g.unit == '%' else 2}f} {g.unit}"  # one precision per unit, as the gates
                 rows.append(f"<tr><td>{name}</td><td align='right'><b>{txt}</b></td></tr>")
             else:
                 rows.append(f"<tr><td>{name}</td><td style='color:{bad}'><b>unknown</b></td></tr>")

@@ -25,19 +25,21 @@ FAILED_NOTE = "FAILED: this calibration did not pass its quality gates and was e
 COMMENT_LINE = {"header": "/* {} */", "ardupilot": "# {}", "px4": "# {}", "ros-yaml": "# {}"}
 
 
-def write_export(cal, fmt: str, path, tag: str = ""):
-    """Write ``cal`` as ``fmt`` (atomically); a ``tag`` (FAILED) is said inside the file too."""
+def write_export(cal, fmt: str, path, tag: str = "", session: str | None = None):
+    """Write ``cal`` as ``fmt`` (atomically); a ``tag`` (FAILED) is said inside the file too.
+    ``session``: the one closed session file the rests came from (the JSON records its sha256)."""
     from calib_engine.atomic import write_text_atomic
     from calib_engine.calibration import Calibration
     from calib_engine.exporters import ExportResult, render
 
+    options = {"session": session} if session and fmt == "json" else {}
     if not tag:
         from calib_engine.exporters import export
 
-        return export(cal, fmt, path)
+        return export(cal, fmt, path, **options)
     marked = Calibration.from_dict(cal.to_dict())
     marked.extra = {**(marked.extra or {}), "export_status": FAILED_NOTE}
-    text, warnings = render(marked, fmt, path=path)
+    text, warnings = render(marked, fmt, path=path, **options)
     warnings = list(warnings)
     if fmt in COMMENT_LINE:
         text = COMMENT_LINE[fmt].format(FAILED_NOTE) + "\n" + text
@@ -115,6 +117,7 @@ class ExportPanel(QtWidgets.QWidget):
         lay.addWidget(self.result)
         lay.addStretch(1)
         self.permission = _nothing
+        self.session_file: str | None = None  # the recording the rests came from, when it is one closed file
         self.set_calibration(None)
 
     def set_calibration(self, cal, permission=None) -> None:
@@ -151,7 +154,7 @@ class ExportPanel(QtWidgets.QWidget):
         ok, tag = self.permission(anyway)
         if self.calibration is None or not ok:
             raise ValueError(tag or "there is no calibration to export yet: solve first")
-        res = write_export(self.calibration, fmt, path, tag)
+        res = write_export(self.calibration, fmt, path, tag, self.session_file)
         self.settings.set_folder("export", str(Path(path).parent))
         return res
 

@@ -521,11 +521,21 @@ class MainWindow(QtWidgets.QMainWindow):
             self.solve_panel.set_out_of_date(len(s.poses), c.auto_resolve)
         else:
             self.solve_panel.show_outcomes(s.result.outcomes)
+        self.export_panel.session_file = None if s is None else self._source_file(s)
         self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
                                         "connect the board to verify" if st == CURRENT_PASSED else
                                         "solve first: verification checks a passed, current calibration")
         self._show_step()
+
+    def _source_file(self, s) -> str | None:
+        """The one finished session file every rest of ``s`` came from (None while it is still being
+        written, or when the rests come from several files)."""
+        if s.recording is not None and getattr(s.recording, "source", None):
+            return str(s.recording.source)
+        if len(s.files) == 1 and not self.controller.connected:
+            return s.files[0]
+        return None
 
     def _export_calibration(self):
         cal = self.controller.best_calibration()

@@ -25,11 +25,12 @@ def default_sessions_dir() -> Path:
     return user_path("data", "sessions", "ACCELCAL_SESSIONS_DIR")
 
 
-def new_session_path(folder: Path) -> Path:
-    """A fresh ``session-YYYYmmdd-HHMMSS[-N].csv`` in ``folder`` (never an existing file)."""
+def new_session_path(folder: Path, board: str | None = None) -> Path:
+    """A fresh ``session-YYYYmmdd-HHMMSS[-BOARD][-N].csv`` in ``folder`` (never an existing file);
+    ``board`` is a board id (app.session_model.board_id_problem is None for it)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    base = time.strftime("session-%Y%m%d-%H%M%S")
+    base = time.strftime("session-%Y%m%d-%H%M%S") + (f"-{board}" if board else "")
     path = folder / f"{base}.csv"
     n = 1
     while path.exists() or _marker(path).exists():
