@@ -463,3 +463,19 @@ def test_an_export_of_a_replayed_session_records_the_files_sha256(qtbot, window,
     (res,) = [r for r in window.export_panel.export_selected() if r.format == "json"]
     assert Calibration.load(res.path).source["sha256"] == hashlib.sha256(session_file.read_bytes()).hexdigest()
     assert not any("sha256" in w or "traced" in w for w in res.warnings)
+
+
+def test_a_board_that_reports_its_serial_number_is_known_without_asking(qtbot, window, monkeypatch):
+    c = window.controller
+    serial = iter(["SN-A1", "SN-A1", "SN-B2"])
+    monkeypatch.setattr(c.backend, "reported_board_id", lambda stream: next(serial))
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("the board said who it is"))
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(c.poses) >= 2, timeout=20000)
+    first = c.session
+    assert first.board_id == "SN-A1" and window.device_panel.board_id() == "SN-A1"
+    assert window.connect_device(FAST_SIM, {"units": "g"})  # the same serial: its session goes on
+    assert c.session is first and len(c.poses) >= 2
+    assert window.connect_device(FAST_SIM, {"units": "g"})  # another serial: another board, a new session
+    assert c.session is not first and c.session.board_id == "SN-B2" and c.poses == []
+    c.disconnect_device()
