@@ -15,37 +15,16 @@ from PySide6 import QtCore, QtWidgets  # noqa: E402
 
 from app.gui.backend import Backend  # noqa: E402
 from app.gui.main_window import MIN_SIZE, default_window  # noqa: E402
-from app.gui.settings import Settings  # noqa: E402
 from calib_engine.pipeline import CalibrateOptions, detect  # noqa: E402
-from calib_engine.session_io import read_session, write_session  # noqa: E402
-from calib_engine.simulate import simulate_recording  # noqa: E402
+from calib_engine.session_io import read_session  # noqa: E402
 
 pytestmark = pytest.mark.gui
 
 FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
 
 
-@pytest.fixture
-def settings(tmp_path):
-    return Settings(QtCore.QSettings(str(tmp_path / "settings.ini"), QtCore.QSettings.IniFormat))
-
-
-@pytest.fixture
-def window(qtbot, tmp_path, settings):
-    w = default_window(Backend(sessions_dir=tmp_path / "sessions"), settings, allow_gl=False)
-    w.ask_on_close = False
-    qtbot.addWidget(w)
-    w.show()
-    yield w
-    w.controller.shutdown()
-
-
-@pytest.fixture(scope="module")
-def session_file(tmp_path_factory):
-    rec, _ = simulate_recording(rate_hz=100.0, rest_s=(2.0, 3.0), motion_s=(1.0, 1.5), seed=4, n_poses=20)
-    path = tmp_path_factory.mktemp("sessions") / "recorded.csv"
-    write_session(path, rec)
-    return path
+# the window (closing without the close guard's dialog), its settings and a recorded session
+from tests.test_gui_flow import session_file, settings, window  # noqa: E402,F401  (fixtures)
 
 
 def load(window, path, n=None):
@@ -247,6 +226,17 @@ def test_the_board_id_names_the_files_the_c_symbols_and_the_device_id(qtbot, win
     from calib_engine.calibration import Calibration
 
     assert Calibration.load(next(r.path for r in done if r.format == "json")).device["id"] == "SN-0042"
+
+
+def test_the_autosaved_session_file_is_named_and_headed_by_its_board(qtbot, window):
+    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_board_id("IMU-3")
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 100, timeout=5000)
+    path = window.controller.connection.session_path
+    window.controller.disconnect_device()
+    assert "IMU-3" in path.rsplit("/", 1)[-1]
+    assert read_session(path).metadata.get("board") == "IMU-3"
 
 
 def test_a_serial_port_path_never_becomes_the_board_id(qtbot, window):
@@ -459,3 +449,33 @@ def test_verdicts_hints_and_plot_axes_stay_readable_in_either_palette(qtbot, win
         assert _contrast(axis.textPen().color(), bg) >= 4.5
     finally:
         window.set_palette("light")
+
+
+def test_an_export_of_a_replayed_session_records_the_files_sha256(qtbot, window, session_file, tmp_path):
+    import hashlib
+
+    from calib_engine.calibration import Calibration
+
+    assert window.replay_session(str(session_file), 0.0)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    solve(qtbot, window)
+    window.export_panel.folder.setText(str(tmp_path))
+    (res,) = [r for r in window.export_panel.export_selected() if r.format == "json"]
+    assert Calibration.load(res.path).source["sha256"] == hashlib.sha256(session_file.read_bytes()).hexdigest()
+    assert not any("sha256" in w or "traced" in w for w in res.warnings)
+
+
+def test_a_board_that_reports_its_serial_number_is_known_without_asking(qtbot, window, monkeypatch):
+    c = window.controller
+    serial = iter(["SN-A1", "SN-A1", "SN-B2"])
+    monkeypatch.setattr(c.backend, "reported_board_id", lambda stream: next(serial))
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("the board said who it is"))
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(c.poses) >= 2, timeout=20000)
+    first = c.session
+    assert first.board_id == "SN-A1" and window.device_panel.board_id() == "SN-A1"
+    assert window.connect_device(FAST_SIM, {"units": "g"})  # the same serial: its session goes on
+    assert c.session is first and len(c.poses) >= 2
+    assert window.connect_device(FAST_SIM, {"units": "g"})  # another serial: another board, a new session
+    assert c.session is not first and c.session.board_id == "SN-B2" and c.poses == []
+    c.disconnect_device()

@@ -75,8 +75,8 @@ class DemoDriver(QtCore.QObject):
             self.window.messages.show_message(
                 "info", f"Demo: enough after {len(c.poses)} rests, the tour stops. Verifying on "
                         f"{len(self.VERIFY_DIRECTIONS)} new orientations (Verify tab).")
-            if self.window.controller.start_verification():
-                self.window.verify_panel.set_running(True)
+            self.window.start_verification()
+            if c.verifying:
                 self.turner.start()
                 self._turn()
 
@@ -98,7 +98,7 @@ class DemoDriver(QtCore.QObject):
             self.stage = "export"
             folder = self.export_dir or tempfile.mkdtemp(prefix="accelcal-demo-")
             self.window.export_panel.folder.setText(folder)
-            self.window.export_selected()
+            self.window.export_panel.export_selected()
             self.stage = "done"
 
 

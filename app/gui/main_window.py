@@ -37,6 +37,11 @@ MIN_SIZE = (960, 600)  # usable down to this; opens at the screen's available si
 
 
 MESSAGE_HEIGHT = 40  # two lines: the message area never grows or shrinks
+# (background, text and border) per level, for a light and a dark palette
+MESSAGE_COLOURS = {
+    False: {"error": ("#fde7e9", "#B00020"), "warning": ("#fff4e0", "#8a5300"), "info": ("#e8f1fb", "#0b4f8a")},
+    True: {"error": ("#4a1d24", "#FF9AA4"), "warning": ("#45361a", "#F2C46B"), "info": ("#1d3347", "#9CCBFF")},
+}
 
 
 class MessageBar(QtWidgets.QFrame):
@@ -63,14 +68,20 @@ class MessageBar(QtWidgets.QFrame):
 
     def show_message(self, level: str, text: str) -> None:
         self.history.append((level, text))
-        colours = {"error": ("#fde7e9", "#B00020"), "warning": ("#fff4e0", "#8a5300"), "info": ("#e8f1fb", "#0b4f8a")}
-        bg, fg = colours.get(level, colours["info"])
-        self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
-                           f" #messageBar QLabel {{ color: {fg}; }}")
+        self.level = level
+        self.restyle()
         self.label.setText(text)
         self.label.setToolTip(text)
         self.show()
         self.logged.emit(level, text)
+
+    def restyle(self) -> None:
+        """Colours of the current level for the palette in use (again after a palette switch)."""
+        level = getattr(self, "level", "info")
+        colours = MESSAGE_COLOURS[theme.is_dark()]
+        bg, fg = colours.get(level, colours["info"])
+        self.setStyleSheet(f"#messageBar {{ background: {bg}; border: 1px solid {fg}; border-radius: 4px; }}"
+                           f" #messageBar QLabel, #messageBar QToolButton {{ color: {fg}; }}")
 
     logged = QtCore.Signal(str, str)
 
@@ -510,11 +521,21 @@ class MainWindow(QtWidgets.QMainWindow):
             self.solve_panel.set_out_of_date(len(s.poses), c.auto_resolve)
         else:
             self.solve_panel.show_outcomes(s.result.outcomes)
+        self.export_panel.session_file = None if s is None else self._source_file(s)
         self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
                                         "connect the board to verify" if st == CURRENT_PASSED else
                                         "solve first: verification checks a passed, current calibration")
         self._show_step()
+
+    def _source_file(self, s) -> str | None:
+        """The one finished session file every rest of ``s`` came from (None while it is still being
+        written, or when the rests come from several files)."""
+        if s.recording is not None and getattr(s.recording, "source", None):
+            return str(s.recording.source)
+        if len(s.files) == 1 and not self.controller.connected:
+            return s.files[0]
+        return None
 
     def _export_calibration(self):
         cal = self.controller.best_calibration()
@@ -552,11 +573,6 @@ class MainWindow(QtWidgets.QMainWindow):
     def export_dialog(self) -> None:
         self.tabs.setCurrentWidget(self.export_panel)
         self.export_panel.export_dialog()
-
-    @QtCore.Slot()
-    def export_selected(self, anyway: bool = False) -> list:
-        done = self.export_panel.export_selected(anyway=anyway)
-        return done
 
     def _exported(self, text: str) -> None:
         if self.controller.session is not None:
@@ -661,6 +677,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.palette_actions[mode].setChecked(True)
         theme.apply(mode)
         theme.restyle_plots(self)
+        self.messages.restyle()
         self.on_result()
         self.on_guidance()
 
