@@ -158,22 +158,28 @@ def run_gui(args) -> int:
     if args.palette:
         window.palette_actions[args.palette].setChecked(True)  # this run only: not remembered
     fit_to_screen(window, _size(args.size) if args.size else None)
+    from .first_paint import after_first_paint, install_from_env
+
+    install_from_env(window)  # ACCELCAL_FIRST_PAINT=1: print the time to the first painted frame
     window.show()
     if getattr(args, "tab", None):
         names = [window.tabs.tabText(i).lower() for i in range(window.tabs.count())]
         window.tabs.setCurrentIndex(names.index(args.tab))
     if args.screenshot:
         window.ask_on_close = False  # a scripted run: closing must not wait for a dialog
-    if args.demo or args.screenshot and not (args.url or args.session):
-        speed = 3.0 if args.speed is None else max(args.speed, 0.1)
-        window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"}, board_id="sim-demo-1")
-        DemoDriver(window, speed)
-    elif args.url:
-        window.connect_device(args.url, window.device_panel.options())
-    elif args.session:
-        window.replay_session(args.session, 10.0 if args.speed is None else args.speed)
-    else:
-        QtCore.QTimer.singleShot(300, window.offer_recovery)
+    def start() -> None:  # after the first paint: opening a device imports the device layer and scipy
+        if args.demo or args.screenshot and not (args.url or args.session):
+            speed = 3.0 if args.speed is None else max(args.speed, 0.1)
+            window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"}, board_id="sim-demo-1")
+            DemoDriver(window, speed)
+        elif args.url:
+            window.connect_device(args.url, window.device_panel.options())
+        elif args.session:
+            window.replay_session(args.session, 10.0 if args.speed is None else args.speed)
+        else:
+            QtCore.QTimer.singleShot(300, window.offer_recovery)
+
+    after_first_paint(window, start)
     if args.screenshot:
         def shoot() -> None:
             ok = False
