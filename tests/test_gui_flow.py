@@ -395,3 +395,18 @@ def test_the_end_of_a_replay_rereads_the_file_off_the_gui_thread(qtbot, window, 
     assert window.replay_session(str(session_file), 0.0)
     qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
     assert seen["thread"] is not threading.main_thread()
+
+
+def test_send_to_board_writes_the_calibration_and_the_board_echoes_it_exactly(qtbot, window):
+    """The export tab's "Send to board" runs accelcal write's code on the open port."""
+    assert window.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
+    assert solve_and_wait(qtbot, window, "gnls")[0].ok
+    board = window.controller.connection.stream.tap.inner.board  # the simulated board behind the port
+    assert window.export_panel.board_button.isEnabled()
+    sent = window._export_calibration()  # what is current when the button is pressed (rests keep coming)
+    window.export_panel.board_button.click()
+    qtbot.waitUntil(lambda: "holds the calibration" in window.messages.label.text()
+                    or "Not written" in window.messages.label.text(), timeout=10000)
+    assert "echoed exactly" in window.messages.label.text()
+    assert board.cal.stored is not None and np.allclose(board.cal.stored[0], sent.matrix, rtol=1e-6)

@@ -243,6 +243,21 @@ class Backend:
 
         return export(cal, fmt, path)
 
+    @staticmethod
+    def send_to_board(stream, cal) -> str:
+        """Write ``cal`` to the board behind ``stream`` and read it back (``accelcal write``'s code);
+        a sentence on an exact echo (then stored on the board), else a ValueError/ProtocolError."""
+        from devices.board_link import BoardLink, write_calibration
+
+        tap = getattr(stream, "tap", None)
+        if tap is None:
+            raise ValueError("this source cannot be written to")
+        report = write_calibration(BoardLink(tap, pump=False), cal)
+        if not report.exact:
+            bad = ", ".join(n for n, _, _ in report.mismatches)
+            raise ValueError(f"board {report.board_id} echoed other numbers ({bad}); nothing was stored")
+        return f"board {report.board_id} holds the calibration: all 12 numbers echoed exactly, stored"
+
     def save_history(self, cal) -> str | None:
         """Add ``cal`` to its device's history; returns where, or None when there is no history store."""
         from calib_engine.production.store import open_store

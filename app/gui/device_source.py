@@ -63,9 +63,14 @@ class DeviceStream:
     time-compressed board, for demos and tests that cannot wait a real-time tour)."""
 
     def __init__(self, url: str):
+        from devices.board_link import ProtocolTap
         from devices.stream import SampleStream
+        from devices.urls import open_transport, parse_url
 
-        self.stream = SampleStream(url)
+        spec = parse_url(url)
+        # through a ProtocolTap: "Send to board" talks to a board that speaks the calibration
+        # protocol while it streams, on the same open port (accelcal write's own code)
+        self.stream = SampleStream(spec, transport=ProtocolTap(open_transport(spec)))
         self.url = url
         self._sub = self.stream.subscribe("gui")
         self.control = None
@@ -80,6 +85,11 @@ class DeviceStream:
 
     def stop(self) -> None:
         self.stream.stop()
+
+    @property
+    def tap(self):
+        """The ProtocolTap the stream reads through (commands to the board go there)."""
+        return self.stream.transport
 
     @property
     def units(self) -> str | None:

@@ -62,6 +62,7 @@ class ExportPanel(QtWidgets.QWidget):
 
     exported = QtCore.Signal(str)  # a sentence for the message bar
     historyRequested = QtCore.Signal()
+    boardRequested = QtCore.Signal()
 
     def __init__(self, formats: dict, settings, parent: QtWidgets.QWidget | None = None):
         super().__init__(parent)
@@ -96,6 +97,10 @@ class ExportPanel(QtWidgets.QWidget):
         self.history_button = QtWidgets.QPushButton("Save to device history")
         self.history_button.setToolTip("Keep this calibration in the device's history (Ctrl+H)")
         self.history_button.clicked.connect(self.historyRequested)
+        self.board_button = QtWidgets.QPushButton("Send to board")
+        self.board_button.setToolTip("Write the calibration to the connected board, read it back and store it "
+                                     "(boards that speak AccelCal's calibration protocol: devices/firmware/PROTOCOL.md)")
+        self.board_button.clicked.connect(self.boardRequested)
         self.result = QtWidgets.QLabel("solve first: nothing to export yet")
         self.result.setWordWrap(True)
         self.result.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
@@ -108,6 +113,7 @@ class ExportPanel(QtWidgets.QWidget):
         buttons.addWidget(self.save_as_button)
         buttons.addWidget(self.anyway_button)
         buttons.addStretch(1)
+        buttons.addWidget(self.board_button)
         buttons.addWidget(self.history_button)
         lay = QtWidgets.QVBoxLayout(self)
         lay.addWidget(QtWidgets.QLabel("<b>Export the calibration</b>"))
@@ -132,6 +138,7 @@ class ExportPanel(QtWidgets.QWidget):
         self.anyway_button.setEnabled(anyway_ok and not ok)
         self.anyway_button.setVisible(anyway_ok and not ok)
         self.history_button.setEnabled(cal is not None and anyway_ok)
+        self.board_button.setEnabled(ok)  # only a current, passed calibration goes onto a board
         self.last_results = []
         if ok:
             self.result.setText(f"ready: {cal.solver.get('name', '?')} calibration of board "

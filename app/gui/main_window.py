@@ -276,6 +276,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.coverage.turnRequested.connect(self.turn)
         self.export_panel.exported.connect(self._exported)
         self.export_panel.historyRequested.connect(self.save_history)
+        self.export_panel.boardRequested.connect(self.send_to_board)
 
     def _discover(self):
         try:
@@ -592,6 +593,33 @@ class MainWindow(QtWidgets.QMainWindow):
             self.messages.show_message("error", f"Could not save to the device history: {e}")
             return
         self.messages.show_message("info", f"Saved to the device history: {where}")
+
+    @QtCore.Slot()
+    def send_to_board(self) -> None:
+        """Write the current calibration to the connected board, off the GUI thread."""
+        cal = self._export_calibration()
+        conn = self.controller.connection
+        if cal is None or conn is None or conn.is_replay:
+            self.messages.show_message("warning", "Connect the board and solve first: "
+                                       "only a current calibration goes onto the board it came from.")
+            return
+        from .solve_worker import CallJob
+
+        job = self._board_job = CallJob(0, self.controller.backend.send_to_board, conn.stream, cal)
+        job.signals.finished.connect(self._board_written)
+        self.export_panel.board_button.setEnabled(False)
+        self.messages.show_message("info", "Sending the calibration to the board…")
+        QtCore.QThreadPool.globalInstance().start(job)
+
+    @QtCore.Slot(int, object)
+    def _board_written(self, _job_id: int, result: tuple) -> None:
+        self._board_job = None
+        text, error = result
+        self.export_panel.board_button.setEnabled(self.export_panel.permission(False)[0])
+        if error is not None:
+            self.messages.show_message("error", f"Not written to the board: {error}")
+        else:
+            self.messages.show_message("info", text)
 
     # -- sessions ----------------------------------------------------------------------------------
     @QtCore.Slot()
