@@ -99,6 +99,8 @@ def best_diagonal_fit(cal: Calibration) -> DiagonalFit:
     used = [p for p in cal.poses if p.enabled and np.all(np.isfinite(p.mean))]
     if cal.model == "diagonal" or len(used) < len(models.DIAGONAL_PARAM_NAMES):
         return base
+    if not any(base.dropped.values()):  # nothing is dropped: the consumer applies exactly this calibration
+        return base
     means, covs = stack(used)
     g = float(cal.gravity) if cal.gravity else 1.0
     init = models.sb_to_theta(np.diag(base.scale), base.offset)

@@ -190,14 +190,16 @@ class ScaleOffsetExport:
 
 def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g: float | None = None,
                         rotation: str | int | None = None, gravity: float | None = None) -> ScaleOffsetExport:
-    """The calibration on the driver's m/s^2 (turned by ``rotation``), its diagonal fit
-    (``diagonal.diagonal_fit``), and the warnings every scale+offset autopilot export shares."""
-    from .diagonal import diagonal_fit
+    """The calibration on the driver's m/s^2 (turned by ``rotation``), its best scale+offset model
+    (``diagonal.best_diagonal_fit``: the diagonal of S or a direct diagonal fit on the file's rests,
+    whichever leaves the smaller RMS of |a| - g there), and the warnings every scale+offset
+    autopilot export shares."""
+    from .diagonal import best_diagonal_fit
     from .rotations import lookup
 
     number, name, rot = lookup(rotation, autopilot) if rotation is not None else (0, "NONE", np.eye(3))
     drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
-    fit = diagonal_fit(drv.cal)
+    fit = best_diagonal_fit(drv.cal)
     if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
         raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]
