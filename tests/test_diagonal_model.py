@@ -264,3 +264,18 @@ def test_best_diagonal_fit_is_the_same_model_in_other_units(full_cal):
 def test_theta_of_a_diagonal_fit_holds_zero_cross_terms_as_the_model_applies_them(box_cal):
     s, _ = theta_to_sb(box_cal.theta())
     assert np.array_equal(s, np.diag(np.diag(s)))
+
+
+@pytest.mark.parametrize("fmt", ["ardupilot", "px4"])
+def test_the_autopilot_exports_carry_the_better_scale_and_offset_model(full_cal, fmt, tmp_path):
+    from calib_engine.exporters import export, render
+
+    text, warnings = render(full_cal, fmt)
+    assert any("RMS of |a| - g on the 24 rests" in w for w in warnings)
+    back_scales = [float(line.replace(",", " ").split()[-2 if fmt == "px4" else -1])
+                   for line in text.splitlines() if ("SCAL_" in line or "SCALE" in line) and not line.startswith("#")]
+    assert len(back_scales) == 3
+    direct = best_diagonal_fit(full_cal)
+    assert direct.source == DIRECT
+    # the exported scales are the direct fit's (in the drivers' m/s^2 the scales are unitless)
+    assert np.allclose(back_scales, direct.scale, rtol=1e-5)
