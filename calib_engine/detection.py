@@ -477,12 +477,12 @@ def _ratio(change: np.ndarray, sd: np.ndarray) -> float:
 
 
 def _full_scale_values(units: str | None) -> np.ndarray:
-    if units == "g":
-        v = np.array(FULL_SCALES_G)
-    elif units == "m/s^2":
-        v = np.array(FULL_SCALES_G) * 9.80665
-    else:
+    """The plausible full scales in these units (none known when the units are not given)."""
+    if units == "counts":
         return np.array(ADC_LIMITS)
+    if units not in ("g", "m/s^2"):
+        return np.zeros(0)
+    v = np.array(FULL_SCALES_G) * (9.80665 if units == "m/s^2" else 1.0)
     return np.concatenate([v, -v])
 
 
@@ -573,18 +573,78 @@ class _Screen:
     clipped: list[tuple[int, int, list[tuple[int, float]]]]
 
 
+class _BlockStats:
+    """Sums over consecutive blocks of the whole recording, computed once, so that screening
+    the rests of every candidate of the sweep costs O(blocks) per rest, not O(samples):
+    block means and within-block sums of squares (drift_ratio's two views on whole blocks), and
+    per-block counts of samples on each axis's extreme value or near a full scale (clipping)."""
+
+    def __init__(self, x: np.ndarray, block: int, lo: np.ndarray, hi: np.ndarray, units: str | None):
+        self.x, self.block, self.lo, self.hi, self.units = x, int(block), lo, hi, units
+        self.fs = np.sort(_full_scale_values(units))
+        nb = len(x) // self.block
+        sums, sq, flags = np.zeros((nb, 3)), np.zeros((nb, 3)), np.zeros((nb, 3, 3), dtype=np.int64)
+        per = max(CHUNK // self.block, 1)  # blocks per chunk: bounded temporaries
+        for j0 in range(0, nb, per):
+            j1 = min(j0 + per, nb)
+            xb = x[j0 * self.block : j1 * self.block].reshape(j1 - j0, self.block, 3)
+            sums[j0:j1] = xb.sum(axis=1)
+            sq[j0:j1] = np.einsum("ijk,ijk->ik", xb, xb)
+            flags[j0:j1] = self._flags(xb).sum(axis=1)
+        self.means = sums / self.block
+        self.within = sq - sums * sums / self.block  # within-block sum of squares
+        self.flag_counts = flags
+
+    def _flags(self, xs: np.ndarray) -> np.ndarray:
+        """(..., 3 axes, 3 kinds) booleans: on hi, on lo, within 0.1 % of a full scale."""
+        on_hi, on_lo = xs == self.hi, xs == self.lo
+        if len(self.fs):
+            i = np.clip(np.searchsorted(self.fs, xs), 1, len(self.fs) - 1) if len(self.fs) > 1 else np.zeros(xs.shape, int)
+            near = np.minimum(np.abs(xs - self.fs[i]), np.abs(xs - self.fs[np.maximum(i - 1, 0)]))
+            near_fs = near <= 1e-3 * np.abs(xs)
+        else:
+            near_fs = np.zeros(xs.shape, bool)
+        return np.stack([on_hi, on_lo, near_fs], axis=-1)
+
+    def clipped(self, a: int, b: int) -> list[tuple[int, float]]:
+        """clipped_axes of x[a:b], looking at the samples only where the counts say it may be:
+        the whole blocks inside the rest (with a margin for its partial ends), or, for a rest
+        shorter than two blocks, its samples."""
+        j0, j1 = -(-a // self.block), b // self.block
+        if j1 - j0 >= 2:
+            counts, n = self.flag_counts[j0:j1].sum(axis=0), (j1 - j0) * self.block
+            maybe = np.any(counts + 2 * self.block >= CLIPPED_FRACTION * (n + 2 * self.block))
+        else:
+            maybe = np.any(self._flags(self.x[a:b]).sum(axis=0) >= CLIPPED_FRACTION * (b - a))
+        return clipped_axes(self.x[a:b], self.lo, self.hi, self.units) if maybe else []
+
+    def drift(self, a: int, b: int, step: np.ndarray) -> float:
+        """drift_ratio of x[a:b]; on the whole blocks inside it when there are at least four."""
+        j0, j1 = -(-a // self.block), b // self.block
+        if j1 - j0 < 4:
+            return drift_ratio(self.x[a:b], step, self.block)
+        q = np.where(np.isfinite(step), step, 0.0) / np.sqrt(12.0)
+        m = self.means[j0:j1]
+        sd = np.maximum(np.sqrt(self.within[j0:j1].sum(axis=0) / ((j1 - j0) * (self.block - 1))), q)
+        u = np.arange(j1 - j0) - (j1 - j0 - 1) / 2.0
+        slope = (u @ (m - m.mean(axis=0))) / float(u @ u)  # per block
+        change = np.abs(slope) * (b - a - 1) / self.block
+        return max(_ratio(change, sd), _ratio(m.max(axis=0) - m.min(axis=0), sd))
+
+
 def screen_rests(x: np.ndarray, ranges: list[tuple[int, int]], step: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 units: str | None = None, block: int = 8, cache: dict | None = None) -> _Screen:
+                 units: str | None = None, block: int = 8, cache: dict | None = None,
+                 stats: _BlockStats | None = None) -> _Screen:
     """Drop the rests whose mean drifts beyond their noise (not rests: a slow turn) and those
     with an axis clipped at full scale (their mean is not the reading of gravity). ``cache``
-    keeps verdicts per range across the sweep's candidates (they share most ranges)."""
+    keeps verdicts per range across the sweep's candidates; ``stats`` makes each O(blocks)."""
     out = _Screen([], [], [])
     cache = {} if cache is None else cache
+    stats = stats or _BlockStats(x, block, lo, hi, units)
     for a, b in ranges:
         if (a, b) not in cache:
-            seg = x[a:b]
-            clip = clipped_axes(seg, lo, hi, units)
-            cache[(a, b)] = ("clipped", clip) if clip else ("drift", drift_ratio(seg, step, block))
+            clip = stats.clipped(a, b)
+            cache[(a, b)] = ("clipped", clip) if clip else ("drift", stats.drift(a, b, step))
         kind, val = cache[(a, b)]
         if kind == "clipped":
             out.clipped.append((a, b, val))
@@ -768,12 +828,13 @@ def detect_offline(
     lo, hi = (x.min(axis=0), x.max(axis=0)) if nk else (np.zeros(3), np.zeros(3))
     block = max(int(round(DRIFT_BLOCK_S * rate)), 8)
     verdicts: dict = {}
+    stats = _BlockStats(x, block, lo, hi, units)
     rows: list[SweepRow] = []
     screens: list[_Screen] = []
     for k, thr in candidates:
         seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
         runs = seg.push(stat, thr) + seg.finish()
-        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts)
+        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
         screens.append(sc)
         ranges = sc.kept
         samples = int(sum(b - a for a, b in ranges))
@@ -803,7 +864,7 @@ def detect_offline(
     notes += _screen_notes(sc, t, kept_idx)
     extra.update(_screen_extra(sc, t, kept_idx))
     if len(poses) < cfg.min_poses:
-        short = _short_segments(stat, candidates[-1][1], w, trim, nk, x, mv.step, lo, hi, units, rate, cfg, block)
+        short = _short_segments(stat, candidates[-1][1], w, trim, nk, x, mv.step, rate, cfg, stats)
         if short is not None:
             extra["short_segments"] = short
     msg = ""
@@ -860,12 +921,13 @@ def _screen_extra(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> di
     return out
 
 
-def _short_segments(stat, thr, w, trim, n, x, step, lo, hi, units, rate, cfg, block) -> dict | None:
+def _short_segments(stat, thr, w, trim, n, x, step, rate, cfg, stats) -> dict | None:
     """The still segments (at the most permissive threshold, screened like rests) shorter than
     min_rest_s: how many, the longest, and the --min-rest that would keep up to min_poses."""
     seg = StillSegmenter(w, w, None, cfg.hysteresis)
     runs = seg.push(stat, thr) + seg.finish()
-    sc = screen_rests(x, _runs_to_ranges(runs, w, trim, n), step, lo, hi, units, block)
+    sc = screen_rests(x, _runs_to_ranges(runs, w, trim, n), step, stats.lo, stats.hi, stats.units, stats.block,
+                      stats=stats)
     spans = np.array([(b - a + 2 * (w // 2 + trim)) / rate for a, b in sc.kept])  # back to the run's span
     spans = spans[spans < cfg.min_rest_s]
     if not len(spans):
