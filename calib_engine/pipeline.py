@@ -13,8 +13,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import quality
-from .coverage import distinct_directions
 from .calibration import Calibration
+from .coverage import distinct_directions
 from .detection import DetectionResult, DetectorConfig, detect_offline
 from .errors import CalibrationError
 from .models import to_symmetric, to_upper
