@@ -7,7 +7,7 @@ the streaming writer's CPU cost, and the memory of long recordings.
 - read imu_tk/xsens_acc.mat (51,175 rows, whitespace, counts) when the real data are present;
 - write_session and read_session of a synthetic 1-hour, 1 kHz session (3.6 M rows by default):
   the fast path (numpy's loadtxt), in rows/s of wall and of CPU time;
-- the fast path on one 2 MiB chunk against numpy's loadtxt alone: what its agreement checks
+- the fast path on one chunk (1 MiB) against numpy's loadtxt alone: what its agreement checks
   (ASCII only, strict field counts; issue 11: at most 10 %) cost, and the files it used to
   parse with np.fromstring (a trailing delimiter on every line, every field quoted), now loadtxt
   too after removing what the line parser strips;
@@ -72,7 +72,7 @@ def _write_long(path: Path, rows: int, block: int = 1_000_000) -> None:
 
 
 def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
-    """What the agreement checks cost per 2 MiB chunk, against the parse they guard."""
+    """What the agreement checks cost per chunk, against the parse they guard."""
     from . import session_io as sio
 
     data = path.read_bytes()[: 4 * sio._CHUNK_BYTES]

@@ -38,7 +38,7 @@ What happens to bad rows (decided here, relied on by ``record`` and ``calibrate`
 Messages name the command-line option only (``--skip-bad-rows``; the keyword argument is the
 same name in snake_case): the technician reads them from ``accelcal`` or the window.
 
-The common all-numeric case is parsed in 2 MiB chunks of whole lines by numpy's strict C parser
+The common all-numeric case is parsed in 1 MiB chunks of whole lines by numpy's strict C parser
 (``np.loadtxt``; quotes around fields and trailing delimiters removed first when it refuses the
 chunk as it is), with the exact per-line parser only for chunks that fail it, so errors still
 name their line and both paths always agree (tests/test_session_fast_exact.py). The file is
@@ -85,7 +85,7 @@ FORMAT_NAME = "accelcal.session"
 READ_PREFIX = "read."  # metadata keys the reader adds; never written back
 DEFAULT_COLUMNS = ("t", "ax", "ay", "az")
 
-_CHUNK_BYTES = 1 << 21  # 2 MiB per numpy parse (stays in cache; larger is slower)
+_CHUNK_BYTES = 1 << 20  # 1 MiB per numpy parse: as fast as 2 MiB, and half the buffers of a long read
 _DECIMAL_COMMA = bytes.maketrans(b",", b".")
 _SNIFF_LINES = 8  # data lines looked at to recognise the delimiter
 _PREAMBLE_LINES = 40  # leading content lines looked at to find a preamble above the header
@@ -754,6 +754,7 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
                 text[j].extend(vals_j)
             problems.extend(cprob)
         line0 += newlines
+        chunk = vals = None  # not held while the next chunk is read and parsed
     last_line = line0 - 1 if ends_with_newline else line0
     return _Body(out.done(), segments, text, problems, last_line), ends_with_newline
 
@@ -841,6 +842,7 @@ class _Source:
             if stripped:
                 self.last = stripped[-1:]
                 yield stripped
+            raw = b = stripped = None  # hold no block while the next one is read
         if self._cr:
             self._cr = False
             self.last = b"\n"
@@ -860,6 +862,7 @@ def _line_chunks(pending: bytes, more) -> Iterator[bytes]:
     for block in more:
         if not pending and block.endswith(b"\n") and len(block) <= 2 * size:
             yield block  # the common case: a block of whole lines, passed on without a copy
+            del block  # not held while the next one is read
             continue
         pending = pending + block if pending else block
         while len(pending) >= size:
