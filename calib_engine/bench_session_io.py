@@ -94,8 +94,10 @@ def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
             best = min(best, (time.process_time() - c0) / reps)
         return best
 
-    loadtxt = per_call(lambda: np.loadtxt(io.BytesIO(chunk), delimiter=",", comments=None, ndmin=2))
-    fast = per_call(lambda: sio._fast_chunk(chunk, 4, nlines, ",", False))
+    loadtxt = fast = float("inf")
+    for _ in range(4):  # alternated, so a burst of load on a shared machine hits both alike
+        loadtxt = min(loadtxt, per_call(lambda: np.loadtxt(io.BytesIO(chunk), delimiter=",", comments=None, ndmin=2)))
+        fast = min(fast, per_call(lambda: sio._fast_chunk(chunk, 4, nlines, ",", False)))
     ascii_check = per_call(chunk.isascii)
     fallback = per_call(lambda: sio._fast_chunk(trailing, 4, nlines, ",", False))
     unquoted = per_call(lambda: sio._fast_chunk(quoted, 4, nlines, ",", False))
