@@ -14,10 +14,10 @@ import pyqtgraph.opengl as gl
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from . import sphere_colours as sc
+from .sphere_map import cursor_still
 
 MESH_ROWS = 40  # coverage.face_regions asks for rows >= 40, cols >= 80 for clean region edges
 MESH_COLS = 80
-CURSOR_STILL_COS = float(np.cos(np.radians(0.3)))
 
 
 class SphereView(gl.GLViewWidget):
@@ -37,6 +37,7 @@ class SphereView(gl.GLViewWidget):
         self._face_region = np.asarray(geometry.region_of(centres), int)
         self._md = md
         self._counts: np.ndarray | None = None
+        self._rests = np.zeros((0, 3))
         md.setFaceColors(np.tile(sc.EMPTY, (len(faces), 1)).astype(np.float32))
         self.mesh = gl.GLMeshItem(meshdata=md, smooth=False, drawEdges=False, glOptions="opaque")
         self.addItem(self.mesh)
@@ -74,21 +75,25 @@ class SphereView(gl.GLViewWidget):
         self._cursor: np.ndarray | None = None
 
     def set_counts(self, counts: np.ndarray) -> None:
-        counts = np.asarray(counts, int)
+        counts = np.minimum(np.asarray(counts, int), 2)  # the colour says empty, once, or twice and more
         if self._counts is not None and np.array_equal(counts, self._counts):
-            return
+            return  # no region changed colour: no upload of the mesh's colours
         self._counts = counts.copy()
         colours = sc.count_colours(counts)[self._face_region].astype(np.float32)
         self._md.setFaceColors(colours)
         self.mesh.meshDataChanged()
 
     def set_rests(self, directions: np.ndarray) -> None:
+        """The rests as dots; the same rests again upload and redraw nothing."""
         d = np.asarray(directions, float).reshape(-1, 3)
+        if d.shape == self._rests.shape and np.array_equal(d, self._rests):
+            return
+        self._rests = d.copy()
         self.rests.setData(pos=1.03 * d)
 
     def set_cursor(self, direction: np.ndarray | None) -> None:
         """Move the live needle; a move below 0.3 degrees is not redrawn (a rest costs no GL frames)."""
-        if direction is not None and self._cursor is not None and float(np.dot(direction, self._cursor)) > CURSOR_STILL_COS:
+        if cursor_still(self._cursor, direction):
             return
         self._cursor = None if direction is None else np.asarray(direction, float).copy()
         if direction is None:

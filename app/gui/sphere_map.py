@@ -16,6 +16,17 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from . import sphere_colours as sc
 
+# A live direction that moved less than this since it was last drawn is not redrawn: a board at
+# rest then costs no repaint of the map (or of the 3D sphere) at all.
+CURSOR_STILL_COS = float(np.cos(np.radians(0.3)))
+
+
+def cursor_still(previous: np.ndarray | None, direction: np.ndarray | None) -> bool:
+    """True when nothing needs redrawing: both absent, or ``direction`` within 0.3 degrees of ``previous``."""
+    if direction is None or previous is None:
+        return direction is None and previous is None
+    return float(np.dot(direction, previous)) > CURSOR_STILL_COS
+
 
 class SphereMap(pg.PlotWidget):
     """Equal-area map of region coverage, rests, the live cursor and the guidance marker."""
@@ -35,6 +46,7 @@ class SphereMap(pg.PlotWidget):
         vb = pi.getViewBox()
         vb.setAspectLocked(True)
         self._polys: list[QtWidgets.QGraphicsPolygonItem] = []
+        self._brushes: dict[tuple, QtGui.QBrush] = {}  # one brush per fill colour, made once
         pen = QtGui.QPen(QtGui.QColor(120, 125, 135))
         pen.setCosmetic(True)
         pen.setWidthF(0.8)
@@ -42,7 +54,7 @@ class SphereMap(pg.PlotWidget):
             poly = QtGui.QPolygonF([QtCore.QPointF(float(x), float(y)) for x, y in outline])
             item = QtWidgets.QGraphicsPolygonItem(poly)
             item.setPen(pen)
-            item.setBrush(pg.mkBrush(*sc.to_qcolor_tuple(sc.EMPTY)))
+            item.setBrush(self._brush(sc.EMPTY))
             item.setZValue(-5)
             vb.addItem(item)
             self._polys.append(item)
@@ -61,23 +73,50 @@ class SphereMap(pg.PlotWidget):
         x0, x1, y0, y1 = geometry.extent
         vb.setRange(xRange=(x0, x1), yRange=(y0, y1), padding=0.02)
         self._counts = np.zeros(len(self._polys), int)
+        self._colours = np.tile(sc.EMPTY, (len(self._polys), 1))
+        self.last_touched = np.zeros(0, int)  # regions whose fill the last set_counts changed
+        self._rests = np.zeros((0, 3))
+        self._cursor: np.ndarray | None = None
         self._dragging = False
 
+    def _brush(self, rgba) -> QtGui.QBrush:
+        key = sc.to_qcolor_tuple(rgba)
+        brush = self._brushes.get(key)
+        if brush is None:
+            brush = self._brushes[key] = pg.mkBrush(*key)
+        return brush
+
     def set_counts(self, counts: np.ndarray) -> None:
-        """Fill each region by how many accepted rests it holds."""
+        """Fill each region by how many accepted rests it holds.
+
+        Only the regions whose fill colour changed get a new brush (a new rest touches one or
+        two of them), so the cost of a rest does not grow with the rests already in."""
         counts = np.asarray(counts, int)
         if counts.shape == self._counts.shape and np.array_equal(counts, self._counts):
+            self.last_touched = np.zeros(0, int)
             return
         self._counts = counts.copy()
-        for item, rgba in zip(self._polys, sc.count_colours(counts)):
-            item.setBrush(pg.mkBrush(*sc.to_qcolor_tuple(rgba)))
+        colours = sc.count_colours(counts)
+        changed = np.flatnonzero(np.any(colours != self._colours, axis=1))
+        for i in changed:
+            self._polys[i].setBrush(self._brush(colours[i]))
+        self._colours = colours
+        self.last_touched = changed
 
     def set_rests(self, directions: np.ndarray) -> None:
+        """The rests as dots; the same rests again redraw nothing."""
         d = np.asarray(directions, float).reshape(-1, 3)
+        if d.shape == self._rests.shape and np.array_equal(d, self._rests):
+            return
+        self._rests = d.copy()
         xy = self.geometry.project(d) if len(d) else np.zeros((0, 2))
         self.rests.setData(pos=xy)
 
     def set_cursor(self, direction: np.ndarray | None) -> None:
+        """Move the live ring; a move below 0.3 degrees is not redrawn (a rest costs no repaints)."""
+        if cursor_still(self._cursor, direction):
+            return
+        self._cursor = None if direction is None else np.asarray(direction, float).copy()
         if direction is None:
             self.cursor.setData(pos=np.zeros((0, 2)))
             return

@@ -1,0 +1,93 @@
+"""The coverage views' cost does not grow with the session: after hundreds of rests a new rest
+repaints only the regions whose fill changed, and what did not change is not redrawn."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pytestqt")
+
+from app.gui.coverage_model import CoverageGeometry  # noqa: E402
+from calib_engine import coverage  # noqa: E402
+from calib_engine.simulate import tour_directions  # noqa: E402
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture
+def sphere_map(qtbot):
+    from app.gui.sphere_map import SphereMap
+
+    m = SphereMap(CoverageGeometry())
+    qtbot.addWidget(m)
+    return m
+
+
+def _counting(monkeypatch, item) -> list:
+    calls = []
+    orig = item.setData
+    monkeypatch.setattr(item, "setData", lambda *a, **k: (calls.append(1), orig(*a, **k)))
+    return calls
+
+
+def test_a_new_rest_after_300_refills_only_the_regions_whose_colour_changed(sphere_map):
+    d = tour_directions(300, seed=4)
+    sphere_map.set_counts(coverage.coverage_counts(d))
+    before = coverage.coverage_counts(d)
+    new = np.array([[0.0, 0.0, 1.0]])
+    after = coverage.coverage_counts(np.vstack([d, new]))
+    sphere_map.set_counts(after)
+    changed_counts = set(np.flatnonzero(after != before))
+    assert len(changed_counts) == 1
+    assert set(sphere_map.last_touched) <= changed_counts  # at most the one region, never all 100
+    became = (np.minimum(after, 2) != np.minimum(before, 2))
+    assert set(sphere_map.last_touched) == set(np.flatnonzero(became))
+
+
+def test_the_map_fills_a_region_by_its_count_with_one_shared_brush_per_colour(sphere_map):
+    counts = np.zeros(coverage.N_REGIONS, int)
+    counts[[3, 4]] = 1
+    counts[7] = 5
+    sphere_map.set_counts(counts)
+    colour = [p.brush().color().getRgb() for p in sphere_map._polys]
+    assert colour[3] == colour[4] != colour[7] != colour[0]
+    assert len({c for c in colour}) == 3
+
+
+def test_the_same_rests_again_do_not_rebuild_the_dots(sphere_map, monkeypatch):
+    d = tour_directions(300, seed=4)
+    sphere_map.set_rests(d)
+    calls = _counting(monkeypatch, sphere_map.rests)
+    sphere_map.set_rests(d.copy())
+    assert calls == []
+    sphere_map.set_rests(np.vstack([d, [[0, 0, 1.0]]]))
+    assert calls == [1]
+
+
+def test_a_board_at_rest_does_not_redraw_the_map_cursor(sphere_map, monkeypatch):
+    calls = _counting(monkeypatch, sphere_map.cursor)
+    u = np.array([0.0, 0.0, 1.0])
+    sphere_map.set_cursor(u)
+    tiny = np.array([np.sin(np.radians(0.1)), 0.0, np.cos(np.radians(0.1))])
+    sphere_map.set_cursor(tiny)  # 0.1 degree: noise of a rest
+    assert calls == [1]
+    turned = np.array([np.sin(np.radians(2.0)), 0.0, np.cos(np.radians(2.0))])
+    sphere_map.set_cursor(turned)
+    assert calls == [1, 1]
+    sphere_map.set_cursor(None)
+    sphere_map.set_cursor(None)
+    assert calls == [1, 1, 1]
+
+
+def test_the_gui_benchmark_compares_the_start_with_after_300_rests(capsys):
+    from app import bench_gui
+
+    assert bench_gui.main(["--duration", "3", "--rate", "500", "--poses", "300"]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith(("start ", "after "))]
+    assert {r.split()[1] for r in rows if r.startswith("start ")} >= {"live", "2D", "window"}
+    after = [r for r in rows if r.startswith("after ")]
+    assert after and int(after[0].split()[1]) >= 300
+    assert "GUI-thread CPU" in out and "longest gap" in out
