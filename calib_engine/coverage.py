@@ -234,7 +234,7 @@ def _nearest_angle_to(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
     d = np.asarray(directions, float)
     if d.size == 0:
         return np.full(len(points), np.inf)
-    cos = np.clip(points @ unit_directions(d).T, -1.0, 1.0).max(axis=1)
+    cos = np.clip((points @ unit_directions(d).T).max(axis=1), -1.0, 1.0)  # clip the (P,) maxima, not (P, n)
     return np.degrees(np.arccos(cos))
 
 
