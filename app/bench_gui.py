@@ -210,8 +210,8 @@ class PaintMeter:
 
     The views are pyqtgraph ``GraphicsView`` widgets (the live plot, the 2D map) and
     ``GLViewWidget`` (the 3D sphere); their paint methods are wrapped for the run. A view
-    repaints only when something on it changed (the map and the
-    sphere stay still while the board rests), so its paints per second can be below the frame
+    repaints only when something on it changed (the map and the sphere stay still while the
+    board rests), so its paints per second can be below the frame
     rate without it being slow: the cost per paint says what it could reach.
     """
 
@@ -284,6 +284,8 @@ def growth_table(phases: list[dict]) -> str:
         lines.append(f"{ph['name']:<18} {'window':<10} {ph['frames'] / ph['wall']:8.1f} {'':>13} {'':>12}  "
                      f"frames/s; GUI-thread CPU {100 * ph['cpu'] / ph['wall']:.0f} % (< {TARGET_CPU_PERCENT:.0f} %), "
                      f"longest gap {ph['gap_ms']:.0f} ms, {ph['rests']} rests")
+    lines.append("(the map and the sphere repaint only when the cursor, a rest or the next pose moved, so their "
+                 "paints/s follow the board; the window's frames/s is the rate every view keeps up with)")
     return "\n".join(lines)
 
 

@@ -91,3 +91,22 @@ def test_the_gui_benchmark_compares_the_start_with_after_300_rests(capsys):
     after = [r for r in rows if r.startswith("after ")]
     assert after and int(after[0].split()[1]) >= 300
     assert "GUI-thread CPU" in out and "longest gap" in out
+
+
+def test_the_live_plot_shades_only_the_rests_inside_its_window_of_a_long_session(qtbot):
+    from app.gui.live_plot import LivePlot
+    from app.gui.ring import SampleRing
+
+    plot = LivePlot(window_s=10.0)
+    qtbot.addWidget(plot)
+    plot.rate_hz = 100.0
+    ring = SampleRing(4000)
+    t = np.arange(0, 30, 0.01)
+    ring.push(np.column_stack([t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t)]))
+    rests = [(float(a), float(a) + 1.0) for a in np.arange(-2000.0, 29.0, 3.0)]  # 677 rests, 4 in view
+    plot.refresh(ring, rests)
+    shown = [r for r in plot._regions if r.isVisible()]
+    in_view = [(a, b) for a, b in rests if b - t[-1] >= -12.5]
+    assert len(shown) == len(in_view) and len(plot._regions) == len(in_view)
+    assert [tuple(round(v, 6) for v in r.getRegion()) for r in shown] == \
+        [(round(a - t[-1], 6), round(b - t[-1], 6)) for a, b in in_view]

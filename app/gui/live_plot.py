@@ -55,6 +55,8 @@ class LivePlot(QtWidgets.QWidget):
             curve = pi.plot(pen=pen, name=name, skipFiniteCheck=True)
             self.curves.append(curve)
         self._regions: list[pg.LinearRegionItem] = []
+        self._rest_key: tuple = ()
+        self._rest_times = np.zeros((0, 2))
         self._still_region = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*STILL_BRUSH), pen=pg.mkPen(None))
         self._still_region.setZValue(-10)
         self._still_region.hide()
@@ -172,8 +174,19 @@ class LivePlot(QtWidgets.QWidget):
         self.frames_drawn += 1
         return True
 
+    def _rest_array(self, rests) -> np.ndarray:
+        """(n, 2) start/end times of ``rests``, converted again only when they changed (a
+        comparison in C), so a frame does not loop in Python over every rest of a long session."""
+        key = tuple(rests)
+        if key != self._rest_key:
+            self._rest_key = key
+            self._rest_times = np.asarray(key, float).reshape(-1, 2)
+        return self._rest_times
+
     def _draw_rests(self, rests, now: float, x_min: float, still_since: float | None) -> None:
-        visible = [(a - now, b - now) for a, b in rests if b - now >= x_min]
+        times = self._rest_array(rests)
+        shown = times[times[:, 1] - now >= x_min] - now
+        visible = [(float(a), float(b)) for a, b in shown]
         pi = self.plot.getPlotItem()
         while len(self._regions) < len(visible):
             reg = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*REST_BRUSH), pen=pg.mkPen(None))
