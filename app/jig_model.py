@@ -81,7 +81,7 @@ class JigBoard:
 class Jig:
     """The boards of one fixture, and what is shared between them."""
 
-    def __init__(self, urls: list[str], backend, board_ids: list[str] | None = None):
+    def __init__(self, urls: list[str], backend, board_ids: list[str] | None = None, verify_k: float | None = None):
         if not urls:
             raise ValueError("a jig needs at least one board")
         self.backend = backend
@@ -93,6 +93,7 @@ class Jig:
         # Collect, then Solve, Verify, Export: rests are added only while collecting, so a
         # solved (and verified) result stays the result of the rests shown
         self.collecting = True
+        self.verify_k = verify_k  # a verification rest fails beyond k predicted sigmas (None: the default, 3)
 
     # -- connections ---------------------------------------------------------------------------
     def open_all(self) -> None:
@@ -263,7 +264,7 @@ class Jig:
         cal = b.session.current_calibration
         if cal is None:
             raise ValueError("nothing current to verify: Solve first")
-        return verify_on_stream(b.stream, b.tap, cal, rests=rests, duration_s=duration_s)
+        return verify_on_stream(b.stream, b.tap, cal, rests=rests, duration_s=duration_s, k=self.verify_k)
 
     def export(self, b: JigBoard, folder, anyway: bool = False) -> list[str]:
         """The board's current calibration as JSON and C header in ``folder``, named by its id."""

@@ -18,7 +18,8 @@ def jig_window(qtbot, tmp_path):
     from app.gui.jig_window import JigTour, JigWindow
     from app.jig_model import Jig
 
-    jig = Jig(URLS, Backend(sessions_dir=tmp_path / "sessions"))
+    # k = 4: these tests check the flow, not the statistics (at k = 3 one rest in 370 fails by chance)
+    jig = Jig(URLS, Backend(sessions_dir=tmp_path / "sessions"), verify_k=4.0)
     jig.open_all()
     window = JigWindow(jig, export_dir=str(tmp_path))
     qtbot.addWidget(window)

@@ -132,6 +132,25 @@ def save_screenshot(window, path: str) -> bool:
     return img.save(str(path), "PNG")
 
 
+def screenshot_later(app: QtWidgets.QApplication, window, path: str, after_s: float) -> None:
+    """Save ``window`` as a PNG at ``path`` after ``after_s`` seconds, then close it and end the
+    app (exit 0 only when the file was written): ``--screenshot`` of the window and of the jig."""
+    def shoot() -> None:
+        ok = False
+        try:
+            ok = save_screenshot(window, path)
+            print(f"screenshot {'saved to' if ok else 'FAILED:'} {path}")
+        except Exception as e:  # an exception in a timer slot would leave the app running
+            print(f"screenshot FAILED: {path}: {e}", file=sys.stderr)
+        finally:
+            try:
+                window.close()
+            finally:
+                app.exit(0 if ok else 1)
+
+    QtCore.QTimer.singleShot(int(after_s * 1000), shoot)
+
+
 def run_gui(args) -> int:
     """``accelcal gui`` with its options; returns the exit status."""
     if args.self_check:
@@ -181,20 +200,7 @@ def run_gui(args) -> int:
 
     after_first_paint(window, start)
     if args.screenshot:
-        def shoot() -> None:
-            ok = False
-            try:
-                ok = save_screenshot(window, args.screenshot)
-                print(f"screenshot {'saved to' if ok else 'FAILED:'} {args.screenshot}")
-            except Exception as e:  # an exception in a timer slot would leave the app running
-                print(f"screenshot FAILED: {args.screenshot}: {e}", file=sys.stderr)
-            finally:
-                try:
-                    window.close()
-                finally:
-                    app.exit(0 if ok else 1)
-
-        QtCore.QTimer.singleShot(int(args.after * 1000), shoot)
+        screenshot_later(app, window, args.screenshot, args.after)
     return int(app.exec())
 
 

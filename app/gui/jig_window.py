@@ -301,7 +301,7 @@ def run_jig(app: QtWidgets.QApplication, args) -> int:
     """``accelcal gui --jig URL... | N``: the jig window, with --screenshot/--after as the main window."""
     import sys
 
-    from .app import fit_to_screen, save_screenshot, _size
+    from .app import _size, fit_to_screen, screenshot_later
     from .backend import Backend
 
     urls = list(args.jig)
@@ -322,15 +322,5 @@ def run_jig(app: QtWidgets.QApplication, args) -> int:
         tour = window.tour = JigTour(jig, dwell_ms=int(max(2.0, 12.0 / speed) * 1000), parent=window)
         tour.enough.connect(window.solve_all)  # every board has enough: solve them all, as the demo does
     if args.screenshot:
-
-        def shoot() -> None:
-            ok = False
-            try:
-                ok = save_screenshot(window, args.screenshot)
-                print(f"screenshot {'saved to' if ok else 'FAILED:'} {args.screenshot}")
-            finally:
-                window.close()
-                app.exit(0 if ok else 1)
-
-        QtCore.QTimer.singleShot(int(args.after * 1000), shoot)
+        screenshot_later(app, window, args.screenshot, args.after)
     return int(app.exec())
