@@ -18,6 +18,8 @@ import sys
 
 from calib_engine.errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE
 
+from .cli_types import POSITIVE, number
+
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
 
 
@@ -35,24 +37,16 @@ def run_write(args: argparse.Namespace) -> int:
     from devices.board_link import BoardLink, board_numbers, write_calibration
     from devices.board_verify import open_tap
     from devices.calproto import ProtocolError
-    from devices.errors import DeviceURLError
 
     cal = _load_cal(args.calibration)
-    try:
-        tap = open_tap(args.url, **_url_overrides(args))
-    except DeviceURLError as e:
-        print(f"accelcal write: {e}", file=sys.stderr)
-        return EXIT_USAGE
+    tap = open_tap(args.url, **_url_overrides(args))  # a bad URL is exit 2, a port that won't open 1 (cli.main)
     try:
         link = BoardLink(tap, boot_s=args.timeout)
         try:
             hello = link.hello()
             board_numbers(cal, hello)  # a units mismatch is said before anything is sent
             report = write_calibration(link, cal, store=not args.no_store)
-        except ValueError as e:
-            print(f"accelcal write: {e}", file=sys.stderr)
-            return EXIT_FAILED
-        except ProtocolError as e:
+        except (ValueError, ProtocolError) as e:
             print(f"accelcal write: {e}", file=sys.stderr)
             return EXIT_FAILED
     finally:
@@ -84,17 +78,7 @@ def run_verify(args: argparse.Namespace) -> int:
     from devices.board_link import BoardLink
     from devices.board_verify import open_board_stream, verify_on_stream
     from devices.calproto import ProtocolError
-    from devices.errors import DeviceURLError
 
-    if args.rests < 1:
-        print("accelcal verify: --rests must be at least 1", file=sys.stderr)
-        return EXIT_USAGE
-    if not args.duration > 0:
-        print("accelcal verify: --duration must be positive", file=sys.stderr)
-        return EXIT_USAGE
-    if not args.k > 0:
-        print("accelcal verify: --k must be positive", file=sys.stderr)
-        return EXIT_USAGE
     cal = _load_cal(args.cal) if args.cal else None
     store = store_from_args(args, always=cal is None)  # no --cal: the calibration in force, from the store
 
@@ -103,11 +87,7 @@ def run_verify(args: argparse.Namespace) -> int:
             print(f"  {text}", file=sys.stderr, flush=True)
 
     protocol = {"auto": None, "board": True, "host": False}[args.apply_on]
-    try:
-        stream, tap = open_board_stream(args.url, **_url_overrides(args))
-    except DeviceURLError as e:
-        print(f"accelcal verify: {e}", file=sys.stderr)
-        return EXIT_USAGE
+    stream, tap = open_board_stream(args.url, **_url_overrides(args))  # URL and port errors: cli.main
     record = None
     try:
         device = args.device
@@ -179,7 +159,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     w.add_argument("url", help="device URL or serial port path")
     w.add_argument("calibration", help="calibration JSON (accelcal calibrate --out)")
     w.add_argument("--no-store", action="store_true", help="set it until the board resets, do not store it")
-    w.add_argument("--timeout", type=float, default=3.0,
+    w.add_argument("--timeout", type=POSITIVE, default=3.0,
                    help="seconds to wait for the board to answer after the port opens (default 3: an Arduino "
                         "resets when its port opens)")
     w.add_argument("--baud", help="serial baud rate (default 115200)")
@@ -196,9 +176,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--cal", help="the calibration the board should hold (its uncertainty is the yardstick); "
                                  "default: the one in force for the board in the record store")
     v.add_argument("--device", help="the board's id in the record store (default: the id the board reports)")
-    v.add_argument("--rests", type=int, default=6, help="distinct new rests to check (default 6)")
-    v.add_argument("--duration", type=float, default=180.0, help="give up after this many seconds (default 180)")
-    v.add_argument("--k", type=float, default=3.0, help="a rest fails beyond k predicted sigmas (default 3)")
+    v.add_argument("--rests", type=number(int, 1, strict=False), default=6, help="distinct new rests to check (default 6)")
+    v.add_argument("--duration", type=POSITIVE, default=180.0, help="give up after this many seconds (default 180)")
+    v.add_argument("--k", type=POSITIVE, default=3.0, help="a rest fails beyond k predicted sigmas (default 3)")
     v.add_argument("--apply-on", dest="apply_on", choices=("auto", "board", "host"), default="auto",
                    help="where the correction is applied: board (needs the protocol), host, or auto (default)")
     v.add_argument("--json", help="also write the verification (every rest) to this JSON file")

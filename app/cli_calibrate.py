@@ -22,32 +22,12 @@ from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
 from calib_engine.production.summary import format_summary
 
+from .cli_types import NON_NEGATIVE, POSITIVE
+from .cli_types import number as _number
+
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
 
 
-def _number(kind=float, low: float | None = None, strict: bool = True, high: float | None = None):
-    """An argparse type: a number of ``kind`` above ``low`` (or at least it, with strict=False)
-    and at most ``high``, so a bad value is a usage error (exit 2) before any work is done."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if kind is float and not np.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-        if low is not None and (value <= low if strict else value < low):
-            raise argparse.ArgumentTypeError(f"{text} must be {'>' if strict else '>='} {low:g}")
-        if high is not None and value > high:
-            raise argparse.ArgumentTypeError(f"{text} must be <= {high:g}")
-        return value
-
-    parse.__name__ = kind.__name__  # argparse names the type in its messages
-    return parse
-
-
-POSITIVE = _number(float, 0.0)
-NON_NEGATIVE = _number(float, 0.0, strict=False)
 
 
 def add_input_options(p: argparse.ArgumentParser) -> None:

@@ -22,7 +22,10 @@ from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import EXIT_OK, InputError
 from calib_engine.exporters.identity import device_id, file_slug
 from calib_engine.paths import user_path
-from calib_engine.production.store import Skipped, Store, StoreError, open_store
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the store (sqlite3, psycopg) is imported when a command uses it: not at calibrate's start-up
+    from calib_engine.production.store import Skipped, Store
 
 STORE_HELP = ("record store: sqlite:////ABSOLUTE/PATH.db or postgresql://user@host:port/db (?host=/socket/dir); "
               "default $ACCELCAL_STORE, else accelcal.db in the per-user data folder")
@@ -43,6 +46,8 @@ def store_from_args(args: argparse.Namespace, always: bool = False) -> Store | N
     history = getattr(args, "history", None)
     if not always and store_url is None and history is None:
         return None
+    from calib_engine.production.store import open_store
+
     return open_store(store_url or history or None)
 
 
@@ -62,6 +67,8 @@ def record_calibration(cal: Calibration, args: argparse.Namespace, kept: str | N
     store = store_from_args(args)
     if store is None:
         return None
+    from calib_engine.production.store import StoreError
+
     try:
         with store:
             rec = store.add(cal, station=args.station, operator=args.operator)

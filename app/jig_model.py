@@ -37,6 +37,7 @@ class JigBoard:
     _sub: object | None = None
     _detector: object | None = None
     _pending: list = field(default_factory=list)
+    _guidance: tuple | None = None  # (pose key, (suggestion, predicted sigma)) of the last pose set
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     @property
@@ -175,22 +176,22 @@ class Jig:
 
     def shared_directions(self) -> np.ndarray:
         """Gravity directions of the fixture's rests, from the reference board."""
-        from calib_engine.pipeline import rough_directions
+        return self._directions(self.reference)
 
-        used = [p for p in self.reference.session.poses if p.enabled]
-        if not used:
-            return np.zeros((0, 3))
-        means = np.array([p.mean for p in used], float)
-        try:
-            return rough_directions(means, self.reference.session.units == "counts", None)
-        except ValueError:
-            return np.zeros((0, 3))
-
-    def predicted(self, b: JigBoard) -> dict | None:
+    def guidance(self, b: JigBoard):
+        """(next-pose Suggestion, predicted sigma per group) of the board's rests, or None without
+        rests; computed once per pose set (the window asks on every refresh)."""
         s = b.session
         if not s.poses:
             return None
-        return self.backend.guidance(s.poses, {"units": s.units, "lsb_per_g": s.lsb_per_g})[1]
+        key = s.key
+        if b._guidance is None or b._guidance[0] != key:
+            b._guidance = (key, self.backend.guidance(s.poses, {"units": s.units, "lsb_per_g": s.lsb_per_g}))
+        return b._guidance[1]
+
+    def predicted(self, b: JigBoard) -> dict | None:
+        g = self.guidance(b)
+        return None if g is None else g[1]
 
     def enough(self, b: JigBoard):
         """Whether the board's rests reach its target accuracy *and* pass the solve's own
@@ -210,10 +211,8 @@ class Jig:
 
     def next_direction(self) -> np.ndarray | None:
         """Where the fixture should point next: the guidance's next pose for the reference board."""
-        s = self.reference.session
-        if not s.poses:
-            return None
-        return self.backend.guidance(s.poses, {"units": s.units, "lsb_per_g": s.lsb_per_g})[0].direction
+        g = self.guidance(self.reference)
+        return None if g is None else g[0].direction
 
     def _directions(self, b: JigBoard) -> np.ndarray:
         from calib_engine.pipeline import rough_directions

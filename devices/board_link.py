@@ -57,10 +57,8 @@ class ProtocolTap(Transport):
     def read(self, timeout: float) -> bytes:
         data = self.inner.read(timeout)
         self.finished = self.inner.finished
-        if self.kind != "bytes":
-            return data
-        if not data and not self._held:
-            return b""
+        if self.kind != "bytes" or (not self._held and b"$" not in data):
+            return data  # the sample path: nothing to take out, the chunk passes uncopied
         rest, msgs, self._held = calproto.split_messages(self._held + data)
         if self._held and not data:  # a quiet line: what was held is not a message after all
             rest, self._held = rest + self._held, b""

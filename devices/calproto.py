@@ -17,12 +17,13 @@ frames); the host finds them by their ``$AC,`` start and checksum.
 
 from __future__ import annotations
 
-import binascii
 import re
 import struct
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .parsers.binary import crc16  # CRC-16/CCITT-FALSE, as the frames (and accelcal_crc16 in the firmware)
 
 VERSION = 1  # protocol version, sent in HELLO
 CAL_FORMAT = 1  # layout of the 12 numbers: M row-major, then o
@@ -30,17 +31,11 @@ MAX_LINE = 200  # longest message; a board drops a longer line unread
 CAL_COUNTS_PER_G = 8192  # corrected output in binary frames: int16 counts of 1/8192 g (+-4 g)
 BOARD_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,32}$")
 _MSG = re.compile(rb"\$(AC,[\x20-\x29\x2b-\x7e]{0,190})\*([0-9A-F]{4})\r?$")
-VERBS_HOST = ("HELLO", "SET", "GET", "STORE", "MODE", "CLEAR")
 MODES = ("RAW", "CAL")
 
 
 class ProtocolError(Exception):
     """A malformed or unexpected message, or a board that does not answer."""
-
-
-def crc16(body: bytes) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF), as ``accelcal_crc16`` in the firmware."""
-    return binascii.crc_hqx(body, 0xFFFF)
 
 
 def encode(verb: str, *fields: str) -> bytes:

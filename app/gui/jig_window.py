@@ -118,7 +118,7 @@ class JigWindow(QtWidgets.QMainWindow):
     def _coverage(self) -> None:
         d = self.jig.shared_directions()
         self._rests_seen = len(d)
-        self.map.set_counts(self.jig.backend.coverage_summary(d).counts if len(d) else np.zeros(len(self.map._polys), int))
+        self.map.set_counts(self.jig.backend.coverage_summary(d).counts if len(d) else np.zeros(self.map.geometry.n_regions, int))
         self.map.set_rests(d)
         n = self.jig.backend.distinct_directions(d)
         gates = self.jig.backend.quality_gates()

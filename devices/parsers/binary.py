@@ -27,6 +27,8 @@ report layout carries (see ``hid_layout.py``).
 
 from __future__ import annotations
 
+import binascii
+
 import struct
 
 import numpy as np
@@ -55,15 +57,12 @@ def _crc_table() -> np.ndarray:
 
 
 CRC_TABLE = _crc_table()
-_TABLE_LIST = [int(x) for x in CRC_TABLE]
 
 
 def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE of ``data`` (``crc16(b"123456789") == 0x29B1``)."""
-    crc = 0xFFFF
-    for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ _TABLE_LIST[((crc >> 8) ^ byte) & 0xFF]
-    return crc
+    """CRC-16/CCITT-FALSE of ``data`` (``crc16(b"123456789") == 0x29B1``): ``binascii.crc_hqx``
+    from 0xFFFF is that CRC, in C (about 15x a Python table loop)."""
+    return binascii.crc_hqx(data, 0xFFFF)
 
 
 def crc16_rows(rows: np.ndarray) -> np.ndarray:

@@ -90,6 +90,11 @@ def _misfit(line: bytes, reason: str) -> str:
     return BANNER if is_banner(line) else reason
 
 
+
+def _without_comments(lines: list[bytes]) -> list[bytes]:
+    """``lines`` less the comment lines (``#`` or ``//`` first, after any indentation)."""
+    return [ln for ln in lines if not ln.lstrip().startswith((b"#", b"//"))]
+
 class _LineParser(FrameParser):
     """Line splitting, and the per-line bookkeeping that makes text parsing chunk-independent.
 
@@ -148,7 +153,7 @@ class _LineParser(FrameParser):
         """Lines seen before this layout was chosen: parsed and counted, never a reason to
         probe again (each probe consumes new lines, so it always ends)."""
         parts = []
-        lines = [ln for ln in lines if not ln.lstrip().startswith((b"#", b"//"))]
+        lines = _without_comments(lines)
         i = 0
         while i < len(lines) and not self.configured:
             reason = self._probe(lines[i])
@@ -167,7 +172,7 @@ class _LineParser(FrameParser):
         """Parse ``lines``; when ``RECONFIGURE_AFTER`` lines in a row do not fit, stop and return
         (the samples so far, (those lines, the lines not yet looked at)), else (samples, None)."""
         parts = []
-        lines = [ln for ln in lines if not ln.lstrip().startswith((b"#", b"//"))]
+        lines = _without_comments(lines)
         i = 0
         while i < len(lines) and not self.configured:
             line = lines[i]

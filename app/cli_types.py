@@ -1,0 +1,32 @@
+"""argparse types shared by the subcommands: a bad number is a usage error (exit 2) naming the
+option, before a file or a device is opened. No numpy: the CLI's start-up stays light."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def number(kind=float, low: float | None = None, strict: bool = True, high: float | None = None):
+    """An argparse type: a number of ``kind`` above ``low`` (or at least it, with strict=False)
+    and at most ``high``, so a bad value is a usage error (exit 2) before any work is done."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        if low is not None and (value <= low if strict else value < low):
+            raise argparse.ArgumentTypeError(f"{text} must be {'>' if strict else '>='} {low:g}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{text} must be <= {high:g}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POSITIVE = number(float, 0.0)
+NON_NEGATIVE = number(float, 0.0, strict=False)
