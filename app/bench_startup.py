@@ -4,7 +4,9 @@
 (the interpreter this runs in, with ``-m app``), R times each:
 
 - ``python -c "import numpy"``: the baseline, measured in the same run because absolute times
-  drift on a shared machine;
+  drift on a shared machine; then the same with one BLAS thread, as ``accelcal`` runs it
+  (calib_engine/blas_threads.py: OpenBLAS's per-core threads cost CPU at import and nothing
+  else here);
 - ``accelcal --version`` and ``accelcal --help`` (target: --version <= 0.1 s);
 - the README's ``accelcal calibrate realdata/imu_tk/xsens_acc.mat ...`` (target: <= 0.27 s CPU,
   whole process: imu_tk's calibrateAcc on the same file) when the real data are present;
@@ -29,6 +31,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from calib_engine.blas_threads import BLAS_THREAD_VARIABLES
+
 _PROJECT = Path(__file__).resolve().parents[1]
 _DEFAULT_REALDATA = _PROJECT.parent / "shared" / "realdata"
 CALIBRATE_ARGS = ["--units", "counts", "--gravity", "9.81744", "--output-units", "m/s^2",
@@ -44,34 +48,39 @@ _LINE = re.compile(r"^import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)\s*$")
 _PYC: dict[str, str] = {}  # PYTHONPYCACHEPREFIX for the children (empty: as the environment says)
 
 
-def _env() -> dict:
-    """The child's environment: this source tree first on the path, as the tests run it, and
-    the bytecode cache chosen in ``main``."""
+def _env(extra: dict | None = None) -> dict:
+    """The child's environment: the user's (without the BLAS thread limit ``accelcal`` set for
+    itself), this source tree first on the path, as the tests run it, the bytecode cache chosen
+    in ``main``, and ``extra``."""
+    from calib_engine.blas_threads import SET_HERE
+
     path = os.environ.get("PYTHONPATH", "")
-    env = {**os.environ, "PYTHONPATH": str(_PROJECT) + (os.pathsep + path if path else "")}
+    env = {k: v for k, v in os.environ.items() if k not in SET_HERE}
+    env["PYTHONPATH"] = str(_PROJECT) + (os.pathsep + path if path else "")
+    env.update(extra or {})
     if _PYC:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
         env.update(_PYC)
     return env
 
 
-def run_timed(cmd: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
+def run_timed(cmd: list[str], extra_env: dict | None = None) -> tuple[float, float, subprocess.CompletedProcess]:
     """(CPU s of the child, wall s, result) of one run of ``cmd``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     w0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=_PROJECT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(extra_env), cwd=_PROJECT)
     wall = time.perf_counter() - w0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return cpu, wall, proc
 
 
-def best_of(cmd: list[str], repeat: int) -> tuple[float, float, int]:
+def best_of(cmd: list[str], repeat: int, extra_env: dict | None = None) -> tuple[float, float, int]:
     """Best CPU and best wall seconds over ``repeat`` runs, and the exit status of the last."""
     cpu = wall = float("inf")
     code = 0
     for _ in range(repeat):
-        c, w, proc = run_timed(cmd)
+        c, w, proc = run_timed(cmd, extra_env)
         cpu, wall, code = min(cpu, c), min(wall, w), proc.returncode
     return cpu, wall, code
 
@@ -132,26 +141,29 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace) -> int:
     py = sys.executable
     xsens = args.realdata / "imu_tk" / "xsens_acc.mat"
-    cases = [("python -c 'import numpy'", [py, "-c", "import numpy"]),
-             ("accelcal --version", [py, "-m", "app", "--version"]),
-             ("accelcal --help", [py, "-m", "app", "--help"])]
+    one_thread = {name: "1" for name in BLAS_THREAD_VARIABLES}
+    cases = [("python -c 'import numpy'", [py, "-c", "import numpy"], None),
+             ("  the same, one BLAS thread", [py, "-c", "import numpy"], one_thread),
+             ("accelcal --version", [py, "-m", "app", "--version"], None),
+             ("accelcal --help", [py, "-m", "app", "--help"], None)]
     calibrate = [py, "-m", "app", "calibrate", str(xsens), *CALIBRATE_ARGS]
     if xsens.is_file():
-        cases.append(("accelcal calibrate xsens_acc.mat", calibrate))
+        cases.append(("accelcal calibrate xsens_acc.mat", calibrate, None))
     rows = []
     base = None
     if _PYC:
-        for _, cmd in cases:
-            run_timed(cmd)  # writes the bytecode an installed package would have
-    for label, cmd in cases:
-        cpu, wall, code = best_of(cmd, args.repeat)
+        for _, cmd, env in cases:
+            run_timed(cmd, env)  # writes the bytecode an installed package would have
+    for label, cmd, env in cases:
+        cpu, wall, code = best_of(cmd, args.repeat, env)
         base = base or cpu
         target = TARGETS.get(label)
         rows.append((label, f"{cpu:.3f}", f"{wall:.3f}", f"{cpu / base:.2f}",
                      f"<= {target:g}" if target else "-", ("yes" if cpu <= target else "NO") if target else "-",
                      str(code)))
     pyc = "bytecode cached" if _PYC else "bytecode as the environment says"
-    print(f"start-up, best of {args.repeat} runs (CPU = user + system of the process; {pyc})")
+    print(f"start-up, best of {args.repeat} runs (CPU = user + system of the process; {pyc}; "
+          "accelcal runs numpy with one BLAS thread unless told otherwise: calib_engine/blas_threads.py)")
     print(_table(("command", "CPU s", "wall s", "x numpy", "target s", "met", "exit"), rows))
     if not xsens.is_file():
         print(f"({xsens} absent: no calibrate row)")

@@ -17,6 +17,7 @@ import os
 import sys
 import warnings
 
+from calib_engine.blas_threads import use_one_blas_thread
 from calib_engine.errors import EXIT_FAILED, EXIT_USAGE, CalibrationError, InputError
 from devices.errors import DeviceError
 
@@ -103,6 +104,7 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    use_one_blas_thread()  # before any command imports numpy (calib_engine/blas_threads.py says why)
     warnings.formatwarning = _format_warning
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _parser_for(argv)

@@ -4,6 +4,7 @@
 
 import argparse
 import importlib
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,14 @@ import pytest
 from app import bench_startup, cli
 
 PROJECT = Path(__file__).resolve().parents[1]
+
+
+def run_probe(code: str, env: dict | None = None) -> str:
+    """What ``code`` prints in a fresh interpreter (with ``env`` as its environment if given)."""
+    proc = subprocess.run([sys.executable, "-c", code], cwd=PROJECT, capture_output=True, text=True, timeout=60,
+                          env=env)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
 
 
 def modules_after(code: str) -> set[str]:
@@ -32,6 +41,29 @@ def test_importing_the_cli_imports_neither_numpy_nor_scipy_nor_any_subcommand():
 def test_version_loads_no_subcommand_and_no_numpy():
     loaded = modules_after("import app.cli\ntry:\n    app.cli.main(['--version'])\nexcept SystemExit:\n    pass")
     assert "numpy" not in loaded and not loaded & set(cli.COMMAND_MODULES)
+
+
+BLAS_PROBE = (
+    "import app.cli\napp.cli.main(['--version'])\nimport os, numpy\n"
+    "print(len(os.listdir('/proc/self/task')), os.environ['OPENBLAS_NUM_THREADS'])"
+)
+
+
+def environment_without_blas_limits() -> dict:
+    from calib_engine.blas_threads import BLAS_THREAD_VARIABLES
+
+    return {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads in /proc")
+def test_the_command_line_runs_numpy_with_one_blas_thread():
+    threads, value = run_probe(BLAS_PROBE, environment_without_blas_limits()).split()[-2:]
+    assert (threads, value) == ("1", "1")
+
+
+def test_a_blas_thread_count_the_user_set_is_kept():
+    env = {**environment_without_blas_limits(), "OPENBLAS_NUM_THREADS": "2"}
+    assert run_probe(BLAS_PROBE, env).split()[-1] == "2"
 
 
 def test_a_command_loads_its_own_module_only():
