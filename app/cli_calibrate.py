@@ -178,6 +178,8 @@ def is_live(source: str) -> bool:
 
 def parse_exports(specs: list[str] | None) -> list[tuple[str, str]]:
     """``FORMAT:PATH`` specs checked before any work is done, so a typo costs no recording."""
+    if not specs:
+        return []  # the formats' modules are loaded only when something is exported
     from calib_engine.exporters import FORMATS
 
     out = []

@@ -59,6 +59,7 @@ preferred when they are within ``SIMPLE_TOLERANCE`` of the best gain, so the ins
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -225,13 +226,14 @@ def _candidate_terms(theta: np.ndarray, candidates: np.ndarray, var: float) -> t
     every new rest, nearly always at the nominal theta.
     """
     key = (np.asarray(theta, float).tobytes(), id(candidates))
-    hit = _TERMS_CACHE.get(key) if candidates is _CANDIDATES else None
+    grid = candidates is _candidates()[0]
+    hit = _TERMS_CACHE.get(key) if grid else None
     if hit is None:
         means = ideal_means(theta, coverage.unit_directions(candidates))
         _, jac, _ = residuals_and_jacobian(theta, means)
         unit = residual_variances(theta, means, np.broadcast_to(np.eye(3), (len(means), 3, 3)))
         hit = (jac, unit)
-        if candidates is _CANDIDATES:
+        if grid:
             if len(_TERMS_CACHE) > 32:
                 _TERMS_CACHE.clear()
             _TERMS_CACHE[key] = hit
@@ -304,13 +306,13 @@ class Suggestion:
     kind: str  # "face" | "corner" | "tilt"
 
 
+@functools.cache
 def _candidates() -> tuple[np.ndarray, np.ndarray]:
+    """The candidate directions (the easy rests, then the fine grid) and which are easy; built on
+    first use, not at import (the command line imports this module for its wording alone)."""
     simple = simple_directions()
     fine = coverage.fibonacci_sphere(N_CANDIDATES)
     return np.vstack([simple, fine]), np.arange(len(simple) + len(fine)) < len(simple)
-
-
-_CANDIDATES, _IS_SIMPLE = _candidates()
 
 
 def next_pose(
@@ -326,16 +328,17 @@ def next_pose(
     ``mean_covs`` (n, 3, 3) the measured covariances of the rests' means, if known (else every
     rest is assumed to have ``n_per_pose`` samples of ``noise_sd``).
     """
-    gains = candidate_gains(directions_so_far, _CANDIDATES, theta, noise_sd, n_per_pose, mean_covs)
+    candidates, is_simple = _candidates()
+    gains = candidate_gains(directions_so_far, candidates, theta, noise_sd, n_per_pose, mean_covs)
     # easy rests win when nearly as good; exact ties (e.g. the 8 corners before any rest) go to
     # the one nearest lying flat, where a session naturally starts
-    pool = _IS_SIMPLE & (gains >= gains.max() - SIMPLE_TOLERANCE)
+    pool = is_simple & (gains >= gains.max() - SIMPLE_TOLERANCE)
     if not np.any(pool):
         pool = np.ones(len(gains), dtype=bool)
     top = np.max(gains[pool])
     tied = np.flatnonzero(pool & (gains >= top - 1e-9 * max(1.0, abs(top))))
-    best = int(tied[np.argmax(_CANDIDATES[tied, 2])])
-    d = _CANDIDATES[best].copy()
+    best = int(tied[np.argmax(candidates[tied, 2])])
+    d = candidates[best].copy()
     gain = float(gains[best])
     description = describe_direction(d)
     kind = _kind_and_dominant(d)[0]

@@ -72,6 +72,18 @@ def test_a_command_loads_its_own_module_only():
     assert "scipy.optimize" not in loaded
 
 
+def test_calibrating_without_exports_loads_no_export_format_and_no_scipy(tmp_path):
+    from calib_engine.session_io import write_session
+    from calib_engine.simulate import mpu6050, simulate_recording
+
+    session = tmp_path / "session.csv"
+    write_session(session, simulate_recording(mpu6050(), rate_hz=100, n_poses=16, seed=5)[0])
+    run = f"import app.cli\nassert app.cli.main(['calibrate', {str(session)!r}, '--out', {str(tmp_path / 'c.json')!r}]) == 0"
+    loaded = modules_after(run)
+    assert "calib_engine.exporters.json_format" not in loaded and "calib_engine.exporters.c_header" not in loaded
+    assert not {m for m in loaded if m.split(".")[0] == "scipy"}
+
+
 def test_the_command_table_names_what_each_module_registers_in_order():
     for name, commands in cli.COMMANDS.items():
         sub = argparse.ArgumentParser().add_subparsers(metavar="COMMAND")

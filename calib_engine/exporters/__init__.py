@@ -15,9 +15,10 @@ from pathlib import Path
 from types import ModuleType
 from typing import Callable
 
+import importlib
+
 from ..atomic import write_text_atomic
 from ..calibration import Calibration
-from . import ardupilot, c_header, csv_format, imu_tk, json_format, px4, ros_yaml
 from .errors import ExportError
 
 
@@ -34,15 +35,32 @@ def _fmt(name: str, mod: ModuleType) -> Format:
     return Format(name, mod.SUFFIX, mod.DESCRIPTION, mod.render, getattr(mod, "parse", None))
 
 
-FORMATS: dict[str, Format] = {
-    "json": _fmt("json", json_format),
-    "header": _fmt("header", c_header),
-    "csv": _fmt("csv", csv_format),
-    "imu_tk": _fmt("imu_tk", imu_tk),
-    "ros-yaml": _fmt("ros-yaml", ros_yaml),
-    "ardupilot": _fmt("ardupilot", ardupilot),
-    "px4": _fmt("px4", px4),
+# format name -> its module; loaded on first use of FORMATS, so a command that exports nothing
+# (``accelcal calibrate`` without --export) does not pay for importing every format
+_MODULES: dict[str, str] = {
+    "json": "json_format",
+    "header": "c_header",
+    "csv": "csv_format",
+    "imu_tk": "imu_tk",
+    "ros-yaml": "ros_yaml",
+    "ardupilot": "ardupilot",
+    "px4": "px4",
 }
+
+
+def _formats() -> dict[str, Format]:
+    """FORMATS, built (and kept as the module's attribute) the first time it is needed."""
+    formats = globals().get("FORMATS")
+    if formats is None:
+        formats = {name: _fmt(name, importlib.import_module(f".{mod}", __name__)) for name, mod in _MODULES.items()}
+        globals()["FORMATS"] = formats
+    return formats
+
+
+def __getattr__(name: str):
+    if name == "FORMATS":
+        return _formats()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -62,9 +80,9 @@ class ExportResult:
 
 def get_format(fmt: str) -> Format:
     try:
-        return FORMATS[fmt]
+        return _formats()[fmt]
     except KeyError:
-        raise ExportError(f"unknown export format {fmt!r}: use one of {', '.join(FORMATS)}") from None
+        raise ExportError(f"unknown export format {fmt!r}: use one of {', '.join(_formats())}") from None
 
 
 def render(cal: Calibration, fmt: str, **options: object) -> tuple[str, list[str]]:
@@ -88,7 +106,7 @@ def read(path: str | os.PathLike, fmt: str | None = None, **options: object):
     """Read a calibration file back (a list of calibrations for csv). ``fmt`` defaults from the suffix."""
     path = Path(path)
     if fmt is None:
-        by_suffix = {f.suffix: f.name for f in FORMATS.values()}
+        by_suffix = {f.suffix: f.name for f in _formats().values()}
         fmt = by_suffix.get(path.suffix.lower(), "json")
     f = get_format(fmt)
     if f.parse is None:
@@ -97,4 +115,4 @@ def read(path: str | os.PathLike, fmt: str | None = None, **options: object):
 
 
 def readable_formats() -> list[str]:
-    return [name for name, f in FORMATS.items() if f.parse is not None]
+    return [name for name, f in _formats().items() if f.parse is not None]
