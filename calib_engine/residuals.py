@@ -31,6 +31,7 @@ class Evaluation(NamedTuple):
     v: np.ndarray  # (K, 3) ybar_k - b
     u: np.ndarray  # (K, 3) unit vectors S v_k / |S v_k|
     s: np.ndarray  # (3, 3) S
+    n: np.ndarray  # (K, 3) S u_k = d r_k / d ybar_k: the bias columns of the Jacobian (negated) and the noise's lever
 
 
 def evaluate(theta: np.ndarray, means: np.ndarray, gravity: float = 1.0) -> Evaluation:
@@ -39,22 +40,28 @@ def evaluate(theta: np.ndarray, means: np.ndarray, gravity: float = 1.0) -> Eval
     v = means - theta[6:9]
     w = v @ s  # S is symmetric: v @ S.T == v @ S
     norm = np.sqrt((w * w) @ _ONES)
-    return Evaluation(norm - gravity, v, w / norm[:, None], s)
+    u = w / norm[:, None]
+    return Evaluation(norm - gravity, v, u, s, u @ s)
 
 
-def jacobian(ev: Evaluation, free: np.ndarray | None = None) -> np.ndarray:
+def jacobian(ev: Evaluation, free: np.ndarray | None = None, with_residuals: bool = False) -> np.ndarray:
     """d r / d theta (K, 9) at an evaluated point, or only the columns ``free``.
 
     d r_k / d S_ij = u_i v_j, so the six matrix columns are the outer products u_k v_k^T
-    (flattened) times a constant 9x6 selection (sxy collects u_x v_y + u_y v_x, ...).
+    (flattened) times a constant 9x6 selection (sxy collects u_x v_y + u_y v_x, ...);
+    d r_k / d b = -n_k. ``with_residuals`` appends r as a last column: then one product
+    [J r]^T W [J r] holds J^T W J, J^T W r and r^T W r (what a solver step needs).
     """
-    u, v = ev.u, ev.v
+    u = ev.u
     k = len(u)
-    outer = (u[:, :, None] * v[:, None, :]).reshape(k, 9)
-    jac = np.empty((k, 9))
-    np.matmul(outer, _PICK, out=jac[:, :6])
-    np.matmul(u, -ev.s, out=jac[:, 6:9])  # d|S v|/db = -u^T S
-    return jac if free is None or len(free) == 9 else jac[:, free]
+    jac = np.empty((k, 10 if with_residuals else 9))
+    np.matmul((u[:, :, None] * ev.v[:, None, :]).reshape(k, 9), _PICK, out=jac[:, :6])
+    np.negative(ev.n, out=jac[:, 6:9])
+    if with_residuals:
+        jac[:, 9] = ev.r
+    if free is None or len(free) == 9:
+        return jac
+    return jac[:, np.append(free, 9) if with_residuals else free]
 
 
 def residuals(theta: np.ndarray, means: np.ndarray, gravity: float = 1.0) -> np.ndarray:
@@ -72,8 +79,7 @@ def residuals_and_jacobian(
 
 def variances_at(ev: Evaluation, mean_covs: np.ndarray) -> np.ndarray:
     """sigma_k^2 = u_k^T S Sigma_k S^T u_k at an evaluated point."""
-    n = ev.u @ ev.s  # n_k = S^T u_k, as rows
-    return np.einsum("ki,kij,kj->k", n, mean_covs, n)
+    return np.einsum("ki,kij,kj->k", ev.n, mean_covs, ev.n)
 
 
 def residual_variances(theta: np.ndarray, means: np.ndarray, mean_covs: np.ndarray) -> np.ndarray:

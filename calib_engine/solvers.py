@@ -19,11 +19,13 @@ only residuals at a trial point and builds the Jacobian only where a step is acc
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import small_linalg
 from .models import free_index, matrix_of, param_names, sb_to_theta, theta_to_sb
 from .residuals import Evaluation, evaluate, jacobian, variances_at
 
@@ -95,10 +97,14 @@ class SolveResult:
         return self.residuals / self.sigma_r
 
 
-# columns of the ellipsoid fit's design: x^2, y^2, z^2, 2xy, 2xz, 2yz (then 2x, 2y, 2z)
-_DESIGN_I = np.array([0, 1, 2, 0, 0, 1])
-_DESIGN_J = np.array([0, 1, 2, 1, 2, 2])
-_DESIGN_F = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+# The ellipsoid fit's monomials of q = [x, y, z, 1]: x^2, y^2, z^2, xy, xz, yz, x, y, z, 1. Times
+# _MONO_F they are its design D (x^2, y^2, z^2, 2xy, 2xz, 2yz, 2x, 2y, 2z) and its right-hand
+# side 1, so one Gram matrix holds D^T D and D^T 1. The factors are powers of two: applying them
+# to the Gram matrix instead of the columns changes no bit.
+_MONO_I = np.array([0, 1, 2, 0, 0, 1, 0, 1, 2, 3])
+_MONO_J = np.array([0, 1, 2, 1, 2, 2, 3, 3, 3, 3])
+_MONO_F = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 1.0])
+_GRAM_F = np.outer(_MONO_F, _MONO_F)
 _THETA_OF_S = np.array([0, 4, 8, 1, 2, 5])  # S.ravel()[_THETA_OF_S] = [sx, sy, sz, sxy, sxz, syz]
 # the design's smallest/largest eigenvalue of D^T D below this: too few or degenerate directions
 # (a condition number of D above about 3e6, far beyond any usable set of rests)
@@ -108,31 +114,32 @@ _ELLIPSOID_MIN_EIG = 1e-13
 def ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
     """Linear ellipsoid fit: 9 unknowns of x^T A x + 2 p^T x = 1, converted to theta with |a| = 1.
 
-    Solved through the 9x9 normal equations' eigen-decomposition, which also gives its rank.
-    Returns None when the fit is not an ellipsoid (too few or degenerate directions).
+    Solved through the 9x9 normal equations D^T D coef = D^T 1, whose eigenvalues say whether
+    the directions determine it. Returns None when the fit is not an ellipsoid (too few or
+    degenerate directions).
     """
-    design = np.empty((len(means), 9))
-    np.multiply(means[:, _DESIGN_I], means[:, _DESIGN_J] * _DESIGN_F, out=design[:, 0:6])
-    np.multiply(2.0, means, out=design[:, 6:9])
-    lam, vec = np.linalg.eigh(design.T @ design)
+    q = np.empty((len(means), 4))
+    q[:, :3] = means
+    q[:, 3] = 1.0
+    mono = q[:, _MONO_I] * q[:, _MONO_J]
+    gram = (mono.T @ mono) * _GRAM_F
+    dtd = gram[:9, :9]
+    lam = small_linalg.eigvalsh(dtd)
     if not lam[-1] > 0 or lam[0] <= _ELLIPSOID_MIN_EIG * lam[-1]:
         return None
-    coef = vec @ ((design.sum(axis=0) @ vec) / lam)
+    coef = small_linalg.solve(dtd, gram[:9, 9])
     # x^T A x + 2 p^T x = 1 is (x - c)^T A (x - c) = 1 + c^T A c with c = -A^-1 p; one
     # eigen-decomposition A = V diag(e) V^T gives both c and S = sqrtm(A / (1 + c^T A c)).
-    e, v = np.linalg.eigh(matrix_of(coef))
+    e, v = small_linalg.eigh(matrix_of(coef))
     if not e[0] > 0:
         return None
     pv = coef[6:9] @ v
-    centre = -(v @ (pv / e))
-    scale = 1.0 + float(pv @ (pv / e))
-    if not np.isfinite(scale) or scale <= 0:
+    pe = pv / e
+    scale = 1.0 + float(pv @ pe)
+    if not 0.0 < scale < math.inf:
         return None
     s = (v * np.sqrt(e / scale)) @ v.T
-    theta = np.empty(9)
-    theta[:6] = s.ravel()[_THETA_OF_S]
-    theta[6:] = centre
-    return theta
+    return np.concatenate((s.ravel()[_THETA_OF_S], v @ -pe))
 
 
 def axis_ellipsoid_fit(means: np.ndarray) -> np.ndarray | None:
@@ -158,8 +165,8 @@ def _normalise(means: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     centre = means.sum(axis=0) / len(means)
     d = means - centre
     flat = d.ravel()
-    spread = float(np.sqrt((flat @ flat) / len(d)))
-    if not np.isfinite(spread) or spread == 0:
+    spread = math.sqrt(float(flat @ flat) / len(d))
+    if not 0.0 < spread < math.inf:
         spread = 1.0
     return centre, spread, d / spread
 
@@ -178,12 +185,11 @@ def _to_normalised(theta: np.ndarray, centre: np.ndarray, spread: float, gravity
     return out / _unit_scale(spread, gravity)
 
 
-def _from_normalised(theta: np.ndarray, centre: np.ndarray, spread: float, gravity: float) -> tuple[np.ndarray, np.ndarray]:
-    """theta in input units, and d theta / d theta_normalised (diagonal, as a vector)."""
-    scale = _unit_scale(spread, gravity)
-    out = theta * scale
+def _from_normalised(theta: np.ndarray, centre: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """theta in input units, ``unit`` being ``_unit_scale`` of the normalisation."""
+    out = theta * unit
     out[6:9] += centre
-    return out, scale
+    return out
 
 
 def _step(normal: np.ndarray, grad: np.ndarray, damping: np.ndarray | None = None) -> np.ndarray:
@@ -195,19 +201,30 @@ def _step(normal: np.ndarray, grad: np.ndarray, damping: np.ndarray | None = Non
         a = normal
     else:
         a = normal.copy()
-        a.flat[:: len(a) + 1] += damping
+        a.ravel()[:: len(a) + 1] += damping
     try:
-        return np.linalg.solve(a, -grad)
+        return small_linalg.solve(a, -grad)
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(a, -grad, rcond=None)[0]
+
+
+def _normal_equations(ev: Evaluation, free: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """[J r]^T W [J r] at an evaluated point (W = diag(w), the identity when w is None).
+
+    Its leading block is J^T W J, its last column J^T W r and its corner the cost r^T W r:
+    one product gives all a step needs.
+    """
+    a = jacobian(ev, free, with_residuals=True)
+    return a.T @ a if w is None else (a.T * w) @ a
 
 
 POLISH_STEPS = 4
 POLISH_START = 1e-6  # only a step this small (relative to theta) counts as the last digits
 POLISH_DONE = 1e-15  # a step this small (relative) is rounding noise: the point is the minimum
+POLISH_LAST = 1e-12  # a step this small (relative) may be the last, without a new Jacobian
 
 
-def _polish(theta, ev, jac, w, free, y, weights_at, at_start=None):
+def _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step=math.inf):
     """Gauss-Newton steps from a converged point while they keep shrinking.
 
     The cost stops changing (ftol) where its rounding noise begins, a few 1e-9 of the
@@ -215,29 +232,36 @@ def _polish(theta, ev, jac, w, free, y, weights_at, at_start=None):
     step does not have that noise floor: repeating it while it shrinks lands on the minimum (the
     fixed point of the re-weighting, for gnls) to rounding, whatever the path was. (chi2/dof
     needs that: with residuals of 1e-4 g, 1e-12 in theta moves it by about 1e-8.)
-    ``at_start`` is (J^T W J, J^T W r) at the given point when the caller has them.
-    Returns the final point's theta, evaluation, Jacobian, weights, J^T W J and the step count.
+
+    Near the minimum the steps shrink geometrically, so a step of size s after one of size
+    ``last_step`` predicts the next at about s^2 / last_step. When that is below rounding (and
+    s itself below POLISH_LAST), s is the last step: the point it reaches gets its residuals and
+    weights, but J^T W J (the covariance) is the previous point's, at most 1e-12 (relative) away,
+    which changes it by about as much, a thousandth of the 1e-9 to which results are compared.
+    That saves one Jacobian and one solve, about a tenth of a solve's time.
+    ``m`` is [J r]^T W [J r] at the given point (``_normal_equations``).
+    Returns the final point's theta, evaluation and weights, the [J r]^T W [J r] that stands
+    for that point's, and the step count.
     """
+    n = len(free)
     done = 0
     limit = POLISH_START * (float(theta @ theta) ** 0.5 + 1.0)
-    while True:
-        if at_start is not None:
-            (normal, grad), at_start = at_start, None
-        else:
-            jtw = jac.T * w
-            normal, grad = jtw @ jac, jtw @ ev.r
-        if done == POLISH_STEPS:
-            break
-        step = _step(normal, grad)
+    while done < POLISH_STEPS:
+        step = _step(m[:n, :n], m[:n, n])
         size = float(step @ step) ** 0.5
-        if not size > POLISH_DONE * float(theta @ theta) ** 0.5 or size > limit:
+        norm = float(theta @ theta) ** 0.5
+        if not size > POLISH_DONE * norm or size > limit:
             break  # already at the minimum to the last digits, or not near enough to polish
         theta = _moved(theta, free, step)
         ev = evaluate(theta, y)
-        jac, w = jacobian(ev, free), weights_at(ev)
+        w = weights_at(ev)
         done += 1
+        if size <= POLISH_LAST * norm and size * size <= POLISH_DONE * norm * last_step:
+            break  # the next step would be rounding noise: this is the minimum
+        m = _normal_equations(ev, free, w if weighted else None)
+        last_step = size
         limit = 0.5 * size
-    return theta, ev, jac, w, normal, done
+    return theta, ev, w, m, done
 
 
 def _moved(theta: np.ndarray, free: np.ndarray, step: np.ndarray) -> np.ndarray:
@@ -275,13 +299,13 @@ def solve(
     if method not in METHODS:
         raise ValueError(f"unknown solver {method!r}: choose one of {', '.join(METHODS)}")
     free = free_index(model)
-    n_params = len(free)
+    n = len(free)
     means = np.asarray(means, dtype=float)
     if means.ndim != 2 or means.shape[1] != 3:
         raise ValueError(f"means must have shape (K, 3), got {means.shape}")
     k = len(means)
-    if k < n_params:
-        raise ValueError(f"{k} poses cannot determine {n_params} parameters: at least {n_params} are needed")
+    if k < n:
+        raise ValueError(f"{k} poses cannot determine {n} parameters: at least {n} are needed")
     have_covs = mean_covs is not None
     centre, spread, y = _normalise(means)
     covs = (np.asarray(mean_covs, float) if have_covs else np.broadcast_to(np.eye(3), (k, 3, 3))) / spread**2
@@ -298,7 +322,7 @@ def solve(
             theta, start = fit, "ellipsoid fit"
     if model == "diagonal":
         theta[3:6] = 0.0  # not parameters of this model: S stays diagonal
-    theta_init = theta.copy()
+    theta_init = theta
     # Initial damping (Madsen, Nielsen & Tingleff 2004, sec. 3.2): 1e-6 from a start believed
     # good (the ellipsoid fit is exact on noise-free rests, or the caller's), 1e-3 otherwise.
     lam0 = 1e-3 if start.startswith("identity") else 1e-6
@@ -316,38 +340,35 @@ def solve(
     weighted = fixed_weights is not None or method == "gnls"  # else every weight is 1: skip them
 
     ev = evaluate(theta, y)
-    r = ev.r
-    jac = jacobian(ev, free)
     w = weights_at(ev)
-    cost = float(r @ (w * r))
+    m = _normal_equations(ev, free, w if weighted else None)  # [J r]^T W [J r] at theta
+    cost = float(m[n, n])
     history = [cost]
     converged = False
-    polish_scale = float(theta @ theta) ** 0.5 + 1.0
+    theta_norm = float(theta @ theta) ** 0.5
+    polish_scale = theta_norm + 1.0
 
-    at_point = None  # (J^T W J, J^T W r) at theta, when the loop ends with them in hand
     lam = None
     nu = 2.0
     it = 0
+    last_step = math.inf  # the size of the last accepted step (the polish's first rate estimate)
     for it in range(1, max_iter + 1):
-        jtw = jac.T * w if weighted else jac.T
-        grad = jtw @ r
-        normal = jtw @ jac
-        if np.abs(grad).max() <= 1e-15 * max(1.0, cost):
-            converged, message = True, "gradient vanished"
-            break
+        normal, grad = m[:n, :n], m[:n, n]
         if method == "gn":
             step = _step(normal, grad)
             predicted = -float(grad @ step)
         else:
             if lam is None:  # dimensionless: the damping is lam * diag(J^T W J) (Marquardt scaling)
                 lam = lam0
-            jtj_diag = normal.diagonal().copy()
-            step = _step(normal, grad, lam * jtj_diag)
-            predicted = float(step @ (lam * jtj_diag * step - grad))  # L(0) - L(step), times 2
+            damping = lam * normal.diagonal()
+            step = _step(normal, grad, damping)
+            predicted = float(step @ (damping * step - grad))  # L(0) - L(step), times 2
         if 0 <= predicted <= ftol * cost:
             # The best step would change the cost by less than its rounding noise: converged.
-            converged, message = True, "predicted cost change below tolerance"
-            at_point = (normal, grad)
+            # (A vanished gradient gives a zero step: it ends here too.)
+            converged = True
+            vanished = np.abs(grad).max() <= 1e-15 * max(1.0, cost)
+            message = "gradient vanished" if vanished else "predicted cost change below tolerance"
             break
         if method == "gn":
             alpha = 1.0
@@ -372,20 +393,22 @@ def solve(
             else:
                 lam *= nu
                 nu *= 2.0
-        small_step = float(step @ step) ** 0.5 <= xtol * (float(theta @ theta) ** 0.5 + xtol)
+        step_size = float(step @ step) ** 0.5
+        small_step = step_size <= xtol * (theta_norm + xtol)
         if accepted:
-            theta, ev = trial, ev_t
+            theta, ev, last_step = trial, ev_t, step_size
+            theta_norm = float(theta @ theta) ** 0.5
             old_cost = cost
-            r = ev.r
-            jac = jacobian(ev, free)
             w = weights_at(ev)
-            cost = float(r @ (w * r))
+            m = _normal_equations(ev, free, w if weighted else None)
+            # with fixed weights the trial's cost is this point's; re-weighting changes it
+            cost = float(m[n, n]) if fixed is None else cost_t
             history.append(cost)
             if abs(old_cost - cost_t) <= ftol * max(old_cost, 1e-300) or small_step:
                 converged, message = True, "relative cost change or step below tolerance"
                 break
             undamped = alpha == 1.0 if method == "gn" else lam <= 1e-3  # a full GN step, or barely damped
-            if undamped and float(step @ step) ** 0.5 <= POLISH_START * polish_scale:
+            if undamped and step_size <= POLISH_START * polish_scale:
                 # A (nearly) undamped step this small: the rest is the polish's Gauss-Newton steps.
                 converged, message = True, "step within the Gauss-Newton polish range"
                 break
@@ -396,36 +419,34 @@ def solve(
     else:
         message = f"did not converge in {max_iter} iterations"
     if converged:
-        theta, ev, jac, w, normal, polished = _polish(theta, ev, jac, w, free, y, weights_at, at_point)
-        r = ev.r
+        theta, ev, w, m, polished = _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step)
         if polished:
             message += f"; {polished} Gauss-Newton polish step(s)"
-    else:
-        normal = (jac.T * w) @ jac
-    dof = k - n_params
+    r = ev.r
+    normal = m[:n, :n].copy()
+    dof = k - n
     # gnls's weights are 1/sigma_k^2 at this very point; the other solvers need them computed
     var_r = 1.0 / w if fixed is None else variances_at(ev, covs)
     chi2 = float(r @ (r / var_r))
     chi2_dof = chi2 / dof if dof > 0 else float("nan")
     try:
-        inv = np.linalg.inv(normal)
+        inv = small_linalg.inv(normal)
     except np.linalg.LinAlgError:
-        inv = np.full((n_params, n_params), np.nan)
+        inv = np.full((n, n), np.nan)
     if method == "gnls" and fixed_weights is None and have_covs:
         cov_n = inv * (max(1.0, chi2_dof) if dof > 0 else 1.0)
     else:  # the noise level is not known a priori: estimate it from the fit's own scatter
         s2 = float(r @ (w * r)) / dof if dof > 0 else float("nan")
         cov_n = inv * s2
 
-    theta_out, scale = _from_normalised(theta, centre, spread, gravity)
-    scale = scale if n_params == 9 else scale[free]
+    unit = _unit_scale(spread, gravity)
+    scale = unit if n == 9 else unit[free]
     cov = cov_n * (scale[:, None] * scale)
-    theta_init, _ = _from_normalised(theta_init, centre, spread, gravity)
     sigma_r = np.sqrt(var_r) * gravity if have_covs else np.full(k, np.nan)
     res = r * gravity
     return SolveResult(
         method=method,
-        theta=theta_out,
+        theta=_from_normalised(theta, centre, unit),
         cov=cov,
         sigma=np.sqrt(np.maximum(cov.diagonal(), 0.0)),
         iterations=it,
@@ -435,10 +456,10 @@ def solve(
         weights=w / gravity**2,
         sigma_r=sigma_r,
         chi2_dof=chi2_dof if have_covs else float("nan"),
-        rms=float(np.sqrt((res @ res) / k)),
+        rms=math.sqrt(float(res @ res) / k),
         gravity=gravity,
         message=f"{message}; start: {start}",
-        init=theta_init,
+        init=_from_normalised(theta_init, centre, unit),
         normal_matrix=normal,
         seconds=time.perf_counter() - t0,
         model=model,
