@@ -27,7 +27,7 @@ import numpy as np
 
 from . import small_linalg
 from .models import free_index, matrix_of, param_names, sb_to_theta, theta_to_sb
-from .residuals import Evaluation, evaluate, jacobian, variances_at
+from .residuals import Evaluation, evaluate, normal_equations, variances_at
 
 METHODS: tuple[str, ...] = ("gnls", "lm", "gn")
 N_PARAMS = 9
@@ -192,8 +192,8 @@ def _from_normalised(theta: np.ndarray, centre: np.ndarray, unit: np.ndarray) ->
     return out
 
 
-def _step(normal: np.ndarray, grad: np.ndarray, damping: np.ndarray | None = None) -> np.ndarray:
-    """The step d solving (J^T W J + diag(damping)) d = -J^T W r (the normal equations).
+def _step(normal: np.ndarray, rhs: np.ndarray, damping: np.ndarray | None = None) -> np.ndarray:
+    """The step d solving (J^T W J + diag(damping)) d = -J^T W r (the normal equations; rhs = -J^T W r).
 
     Falls back to the minimum-norm least-squares step when the matrix is exactly singular.
     """
@@ -203,28 +203,18 @@ def _step(normal: np.ndarray, grad: np.ndarray, damping: np.ndarray | None = Non
         a = normal.copy()
         a.ravel()[:: len(a) + 1] += damping
     try:
-        return small_linalg.solve(a, -grad)
+        return small_linalg.solve(a, rhs)
     except np.linalg.LinAlgError:
-        return np.linalg.lstsq(a, -grad, rcond=None)[0]
-
-
-def _normal_equations(ev: Evaluation, free: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-    """[J r]^T W [J r] at an evaluated point (W = diag(w), the identity when w is None).
-
-    Its leading block is J^T W J, its last column J^T W r and its corner the cost r^T W r:
-    one product gives all a step needs.
-    """
-    a = jacobian(ev, free, with_residuals=True)
-    return a.T @ a if w is None else (a.T * w) @ a
+        return np.linalg.lstsq(a, rhs, rcond=None)[0]
 
 
 POLISH_STEPS = 4
 POLISH_START = 1e-6  # only a step this small (relative to theta) counts as the last digits
 POLISH_DONE = 1e-15  # a step this small (relative) is rounding noise: the point is the minimum
-POLISH_LAST = 1e-12  # a step this small (relative) may be the last, without a new Jacobian
+POLISH_LAST = 1e-12  # a step this small (relative) may be the last: no new linearisation after it
 
 
-def _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step=math.inf):
+def _polish(theta, ev, w, m, free, y, linearise, last_step=math.inf):
     """Gauss-Newton steps from a converged point while they keep shrinking.
 
     The cost stops changing (ftol) where its rounding noise begins, a few 1e-9 of the
@@ -233,14 +223,17 @@ def _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step=math.inf):
     fixed point of the re-weighting, for gnls) to rounding, whatever the path was. (chi2/dof
     needs that: with residuals of 1e-4 g, 1e-12 in theta moves it by about 1e-8.)
 
-    Near the minimum the steps shrink geometrically, so a step of size s after one of size
-    ``last_step`` predicts the next at about s^2 / last_step. When that is below rounding (and
-    s itself below POLISH_LAST), s is the last step: the point it reaches gets its residuals and
-    weights, but J^T W J (the covariance) is the previous point's, at most 1e-12 (relative) away,
-    which changes it by about as much, a thousandth of the 1e-9 to which results are compared.
-    That saves one Jacobian and one solve, about a tenth of a solve's time.
-    ``m`` is [J r]^T W [J r] at the given point (``_normal_equations``).
-    Returns the final point's theta, evaluation and weights, the [J r]^T W [J r] that stands
+    Near the minimum the steps shrink geometrically: a step of size s after one of size
+    ``last_step`` puts the next at about s^2 / last_step. When that is rounding noise (and s at
+    most POLISH_LAST of theta), s is the last step: the point it reaches gets its residuals, but
+    its linearisation (the weights and J^T W J, hence the covariance) stays the previous point's.
+    Both change smoothly with theta, so at most 1e-12 (relative) away they differ by about as
+    much, a thousandth of the 1e-9 to which results are compared; the residuals do not, they are
+    what chi2 and the RMS are made of (stopping one step short moves chi2/dof by 2e-9 on
+    realdata). That saves a quarter of a gnls solve: one Jacobian, one weighting, one solve.
+    ``m`` is [J -r]^T W [J -r] at the given point (``residuals.normal_equations``) and ``w``
+    its weights; ``linearise`` gives both at an evaluated point.
+    Returns the final point's theta and evaluation, the weights and [J -r]^T W [J -r] that stand
     for that point's, and the step count.
     """
     n = len(free)
@@ -254,11 +247,10 @@ def _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step=math.inf):
             break  # already at the minimum to the last digits, or not near enough to polish
         theta = _moved(theta, free, step)
         ev = evaluate(theta, y)
-        w = weights_at(ev)
         done += 1
         if size <= POLISH_LAST * norm and size * size <= POLISH_DONE * norm * last_step:
             break  # the next step would be rounding noise: this is the minimum
-        m = _normal_equations(ev, free, w if weighted else None)
+        m, w = linearise(ev)
         last_step = size
         limit = 0.5 * size
     return theta, ev, w, m, done
@@ -334,14 +326,16 @@ def solve(
     else:
         fixed = None
 
-    def weights_at(ev: Evaluation) -> np.ndarray:
-        return fixed if fixed is not None else 1.0 / variances_at(ev, covs)
+    reweighted = covs if fixed is None else None  # gnls: w_k = 1/sigma_k^2 at every point
+    given = fixed if fixed_weights is not None else None  # else every weight is 1: skip them
 
-    weighted = fixed_weights is not None or method == "gnls"  # else every weight is 1: skip them
+    def linearise(ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """[J -r]^T W [J -r] and the weights at an evaluated point."""
+        m, w = normal_equations(ev, free, reweighted, given)
+        return m, fixed if w is None else w
 
     ev = evaluate(theta, y)
-    w = weights_at(ev)
-    m = _normal_equations(ev, free, w if weighted else None)  # [J r]^T W [J r] at theta
+    m, w = linearise(ev)  # [J -r]^T W [J -r] at theta, and its weights
     cost = float(m[n, n])
     history = [cost]
     converged = False
@@ -353,21 +347,21 @@ def solve(
     it = 0
     last_step = math.inf  # the size of the last accepted step (the polish's first rate estimate)
     for it in range(1, max_iter + 1):
-        normal, grad = m[:n, :n], m[:n, n]
+        normal, rhs = m[:n, :n], m[:n, n]
         if method == "gn":
-            step = _step(normal, grad)
-            predicted = -float(grad @ step)
+            step = _step(normal, rhs)
+            predicted = float(rhs @ step)
         else:
             if lam is None:  # dimensionless: the damping is lam * diag(J^T W J) (Marquardt scaling)
                 lam = lam0
             damping = lam * normal.diagonal()
-            step = _step(normal, grad, damping)
-            predicted = float(step @ (damping * step - grad))  # L(0) - L(step), times 2
+            step = _step(normal, rhs, damping)
+            predicted = float(step @ (damping * step + rhs))  # L(0) - L(step), times 2
         if 0 <= predicted <= ftol * cost:
             # The best step would change the cost by less than its rounding noise: converged.
             # (A vanished gradient gives a zero step: it ends here too.)
             converged = True
-            vanished = np.abs(grad).max() <= 1e-15 * max(1.0, cost)
+            vanished = np.abs(rhs).max() <= 1e-15 * max(1.0, cost)
             message = "gradient vanished" if vanished else "predicted cost change below tolerance"
             break
         if method == "gn":
@@ -399,8 +393,7 @@ def solve(
             theta, ev, last_step = trial, ev_t, step_size
             theta_norm = float(theta @ theta) ** 0.5
             old_cost = cost
-            w = weights_at(ev)
-            m = _normal_equations(ev, free, w if weighted else None)
+            m, w = linearise(ev)
             # with fixed weights the trial's cost is this point's; re-weighting changes it
             cost = float(m[n, n]) if fixed is None else cost_t
             history.append(cost)
@@ -419,13 +412,14 @@ def solve(
     else:
         message = f"did not converge in {max_iter} iterations"
     if converged:
-        theta, ev, w, m, polished = _polish(theta, ev, w, m, free, y, weights_at, weighted, last_step)
+        theta, ev, w, m, polished = _polish(theta, ev, w, m, free, y, linearise, last_step)
         if polished:
             message += f"; {polished} Gauss-Newton polish step(s)"
     r = ev.r
     normal = m[:n, :n].copy()
     dof = k - n
-    # gnls's weights are 1/sigma_k^2 at this very point; the other solvers need them computed
+    # gnls's weights are 1/sigma_k^2 at this point (or at most 1e-12 from it, see _polish); the
+    # other solvers need them computed
     var_r = 1.0 / w if fixed is None else variances_at(ev, covs)
     chi2 = float(r @ (r / var_r))
     chi2_dof = chi2 / dof if dof > 0 else float("nan")

@@ -89,10 +89,10 @@ def test_without_numpys_internals_the_module_uses_the_public_functions(monkeypat
 
 def test_a_singular_normal_matrix_gives_the_least_squares_step(path):
     normal = np.diag([2.0, 0.0, 1.0])  # the middle parameter is not determined
-    grad = np.array([2.0, 0.0, -1.0])
+    rhs = np.array([-2.0, 0.0, 1.0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        step = _step(normal, grad)
+        step = _step(normal, rhs)
     assert np.allclose(step, [-1.0, 0.0, 1.0])
 
 

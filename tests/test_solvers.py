@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from calib_engine.fisher import ideal_means, information_matrix
-from calib_engine.models import sb_to_theta, theta_to_sb
-from calib_engine.residuals import residual_variances, residuals, residuals_and_jacobian
+from calib_engine import solvers
+from calib_engine.models import free_index, sb_to_theta, theta_to_sb
+from calib_engine.residuals import (evaluate, jacobian, normal_equations, residual_variances, residuals,
+                                    residuals_and_jacobian, variances_at)
 from calib_engine.solvers import METHODS, ellipsoid_fit, solve
 from tests.sim_poses import TRUE_THETA, covs, draw_means, spread_directions
 
@@ -153,3 +155,57 @@ def test_without_pose_covariances_sigma_comes_from_the_fit_scatter_whatever_the_
     r_gn = solve(means_g, None, method="gn")
     assert np.allclose(r_counts.sigma[:6] * lsb, r_g.sigma[:6], rtol=1e-6)
     assert np.allclose(r_g.sigma, r_gn.sigma, rtol=0.05)
+
+
+@pytest.mark.parametrize("weighting", ["pose covariances", "given weights", "none"])
+@pytest.mark.parametrize("model", ["symmetric", "diagonal"])
+def test_normal_equations_hold_jtwj_the_right_hand_side_and_the_cost(weighting, model, rng):
+    means = draw_means(spread_directions(15, rng), covs(15), rng)
+    theta = TRUE_THETA + 0.01 * rng.standard_normal(9)
+    if model == "diagonal":
+        theta[3:6] = 0.0
+    ev = evaluate(theta, means)
+    free = free_index(model)
+    given = rng.uniform(0.5, 2.0, 15)
+    m, w = normal_equations(ev, free, covs(15) if weighting == "pose covariances" else None,
+                            given if weighting == "given weights" else None)
+    jac = jacobian(ev, free)
+    want_w = {"pose covariances": 1.0 / variances_at(ev, covs(15)), "given weights": given, "none": np.ones(15)}[weighting]
+    n = len(free)
+    assert m.shape == (n + 1, n + 1)
+    assert np.allclose(m[:n, :n], (jac.T * want_w) @ jac, rtol=1e-12, atol=0)
+    assert np.allclose(m[:n, n], -(jac.T * want_w) @ ev.r, rtol=1e-10, atol=1e-15)
+    assert m[n, n] == pytest.approx(ev.r @ (want_w * ev.r), rel=1e-12)
+    assert (w is None) if weighting == "none" else np.allclose(w, want_w, rtol=1e-13, atol=0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_the_result_is_the_minimum_to_1e_12_a_further_step_would_not_move_it(method, rng):
+    c = covs(30)
+    means = draw_means(spread_directions(30, rng), c, rng)
+    result = solve(means, c, method=method)
+    ev = evaluate(result.theta, means)
+    m, _ = normal_equations(ev, free_index("symmetric"), c if method == "gnls" else None)
+    step = np.linalg.solve(m[:9, :9], m[:9, 9])  # the Gauss-Newton step (re-weighted, for gnls)
+    assert np.linalg.norm(step) <= 1e-12 * np.linalg.norm(result.theta)
+
+
+def test_a_last_polish_step_below_1e_12_needs_no_new_jacobian(rng, monkeypatch):
+    c = covs(50)
+    means = draw_means(spread_directions(50, rng), c, rng)
+    counts = {"evaluate": 0, "normal_equations": 0}
+
+    def counted(name, fn):
+        def call(*args, **kwargs):
+            counts[name] += 1
+            return fn(*args, **kwargs)
+        return call
+
+    monkeypatch.setattr(solvers, "evaluate", counted("evaluate", solvers.evaluate))
+    monkeypatch.setattr(solvers, "normal_equations", counted("normal_equations", solvers.normal_equations))
+    result = solve(means, c, method="gnls")
+    assert "polish" in result.message
+    assert counts["normal_equations"] == counts["evaluate"] - 1  # every point linearised but the last
+    monkeypatch.undo()
+    assert np.allclose(result.cov, np.linalg.inv(information_matrix(result.theta, means, c)) * max(1.0, result.chi2_dof),
+                       rtol=1e-9)
