@@ -23,7 +23,7 @@ from scipy.optimize import least_squares
 
 from .models import PARAM_NAMES, sb_to_theta, theta_to_sb
 from .montecarlo import draw_means, noise_covs, run_trials
-from .residuals import residuals_and_jacobian
+from .residuals import evaluate, jacobian
 from .simulate import tour_directions
 from .solvers import ellipsoid_fit, solve
 
@@ -73,12 +73,16 @@ def _best_time(fn, repeats: int) -> float:
 
 
 def scipy_lm(means: np.ndarray, start: np.ndarray):
-    """scipy's MINPACK LM on the same residuals and analytic Jacobian, from a given start."""
+    """scipy's MINPACK LM on the same residuals and analytic Jacobian, from a given start.
+
+    As a scipy user writes it: ``fun`` computes the residuals alone, ``jac`` the Jacobian alone
+    (each from one evaluation: MINPACK asks for them separately).
+    """
     def fun(th):
-        return residuals_and_jacobian(th, means)[0]
+        return evaluate(th, means).r
 
     def jac(th):
-        return residuals_and_jacobian(th, means)[1]
+        return jacobian(evaluate(th, means))
 
     return least_squares(fun, start, jac=jac, method="lm", xtol=1e-12, ftol=1e-14, gtol=1e-15)
 
@@ -123,7 +127,8 @@ def speed(poses: int = 50, repeats: int = 300, seed: int = 1) -> str:
         f"solve time for {poses} poses (target < 5 ms; ratio >= 1.0: at least as fast as scipy), "
         f"fastest of {repeats} calls each, interleaved\n"
         "ours: from the means to theta and its covariance (start, normalisation, fit, polish, covariance);\n"
-        "scipy lm: least_squares(method='lm') with the analytic Jacobian, given our start, no covariance;\n"
+        "scipy lm: least_squares(method='lm'), fun the residuals, jac the analytic Jacobian, given our start,\n"
+        "no covariance;\n"
         "scipy lm+: the same work as ours (ellipsoid start + least_squares + covariance)\n" + table
     )
 
