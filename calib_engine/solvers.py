@@ -209,7 +209,10 @@ def _step(normal: np.ndarray, rhs: np.ndarray, damping: np.ndarray | None = None
 
 
 POLISH_STEPS = 4
-POLISH_START = 1e-6  # only a step this small (relative to theta) counts as the last digits
+# An accepted, barely damped step this small (relative to theta) hands over to the polish. From
+# there Gauss-Newton steps shrink 20 to 1e6 times each on every realdata case, and the polish
+# never takes one that does not halve; it skips the damped steps' trials and bookkeeping.
+POLISH_START = 1e-5
 POLISH_DONE = 1e-15  # a step this small (relative) is rounding noise: the point is the minimum
 POLISH_LAST = 1e-12  # a step this small (relative) may be the last: no new linearisation after it
 
