@@ -163,26 +163,19 @@ class MovingVariance:
         self._tail = z[-(w - 1) :].copy() if w > 1 else z[:0]
         if len(z) < w:
             return np.zeros(0)
-        bad = ~np.all(np.isfinite(z), axis=1)
-        any_bad = bool(bad.any())
-        if any_bad:
+        bad = None if np.isfinite(z).all() else ~np.all(np.isfinite(z), axis=1)
+        if bad is not None:
             z = np.where(bad[:, None], 0.0, z)
-        good = np.flatnonzero(~bad) if any_bad else None
-        ref = z[len(z) // 2] if not any_bad else (z[good[len(good) // 2]] if len(good) else np.zeros(3))
-        c = z - ref
-        d = np.abs(np.diff(c, axis=0))
-        if len(d):
-            d = np.where(d > 0, d, np.inf)
-            self.step = np.minimum(self.step, d.min(axis=0))
-        s1 = np.zeros((len(c) + 1, 3))
-        s2 = np.zeros((len(c) + 1, 3))
-        np.cumsum(c, axis=0, out=s1[1:])
-        np.cumsum(c * c, axis=0, out=s2[1:])
-        a1 = s1[w:] - s1[:-w]
-        a2 = s2[w:] - s2[:-w]
-        var = (a2 - a1 * a1 / w) / (w - 1)
-        stat = np.maximum(var, 0.0).sum(axis=1)
-        if any_bad:
+            good = np.flatnonzero(~bad)
+            ref = z[good[len(good) // 2]] if len(good) else np.zeros(3)
+        else:
+            ref = z[len(z) // 2]
+        # one row per axis (contiguous): the same values as column-wise, in a fraction of the time
+        c = np.empty((3, len(z)))
+        np.subtract(z.T, ref[:, None], out=c)
+        self.step = np.minimum(self.step, _smallest_steps(c))
+        stat = _window_variance_trace(c, w)
+        if bad is not None:
             cb = np.concatenate([[0], np.cumsum(bad)])
             stat[(cb[w:] - cb[:-w]) > 0] = np.inf
         self.n_out += len(stat)
@@ -193,6 +186,32 @@ class MovingVariance:
         """sum over axes of step^2 / 12: the variance a still, quantised sensor can show."""
         st = self.step[np.isfinite(self.step)]
         return float(np.sum(st * st) / 12.0) if len(st) else 0.0
+
+
+def _smallest_steps(c: np.ndarray) -> np.ndarray:
+    """Per row of c (3, m): the smallest non-zero change between consecutive values (inf if none)."""
+    d = np.diff(c, axis=1)
+    np.abs(d, out=d)
+    return np.min(d, axis=1, where=d > 0, initial=np.inf)
+
+
+def _window_variance_trace(c: np.ndarray, w: int) -> np.ndarray:
+    """Sum over the rows of c (3, m) of the variance of every window of w consecutive values
+    (m - w + 1 of them), from running sums (c is centred on a local reference)."""
+    s1 = np.zeros((3, c.shape[1] + 1))
+    s2 = np.zeros((3, c.shape[1] + 1))
+    np.cumsum(c, axis=1, out=s1[:, 1:])
+    np.cumsum(np.multiply(c, c, out=c), axis=1, out=s2[:, 1:])
+    a1 = s1[:, w:] - s1[:, :-w]
+    a2 = s2[:, w:] - s2[:, :-w]
+    np.multiply(a1, a1, out=a1)
+    a1 /= w
+    np.subtract(a2, a1, out=a2)
+    a2 /= w - 1
+    np.maximum(a2, 0.0, out=a2)
+    stat = a2[0] + a2[1]
+    stat += a2[2]
+    return stat
 
 
 def moving_variance(x: np.ndarray, window: int) -> np.ndarray:
@@ -287,16 +306,8 @@ class StillSegmenter:
         self.run_start = 0  # global index where the open quiet run began
         self.next_j = 0  # global index of the next stat to process
 
-    def _keep(self, j0: int, j1: int) -> bool:
-        return j1 > j0 and (j1 - j0) + self.window - 1 >= self.min_len
-
     def _split(self, j0: int, j1: int, runs: list[tuple[int, int]]) -> None:
-        if self.max_len is not None:
-            while j1 - j0 >= self.max_len:
-                runs.append((j0, j0 + self.max_len))
-                j0 += self.max_len
-        if self._keep(j0, j1):
-            runs.append((j0, j1))
+        _split_run(j0, j1, self.window, self.min_len, self.max_len, runs)
 
     def push(self, stat: np.ndarray, thr: float) -> list[tuple[int, int]]:
         stat = np.asarray(stat, float)
@@ -347,6 +358,56 @@ class StillSegmenter:
             self.quiet = False
         self.still = False
         return runs
+
+
+def _split_run(j0: int, j1: int, window: int, min_len: int, max_len: int | None,
+               runs: list[tuple[int, int]]) -> None:
+    """Append the rest(s) of the quiet run [j0, j1): pieces of max_len, then what is left if its
+    windows span min_len samples."""
+    if max_len is not None:
+        while j1 - j0 >= max_len:
+            runs.append((j0, j0 + max_len))
+            j0 += max_len
+    if j1 > j0 and (j1 - j0) + window - 1 >= min_len:
+        runs.append((j0, j1))
+
+
+def quiet_runs(stat: np.ndarray, thresholds, window: int, min_len: int,
+               max_len: int | None) -> list[list[tuple[int, int]]]:
+    """For each threshold, the rests a fresh StillSegmenter finds in the whole stream ``stat``
+    (``push`` then ``finish``), from one pass over it: the offline sweep tries nine thresholds
+    on millions of windows. Each window gets the number of thresholds it reaches, and the runs
+    of each threshold are read off the (few) places where that number changes."""
+    stat = np.asarray(stat, float)
+    thr = np.asarray(thresholds, float)
+    if not len(stat) or not np.all(np.isfinite(thr)):
+        return [_segmenter_runs(stat, float(v), window, min_len, max_len) for v in thr]
+    levels = np.unique(thr)
+    level = np.searchsorted(levels, stat, side="right")  # quiet at levels[i] iff level <= i (NaN: never)
+    change = np.flatnonzero(level[1:] != level[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(stat)]])
+    at = level[starts]
+    out = []
+    for v in thr:
+        quiet = np.concatenate([[0], (at <= np.searchsorted(levels, v)).view(np.int8), [0]])
+        edge = np.diff(quiet)
+        j0, j1 = starts[edge[:-1] == 1], ends[np.flatnonzero(edge == -1) - 1]
+        n = j1 - j0
+        long_enough = n + window - 1 >= min_len
+        if max_len is not None:
+            long_enough |= n >= max_len
+        runs: list[tuple[int, int]] = []
+        for a, b in zip(j0[long_enough].tolist(), j1[long_enough].tolist()):
+            _split_run(a, b, window, min_len, max_len, runs)
+        out.append(runs)
+    return out
+
+
+def _segmenter_runs(stat: np.ndarray, thr: float, window: int, min_len: int, max_len: int | None) -> list[tuple[int, int]]:
+    """The rests of a fresh StillSegmenter over the whole stream (hysteresis does not shape them)."""
+    seg = StillSegmenter(window, min_len, max_len, 1.0)
+    return seg.push(stat, thr) + seg.finish()
 
 
 def _sample_range(j0: int, j1: int, window: int, trim: int) -> tuple[int, int]:
@@ -432,6 +493,8 @@ ADC_LIMITS = tuple(sorted({float(v) for bits in (8, 10, 12, 14, 16, 18, 20, 24)
 def plausible_samples(x: np.ndarray) -> np.ndarray:
     """(n,) True for samples an accelerometer can produce: finite, |a| <= IMPOSSIBLE_FACTOR x the
     median |a| of the finite samples (no limit when that median is 0)."""
+    if len(x) and _all_plausible(x):
+        return np.ones(len(x), dtype=bool)
     finite = np.all(np.isfinite(x), axis=1)
     if not finite.any():
         return finite
@@ -440,6 +503,42 @@ def plausible_samples(x: np.ndarray) -> np.ndarray:
     if med > 0:
         finite &= norm <= IMPOSSIBLE_FACTOR * med
     return finite
+
+
+# Relative slack of the shortcut's bounds: far above the rounding of |a|^2 (a few 1e-16), far
+# below anything that could change a verdict.
+_BOUND_SLACK = 1e-9
+
+
+def _all_plausible(x: np.ndarray) -> bool:
+    """True when every sample is certainly plausible, decided without sorting n norms: all
+    finite, and the largest |a| within IMPOSSIBLE_FACTOR x a level the median |a| provably
+    reaches (fewer than half the samples lie below it). False: decide sample by sample."""
+    x = np.asarray(x, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        level = 0.25 * float(np.median(_squared_norms(x[:: max(len(x) // 4096, 1)])))  # (half a guess of the median |a|)^2
+        if not level > 0:
+            return False
+        top, below = 0.0, 0
+        for i in range(0, len(x), CHUNK):
+            sq = _squared_norms(x[i : i + CHUNK])
+            chunk_top = float(sq.max())
+            if not np.isfinite(chunk_top):  # a component is NaN or infinite (or |a|^2 overflows)
+                return False
+            top = max(top, chunk_top)
+            below += int(np.count_nonzero(sq < level))
+    if below > (len(x) - 1) // 2:
+        return False
+    floor_norm = np.sqrt(level) * (1 - _BOUND_SLACK)  # the median |a| is at least this
+    return top * (1 + _BOUND_SLACK) <= (IMPOSSIBLE_FACTOR * floor_norm) ** 2
+
+
+def _squared_norms(x: np.ndarray) -> np.ndarray:
+    """|a|^2 of each sample (n, 3)."""
+    sq = x[:, 0] * x[:, 0]
+    sq += x[:, 1] * x[:, 1]
+    sq += x[:, 2] * x[:, 2]
+    return sq
 
 
 def drift_ratio(seg: np.ndarray, step: np.ndarray, block: int) -> float:
@@ -736,10 +835,22 @@ class DetectionResult:
 def _rate(t: np.ndarray) -> float:
     if len(t) < 2:
         raise ValueError("rest detection needs at least two samples to know the sample rate")
-    dt = float(np.median(np.diff(t)))
+    dt = _median_exact(np.diff(t))
     if not dt > 0:
         raise ValueError(f"timestamps do not increase (median step {dt} s): cannot know the sample rate")
     return 1.0 / dt
+
+
+def _median_exact(d: np.ndarray) -> float:
+    """np.median(d), the same value, usually without sorting: time steps take few distinct
+    values, so a strided sample's median is nearly always the median, which three counts confirm
+    (both middle order statistics equal it); otherwise, and with NaNs, np.median decides."""
+    n = len(d)
+    guess = float(np.median(d[:: max(n // 4096, 1)]))
+    below, equal, above = np.count_nonzero(d < guess), np.count_nonzero(d == guess), np.count_nonzero(d > guess)
+    if below + equal + above == n and below <= (n - 1) // 2 and below + equal > n // 2:
+        return guess
+    return float(np.median(d))
 
 
 def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
@@ -831,9 +942,8 @@ def detect_offline(
     stats = _BlockStats(x, block, lo, hi, units)
     rows: list[SweepRow] = []
     screens: list[_Screen] = []
-    for k, thr in candidates:
-        seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
-        runs = seg.push(stat, thr) + seg.finish()
+    all_runs = quiet_runs(stat, [thr for _, thr in candidates], w, min_len, max_len)
+    for (k, thr), runs in zip(candidates, all_runs):
         sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
         screens.append(sc)
         ranges = sc.kept
@@ -924,8 +1034,7 @@ def _screen_extra(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> di
 def _short_segments(stat, thr, w, trim, n, x, step, rate, cfg, stats) -> dict | None:
     """The still segments (at the most permissive threshold, screened like rests) shorter than
     min_rest_s: how many, the longest, and the --min-rest that would keep up to min_poses."""
-    seg = StillSegmenter(w, w, None, cfg.hysteresis)
-    runs = seg.push(stat, thr) + seg.finish()
+    runs = quiet_runs(stat, [thr], w, w, None)[0]
     sc = screen_rests(x, _runs_to_ranges(runs, w, trim, n), step, stats.lo, stats.hi, stats.units, stats.block,
                       stats=stats)
     spans = np.array([(b - a + 2 * (w // 2 + trim)) / rate for a, b in sc.kept])  # back to the run's span
