@@ -676,23 +676,42 @@ class _BlockStats:
     """Sums over consecutive blocks of the whole recording, computed once, so that screening
     the rests of every candidate of the sweep costs O(blocks) per rest, not O(samples):
     block means and within-block sums of squares (drift_ratio's two views on whole blocks), and
-    per-block counts of samples on each axis's extreme value or near a full scale (clipping)."""
+    per-block counts of samples on each axis's extreme value or near a full scale (clipping).
+    ``lo``/``hi`` (per axis) default to the recording's own extremes."""
 
-    def __init__(self, x: np.ndarray, block: int, lo: np.ndarray, hi: np.ndarray, units: str | None):
-        self.x, self.block, self.lo, self.hi, self.units = x, int(block), lo, hi, units
+    def __init__(self, x: np.ndarray, block: int, lo: np.ndarray | None, hi: np.ndarray | None, units: str | None):
+        self.x, self.block, self.units = x, int(block), units
         self.fs = np.sort(_full_scale_values(units))
         nb = len(x) // self.block
-        sums, sq, flags = np.zeros((nb, 3)), np.zeros((nb, 3)), np.zeros((nb, 3, 3), dtype=np.int64)
+        sums, sq = np.zeros((nb, 3)), np.zeros((nb, 3))
+        bmin, bmax = np.zeros((nb, 3)), np.zeros((nb, 3))
         per = max(CHUNK // self.block, 1)  # blocks per chunk: bounded temporaries
         for j0 in range(0, nb, per):
             j1 = min(j0 + per, nb)
             xb = x[j0 * self.block : j1 * self.block].reshape(j1 - j0, self.block, 3)
             sums[j0:j1] = xb.sum(axis=1)
             sq[j0:j1] = np.einsum("ijk,ijk->ik", xb, xb)
-            flags[j0:j1] = self._flags(xb).sum(axis=1)
+            rows = np.ascontiguousarray(xb.transpose(2, 0, 1))  # axis, block, sample: fast extremes
+            bmin[j0:j1], bmax[j0:j1] = rows.min(axis=2).T, rows.max(axis=2).T
+        self.lo, self.hi = _extremes(x, nb * self.block, bmin, bmax) if lo is None or hi is None else (lo, hi)
         self.means = sums / self.block
         self.within = sq - sums * sums / self.block  # within-block sum of squares
-        self.flag_counts = flags
+        self.flag_counts = self._count_flags(bmin, bmax)
+        self._flag_cum = np.concatenate([np.zeros((1, 3, 3), np.int64), np.cumsum(self.flag_counts, axis=0)])
+
+    def _count_flags(self, bmin: np.ndarray, bmax: np.ndarray) -> np.ndarray:
+        """Per block (nb, 3 axes, 3 kinds) the counts of ``_flags``, looking at the samples only of
+        the blocks whose range can hold a flagged value (an axis reaching lo or hi, or a full
+        scale within its range widened by the 0.1 % tolerance): the others count none."""
+        counts = np.zeros((len(bmin), 3, 3), dtype=np.int64)
+        maybe = np.any((bmax == self.hi) | (bmin == self.lo), axis=1)
+        if len(self.fs):
+            tol = 1.001e-3 * np.maximum(np.abs(bmin), np.abs(bmax))
+            i = np.searchsorted(self.fs, bmin - tol)
+            maybe |= np.any((i < len(self.fs)) & (self.fs[np.minimum(i, len(self.fs) - 1)] <= bmax + tol), axis=1)
+        for j in np.flatnonzero(maybe).tolist():
+            counts[j] = self._flags(self.x[j * self.block : (j + 1) * self.block]).sum(axis=0)
+        return counts
 
     def _flags(self, xs: np.ndarray) -> np.ndarray:
         """(..., 3 axes, 3 kinds) booleans: on hi, on lo, within 0.1 % of a full scale."""
@@ -705,17 +724,19 @@ class _BlockStats:
             near_fs = np.zeros(xs.shape, bool)
         return np.stack([on_hi, on_lo, near_fs], axis=-1)
 
-    def clipped(self, a: int, b: int) -> list[tuple[int, float]]:
-        """clipped_axes of x[a:b], looking at the samples only where the counts say it may be:
-        the whole blocks inside the rest (with a margin for its partial ends), or, for a rest
-        shorter than two blocks, its samples."""
+    def maybe_clipped(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """For each rest x[a:b], whether clipped_axes may find an axis: the counts of the whole
+        blocks inside it (with a margin for its partial ends) reach CLIPPED_FRACTION, or, for a
+        rest shorter than two blocks, its samples' counts do. False: certainly not clipped."""
         j0, j1 = -(-a // self.block), b // self.block
-        if j1 - j0 >= 2:
-            counts, n = self.flag_counts[j0:j1].sum(axis=0), (j1 - j0) * self.block
-            maybe = np.any(counts + 2 * self.block >= CLIPPED_FRACTION * (n + 2 * self.block))
-        else:
-            maybe = np.any(self._flags(self.x[a:b]).sum(axis=0) >= CLIPPED_FRACTION * (b - a))
-        return clipped_axes(self.x[a:b], self.lo, self.hi, self.units) if maybe else []
+        out = np.zeros(len(a), dtype=bool)
+        wide = j1 - j0 >= 2
+        counts = self._flag_cum[j1[wide]] - self._flag_cum[j0[wide]]
+        n = (j1 - j0)[wide] * self.block
+        out[wide] = np.any(counts + 2 * self.block >= CLIPPED_FRACTION * (n + 2 * self.block)[:, None, None], axis=(1, 2))
+        for k in np.flatnonzero(~wide).tolist():
+            out[k] = np.any(self._flags(self.x[a[k] : b[k]]).sum(axis=0) >= CLIPPED_FRACTION * (b[k] - a[k]))
+        return out
 
     def drift(self, a: int, b: int, step: np.ndarray) -> float:
         """drift_ratio of x[a:b]; on the whole blocks inside it when there are at least four."""
@@ -730,24 +751,77 @@ class _BlockStats:
         change = np.abs(slope) * (b - a - 1) / self.block
         return max(_ratio(change, sd), _ratio(m.max(axis=0) - m.min(axis=0), sd))
 
+    def surely_steady(self, a: np.ndarray, b: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """For each rest x[a:b], True when its ``drift`` is certainly within DRIFT_LIMIT: the same
+        two views computed for all rests at once (rounded differently, hence the margin).
+        False: not certain, ``drift`` decides (rests of fewer than four whole blocks, a drift
+        near or beyond the limit, noise too small beside the signal to trust the rounding)."""
+        j0, j1 = -(-a // self.block), b // self.block
+        out = np.zeros(len(a), dtype=bool)
+        sel = np.flatnonzero(j1 - j0 >= 4)
+        if not len(sel):
+            return out
+        first, count = j0[sel], (j1 - j0)[sel]
+        offsets = np.concatenate([[0], np.cumsum(count)[:-1]])
+        blocks = np.arange(int(count.sum())) - np.repeat(offsets - first, count)
+        m = self.means[blocks]
+        centred = m - np.repeat(np.add.reduceat(m, offsets, axis=0) / count[:, None], count, axis=0)
+        u = (blocks - np.repeat(first, count)) - np.repeat((count - 1) / 2.0, count)
+        slope = np.add.reduceat(u[:, None] * centred, offsets, axis=0) / (count * (count * count - 1) / 12.0)[:, None]
+        q = np.where(np.isfinite(step), step, 0.0) / np.sqrt(12.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sd = np.maximum(np.sqrt(np.add.reduceat(self.within[blocks], offsets, axis=0)
+                                    / (count * (self.block - 1))[:, None]), q)
+            change = np.abs(slope) * ((b - a)[sel] - 1)[:, None] / self.block
+            top, bottom = np.maximum.reduceat(m, offsets, axis=0), np.minimum.reduceat(m, offsets, axis=0)
+            ratio = np.maximum(change, top - bottom) / sd
+            trusted = sd > 1e-9 * np.maximum(np.abs(top), np.abs(bottom))
+        out[sel] = np.all(trusted & (ratio <= DRIFT_LIMIT * (1 - _DRIFT_MARGIN)), axis=1)
+        return out
+
+
+# Relative margin of the vectorised drift screen: a rest it calls steady has a drift below
+# (1 - this) x DRIFT_LIMIT, far beyond the rounding differences of its sums (< 1e-9 of it).
+_DRIFT_MARGIN = 1e-3
+
+
+def _extremes(x: np.ndarray, whole: int, bmin: np.ndarray, bmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis min and max of x (n, 3) from its blocks' extremes and the samples after them."""
+    parts_lo = [bmin.min(axis=0)] if len(bmin) else []
+    parts_hi = [bmax.max(axis=0)] if len(bmax) else []
+    if whole < len(x):
+        parts_lo.append(x[whole:].min(axis=0))
+        parts_hi.append(x[whole:].max(axis=0))
+    if not parts_lo:
+        return np.zeros(3), np.zeros(3)
+    return np.min(parts_lo, axis=0), np.max(parts_hi, axis=0)
+
 
 def screen_rests(x: np.ndarray, ranges: list[tuple[int, int]], step: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                  units: str | None = None, block: int = 8, cache: dict | None = None,
                  stats: _BlockStats | None = None) -> _Screen:
     """Drop the rests whose mean drifts beyond their noise (not rests: a slow turn) and those
     with an axis clipped at full scale (their mean is not the reading of gravity). ``cache``
-    keeps verdicts per range across the sweep's candidates; ``stats`` makes each O(blocks)."""
+    keeps verdicts per range across the sweep's candidates; ``stats`` makes each O(blocks), and
+    the clearly clean rests are told apart for all ranges at once."""
     out = _Screen([], [], [])
     cache = {} if cache is None else cache
     stats = stats or _BlockStats(x, block, lo, hi, units)
+    todo = [r for r in dict.fromkeys(ranges) if r not in cache]
+    if todo:
+        a, b = np.array(todo, dtype=np.int64).reshape(-1, 2).T
+        maybe, steady = stats.maybe_clipped(a, b), stats.surely_steady(a, b, step)
+        for (ra, rb), may_clip, calm in zip(todo, maybe.tolist(), steady.tolist()):
+            clip = clipped_axes(x[ra:rb], stats.lo, stats.hi, stats.units) if may_clip else []
+            if clip:
+                cache[(ra, rb)] = ("clipped", clip)
+            else:
+                cache[(ra, rb)] = ("steady", None) if calm else ("drift", stats.drift(ra, rb, step))
     for a, b in ranges:
-        if (a, b) not in cache:
-            clip = stats.clipped(a, b)
-            cache[(a, b)] = ("clipped", clip) if clip else ("drift", stats.drift(a, b, step))
         kind, val = cache[(a, b)]
         if kind == "clipped":
             out.clipped.append((a, b, val))
-        elif val > DRIFT_LIMIT:
+        elif kind == "drift" and val > DRIFT_LIMIT:
             out.drifting.append((a, b, val))
         else:
             out.kept.append((a, b))
@@ -936,10 +1010,10 @@ def detect_offline(
     else:
         candidates = [(k, k * floor) for k in cfg.multipliers]
 
-    lo, hi = (x.min(axis=0), x.max(axis=0)) if nk else (np.zeros(3), np.zeros(3))
     block = max(int(round(DRIFT_BLOCK_S * rate)), 8)
     verdicts: dict = {}
-    stats = _BlockStats(x, block, lo, hi, units)
+    stats = _BlockStats(x, block, None, None, units)
+    lo, hi = stats.lo, stats.hi
     rows: list[SweepRow] = []
     screens: list[_Screen] = []
     all_runs = quiet_runs(stat, [thr for _, thr in candidates], w, min_len, max_len)
