@@ -239,16 +239,29 @@ class NoiseFloor:
         self.ref: float | None = None
 
     def update(self, stat: np.ndarray) -> None:
-        s = np.asarray(stat, float)
-        s = s[np.isfinite(s)]
+        """Count the finite values of ``stat``, in pieces (small temporaries: hours of windows)."""
+        s = np.asarray(stat, float).reshape(-1)
+        for i in range(0, len(s), CHUNK):
+            self._count(s[i : i + CHUNK])
+
+    def _count(self, s: np.ndarray) -> None:
+        finite = np.isfinite(s)
+        if not finite.all():
+            s = s[finite]
         if not len(s):
             return
-        pos = s[s > 0]
+        positive = s > 0
+        pos = s if positive.all() else s[positive]
         zeros = len(s) - len(pos)
         if len(pos):
             if self.ref is None:
                 self.ref = float(pos[0])
-            b = np.floor((np.log10(pos / self.ref) - _LOG_MIN) / _LOG_BIN).astype(np.int64) + 1
+            r = pos / self.ref
+            np.log10(r, out=r)
+            r -= _LOG_MIN
+            r /= _LOG_BIN
+            b = np.floor(r, out=r).astype(np.int64)
+            b += 1
             np.clip(b, 0, _NBINS, out=b)
             self.counts += np.bincount(b, minlength=_NBINS + 1)
         self.counts[0] += zeros
@@ -635,7 +648,7 @@ def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step:
             out.append((a, b))
             continue
         mu = seg.mean(axis=0)
-        sd = np.maximum(seg.std(axis=0, ddof=1), q)
+        sd = np.maximum(_std(seg, mu), q)
         if not np.all(sd > 0):
             out.append((a, b))
             continue
@@ -645,6 +658,14 @@ def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step:
         new_b = _change_point(x, mu, sd, max(b - reach, new_a + 2), b, min(b + reach, hi), start=False)
         out.append((new_a, new_b) if new_b - new_a >= 2 else (a, b))
     return out
+
+
+def _std(seg: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """seg.std(axis=0, ddof=1) given seg.mean(axis=0): the same numbers, by numpy's own steps,
+    without a second pass for the mean."""
+    d = seg - mean
+    np.square(d, out=d)
+    return np.sqrt(d.sum(axis=0) / (len(seg) - 1))
 
 
 def _change_point(x, mu, sd, lo: int, edge: int, hi: int, start: bool) -> int:
@@ -935,7 +956,8 @@ def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
     n = len(x)
     tail = flat[-1] >= n
     idx = flat[:-1] if tail else flat
-    sums = np.add.reduceat(x, idx, axis=0)[::2]
+    # column by column: the same sums as reduceat over rows of three, a good deal faster
+    sums = np.column_stack([np.add.reduceat(x[:, k], idx)[::2] for k in range(x.shape[1])])
     lens = np.array([b - a for a, b in ranges], float)
     return sums / lens[:, None]
 

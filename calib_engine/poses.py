@@ -89,7 +89,17 @@ def batch_means_cov(x: np.ndarray, n_batches: int = N_BATCHES) -> np.ndarray | N
         return None
     size = n // n_batches
     blocks = x[: size * n_batches].reshape(n_batches, size, x.shape[1]).mean(axis=1)
-    return np.cov(blocks, rowvar=False) / n_batches
+    return sample_cov(blocks, blocks.mean(axis=0)) / n_batches
+
+
+def sample_cov(x: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """np.cov(x, rowvar=False) of samples x (n, d) whose column means are ``mean`` (x.mean(axis=0)),
+    the very same numbers by numpy's own steps (centre, X^T X, times 1 / (n - 1)) without
+    recomputing the mean or np.cov's generality: the detector takes it for every rest."""
+    centred = x - mean
+    c = np.dot(centred.T, centred)
+    c *= np.true_divide(1, len(x) - 1)
+    return c
 
 
 def pose_from_samples(
@@ -106,7 +116,7 @@ def pose_from_samples(
     if n < 2:
         raise ValueError(f"a pose needs at least 2 samples, got {n} (samples {i_start}..{i_end})")
     mean = seg.mean(axis=0)
-    cov = np.cov(seg, rowvar=False)
+    cov = sample_cov(seg, mean)
     white = cov / n
     bm = batch_means_cov(seg)
     correlated = bm is not None and np.trace(bm) > CORRELATION_RATIO * np.trace(white)
