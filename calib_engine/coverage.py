@@ -422,7 +422,13 @@ def merge_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG) -> tu
     d = np.asarray(directions, float)
     if d.size == 0:
         return np.zeros(0, dtype=int), np.zeros((0, 3))
-    u = unit_directions(d)
+    labels, sums = _greedy_groups(unit_directions(d), merge_deg)
+    return labels, sums / np.linalg.norm(sums, axis=1)[:, None]
+
+
+def _greedy_groups(u: np.ndarray, merge_deg: float, stop_at: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """merge_directions' grouping of unit directions u: (labels, group sums). With ``stop_at``
+    it stops when that many groups exist (the later labels are then not set)."""
     cos_lim = np.cos(np.radians(merge_deg))
     # group sums and their unit means, kept up to date one row at a time (O(n m), no rebuilding)
     sums = np.zeros_like(u)
@@ -430,6 +436,8 @@ def merge_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG) -> tu
     m = 0
     labels = np.empty(len(u), dtype=int)
     for i, v in enumerate(u):
+        if stop_at is not None and m >= stop_at:
+            break
         if m:
             cosines = means[:m] @ v
             j = int(np.argmax(cosines))
@@ -442,13 +450,17 @@ def merge_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG) -> tu
         means[m] = v / np.sqrt(np.sum(v * v))
         labels[i] = m
         m += 1
-    centres = sums[:m]
-    return labels, centres / np.linalg.norm(centres, axis=1)[:, None]
+    return labels, sums[:m]
 
 
-def distinct_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG) -> int:
-    """Number of distinct directions among the rests (those within ``merge_deg`` merge)."""
-    return len(merge_directions(directions, merge_deg)[1])
+def distinct_directions(directions: np.ndarray, merge_deg: float = MERGE_DEG, at_most: int | None = None) -> int:
+    """Number of distinct directions among the rests (those within ``merge_deg`` merge). With
+    ``at_most``, counting stops there: enough to know whether a minimum is met, and on long
+    recordings it is reached after a few dozen rests instead of hundreds."""
+    d = np.asarray(directions, float)
+    if d.size == 0:
+        return 0
+    return len(_greedy_groups(unit_directions(d), merge_deg, at_most)[1])
 
 
 def scatter_eigenvalues(directions: np.ndarray) -> np.ndarray:

@@ -465,7 +465,7 @@ def consistency(means: np.ndarray) -> tuple[float, str]:
 
     centre = 0.5 * (means.max(axis=0) + means.min(axis=0))  # rough: the bias, in any units
     try:
-        if distinct_directions(unit_directions(means - centre), SCORE_DISTINCT_DEG) < 9:
+        if distinct_directions(unit_directions(means - centre), SCORE_DISTINCT_DEG, at_most=9) < 9:
             raise ValueError("fewer than 9 distinct directions: the 9 parameters are not determined")
         res = solve(means, None, method="gn", max_iter=SCORE_MAX_ITER)
         if res.converged and np.all(np.isfinite(res.residuals)):
@@ -950,16 +950,28 @@ def _median_exact(d: np.ndarray) -> float:
 
 def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
     """Means of x over disjoint, sorted ranges [a, b), in one O(n) pass."""
-    if not ranges:
-        return np.zeros((0, 3))
+    return _segment_means_many(x, [ranges])[0]
+
+
+def _segment_means_many(x: np.ndarray, range_lists: list[list[tuple[int, int]]]) -> list[np.ndarray]:
+    """_segment_means of each list of ranges (the sweep's candidates): one contiguous copy of
+    each axis serves them all (the same sums as reduceat over rows of three, several times
+    faster), and lists that are empty cost nothing."""
+    sums = [np.zeros((len(r), x.shape[1])) for r in range_lists]
+    idx = [_reduceat_index(r, len(x)) for r in range_lists]
+    if any(len(r) for r in range_lists):
+        for k in range(x.shape[1]):
+            column = np.ascontiguousarray(x[:, k])
+            for out, i in zip(sums, idx):
+                if len(out):
+                    out[:, k] = np.add.reduceat(column, i)[::2]
+    return [s / np.array([b - a for a, b in r], float).reshape(-1, 1) for s, r in zip(sums, range_lists)]
+
+
+def _reduceat_index(ranges: list[tuple[int, int]], n: int) -> np.ndarray:
+    """reduceat indices whose even segments are the ranges (a last end at n is implied)."""
     flat = np.array(ranges, dtype=np.int64).ravel()
-    n = len(x)
-    tail = flat[-1] >= n
-    idx = flat[:-1] if tail else flat
-    # column by column: the same sums as reduceat over rows of three, a good deal faster
-    sums = np.column_stack([np.add.reduceat(x[:, k], idx)[::2] for k in range(x.shape[1])])
-    lens = np.array([b - a for a, b in ranges], float)
-    return sums / lens[:, None]
+    return flat[:-1] if len(flat) and flat[-1] >= n else flat
 
 
 def _runs_to_ranges(runs, window: int, trim: int, n: int) -> list[tuple[int, int]]:
@@ -1037,11 +1049,11 @@ def detect_offline(
     stats = _BlockStats(x, block, None, None, units)
     lo, hi = stats.lo, stats.hi
     rows: list[SweepRow] = []
-    screens: list[_Screen] = []
     all_runs = quiet_runs(stat, [thr for _, thr in candidates], w, min_len, max_len)
-    for (k, thr), runs in zip(candidates, all_runs):
-        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
-        screens.append(sc)
+    screens = [screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
+               for runs in all_runs]
+    scored = [sc.kept if len(candidates) > 1 and len(sc.kept) >= cfg.min_poses else [] for sc in screens]
+    for (k, thr), sc, means in zip(candidates, screens, _segment_means_many(x, scored)):
         ranges = sc.kept
         samples = int(sum(b - a for a, b in ranges))
         if len(candidates) == 1:
@@ -1049,7 +1061,7 @@ def detect_offline(
         elif len(ranges) < cfg.min_poses:
             score, method, note = None, "none", f"fewer than {cfg.min_poses} rests"
         else:
-            score, method = consistency(_segment_means(x, ranges))
+            score, method = consistency(means)
             note = ""
             if not np.isfinite(score):
                 score, note = None, "not scored"
