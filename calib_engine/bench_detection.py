@@ -7,7 +7,14 @@ run (tracing slows numpy allocations a little, so time is measured on an untrace
 
     accelcal bench detection [--sizes 36000,360000,3600000] [--rate 1000] [--online]
                              [--sessions 80] [--profiles noisy-50hz,quiet-100hz] [--no-accuracy]
+                             [--no-long]
     python -m calib_engine.bench_detection
+
+Then (unless ``--no-long``) "detect 1 h at 1 kHz (calibrate_recording)": wall and CPU time of
+the whole calibration after the read (detection, solve, gates) on the session ``accelcal bench
+session_io --long`` writes, simulated in memory (issue 10: <= 1.2 s, so that read + detect +
+solve of 1 h stays under 2.5 s). The load average is printed beside it: on a shared machine
+the wall time is only comparable between quiet runs.
 
 Then the cost of a session that must be refused (box faces only) beside an accepted one of
 the same length (issue 10: no more), and the accuracy profiles of
@@ -62,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sessions", type=int, default=80, help="simulated sessions per accuracy profile")
     p.add_argument("--profiles", default=",".join(PROFILES), help=f"accuracy profiles: {', '.join(PROFILES)}")
     p.add_argument("--no-accuracy", action="store_true", help="only the timing tables")
+    p.add_argument("--no-long", action="store_true", help="skip the 1 h, 1 kHz calibrate_recording row")
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -98,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"process max RSS {rss:.0f} MB (includes the simulated recordings and Python itself)")
     print()
     print(_refused_versus_accepted())
+    if not args.no_long:
+        print()
+        print(long_calibration_table())
     if not args.no_accuracy:
         names = [n.strip() for n in args.profiles.split(",") if n.strip()]
         unknown = [n for n in names if n not in PROFILES]
@@ -122,6 +133,29 @@ def _refused_versus_accepted(repeats: int = 5) -> str:
             best = min(best, time.perf_counter() - t0)
         rows.append(f"{name:<34} {len(rec.t):>8d} {1e3 * best:>10.1f} {len(res.poses):>6d}")
     return "\n".join(rows)
+
+
+def long_calibration_table(duration_s: float = 3600.0, repeats: int = 3) -> str:
+    """calibrate_recording on the long benchmark session (1 kHz, 3-6 s rests, 1-3 s moves, seed
+    3: what ``bench session_io --long`` writes and reads back): the best wall and CPU time of
+    ``repeats`` runs, the rests found and the load average when measured."""
+    import os
+
+    from .pipeline import calibrate_recording
+
+    rec, truth = simulate_recording(rate_hz=1000, duration_s=duration_s, rest_s=(3, 6), motion_s=(1, 3), seed=3)
+    wall = cpu = float("inf")
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        cal = calibrate_recording(rec)
+        wall, cpu = min(wall, time.perf_counter() - w0), min(cpu, time.process_time() - c0)
+    span = f"{duration_s / 3600:g} h" if duration_s >= 3600 else f"{duration_s:g} s"
+    name = f"detect {span} at 1 kHz (calibrate_recording)"
+    head = f"{'task':<46} {'samples':>9} {'wall s':>7} {'cpu s':>6} {'true':>5} {'rests':>6} {'load':>5}"
+    row = (f"{name:<46} {len(rec):>9d} {wall:>7.3f} {cpu:>6.3f} {len(truth.rests):>5d} "
+           f"{len(cal.poses):>6d} {os.getloadavg()[0]:>5.2f}")
+    return "\n".join([f"after the read: detection + solve + gates (target 1 h <= 1.2 s wall), best of {repeats}",
+                      head, "-" * len(head), row])
 
 
 if __name__ == "__main__":

@@ -393,11 +393,21 @@ def test_short_rests_of_the_ros_recordings_are_found(realdata, name, low, high):
 def test_detection_benchmark_prints_its_table(capsys):
     from calib_engine.bench_detection import main
 
-    assert main(["--sizes", "20000", "--rate", "200", "--online"]) == 0
+    assert main(["--sizes", "20000", "--rate", "200", "--online", "--no-long"]) == 0
     out = capsys.readouterr().out
     assert "detect s" in out and "peak MB" in out
     row = [line for line in out.splitlines() if line.strip().startswith("20000")]
     assert row and int(row[0].split()[6]) > 0  # poses found
+
+
+def test_detection_benchmark_times_calibrate_recording_on_the_long_session_kind():
+    from calib_engine.bench_detection import long_calibration_table
+
+    table = long_calibration_table(duration_s=240.0, repeats=1)
+    row = [line for line in table.splitlines() if line.startswith("detect 240 s at 1 kHz (calibrate_recording)")]
+    assert row and "wall s" in table and "cpu s" in table
+    true_rests, found = (int(v) for v in row[0].split()[-3:-1])
+    assert found == true_rests > 0
 
 
 def test_detection_benchmark_rejects_bad_sizes(capsys):
