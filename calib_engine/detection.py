@@ -730,8 +730,12 @@ class _BlockStats:
             tol = 1.001e-3 * np.maximum(np.abs(bmin), np.abs(bmax))
             i = np.searchsorted(self.fs, bmin - tol)
             maybe |= np.any((i < len(self.fs)) & (self.fs[np.minimum(i, len(self.fs) - 1)] <= bmax + tol), axis=1)
-        for j in np.flatnonzero(maybe).tolist():
-            counts[j] = self._flags(self.x[j * self.block : (j + 1) * self.block]).sum(axis=0)
+        blocks = self.x[: len(bmin) * self.block].reshape(len(bmin), self.block, 3)
+        per = max(CHUNK // self.block, 1)
+        where = np.flatnonzero(maybe)
+        for i in range(0, len(where), per):  # bounded temporaries
+            j = where[i : i + per]
+            counts[j] = self._flags(blocks[j]).sum(axis=1)
         return counts
 
     def _flags(self, xs: np.ndarray) -> np.ndarray:
