@@ -957,24 +957,34 @@ def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
     return _segment_means_many(x, [ranges])[0]
 
 
+# Segment sums go through the recording a region of this many samples at a time (one
+# contiguous copy of a region's axes: bounded memory, and fast sums).
+_REGION = 1 << 18
+
+
 def _segment_means_many(x: np.ndarray, range_lists: list[list[tuple[int, int]]]) -> list[np.ndarray]:
-    """_segment_means of each list of ranges (the sweep's candidates): one contiguous copy of
-    each axis serves them all (the same sums as reduceat over rows of three, several times
-    faster), and lists that are empty cost nothing."""
-    sums = [np.zeros((len(r), x.shape[1])) for r in range_lists]
-    idx = [_reduceat_index(r, len(x)) for r in range_lists]
-    if any(len(r) for r in range_lists):
-        for k in range(x.shape[1]):
-            column = np.ascontiguousarray(x[:, k])
-            for out, i in zip(sums, idx):
-                if len(out):
-                    out[:, k] = np.add.reduceat(column, i)[::2]
-    return [s / np.array([b - a for a, b in r], float).reshape(-1, 1) for s, r in zip(sums, range_lists)]
+    """_segment_means of each list of ranges (the sweep's candidates): one copy of each region
+    of the recording, one row per axis, serves them all, with the same sums as reduceat over
+    rows of three (each range's sum depends only on its own samples); empty lists cost nothing."""
+    bounds = [np.array(r, dtype=np.int64).reshape(-1, 2) for r in range_lists]
+    sums = [np.zeros((len(b), x.shape[1])) for b in bounds]
+    for r0 in range(0, len(x), _REGION):
+        starting = [np.flatnonzero((b[:, 0] >= r0) & (b[:, 0] < r0 + _REGION)) for b in bounds]
+        if not any(len(i) for i in starting):
+            continue
+        r1 = max(int(b[i, 1].max()) for b, i in zip(bounds, starting) if len(i))  # the last range ends here
+        rows = np.ascontiguousarray(x[r0 : max(r1, min(r0 + _REGION, len(x)))].T)
+        for out, b, i in zip(sums, bounds, starting):
+            if len(i):
+                idx = _reduceat_index(b[i] - r0, rows.shape[1])
+                for k, row in enumerate(rows):
+                    out[i, k] = np.add.reduceat(row, idx)[::2]
+    return [sm / (b[:, 1] - b[:, 0]).astype(float).reshape(-1, 1) for sm, b in zip(sums, bounds)]
 
 
-def _reduceat_index(ranges: list[tuple[int, int]], n: int) -> np.ndarray:
+def _reduceat_index(ranges, n: int) -> np.ndarray:
     """reduceat indices whose even segments are the ranges (a last end at n is implied)."""
-    flat = np.array(ranges, dtype=np.int64).ravel()
+    flat = np.asarray(ranges, dtype=np.int64).ravel()
     return flat[:-1] if len(flat) and flat[-1] >= n else flat
 
 
