@@ -170,10 +170,11 @@ class MovingVariance:
             ref = z[good[len(good) // 2]] if len(good) else np.zeros(3)
         else:
             ref = z[len(z) // 2]
-        # one row per axis (contiguous): the same values as column-wise, in a fraction of the time
-        c = np.empty((3, len(z)))
-        np.subtract(z.T, ref[:, None], out=c)
-        self.step = np.minimum(self.step, _smallest_steps(c))
+        # one row per axis (contiguous): the same values as column-wise, in a fraction of the time;
+        # rows 3-5 receive the squares
+        c = np.empty((6, len(z)))
+        np.subtract(z.T, ref[:, None], out=c[:3])
+        self.step = np.minimum(self.step, _smallest_steps(c[:3]))
         stat = _window_variance_trace(c, w)
         if bad is not None:
             cb = np.concatenate([[0], np.cumsum(bad)])
@@ -196,14 +197,14 @@ def _smallest_steps(c: np.ndarray) -> np.ndarray:
 
 
 def _window_variance_trace(c: np.ndarray, w: int) -> np.ndarray:
-    """Sum over the rows of c (3, m) of the variance of every window of w consecutive values
-    (m - w + 1 of them), from running sums (c is centred on a local reference)."""
-    s1 = np.zeros((3, c.shape[1] + 1))
-    s2 = np.zeros((3, c.shape[1] + 1))
-    np.cumsum(c, axis=1, out=s1[:, 1:])
-    np.cumsum(np.multiply(c, c, out=c), axis=1, out=s2[:, 1:])
-    a1 = s1[:, w:] - s1[:, :-w]
-    a2 = s2[:, w:] - s2[:, :-w]
+    """Sum over the axes of the variance of every window of w consecutive values (m - w + 1 of
+    them), from running sums; c (6, m) holds the values centred on a local reference in rows
+    0-2 and is overwritten (rows 3-5 get their squares: both running sums in one pass)."""
+    np.multiply(c[:3], c[:3], out=c[3:])
+    s = np.zeros((6, c.shape[1] + 1))
+    np.cumsum(c, axis=1, out=s[:, 1:])
+    a = s[:, w:] - s[:, :-w]
+    a1, a2 = a[:3], a[3:]
     np.multiply(a1, a1, out=a1)
     a1 /= w
     np.subtract(a2, a1, out=a2)

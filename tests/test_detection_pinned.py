@@ -194,3 +194,21 @@ def test_counting_distinct_directions_up_to_a_cap_agrees_below_it():
         full = len(merge_directions(d, 10.0)[1])
         assert distinct_directions(d, 10.0) == full
         assert distinct_directions(d, 10.0, at_most=9) == min(full, 9)
+
+
+def test_the_sweeps_segment_means_are_reduceat_over_rows_of_three_to_the_bit():
+    rng = np.random.default_rng(11)
+    x = rng.normal(1, 0.01, (700_000, 3))
+    lists = []
+    for k in (0, 1, 40, 300):
+        cuts = np.sort(rng.choice(len(x) + 1, 2 * k, replace=False))
+        if k == 40:
+            cuts[-1] = len(x)  # a last rest running to the end
+        lists.append([(int(a), int(b)) for a, b in cuts.reshape(-1, 2)])
+    lists.append([(0, 300_000), (300_000, 650_000)])  # longer than a region, back to back
+    for ranges, got in zip(lists, detection._segment_means_many(x, lists)):
+        flat = np.array(ranges, dtype=np.int64).ravel()
+        idx = flat[:-1] if len(flat) and flat[-1] == len(x) else flat
+        lengths = np.diff(np.array(ranges).reshape(-1, 2), axis=1)
+        want = np.add.reduceat(x, idx, axis=0)[::2] / lengths if ranges else np.zeros((0, 3))
+        assert np.array_equal(got, want)
