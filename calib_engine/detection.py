@@ -726,7 +726,7 @@ class _BlockStats:
         the blocks whose range can hold a flagged value (an axis reaching lo or hi, or a full
         scale within its range widened by the 0.1 % tolerance): the others count none."""
         counts = np.zeros((len(bmin), 3, 3), dtype=np.int64)
-        maybe = np.any((bmax == self.hi) | (bmin == self.lo), axis=1)
+        maybe = np.any((bmax == self.hi) | (bmin == self.lo) | np.isnan(bmin) | np.isnan(bmax), axis=1)
         if len(self.fs):
             tol = 1.001e-3 * np.maximum(np.abs(bmin), np.abs(bmax))
             i = np.searchsorted(self.fs, bmin - tol)
@@ -953,20 +953,16 @@ def _median_exact(d: np.ndarray) -> float:
     return float(np.median(d))
 
 
-def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
-    """Means of x over disjoint, sorted ranges [a, b), in one O(n) pass."""
-    return _segment_means_many(x, [ranges])[0]
-
-
 # Segment sums go through the recording a region of this many samples at a time (one
 # contiguous copy of a region's axes: bounded memory, and fast sums).
 _REGION = 1 << 18
 
 
 def _segment_means_many(x: np.ndarray, range_lists: list[list[tuple[int, int]]]) -> list[np.ndarray]:
-    """_segment_means of each list of ranges (the sweep's candidates): one copy of each region
-    of the recording, one row per axis, serves them all, with the same sums as reduceat over
-    rows of three (each range's sum depends only on its own samples); empty lists cost nothing."""
+    """Means of x over each list of disjoint, sorted ranges [a, b) (the sweep's candidates'
+    rests) in one O(n) pass: one copy of each region of the recording, one row per axis, serves
+    them all, with the same sums as reduceat over rows of three (a range's sum depends only on
+    its own samples); empty lists cost nothing."""
     bounds = [np.array(r, dtype=np.int64).reshape(-1, 2) for r in range_lists]
     sums = [np.zeros((len(b), x.shape[1])) for b in bounds]
     for r0 in range(0, len(x), _REGION):
