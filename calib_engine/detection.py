@@ -34,6 +34,12 @@ deviation sqrt(sum r^2 / (K - 9)) in g (|a| = 1 in any input units). Candidates 
 than ``min_poses`` rests are not scored; scores within ``score_tolerance`` of the best count as
 equal, and then the one keeping more samples (then more rests) wins. ``OnlineDetector`` uses a
 single multiplier (``online_multiplier``, or ``multiplier``) with its adapting floor.
+
+Hours at 1 kHz are millions of windows, so the sweep segments all its thresholds in one pass
+(``quiet_runs``, the still segmenter's rests for each), screens every candidate rest at once
+(the exact per-rest computation decides whatever is near a limit), and the shortcuts elsewhere
+are taken only when counts prove they give the same answer: every rest, mean and score is
+the one the straightforward per-candidate, per-rest computation gives, to the bit.
 """
 
 from __future__ import annotations
