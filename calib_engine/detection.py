@@ -34,6 +34,12 @@ deviation sqrt(sum r^2 / (K - 9)) in g (|a| = 1 in any input units). Candidates 
 than ``min_poses`` rests are not scored; scores within ``score_tolerance`` of the best count as
 equal, and then the one keeping more samples (then more rests) wins. ``OnlineDetector`` uses a
 single multiplier (``online_multiplier``, or ``multiplier``) with its adapting floor.
+
+Hours at 1 kHz are millions of windows, so the sweep segments all its thresholds in one pass
+(``quiet_runs``, the still segmenter's rests for each), screens every candidate rest at once
+(the exact per-rest computation decides whatever is near a limit), and the shortcuts elsewhere
+are taken only when counts prove they give the same answer: every rest, mean and score is
+the one the straightforward per-candidate, per-rest computation gives, to the bit.
 """
 
 from __future__ import annotations
@@ -163,26 +169,20 @@ class MovingVariance:
         self._tail = z[-(w - 1) :].copy() if w > 1 else z[:0]
         if len(z) < w:
             return np.zeros(0)
-        bad = ~np.all(np.isfinite(z), axis=1)
-        any_bad = bool(bad.any())
-        if any_bad:
+        bad = None if np.isfinite(z).all() else ~np.all(np.isfinite(z), axis=1)
+        if bad is not None:
             z = np.where(bad[:, None], 0.0, z)
-        good = np.flatnonzero(~bad) if any_bad else None
-        ref = z[len(z) // 2] if not any_bad else (z[good[len(good) // 2]] if len(good) else np.zeros(3))
-        c = z - ref
-        d = np.abs(np.diff(c, axis=0))
-        if len(d):
-            d = np.where(d > 0, d, np.inf)
-            self.step = np.minimum(self.step, d.min(axis=0))
-        s1 = np.zeros((len(c) + 1, 3))
-        s2 = np.zeros((len(c) + 1, 3))
-        np.cumsum(c, axis=0, out=s1[1:])
-        np.cumsum(c * c, axis=0, out=s2[1:])
-        a1 = s1[w:] - s1[:-w]
-        a2 = s2[w:] - s2[:-w]
-        var = (a2 - a1 * a1 / w) / (w - 1)
-        stat = np.maximum(var, 0.0).sum(axis=1)
-        if any_bad:
+            good = np.flatnonzero(~bad)
+            ref = z[good[len(good) // 2]] if len(good) else np.zeros(3)
+        else:
+            ref = z[len(z) // 2]
+        # one row per axis (contiguous): the same values as column-wise, in a fraction of the time;
+        # rows 3-5 receive the squares
+        c = np.empty((6, len(z)))
+        np.subtract(z.T, ref[:, None], out=c[:3])
+        self.step = np.minimum(self.step, _smallest_steps(c[:3]))
+        stat = _window_variance_trace(c, w)
+        if bad is not None:
             cb = np.concatenate([[0], np.cumsum(bad)])
             stat[(cb[w:] - cb[:-w]) > 0] = np.inf
         self.n_out += len(stat)
@@ -193,6 +193,32 @@ class MovingVariance:
         """sum over axes of step^2 / 12: the variance a still, quantised sensor can show."""
         st = self.step[np.isfinite(self.step)]
         return float(np.sum(st * st) / 12.0) if len(st) else 0.0
+
+
+def _smallest_steps(c: np.ndarray) -> np.ndarray:
+    """Per row of c (3, m): the smallest non-zero change between consecutive values (inf if none)."""
+    d = np.diff(c, axis=1)
+    np.abs(d, out=d)
+    return np.min(d, axis=1, where=d > 0, initial=np.inf)
+
+
+def _window_variance_trace(c: np.ndarray, w: int) -> np.ndarray:
+    """Sum over the axes of the variance of every window of w consecutive values (m - w + 1 of
+    them), from running sums; c (6, m) holds the values centred on a local reference in rows
+    0-2 and is overwritten (rows 3-5 get their squares: both running sums in one pass)."""
+    np.multiply(c[:3], c[:3], out=c[3:])
+    s = np.zeros((6, c.shape[1] + 1))
+    np.cumsum(c, axis=1, out=s[:, 1:])
+    a = s[:, w:] - s[:, :-w]
+    a1, a2 = a[:3], a[3:]
+    np.multiply(a1, a1, out=a1)
+    a1 /= w
+    np.subtract(a2, a1, out=a2)
+    a2 /= w - 1
+    np.maximum(a2, 0.0, out=a2)
+    stat = a2[0] + a2[1]
+    stat += a2[2]
+    return stat
 
 
 def moving_variance(x: np.ndarray, window: int) -> np.ndarray:
@@ -220,16 +246,29 @@ class NoiseFloor:
         self.ref: float | None = None
 
     def update(self, stat: np.ndarray) -> None:
-        s = np.asarray(stat, float)
-        s = s[np.isfinite(s)]
+        """Count the finite values of ``stat``, in pieces (small temporaries: hours of windows)."""
+        s = np.asarray(stat, float).reshape(-1)
+        for i in range(0, len(s), CHUNK):
+            self._count(s[i : i + CHUNK])
+
+    def _count(self, s: np.ndarray) -> None:
+        finite = np.isfinite(s)
+        if not finite.all():
+            s = s[finite]
         if not len(s):
             return
-        pos = s[s > 0]
+        positive = s > 0
+        pos = s if positive.all() else s[positive]
         zeros = len(s) - len(pos)
         if len(pos):
             if self.ref is None:
                 self.ref = float(pos[0])
-            b = np.floor((np.log10(pos / self.ref) - _LOG_MIN) / _LOG_BIN).astype(np.int64) + 1
+            r = pos / self.ref
+            np.log10(r, out=r)
+            r -= _LOG_MIN
+            r /= _LOG_BIN
+            b = np.floor(r, out=r).astype(np.int64)
+            b += 1
             np.clip(b, 0, _NBINS, out=b)
             self.counts += np.bincount(b, minlength=_NBINS + 1)
         self.counts[0] += zeros
@@ -287,16 +326,8 @@ class StillSegmenter:
         self.run_start = 0  # global index where the open quiet run began
         self.next_j = 0  # global index of the next stat to process
 
-    def _keep(self, j0: int, j1: int) -> bool:
-        return j1 > j0 and (j1 - j0) + self.window - 1 >= self.min_len
-
     def _split(self, j0: int, j1: int, runs: list[tuple[int, int]]) -> None:
-        if self.max_len is not None:
-            while j1 - j0 >= self.max_len:
-                runs.append((j0, j0 + self.max_len))
-                j0 += self.max_len
-        if self._keep(j0, j1):
-            runs.append((j0, j1))
+        _split_run(j0, j1, self.window, self.min_len, self.max_len, runs)
 
     def push(self, stat: np.ndarray, thr: float) -> list[tuple[int, int]]:
         stat = np.asarray(stat, float)
@@ -349,6 +380,56 @@ class StillSegmenter:
         return runs
 
 
+def _split_run(j0: int, j1: int, window: int, min_len: int, max_len: int | None,
+               runs: list[tuple[int, int]]) -> None:
+    """Append the rest(s) of the quiet run [j0, j1): pieces of max_len, then what is left if its
+    windows span min_len samples."""
+    if max_len is not None:
+        while j1 - j0 >= max_len:
+            runs.append((j0, j0 + max_len))
+            j0 += max_len
+    if j1 > j0 and (j1 - j0) + window - 1 >= min_len:
+        runs.append((j0, j1))
+
+
+def quiet_runs(stat: np.ndarray, thresholds, window: int, min_len: int,
+               max_len: int | None) -> list[list[tuple[int, int]]]:
+    """For each threshold, the rests a fresh StillSegmenter finds in the whole stream ``stat``
+    (``push`` then ``finish``), from one pass over it: the offline sweep tries nine thresholds
+    on millions of windows. Each window gets the number of thresholds it reaches, and the runs
+    of each threshold are read off the (few) places where that number changes."""
+    stat = np.asarray(stat, float)
+    thr = np.asarray(thresholds, float)
+    if not len(stat) or not np.all(np.isfinite(thr)):
+        return [_segmenter_runs(stat, float(v), window, min_len, max_len) for v in thr]
+    levels = np.unique(thr)
+    level = np.searchsorted(levels, stat, side="right")  # quiet at levels[i] iff level <= i (NaN: never)
+    change = np.flatnonzero(level[1:] != level[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(stat)]])
+    at = level[starts]
+    out = []
+    for v in thr:
+        quiet = np.concatenate([[0], (at <= np.searchsorted(levels, v)).view(np.int8), [0]])
+        edge = np.diff(quiet)
+        j0, j1 = starts[edge[:-1] == 1], ends[np.flatnonzero(edge == -1) - 1]
+        n = j1 - j0
+        long_enough = n + window - 1 >= min_len
+        if max_len is not None:
+            long_enough |= n >= max_len
+        runs: list[tuple[int, int]] = []
+        for a, b in zip(j0[long_enough].tolist(), j1[long_enough].tolist()):
+            _split_run(a, b, window, min_len, max_len, runs)
+        out.append(runs)
+    return out
+
+
+def _segmenter_runs(stat: np.ndarray, thr: float, window: int, min_len: int, max_len: int | None) -> list[tuple[int, int]]:
+    """The rests of a fresh StillSegmenter over the whole stream (hysteresis does not shape them)."""
+    seg = StillSegmenter(window, min_len, max_len, 1.0)
+    return seg.push(stat, thr) + seg.finish()
+
+
 def _sample_range(j0: int, j1: int, window: int, trim: int) -> tuple[int, int]:
     """Pose samples of still stats [j0, j1): the centres of the quiet windows, trimmed further."""
     h = window // 2
@@ -391,7 +472,7 @@ def consistency(means: np.ndarray) -> tuple[float, str]:
 
     centre = 0.5 * (means.max(axis=0) + means.min(axis=0))  # rough: the bias, in any units
     try:
-        if distinct_directions(unit_directions(means - centre), SCORE_DISTINCT_DEG) < 9:
+        if distinct_directions(unit_directions(means - centre), SCORE_DISTINCT_DEG, at_most=9) < 9:
             raise ValueError("fewer than 9 distinct directions: the 9 parameters are not determined")
         res = solve(means, None, method="gn", max_iter=SCORE_MAX_ITER)
         if res.converged and np.all(np.isfinite(res.residuals)):
@@ -432,6 +513,8 @@ ADC_LIMITS = tuple(sorted({float(v) for bits in (8, 10, 12, 14, 16, 18, 20, 24)
 def plausible_samples(x: np.ndarray) -> np.ndarray:
     """(n,) True for samples an accelerometer can produce: finite, |a| <= IMPOSSIBLE_FACTOR x the
     median |a| of the finite samples (no limit when that median is 0)."""
+    if len(x) and _all_plausible(x):
+        return np.ones(len(x), dtype=bool)
     finite = np.all(np.isfinite(x), axis=1)
     if not finite.any():
         return finite
@@ -440,6 +523,42 @@ def plausible_samples(x: np.ndarray) -> np.ndarray:
     if med > 0:
         finite &= norm <= IMPOSSIBLE_FACTOR * med
     return finite
+
+
+# Relative slack of the shortcut's bounds: far above the rounding of |a|^2 (a few 1e-16), far
+# below anything that could change a verdict.
+_BOUND_SLACK = 1e-9
+
+
+def _all_plausible(x: np.ndarray) -> bool:
+    """True when every sample is certainly plausible, decided without sorting n norms: all
+    finite, and the largest |a| within IMPOSSIBLE_FACTOR x a level the median |a| provably
+    reaches (fewer than half the samples lie below it). False: decide sample by sample."""
+    x = np.asarray(x, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        level = 0.25 * float(np.median(_squared_norms(x[:: max(len(x) // 4096, 1)])))  # (half a guess of the median |a|)^2
+        if not level > 0:
+            return False
+        top, below = 0.0, 0
+        for i in range(0, len(x), CHUNK):
+            sq = _squared_norms(x[i : i + CHUNK])
+            chunk_top = float(sq.max())
+            if not np.isfinite(chunk_top):  # a component is NaN or infinite (or |a|^2 overflows)
+                return False
+            top = max(top, chunk_top)
+            below += int(np.count_nonzero(sq < level))
+    if below > (len(x) - 1) // 2:
+        return False
+    floor_norm = np.sqrt(level) * (1 - _BOUND_SLACK)  # the median |a| is at least this
+    return top * (1 + _BOUND_SLACK) <= (IMPOSSIBLE_FACTOR * floor_norm) ** 2
+
+
+def _squared_norms(x: np.ndarray) -> np.ndarray:
+    """|a|^2 of each sample (n, 3)."""
+    sq = x[:, 0] * x[:, 0]
+    sq += x[:, 1] * x[:, 1]
+    sq += x[:, 2] * x[:, 2]
+    return sq
 
 
 def drift_ratio(seg: np.ndarray, step: np.ndarray, block: int) -> float:
@@ -536,7 +655,7 @@ def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step:
             out.append((a, b))
             continue
         mu = seg.mean(axis=0)
-        sd = np.maximum(seg.std(axis=0, ddof=1), q)
+        sd = np.maximum(_std(seg, mu), q)
         if not np.all(sd > 0):
             out.append((a, b))
             continue
@@ -546,6 +665,14 @@ def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step:
         new_b = _change_point(x, mu, sd, max(b - reach, new_a + 2), b, min(b + reach, hi), start=False)
         out.append((new_a, new_b) if new_b - new_a >= 2 else (a, b))
     return out
+
+
+def _std(seg: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """seg.std(axis=0, ddof=1) given seg.mean(axis=0): the same numbers, by numpy's own steps,
+    without a second pass for the mean."""
+    d = seg - mean
+    np.square(d, out=d)
+    return np.sqrt(d.sum(axis=0) / (len(seg) - 1))
 
 
 def _change_point(x, mu, sd, lo: int, edge: int, hi: int, start: bool) -> int:
@@ -577,23 +704,46 @@ class _BlockStats:
     """Sums over consecutive blocks of the whole recording, computed once, so that screening
     the rests of every candidate of the sweep costs O(blocks) per rest, not O(samples):
     block means and within-block sums of squares (drift_ratio's two views on whole blocks), and
-    per-block counts of samples on each axis's extreme value or near a full scale (clipping)."""
+    per-block counts of samples on each axis's extreme value or near a full scale (clipping).
+    ``lo``/``hi`` (per axis) default to the recording's own extremes."""
 
-    def __init__(self, x: np.ndarray, block: int, lo: np.ndarray, hi: np.ndarray, units: str | None):
-        self.x, self.block, self.lo, self.hi, self.units = x, int(block), lo, hi, units
+    def __init__(self, x: np.ndarray, block: int, lo: np.ndarray | None, hi: np.ndarray | None, units: str | None):
+        self.x, self.block, self.units = x, int(block), units
         self.fs = np.sort(_full_scale_values(units))
         nb = len(x) // self.block
-        sums, sq, flags = np.zeros((nb, 3)), np.zeros((nb, 3)), np.zeros((nb, 3, 3), dtype=np.int64)
+        sums, sq = np.zeros((nb, 3)), np.zeros((nb, 3))
+        bmin, bmax = np.zeros((nb, 3)), np.zeros((nb, 3))
         per = max(CHUNK // self.block, 1)  # blocks per chunk: bounded temporaries
         for j0 in range(0, nb, per):
             j1 = min(j0 + per, nb)
             xb = x[j0 * self.block : j1 * self.block].reshape(j1 - j0, self.block, 3)
             sums[j0:j1] = xb.sum(axis=1)
             sq[j0:j1] = np.einsum("ijk,ijk->ik", xb, xb)
-            flags[j0:j1] = self._flags(xb).sum(axis=1)
+            rows = np.ascontiguousarray(xb.transpose(2, 0, 1))  # axis, block, sample: fast extremes
+            bmin[j0:j1], bmax[j0:j1] = rows.min(axis=2).T, rows.max(axis=2).T
+        self.lo, self.hi = _extremes(x, nb * self.block, bmin, bmax) if lo is None or hi is None else (lo, hi)
         self.means = sums / self.block
         self.within = sq - sums * sums / self.block  # within-block sum of squares
-        self.flag_counts = flags
+        self.flag_counts = self._count_flags(bmin, bmax)
+        self._flag_cum = np.concatenate([np.zeros((1, 3, 3), np.int64), np.cumsum(self.flag_counts, axis=0)])
+
+    def _count_flags(self, bmin: np.ndarray, bmax: np.ndarray) -> np.ndarray:
+        """Per block (nb, 3 axes, 3 kinds) the counts of ``_flags``, looking at the samples only of
+        the blocks whose range can hold a flagged value (an axis reaching lo or hi, or a full
+        scale within its range widened by the 0.1 % tolerance): the others count none."""
+        counts = np.zeros((len(bmin), 3, 3), dtype=np.int64)
+        maybe = np.any((bmax == self.hi) | (bmin == self.lo) | np.isnan(bmin) | np.isnan(bmax), axis=1)
+        if len(self.fs):
+            tol = 1.001e-3 * np.maximum(np.abs(bmin), np.abs(bmax))
+            i = np.searchsorted(self.fs, bmin - tol)
+            maybe |= np.any((i < len(self.fs)) & (self.fs[np.minimum(i, len(self.fs) - 1)] <= bmax + tol), axis=1)
+        blocks = self.x[: len(bmin) * self.block].reshape(len(bmin), self.block, 3)
+        per = max(CHUNK // self.block, 1)
+        where = np.flatnonzero(maybe)
+        for i in range(0, len(where), per):  # bounded temporaries
+            j = where[i : i + per]
+            counts[j] = self._flags(blocks[j]).sum(axis=1)
+        return counts
 
     def _flags(self, xs: np.ndarray) -> np.ndarray:
         """(..., 3 axes, 3 kinds) booleans: on hi, on lo, within 0.1 % of a full scale."""
@@ -606,17 +756,19 @@ class _BlockStats:
             near_fs = np.zeros(xs.shape, bool)
         return np.stack([on_hi, on_lo, near_fs], axis=-1)
 
-    def clipped(self, a: int, b: int) -> list[tuple[int, float]]:
-        """clipped_axes of x[a:b], looking at the samples only where the counts say it may be:
-        the whole blocks inside the rest (with a margin for its partial ends), or, for a rest
-        shorter than two blocks, its samples."""
+    def maybe_clipped(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """For each rest x[a:b], whether clipped_axes may find an axis: the counts of the whole
+        blocks inside it (with a margin for its partial ends) reach CLIPPED_FRACTION, or, for a
+        rest shorter than two blocks, its samples' counts do. False: certainly not clipped."""
         j0, j1 = -(-a // self.block), b // self.block
-        if j1 - j0 >= 2:
-            counts, n = self.flag_counts[j0:j1].sum(axis=0), (j1 - j0) * self.block
-            maybe = np.any(counts + 2 * self.block >= CLIPPED_FRACTION * (n + 2 * self.block))
-        else:
-            maybe = np.any(self._flags(self.x[a:b]).sum(axis=0) >= CLIPPED_FRACTION * (b - a))
-        return clipped_axes(self.x[a:b], self.lo, self.hi, self.units) if maybe else []
+        out = np.zeros(len(a), dtype=bool)
+        wide = j1 - j0 >= 2
+        counts = self._flag_cum[j1[wide]] - self._flag_cum[j0[wide]]
+        n = (j1 - j0)[wide] * self.block
+        out[wide] = np.any(counts + 2 * self.block >= CLIPPED_FRACTION * (n + 2 * self.block)[:, None, None], axis=(1, 2))
+        for k in np.flatnonzero(~wide).tolist():
+            out[k] = np.any(self._flags(self.x[a[k] : b[k]]).sum(axis=0) >= CLIPPED_FRACTION * (b[k] - a[k]))
+        return out
 
     def drift(self, a: int, b: int, step: np.ndarray) -> float:
         """drift_ratio of x[a:b]; on the whole blocks inside it when there are at least four."""
@@ -631,24 +783,77 @@ class _BlockStats:
         change = np.abs(slope) * (b - a - 1) / self.block
         return max(_ratio(change, sd), _ratio(m.max(axis=0) - m.min(axis=0), sd))
 
+    def surely_steady(self, a: np.ndarray, b: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """For each rest x[a:b], True when its ``drift`` is certainly within DRIFT_LIMIT: the same
+        two views computed for all rests at once (rounded differently, hence the margin).
+        False: not certain, ``drift`` decides (rests of fewer than four whole blocks, a drift
+        near or beyond the limit, noise too small beside the signal to trust the rounding)."""
+        j0, j1 = -(-a // self.block), b // self.block
+        out = np.zeros(len(a), dtype=bool)
+        sel = np.flatnonzero(j1 - j0 >= 4)
+        if not len(sel):
+            return out
+        first, count = j0[sel], (j1 - j0)[sel]
+        offsets = np.concatenate([[0], np.cumsum(count)[:-1]])
+        blocks = np.arange(int(count.sum())) - np.repeat(offsets - first, count)
+        m = self.means[blocks]
+        centred = m - np.repeat(np.add.reduceat(m, offsets, axis=0) / count[:, None], count, axis=0)
+        u = (blocks - np.repeat(first, count)) - np.repeat((count - 1) / 2.0, count)
+        slope = np.add.reduceat(u[:, None] * centred, offsets, axis=0) / (count * (count * count - 1) / 12.0)[:, None]
+        q = np.where(np.isfinite(step), step, 0.0) / np.sqrt(12.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sd = np.maximum(np.sqrt(np.add.reduceat(self.within[blocks], offsets, axis=0)
+                                    / (count * (self.block - 1))[:, None]), q)
+            change = np.abs(slope) * ((b - a)[sel] - 1)[:, None] / self.block
+            top, bottom = np.maximum.reduceat(m, offsets, axis=0), np.minimum.reduceat(m, offsets, axis=0)
+            ratio = np.maximum(change, top - bottom) / sd
+            trusted = sd > 1e-9 * np.maximum(np.abs(top), np.abs(bottom))
+        out[sel] = np.all(trusted & (ratio <= DRIFT_LIMIT * (1 - _DRIFT_MARGIN)), axis=1)
+        return out
+
+
+# Relative margin of the vectorised drift screen: a rest it calls steady has a drift below
+# (1 - this) x DRIFT_LIMIT, far beyond the rounding differences of its sums (< 1e-9 of it).
+_DRIFT_MARGIN = 1e-3
+
+
+def _extremes(x: np.ndarray, whole: int, bmin: np.ndarray, bmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis min and max of x (n, 3) from its blocks' extremes and the samples after them."""
+    parts_lo = [bmin.min(axis=0)] if len(bmin) else []
+    parts_hi = [bmax.max(axis=0)] if len(bmax) else []
+    if whole < len(x):
+        parts_lo.append(x[whole:].min(axis=0))
+        parts_hi.append(x[whole:].max(axis=0))
+    if not parts_lo:
+        return np.zeros(3), np.zeros(3)
+    return np.min(parts_lo, axis=0), np.max(parts_hi, axis=0)
+
 
 def screen_rests(x: np.ndarray, ranges: list[tuple[int, int]], step: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                  units: str | None = None, block: int = 8, cache: dict | None = None,
                  stats: _BlockStats | None = None) -> _Screen:
     """Drop the rests whose mean drifts beyond their noise (not rests: a slow turn) and those
     with an axis clipped at full scale (their mean is not the reading of gravity). ``cache``
-    keeps verdicts per range across the sweep's candidates; ``stats`` makes each O(blocks)."""
+    keeps verdicts per range across the sweep's candidates; ``stats`` makes each O(blocks), and
+    the clearly clean rests are told apart for all ranges at once."""
     out = _Screen([], [], [])
     cache = {} if cache is None else cache
     stats = stats or _BlockStats(x, block, lo, hi, units)
+    todo = [r for r in dict.fromkeys(ranges) if r not in cache]
+    if todo:
+        a, b = np.array(todo, dtype=np.int64).reshape(-1, 2).T
+        maybe, steady = stats.maybe_clipped(a, b), stats.surely_steady(a, b, step)
+        for (ra, rb), may_clip, calm in zip(todo, maybe.tolist(), steady.tolist()):
+            clip = clipped_axes(x[ra:rb], stats.lo, stats.hi, stats.units) if may_clip else []
+            if clip:
+                cache[(ra, rb)] = ("clipped", clip)
+            else:
+                cache[(ra, rb)] = ("steady", None) if calm else ("drift", stats.drift(ra, rb, step))
     for a, b in ranges:
-        if (a, b) not in cache:
-            clip = stats.clipped(a, b)
-            cache[(a, b)] = ("clipped", clip) if clip else ("drift", stats.drift(a, b, step))
         kind, val = cache[(a, b)]
         if kind == "clipped":
             out.clipped.append((a, b, val))
-        elif val > DRIFT_LIMIT:
+        elif kind == "drift" and val > DRIFT_LIMIT:
             out.drifting.append((a, b, val))
         else:
             out.kept.append((a, b))
@@ -736,23 +941,54 @@ class DetectionResult:
 def _rate(t: np.ndarray) -> float:
     if len(t) < 2:
         raise ValueError("rest detection needs at least two samples to know the sample rate")
-    dt = float(np.median(np.diff(t)))
+    dt = _median_exact(np.diff(t))
     if not dt > 0:
         raise ValueError(f"timestamps do not increase (median step {dt} s): cannot know the sample rate")
     return 1.0 / dt
 
 
-def _segment_means(x: np.ndarray, ranges: list[tuple[int, int]]) -> np.ndarray:
-    """Means of x over disjoint, sorted ranges [a, b), in one O(n) pass."""
-    if not ranges:
-        return np.zeros((0, 3))
-    flat = np.array(ranges, dtype=np.int64).ravel()
-    n = len(x)
-    tail = flat[-1] >= n
-    idx = flat[:-1] if tail else flat
-    sums = np.add.reduceat(x, idx, axis=0)[::2]
-    lens = np.array([b - a for a, b in ranges], float)
-    return sums / lens[:, None]
+def _median_exact(d: np.ndarray) -> float:
+    """np.median(d), the same value, usually without sorting: time steps take few distinct
+    values, so a strided sample's median is nearly always the median, which three counts confirm
+    (both middle order statistics equal it); otherwise, and with NaNs, np.median decides."""
+    n = len(d)
+    guess = float(np.median(d[:: max(n // 4096, 1)]))
+    below, equal, above = np.count_nonzero(d < guess), np.count_nonzero(d == guess), np.count_nonzero(d > guess)
+    if below + equal + above == n and below <= (n - 1) // 2 and below + equal > n // 2:
+        return guess
+    return float(np.median(d))
+
+
+# Segment sums go through the recording a region of this many samples at a time (one
+# contiguous copy of a region's axes: bounded memory, and fast sums).
+_REGION = 1 << 18
+
+
+def _segment_means_many(x: np.ndarray, range_lists: list[list[tuple[int, int]]]) -> list[np.ndarray]:
+    """Means of x over each list of disjoint, sorted ranges [a, b) (the sweep's candidates'
+    rests) in one O(n) pass: one copy of each region of the recording, one row per axis, serves
+    them all, with the same sums as reduceat over rows of three (a range's sum depends only on
+    its own samples); empty lists cost nothing."""
+    bounds = [np.array(r, dtype=np.int64).reshape(-1, 2) for r in range_lists]
+    sums = [np.zeros((len(b), x.shape[1])) for b in bounds]
+    for r0 in range(0, len(x), _REGION):
+        starting = [np.flatnonzero((b[:, 0] >= r0) & (b[:, 0] < r0 + _REGION)) for b in bounds]
+        if not any(len(i) for i in starting):
+            continue
+        r1 = max(int(b[i, 1].max()) for b, i in zip(bounds, starting) if len(i))  # the last range ends here
+        rows = np.ascontiguousarray(x[r0 : max(r1, min(r0 + _REGION, len(x)))].T)
+        for out, b, i in zip(sums, bounds, starting):
+            if len(i):
+                idx = _reduceat_index(b[i] - r0, rows.shape[1])
+                for k, row in enumerate(rows):
+                    out[i, k] = np.add.reduceat(row, idx)[::2]
+    return [sm / (b[:, 1] - b[:, 0]).astype(float).reshape(-1, 1) for sm, b in zip(sums, bounds)]
+
+
+def _reduceat_index(ranges, n: int) -> np.ndarray:
+    """reduceat indices whose even segments are the ranges (a last end at n is implied)."""
+    flat = np.asarray(ranges, dtype=np.int64).ravel()
+    return flat[:-1] if len(flat) and flat[-1] >= n else flat
 
 
 def _runs_to_ranges(runs, window: int, trim: int, n: int) -> list[tuple[int, int]]:
@@ -825,17 +1061,16 @@ def detect_offline(
     else:
         candidates = [(k, k * floor) for k in cfg.multipliers]
 
-    lo, hi = (x.min(axis=0), x.max(axis=0)) if nk else (np.zeros(3), np.zeros(3))
     block = max(int(round(DRIFT_BLOCK_S * rate)), 8)
     verdicts: dict = {}
-    stats = _BlockStats(x, block, lo, hi, units)
+    stats = _BlockStats(x, block, None, None, units)
+    lo, hi = stats.lo, stats.hi
     rows: list[SweepRow] = []
-    screens: list[_Screen] = []
-    for k, thr in candidates:
-        seg = StillSegmenter(w, min_len, max_len, cfg.hysteresis)
-        runs = seg.push(stat, thr) + seg.finish()
-        sc = screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
-        screens.append(sc)
+    all_runs = quiet_runs(stat, [thr for _, thr in candidates], w, min_len, max_len)
+    screens = [screen_rests(x, _runs_to_ranges(runs, w, trim, nk), mv.step, lo, hi, units, block, verdicts, stats)
+               for runs in all_runs]
+    scored = [sc.kept if len(candidates) > 1 and len(sc.kept) >= cfg.min_poses else [] for sc in screens]
+    for (k, thr), sc, means in zip(candidates, screens, _segment_means_many(x, scored)):
         ranges = sc.kept
         samples = int(sum(b - a for a, b in ranges))
         if len(candidates) == 1:
@@ -843,7 +1078,7 @@ def detect_offline(
         elif len(ranges) < cfg.min_poses:
             score, method, note = None, "none", f"fewer than {cfg.min_poses} rests"
         else:
-            score, method = consistency(_segment_means(x, ranges))
+            score, method = consistency(means)
             note = ""
             if not np.isfinite(score):
                 score, note = None, "not scored"
@@ -924,8 +1159,7 @@ def _screen_extra(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> di
 def _short_segments(stat, thr, w, trim, n, x, step, rate, cfg, stats) -> dict | None:
     """The still segments (at the most permissive threshold, screened like rests) shorter than
     min_rest_s: how many, the longest, and the --min-rest that would keep up to min_poses."""
-    seg = StillSegmenter(w, w, None, cfg.hysteresis)
-    runs = seg.push(stat, thr) + seg.finish()
+    runs = quiet_runs(stat, [thr], w, w, None)[0]
     sc = screen_rests(x, _runs_to_ranges(runs, w, trim, n), step, stats.lo, stats.hi, stats.units, stats.block,
                       stats=stats)
     spans = np.array([(b - a + 2 * (w // 2 + trim)) / rate for a, b in sc.kept])  # back to the run's span
