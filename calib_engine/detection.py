@@ -50,6 +50,7 @@ import numpy as np
 
 from .coverage import distinct_directions, unit_directions
 from .poses import Pose, pose_from_samples
+from .recording import median_exact
 
 # Offline work is done in chunks of this many samples (bounded memory, local precision).
 CHUNK = 1 << 16
@@ -941,22 +942,10 @@ class DetectionResult:
 def _rate(t: np.ndarray) -> float:
     if len(t) < 2:
         raise ValueError("rest detection needs at least two samples to know the sample rate")
-    dt = _median_exact(np.diff(t))
+    dt = median_exact(np.diff(t))
     if not dt > 0:
         raise ValueError(f"timestamps do not increase (median step {dt} s): cannot know the sample rate")
     return 1.0 / dt
-
-
-def _median_exact(d: np.ndarray) -> float:
-    """np.median(d), the same value, usually without sorting: time steps take few distinct
-    values, so a strided sample's median is nearly always the median, which three counts confirm
-    (both middle order statistics equal it); otherwise, and with NaNs, np.median decides."""
-    n = len(d)
-    guess = float(np.median(d[:: max(n // 4096, 1)]))
-    below, equal, above = np.count_nonzero(d < guess), np.count_nonzero(d == guess), np.count_nonzero(d > guess)
-    if below + equal + above == n and below <= (n - 1) // 2 and below + equal > n // 2:
-        return guess
-    return float(np.median(d))
 
 
 # Segment sums go through the recording a region of this many samples at a time (one

@@ -12,6 +12,18 @@ STANDARD_GRAVITY = 9.80665
 UNITS = ("g", "m/s^2", "counts")
 
 
+def median_exact(d: np.ndarray) -> float:
+    """np.median(d), the same value, usually without sorting: time steps take few distinct
+    values, so a strided sample's median is nearly always the median, which three counts confirm
+    (both middle order statistics equal it); otherwise, and with NaNs, np.median decides."""
+    n = len(d)
+    guess = float(np.median(d[:: max(n // 4096, 1)]))
+    below, equal, above = np.count_nonzero(d < guess), np.count_nonzero(d == guess), np.count_nonzero(d > guess)
+    if below + equal + above == n and below <= (n - 1) // 2 and below + equal > n // 2:
+        return guess
+    return float(np.median(d))
+
+
 @dataclass
 class Recording:
     """Samples ``acc`` (n, 3) at times ``t`` (n,) seconds, in ``units`` ("g", "m/s^2", "counts").
@@ -51,7 +63,7 @@ class Recording:
         """Median sample rate (0 when there are fewer than two samples)."""
         if len(self.t) < 2:
             return 0.0
-        dt = np.median(np.diff(self.t))
+        dt = median_exact(np.diff(self.t))
         return float(1.0 / dt) if dt > 0 else 0.0
 
     def nominal_g(self) -> float:

@@ -18,7 +18,7 @@ from calib_engine.coverage import distinct_directions, merge_directions
 from calib_engine.detection import DetectorConfig, OnlineDetector, StillSegmenter, detect_offline, quiet_runs
 from calib_engine.pipeline import CalibrateOptions, detect
 from calib_engine.poses import sample_cov
-from calib_engine.recording import Recording
+from calib_engine.recording import Recording, median_exact
 from calib_engine.simulate import mpu6050, simulate_recording
 
 PINNED = json.loads((Path(__file__).parent / "fixtures" / "detection_before_speedup.json").read_text())
@@ -142,7 +142,7 @@ def test_the_rates_median_step_is_numpys_median():
         if trial % 11 == 0:
             d[rng.integers(0, n)] = np.nan
         want = np.median(d)
-        got = detection._median_exact(d)
+        got = median_exact(d)
         assert got == want or (np.isnan(want) and np.isnan(got)), trial
 
 
