@@ -13,9 +13,11 @@ the streaming writer's CPU cost, and the memory of long recordings.
   too after removing what the line parser strips;
 - SessionWriter: CPU seconds spent in write() per second of 1 kHz data, in 50-sample batches;
 - with ``--long``: reading 1 h and 10 h at 1 kHz with ``extra_columns=False`` (what calibrate
-  does), each in a fresh process: peak RSS (and the tracemalloc peak for 1 h), rows/s (issue 10: 10 h below
-  1.2 GB, >= 2.5 M rows/s, memory linear in the length), and read + detect + solve of a
-  simulated 1 h, 1 kHz calibration session (goal: under 2.5 s).
+  does), each in a fresh process: peak RSS (and the tracemalloc peak for 1 h, which does not see
+  pyarrow's own allocations), rows/s (issue 10: 10 h below 1.2 GB, >= 2.5 M rows/s, memory linear
+  in the length), and read + detect + solve of a simulated 1 h, 1 kHz calibration session (goal:
+  under 2.5 s). Files this long are parsed by pyarrow's multi-threaded reader (csv_fast); the
+  row says which parser read it, and bytes a row are counted above a process that imported it.
 
 Wall times are the best of ``--repeat`` runs. On a shared machine wall time drifts with the
 load; CPU time (all threads of the process) drifts less and is printed beside it.
@@ -131,6 +133,7 @@ if mode == "solve":
     from calib_engine.pipeline import calibrate_recording
     cal = calibrate_recording(rec)
     out.update(solve_wall=time.perf_counter() - w1, solve_cpu=time.process_time() - c1, rests=len(cal.poses))
+out["parser"] = "pyarrow blocks" if "pyarrow" in sys.modules else "numpy"
 # VmHWM: this process's own peak (ru_maxrss would include the parent's, inherited at fork)
 out["rss"] = next(int(ln.split()[1]) * 1024 for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
 print(json.dumps(out))
@@ -144,18 +147,21 @@ def _child(mode: str, path: Path) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _baseline_rss() -> int:
-    """Peak RSS of a process that only imported the reader (what every row below includes)."""
+def _baseline_rss(with_pyarrow: bool = False) -> int:
+    """Peak RSS of a process that only imported the reader (and pyarrow, which long files are parsed
+    with: about 50 MB of its library pages): what the rows below include."""
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    code = ("import calib_engine.session_io; print(next(int(ln.split()[1]) * 1024 for ln in open('/proc/self/status')"
-            " if ln.startswith('VmHWM:')))")  # fmt: skip
-    return int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
+    code = ("import calib_engine.session_io" + ("; import pyarrow.csv" if with_pyarrow else "") +
+            "; print(next(int(ln.split()[1]) * 1024 for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    return int(proc.stdout) if proc.returncode == 0 else 0
 
 
 def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
     out = []
-    base = _baseline_rss()
-    out.append(("process with the reader imported", "-", "-", f"peak RSS {base / 1e6:.0f} MB"))
+    bases = {"numpy": _baseline_rss(), "pyarrow blocks": _baseline_rss(with_pyarrow=True)}
+    out.append(("process with the reader imported", "-", "-", f"peak RSS {bases['numpy'] / 1e6:.0f} MB; with pyarrow "
+                f"{bases['pyarrow blocks'] / 1e6:.0f} MB"))  # fmt: skip
     for hours in (1, 10):
         path = tmp / f"long_{hours}h.csv"
         rows = hours * 3_600_000
@@ -163,9 +169,9 @@ def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
         size = path.stat().st_size
         r = _child("rss", path)
         tr = _child("trace", path) if hours == 1 else None  # tracemalloc slows loadtxt ~10x: 1 h only
-        per = (r["rss"] - base) / rows
+        per = (r["rss"] - bases[r["parser"]]) / rows
         traced = f", tracemalloc {tr['trace_peak'] / 1e9:.3f} GB" if tr else ""
-        out.append((f"read {hours} h at 1 kHz (extra_columns=False)", f"{rows:,} rows, {size / 1e9:.2f} GB file",
+        out.append((f"read {hours} h at 1 kHz (extra_columns=False, {r['parser']})", f"{rows:,} rows, {size / 1e9:.2f} GB file",
                     f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
                     f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
                     f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import){traced}"))  # fmt: skip
@@ -180,7 +186,8 @@ def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
     total_w, total_c = r["wall"] + r["solve_wall"], r["cpu"] + r["solve_cpu"]
     out.append(("read + detect + solve 1 h at 1 kHz", f"{r['rows']:,} rows, {r['rests']} rests",
                 f"{total_w:.2f} s wall, {total_c:.2f} s CPU",
-                f"read {r['wall']:.2f} s + detect/solve {r['solve_wall']:.2f} s wall (goal: under 2.5 s)"))  # fmt: skip
+                f"read {r['wall']:.2f} s ({r['parser']}) + detect/solve {r['solve_wall']:.2f} s wall (goal: under "
+                "2.5 s)"))  # fmt: skip
     return out
 
 

@@ -74,6 +74,7 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
+from . import csv_fast
 from .atomic import write_text_atomic
 from .column_choice import choose_accelerometer, time_columns
 from .mat_reader import mat_kind, read_mat
@@ -698,12 +699,24 @@ class _Rows:
         self.arrays = [np.empty((max(rows, 16), len(cols))) for cols in keep]
         self.filled = 0
 
-    def add(self, vals: np.ndarray) -> None:
-        m = len(vals)
+    def _room(self, m: int) -> None:
         if self.filled + m > len(self.arrays[0]):
             size = max(self.filled + m, int(len(self.arrays[0]) * 1.25) + 1024)
             for arr in self.arrays:
                 arr.resize((size, arr.shape[1]), refcheck=False)
+
+    def add_columns(self, columns: Sequence[np.ndarray]) -> None:
+        """Rows given as one array per file column (the block parser's row groups)."""
+        m = len(columns[0])
+        self._room(m)
+        for cols, arr in zip(self.keep, self.arrays):
+            for k, c in enumerate(cols):
+                arr[self.filled : self.filled + m, k] = columns[c]
+        self.filled += m
+
+    def add(self, vals: np.ndarray) -> None:
+        m = len(vals)
+        self._room(m)
         for cols, arr in zip(self.keep, self.arrays):
             if len(cols) == vals.shape[1] and cols == tuple(range(len(cols))):
                 arr[self.filled : self.filled + m] = vals
@@ -718,10 +731,18 @@ class _Rows:
         return list(zip(self.keep, self.arrays))
 
 
-def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], rows: int) -> tuple[_Body, bool]:
+def _count_newlines(chunk: bytes) -> int:
+    a = np.frombuffer(chunk, np.uint8)
+    step = _CHUNK_BYTES  # numpy on 1 MiB slices: 3x bytes.count, and a small temporary
+    return sum(int(np.count_nonzero(a[i : i + step] == 10)) for i in range(0, len(a), step))
+
+
+def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], rows: int,
+                blocks: csv_fast.ArrowBlocks | None = None) -> tuple[_Body, bool]:  # fmt: skip
     """Parse the data lines, given as ``chunks`` of whole lines (the last may lack its newline),
     into the groups of columns ``keep``; returns the body and whether the last chunk ended with a
-    newline."""
+    newline. With ``blocks`` (a long all-numeric file), each chunk is first offered to that
+    multi-threaded parser; a chunk it refuses is parsed as below, 1 MiB at a time."""
     all_numeric = all(lay.numeric)
     out = _Rows(keep, rows)
     segments: list[tuple[int, int | np.ndarray]] = []
@@ -729,12 +750,8 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
     problems: list[_Problem] = []
     line0 = lay.body_line
     ends_with_newline = True
-    for chunk in chunks:
-        if not chunk:
-            continue
-        newlines = int(np.count_nonzero(np.frombuffer(chunk, np.uint8) == 10))  # 3x bytes.count
-        ends_with_newline = chunk.endswith(b"\n")
-        nlines = newlines + (0 if ends_with_newline else 1)
+
+    def numpy_or_exact(chunk: bytes, newlines: int, nlines: int) -> None:
         vals = None
         if all_numeric:
             vals = _fast_chunk(chunk, lay.ncols, nlines, lay.delimiter, lay.decimal_comma)
@@ -753,8 +770,29 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
             for j, vals_j in ctext.items():
                 text[j].extend(vals_j)
             problems.extend(cprob)
-        line0 += newlines
-        chunk = vals = None  # not held while the next chunk is read and parsed
+
+    for chunk in chunks:
+        if not chunk:
+            continue
+        newlines = _count_newlines(chunk)
+        ends_with_newline = chunk.endswith(b"\n")
+        nlines = newlines + (0 if ends_with_newline else 1)
+        groups = blocks.parse(chunk, nlines) if blocks is not None else None
+        if groups is not None:
+            for columns in groups:
+                out.add_columns(columns)
+            segments.append((nlines, line0))
+            line0 += newlines
+        elif blocks is None:
+            numpy_or_exact(chunk, newlines, nlines)
+            line0 += newlines
+        else:  # refused by the block parser: its lines 1 MiB at a time, as for any file
+            for piece in _line_chunks(chunk, (), _CHUNK_BYTES):
+                newlines = _count_newlines(piece)
+                nlines = newlines + (0 if piece.endswith(b"\n") else 1)
+                numpy_or_exact(piece, newlines, nlines)
+                line0 += newlines
+        chunk = groups = piece = None  # not held while the next chunk is read and parsed
     last_line = line0 - 1 if ends_with_newline else line0
     return _Body(out.done(), segments, text, problems, last_line), ends_with_newline
 
@@ -788,6 +826,7 @@ class _Source:
             from concurrent.futures import ThreadPoolExecutor
 
             self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256")
+        self.block_bytes = _CHUNK_BYTES  # bytes per read (raised for a file read by csv_fast)
         self.zeros = 0  # zero bytes held back: trailing so far
         self.offset = 0  # raw bytes read so far
         self.last = b""  # the last byte handed out
@@ -810,7 +849,7 @@ class _Source:
 
     def blocks(self):
         while True:
-            raw = self.f.read(_CHUNK_BYTES)
+            raw = self.f.read(self.block_bytes)
             if not raw:
                 break
             if not raw.endswith(b"\n"):  # complete the last line (a CR-only file: at most 1 MiB more)
@@ -850,9 +889,10 @@ class _Source:
         self.eof = True
 
 
-def _line_chunks(pending: bytes, more) -> Iterator[bytes]:
-    """Chunks of whole lines of about ``_CHUNK_BYTES`` (the last one may lack its newline)."""
-    size = _CHUNK_BYTES
+def _line_chunks(pending: bytes, more, size: int | None = None) -> Iterator[bytes]:
+    """Chunks of whole lines of about ``size`` bytes (default ``_CHUNK_BYTES``; the last one may
+    lack its newline)."""
+    size = size or _CHUNK_BYTES
     while len(pending) >= size and (nl := pending.find(b"\n", size - 1)) >= 0:
         yield pending[: nl + 1]
         pending = pending[nl + 1 :]
@@ -939,7 +979,13 @@ def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows:
     else:
         per_row = body_bytes / max(1, buf.count(b"\n", lay.body_start))
         rows = int((src.size - lay.body_start) / per_row * 1.02) + 1024
-    body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks), lay, path, keep, rows)
+    fast = None
+    if all(lay.numeric):
+        fast = csv_fast.parser_for(lay.ncols, lay.delimiter, lay.decimal_comma, src.size - lay.body_start)
+    size = None
+    if fast is not None:
+        size = src.block_bytes = csv_fast.BLOCK_BYTES
+    body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks, size), lay, path, keep, rows, fast)
     del buf, parts, head
     digest = src.digest()
     zeros = src.zeros
