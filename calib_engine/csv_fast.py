@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 MIN_BODY_BYTES = 32 << 20  # about 15 minutes at 1 kHz; below this numpy alone is about as fast
-BLOCK_BYTES = 4 << 20  # lines parsed per call: 4 blocks of 1 MiB for arrow's threads to share
+BLOCK_BYTES = 2 << 20  # lines parsed per call: a 1 MiB block for each of 2 cores (4 MiB: as fast, 15 MB more)
 _ARROW_BLOCK = 1 << 20
 _DELIMITERS = (",", ";", "\t", "|")
 

@@ -687,6 +687,31 @@ def _quote(s: str, limit: int = 60) -> str:
     return repr(s if len(s) <= limit else s[:limit] + "...")
 
 
+try:  # numpy's switch for the MADV_HUGEPAGE it asks for on large arrays (NUMPY_MADVISE_HUGEPAGE at import)
+    from numpy._core.multiarray import _set_madvise_hugepage
+except ImportError:  # numpy 1.x
+    try:
+        from numpy.core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        _set_madvise_hugepage = None
+_HUGEPAGE_LOCK = threading.Lock()
+
+
+def _empty_small_pages(shape: tuple[int, int]) -> np.ndarray:
+    """``np.empty`` without numpy's transparent-huge-page request: the output of a long read is
+    written once, front to back, and on a kernel that defragments for such requests (the default
+    ``defrag=madvise``) each 2 MB fault can stall: measured here, filling 1.15 GB of output took
+    3.2 s of page faults with it and 0.4 s without (a 10 h read: 10.9 s -> 6.3 s wall)."""
+    if _set_madvise_hugepage is None:
+        return np.empty(shape)
+    with _HUGEPAGE_LOCK:
+        was = _set_madvise_hugepage(False)
+        try:
+            return np.empty(shape)
+        finally:
+            _set_madvise_hugepage(was)
+
+
 class _Rows:
     """Growing output arrays, one per group of kept columns; memory only for the rows read.
 
@@ -696,7 +721,7 @@ class _Rows:
 
     def __init__(self, keep: list[tuple[int, ...]], rows: int) -> None:
         self.keep = keep
-        self.arrays = [np.empty((max(rows, 16), len(cols))) for cols in keep]
+        self.arrays = [_empty_small_pages((max(rows, 16), len(cols))) for cols in keep]
         self.filled = 0
 
     def _room(self, m: int) -> None:
@@ -827,6 +852,7 @@ class _Source:
 
             self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256")
         self.block_bytes = _CHUNK_BYTES  # bytes per read (raised for a file read by csv_fast)
+        self.in_place = False  # read blocks into bytearrays (csv_fast takes any buffer)
         self.zeros = 0  # zero bytes held back: trailing so far
         self.offset = 0  # raw bytes read so far
         self.last = b""  # the last byte handed out
@@ -847,13 +873,26 @@ class _Source:
         line = self.f.read(at).count(b"\n") + 1
         return InputError(f"{self.path}: line {line}: a zero byte: this is not a text session file")
 
+    def _read_block(self) -> bytes | bytearray:
+        """The next ``block_bytes`` and the rest of the line they end in (a CR-only file: at most
+        1 MiB more). Blocks of a file read by csv_fast are read into a bytearray, which the line's
+        rest extends in place: no copy of the block (bytes are immutable: ``+=`` copies it)."""
+        if not self.in_place:
+            raw = self.f.read(self.block_bytes)
+            return raw + self.f.readline(1 << 20) if raw and not raw.endswith(b"\n") else raw
+        buf = bytearray(self.block_bytes)
+        n = self.f.readinto(buf)
+        if n < len(buf):
+            del buf[n:]
+        if buf and not buf.endswith(b"\n"):
+            buf += self.f.readline(1 << 20)
+        return buf
+
     def blocks(self):
         while True:
-            raw = self.f.read(self.block_bytes)
+            raw = self._read_block()
             if not raw:
                 break
-            if not raw.endswith(b"\n"):  # complete the last line (a CR-only file: at most 1 MiB more)
-                raw += self.f.readline(1 << 20)
             start, self.offset = self.offset, self.offset + len(raw)
             if self._hasher is not None:
                 if self._hashed is not None:
@@ -874,7 +913,7 @@ class _Source:
                 b = b.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
             if self.zeros and b.strip(b"\x00"):
                 raise self._zero_byte(start - self.zeros)
-            stripped = b.rstrip(b"\x00")
+            stripped = b.rstrip(b"\x00") if b.endswith(b"\x00") else b  # (a bytearray's rstrip always copies)
             if b"\x00" in stripped:
                 raise self._zero_byte(start + raw.index(b"\x00"))
             self.zeros += len(b) - len(stripped)
@@ -985,6 +1024,7 @@ def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows:
     size = None
     if fast is not None:
         size = src.block_bytes = csv_fast.BLOCK_BYTES
+        src.in_place = True
     body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks, size), lay, path, keep, rows, fast)
     del buf, parts, head
     digest = src.digest()

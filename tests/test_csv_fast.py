@@ -236,10 +236,10 @@ def test_peak_memory_grows_by_the_output_alone_32_bytes_a_row_not_twice_that(tmp
     lines = session_io._format_rows([t, *acc.T], "%r,%r,%r,%r\n").splitlines(keepends=True)
     short, long = (put(tmp_path, ("t,ax,ay,az\n" + "".join(lines[:n])).encode(), f"{n}.csv") for n in (rows // 5, rows))
     del lines
-    got = [_probe(p, str(csv_fast.BLOCK_BYTES), "table") for p in (short, long)]
+    got = [_probe(p, str(256 << 10), "table") for p in (short, long)]  # small blocks: a small constant besides
     assert all(g["pyarrow"] for g in got) and got[1]["rows"] == rows
     per_row = ((got[1]["after"] - got[1]["before"]) - (got[0]["after"] - got[0]["before"])) / (rows - rows // 5)
-    assert per_row < 1.5 * 32, f"{per_row:.1f} bytes a row for 4 float64 columns"  # huge pages: +-2 MB an array
+    assert per_row < 1.25 * 32, f"{per_row:.1f} bytes a row for 4 float64 columns"
 
 
 def test_without_pyarrow_a_long_file_reads_the_same_with_numpy(tmp_path, monkeypatch):
@@ -284,3 +284,29 @@ def test_every_real_recording_reads_bit_for_bit_the_same_through_the_block_parse
     for name, values in old.columns.items():
         assert np.array_equal(new.columns[name], values, equal_nan=values.dtype.kind == "f")
     assert new.sha256 == old.sha256 and new.metadata == old.metadata and new.units == old.units
+
+
+def test_a_zero_byte_deep_in_a_block_parsed_file_names_its_line(tmp_path, arrow_blocks):
+    text = (HEADER + "".join(_rows(3000))).encode()
+    at = text.index(b"\n2.5,") + 1
+    p = put(tmp_path, text[:at] + b"\x00" + text[at:])
+    line = text[:at].count(b"\n") + 1
+    with pytest.raises(InputError, match=rf"line {line}: a zero byte"):
+        read_session(p)
+
+
+def test_cr_only_line_ends_read_the_same_through_the_block_parser(tmp_path, monkeypatch, arrow_blocks):
+    p = put(tmp_path, (HEADER + "".join(_rows(3000))).replace("\n", "\r").encode())
+    assert _outcome(p, False) == exact_outcome(p, monkeypatch, False)
+    assert arrow_blocks["accepted"] > 10
+
+
+def test_reading_leaves_numpys_huge_page_setting_as_it_was(tmp_path):
+    setting = session_io._set_madvise_hugepage
+    if setting is None:
+        pytest.skip("this numpy has no huge-page switch")
+    p = put(tmp_path, (HEADER + "".join(_rows(100))).encode())
+    for wanted in (True, False, True):
+        setting(wanted)
+        read_session(p)
+        assert setting(wanted) is wanted
