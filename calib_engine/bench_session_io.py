@@ -119,6 +119,8 @@ def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
 
 _CHILD = r"""
 import json, sys, time, tracemalloc
+from calib_engine.blas_threads import use_one_blas_thread
+use_one_blas_thread()  # as `accelcal calibrate` starts
 mode, path = sys.argv[1], sys.argv[2]
 from calib_engine.session_io import read_session
 if mode == "trace":
@@ -140,8 +142,18 @@ print(json.dumps(out))
 """
 
 
+def _child_env() -> dict:
+    """The children's environment: the user's, without the thread limits this process set for
+    itself (each child sets them again as the command line does), this source tree on the path."""
+    from .blas_threads import SET_HERE
+
+    env = {k: v for k, v in os.environ.items() if k not in SET_HERE}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    return env
+
+
 def _child(mode: str, path: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    env = _child_env()
     proc = subprocess.run([sys.executable, "-c", _CHILD, mode, str(path)], capture_output=True, text=True, env=env,
                           check=True)  # fmt: skip
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -150,8 +162,9 @@ def _child(mode: str, path: Path) -> dict:
 def _baseline_rss(with_pyarrow: bool = False) -> int:
     """Peak RSS of a process that only imported the reader (and pyarrow, which long files are parsed
     with: about 50 MB of its library pages): what the rows below include."""
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    code = ("import calib_engine.session_io" + ("; import pyarrow.csv" if with_pyarrow else "") +
+    env = _child_env()
+    code = ("from calib_engine.blas_threads import use_one_blas_thread; use_one_blas_thread(); "
+            "import calib_engine.session_io" + ("; import pyarrow.csv" if with_pyarrow else "") +
             "; print(next(int(ln.split()[1]) * 1024 for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     return int(proc.stdout) if proc.returncode == 0 else 0

@@ -21,12 +21,23 @@ only costs speed.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 MIN_BODY_BYTES = 32 << 20  # about 15 minutes at 1 kHz; below this numpy alone is about as fast
 BLOCK_BYTES = 2 << 20  # lines parsed per call: a 1 MiB block for each of 2 cores (4 MiB: as fast, 15 MB more)
 _ARROW_BLOCK = 1 << 20
 _DELIMITERS = (",", ";", "\t", "|")
+
+
+def _all_cores_unless_the_user_said(pa) -> None:
+    """arrow sizes its thread pool by OMP_NUM_THREADS, which accelcal sets to 1 for numpy's BLAS
+    (calib_engine/blas_threads.py): when it was accelcal, not the user, parse on every core."""
+    from .blas_threads import SET_HERE
+
+    if "OMP_NUM_THREADS" in SET_HERE and pa.cpu_count() < (os.cpu_count() or 1):
+        pa.set_cpu_count(os.cpu_count() or 1)
 
 
 class ArrowBlocks:
@@ -37,6 +48,7 @@ class ArrowBlocks:
         import pyarrow.csv as pacsv
 
         self._pa, self._csv = pa, pacsv
+        _all_cores_unless_the_user_said(pa)
         self._pool = pa.system_memory_pool()  # malloc's: freed blocks are reused, not held in a cache of arrow's
         self.ncols = ncols
         names = [f"c{j}" for j in range(ncols)]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import warnings
@@ -310,3 +311,28 @@ def test_reading_leaves_numpys_huge_page_setting_as_it_was(tmp_path):
         setting(wanted)
         read_session(p)
         assert setting(wanted) is wanted
+
+
+_THREADS = r"""
+import os, sys
+if sys.argv[1] == "accelcal":
+    from calib_engine.blas_threads import use_one_blas_thread
+    use_one_blas_thread()  # as the command line does: OMP_NUM_THREADS=1 for numpy's BLAS
+from calib_engine import csv_fast
+csv_fast.ArrowBlocks(4, ",", False)
+import pyarrow
+print(pyarrow.cpu_count(), os.cpu_count())
+"""
+
+
+@pytest.mark.parametrize("who", ["accelcal", "user"])
+def test_arrow_parses_on_every_core_unless_the_user_limited_the_threads(who):
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                                             "OMP_NUM_THREADS")}  # fmt: skip
+    if who == "user":
+        env["OMP_NUM_THREADS"] = "1"
+    proc = subprocess.run([sys.executable, "-c", _THREADS, who], cwd=PROJECT, capture_output=True, text=True,
+                          env=env, timeout=60)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    threads, cores = map(int, proc.stdout.split())
+    assert threads == (cores if who == "accelcal" else 1)
