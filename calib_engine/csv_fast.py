@@ -1,13 +1,13 @@
 """Long all-numeric tables parsed on every core, by pyarrow's CSV reader, for ``read_session``.
 
 Why a library: numpy's ``loadtxt`` (the reader's fast path for ordinary files) parses about
-140 MB/s on one core and holds the GIL, so threads do not help; pyarrow's C++ CSV reader parses
-the same bytes about 2.5x faster on one core, releases the GIL and splits a buffer over all
-cores (measured on the 161 MB body of a simulated 1 h, 1 kHz calibration session on 2 cores:
-loadtxt 1.17 s; pyarrow 0.34 s wall, 0.88 s on one thread). Its float parser (fast_float) is
-correctly rounded, as Python's ``float()`` is, so a decimal string gives the same double either
-way. It is imported only for files of at least ``MIN_BODY_BYTES`` (a short file reads as fast
-without it, and the import costs about 0.1 s and 50 MB of library pages).
+140 MB/s on one core and holds the GIL, so threads do not help; pyarrow's C++ CSV reader is
+faster on one core, releases the GIL and splits a buffer over all cores (measured on the 161 MB
+body of a simulated 1 h, 1 kHz calibration session on 2 cores: loadtxt 1.17 s; pyarrow 0.88 s
+on one thread, 0.30-0.34 s wall on two). Its float parser (fast_float) is correctly rounded, as
+Python's ``float()`` is, so a decimal string gives the same double either way. It is imported
+only for files of at least ``MIN_BODY_BYTES`` (a short file reads as fast without it, and the
+import costs 0.03-0.09 s and about 50 MB of library pages in the resident set).
 
 It must never disagree with the exact per-line parser of ``session_io``, so it takes a block of
 whole lines only when every line holds exactly ``ncols`` fields that its float64 conversion
