@@ -16,8 +16,10 @@ the streaming writer's CPU cost, and the memory of long recordings.
   does), each in a fresh process: peak RSS (and the tracemalloc peak for 1 h, which does not see
   pyarrow's own allocations), rows/s (issue 10: 10 h below 1.2 GB, >= 2.5 M rows/s, memory linear
   in the length), and read + detect + solve of a simulated 1 h, 1 kHz calibration session (goal:
-  under 2.5 s). Files this long are parsed by pyarrow's multi-threaded reader (csv_fast); the
-  row says which parser read it, and bytes a row are counted above a process that imported it.
+  under 2.5 s). Each with numpy's parser (the default install), and again with pyarrow's
+  multi-threaded one (csv_fast) where the optional ``accelcal[fast-csv]`` is installed: faster,
+  for about 50 MB more resident memory (its libraries); its bytes a row are counted above a
+  process that imported it.
 
 Wall times are the best of ``--repeat`` runs. On a shared machine wall time drifts with the
 load; CPU time (all threads of the process) drifts less and is printed beside it.
@@ -119,9 +121,11 @@ def _agreement_cost(path: Path) -> list[tuple[str, str, str, str]]:
 
 _CHILD = r"""
 import json, sys, time, tracemalloc
+mode, path, parser = sys.argv[1], sys.argv[2], sys.argv[3]
+if parser == "numpy":
+    sys.modules["pyarrow"] = None  # as where the optional pyarrow is not installed
 from calib_engine.blas_threads import use_one_blas_thread
 use_one_blas_thread()  # as `accelcal calibrate` starts
-mode, path = sys.argv[1], sys.argv[2]
 from calib_engine.session_io import read_session
 if mode == "trace":
     tracemalloc.start()
@@ -152,10 +156,10 @@ def _child_env() -> dict:
     return env
 
 
-def _child(mode: str, path: Path) -> dict:
+def _child(mode: str, path: Path, parser: str) -> dict:
     env = _child_env()
-    proc = subprocess.run([sys.executable, "-c", _CHILD, mode, str(path)], capture_output=True, text=True, env=env,
-                          check=True)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", _CHILD, mode, str(path), parser], capture_output=True, text=True,
+                          env=env, check=True)  # fmt: skip
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -170,24 +174,35 @@ def _baseline_rss(with_pyarrow: bool = False) -> int:
     return int(proc.stdout) if proc.returncode == 0 else 0
 
 
+def _parsers() -> list[str]:
+    """The parsers a long file can be read with here: numpy's always, pyarrow's where the
+    optional ``accelcal[fast-csv]`` is installed."""
+    import importlib.util
+
+    return ["numpy"] + (["pyarrow blocks"] if importlib.util.find_spec("pyarrow") is not None else [])
+
+
 def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
     out = []
+    parsers = _parsers()
     bases = {"numpy": _baseline_rss(), "pyarrow blocks": _baseline_rss(with_pyarrow=True)}
-    out.append(("process with the reader imported", "-", "-", f"peak RSS {bases['numpy'] / 1e6:.0f} MB; with pyarrow "
-                f"{bases['pyarrow blocks'] / 1e6:.0f} MB"))  # fmt: skip
+    out.append(("process with the reader imported", "-", "-", f"peak RSS {bases['numpy'] / 1e6:.0f} MB"
+                + (f"; with pyarrow {bases['pyarrow blocks'] / 1e6:.0f} MB" if len(parsers) > 1 else "")))  # fmt: skip
     for hours in (1, 10):
         path = tmp / f"long_{hours}h.csv"
         rows = hours * 3_600_000
         _write_long(path, rows)
         size = path.stat().st_size
-        r = _child("rss", path)
-        tr = _child("trace", path) if hours == 1 else None  # tracemalloc slows loadtxt ~10x: 1 h only
-        per = (r["rss"] - bases[r["parser"]]) / rows
-        traced = f", tracemalloc {tr['trace_peak'] / 1e9:.3f} GB" if tr else ""
-        out.append((f"read {hours} h at 1 kHz (extra_columns=False, {r['parser']})", f"{rows:,} rows, {size / 1e9:.2f} GB file",
-                    f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
-                    f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
-                    f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import){traced}"))  # fmt: skip
+        for parser in parsers:
+            r = _child("rss", path, parser)
+            assert r["parser"] == parser, r
+            tr = _child("trace", path, parser) if hours == 1 else None  # tracemalloc slows loadtxt ~10x: 1 h only
+            per = (r["rss"] - bases[parser]) / rows
+            traced = f", tracemalloc {tr['trace_peak'] / 1e9:.3f} GB" if tr else ""
+            out.append((f"read {hours} h at 1 kHz (extra_columns=False, {parser})", f"{rows:,} rows, {size / 1e9:.2f} GB file",
+                        f"{r['wall']:.2f} s wall, {r['cpu']:.2f} s CPU",
+                        f"{rows / r['wall'] / 1e6:.2f} M rows/s wall, {rows / r['cpu'] / 1e6:.2f} CPU; peak RSS "
+                        f"{r['rss'] / 1e9:.3f} GB ({per:.1f} B/row above the import){traced}"))  # fmt: skip
         path.unlink()
     from .simulate import simulate_recording
 
@@ -195,12 +210,12 @@ def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
     path = tmp / "calibration_1h.csv"
     write_session(path, rec, precision=6)
     del rec
-    r = _child("solve", path)
-    total_w, total_c = r["wall"] + r["solve_wall"], r["cpu"] + r["solve_cpu"]
-    out.append(("read + detect + solve 1 h at 1 kHz", f"{r['rows']:,} rows, {r['rests']} rests",
-                f"{total_w:.2f} s wall, {total_c:.2f} s CPU",
-                f"read {r['wall']:.2f} s ({r['parser']}) + detect/solve {r['solve_wall']:.2f} s wall (goal: under "
-                "2.5 s)"))  # fmt: skip
+    for parser in parsers:
+        r = _child("solve", path, parser)
+        total_w, total_c = r["wall"] + r["solve_wall"], r["cpu"] + r["solve_cpu"]
+        out.append((f"read + detect + solve 1 h at 1 kHz ({parser})", f"{r['rows']:,} rows, {r['rests']} rests",
+                    f"{total_w:.2f} s wall, {total_c:.2f} s CPU",
+                    f"read {r['wall']:.2f} s + detect/solve {r['solve_wall']:.2f} s wall (goal: under 2.5 s)"))  # fmt: skip
     return out
 
 

@@ -14,8 +14,9 @@ from __future__ import annotations
 import os
 import sys
 
-# OpenBLAS (numpy's wheels), and the same limit for builds against MKL or an OpenMP BLAS
-BLAS_THREAD_VARIABLES: tuple[str, ...] = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+# OpenBLAS (numpy's wheels; its OpenMP builds read this one first too), and MKL for builds
+# against it. Not OMP_NUM_THREADS: other libraries' own thread pools (pyarrow's) follow that.
+BLAS_THREAD_VARIABLES: tuple[str, ...] = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 SET_HERE: list[str] = []  # the variables use_one_blas_thread set in this process (not the user's)
 
 

@@ -9,6 +9,11 @@ Python's ``float()`` is, so a decimal string gives the same double either way. I
 only for files of at least ``MIN_BODY_BYTES`` (a short file reads as fast without it, and the
 import costs 0.03-0.09 s and about 50 MB of library pages in the resident set).
 
+pyarrow is optional (``pip install accelcal[fast-csv]``): where it is missing, numpy's path reads
+every file, with the same values. That is the default because its ~50 MB would put a 10 h,
+1 kHz read (1.15 GB of output) above issue 10's 1.2 GB; numpy's path reads it at about 2.9 M
+rows/s in 1.196 GB, pyarrow's at about 6.7 M rows/s in 1.255 GB (2 cores).
+
 It must never disagree with the exact per-line parser of ``session_io``, so it takes a block of
 whole lines only when every line holds exactly ``ncols`` fields that its float64 conversion
 accepts (no quotes, no blank or comment lines: with quoting and empty-line skipping turned off
@@ -21,23 +26,12 @@ only costs speed.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 MIN_BODY_BYTES = 32 << 20  # about 15 minutes at 1 kHz; below this numpy alone is about as fast
 BLOCK_BYTES = 2 << 20  # lines parsed per call: a 1 MiB block for each of 2 cores (4 MiB: as fast, 15 MB more)
 _ARROW_BLOCK = 1 << 20
 _DELIMITERS = (",", ";", "\t", "|")
-
-
-def _all_cores_unless_the_user_said(pa) -> None:
-    """arrow sizes its thread pool by OMP_NUM_THREADS, which accelcal sets to 1 for numpy's BLAS
-    (calib_engine/blas_threads.py): when it was accelcal, not the user, parse on every core."""
-    from .blas_threads import SET_HERE
-
-    if "OMP_NUM_THREADS" in SET_HERE and pa.cpu_count() < (os.cpu_count() or 1):
-        pa.set_cpu_count(os.cpu_count() or 1)
 
 
 class ArrowBlocks:
@@ -48,7 +42,6 @@ class ArrowBlocks:
         import pyarrow.csv as pacsv
 
         self._pa, self._csv = pa, pacsv
-        _all_cores_unless_the_user_said(pa)
         self._pool = pa.system_memory_pool()  # malloc's: freed blocks are reused, not held in a cache of arrow's
         self.ncols = ncols
         names = [f"c{j}" for j in range(ncols)]

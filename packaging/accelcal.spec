@@ -57,6 +57,7 @@ other_excludes = [
     "PyQt5", "PyQt6", "PySide2", "tkinter", "_tkinter", "matplotlib", "IPython", "jupyter_client",
     "pytest", "pytestqt", "_pytest", "importlinter", "grimp", "pyqtgraph.examples", "OpenGL_accelerate",
     "tests", "setuptools", "pip",
+    "pyarrow",  # optional (accelcal[fast-csv]): the app reads long files with numpy's parser, ~170 MB smaller
 ]
 if sys.platform.startswith("linux"):  # pyserial's port listers for the other systems
     other_excludes += ["serial.tools.list_ports_osx", "serial.tools.list_ports_windows"]

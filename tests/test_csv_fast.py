@@ -317,7 +317,7 @@ _THREADS = r"""
 import os, sys
 if sys.argv[1] == "accelcal":
     from calib_engine.blas_threads import use_one_blas_thread
-    use_one_blas_thread()  # as the command line does: OMP_NUM_THREADS=1 for numpy's BLAS
+    use_one_blas_thread()  # as the command line does: one thread for numpy's BLAS, none of arrow's limited
 from calib_engine import csv_fast
 csv_fast.ArrowBlocks(4, ",", False)
 import pyarrow
