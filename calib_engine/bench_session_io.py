@@ -139,7 +139,7 @@ if mode == "solve":
     from calib_engine.pipeline import calibrate_recording
     cal = calibrate_recording(rec)
     out.update(solve_wall=time.perf_counter() - w1, solve_cpu=time.process_time() - c1, rests=len(cal.poses))
-out["parser"] = "pyarrow blocks" if "pyarrow" in sys.modules else "numpy"
+out["parser"] = "pyarrow blocks" if sys.modules.get("pyarrow") is not None else "numpy"
 # VmHWM: this process's own peak (ru_maxrss would include the parent's, inherited at fork)
 out["rss"] = next(int(ln.split()[1]) * 1024 for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
 print(json.dumps(out))
