@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import csv_fast
 from .recording import Recording
 from .session_io import SessionWriter, read_session, write_session
 
@@ -244,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                         f"{cpu:.2f} s CPU"))  # fmt: skip
         del rec
         wall, cpu, back = _best(lambda: read_session(path), args.repeat)
-        results.append(("read_session synthetic", f"{len(back):,} rows", f"{wall:.2f} s, {args.rows / wall / 1e6:.2f} "
+        parser = _parsers()[-1] if path.stat().st_size >= csv_fast.MIN_BODY_BYTES else "numpy"  # as parser_for picks
+        results.append((f"read_session synthetic ({parser})", f"{len(back):,} rows", f"{wall:.2f} s, {args.rows / wall / 1e6:.2f} "
                         f"M rows/s", f"{cpu:.2f} s CPU, {args.rows / cpu / 1e6:.2f} M rows/s"))  # fmt: skip
         del back
         results.extend(_agreement_cost(path))
