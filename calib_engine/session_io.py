@@ -43,8 +43,8 @@ The common all-numeric case is parsed in 1 MiB chunks of whole lines by numpy's 
 chunk as it is), with the exact per-line parser only for chunks that fail it, so errors still
 name their line and both paths always agree (tests/test_session_fast_exact.py). Long files (a
 body of 32 MiB or more, one delimiter character) are offered first, 2 MiB at a time, to
-pyarrow's multi-threaded CSV parser (``csv_fast``), which hands back every block it is not sure
-of (tests/test_csv_fast.py). The file is streamed: with ``extra_columns=False`` only time,
+pyarrow's multi-threaded CSV parser (``csv_fast``) where the optional pyarrow is installed
+(``accelcal[fast-csv]``), which hands back every block it is not sure of (tests/test_csv_fast.py). The file is streamed: with ``extra_columns=False`` only time,
 acceleration and temperature are kept, about 32 bytes a sample. ``accelcal bench session_io``
 prints the speeds.
 
