@@ -730,10 +730,12 @@ class _BlockStats:
 
     def _count_flags(self, bmin: np.ndarray, bmax: np.ndarray) -> np.ndarray:
         """Per block (nb, 3 axes, 3 kinds) the counts of ``_flags``, looking at the samples only of
-        the blocks whose range can hold a flagged value (an axis reaching lo or hi, or a full
-        scale within its range widened by the 0.1 % tolerance): the others count none."""
+        the blocks whose range can hold a flagged value (lo or hi within an axis's range, or a
+        full scale within it widened by the 0.1 % tolerance): the others count none."""
         counts = np.zeros((len(bmin), 3, 3), dtype=np.int64)
-        maybe = np.any((bmax == self.hi) | (bmin == self.lo) | np.isnan(bmin) | np.isnan(bmax), axis=1)
+        holds_hi = (bmin <= self.hi) & (self.hi <= bmax)  # (the recording's own extremes: bmax == hi)
+        holds_lo = (bmin <= self.lo) & (self.lo <= bmax)
+        maybe = np.any(holds_hi | holds_lo | np.isnan(bmin) | np.isnan(bmax), axis=1)
         if len(self.fs):
             tol = 1.001e-3 * np.maximum(np.abs(bmin), np.abs(bmax))
             i = np.searchsorted(self.fs, bmin - tol)
@@ -948,15 +950,16 @@ def _rate(t: np.ndarray) -> float:
     return 1.0 / dt
 
 
-# Segment sums go through the recording a region of this many samples at a time (one
-# contiguous copy of a region's axes: bounded memory, and fast sums).
+# Segment sums go through the recording a region of this many samples at a time: one
+# contiguous copy of a region's axes, extended to the end of the longest rest starting in it
+# (so bounded by the region plus the longest rest: max_rest_s, 120 s by default), and fast sums.
 _REGION = 1 << 18
 
 
 def _segment_means_many(x: np.ndarray, range_lists: list[list[tuple[int, int]]]) -> list[np.ndarray]:
     """Means of x over each list of disjoint, sorted ranges [a, b) (the sweep's candidates'
-    rests) in one O(n) pass: one copy of each region of the recording, one row per axis, serves
-    them all, with the same sums as reduceat over rows of three (a range's sum depends only on
+    rests) in one O(n) pass: one copy of each region of the recording (and of the rests that
+    start in it) serves them all, with the same sums as reduceat over rows of three (a range's sum depends only on
     its own samples); empty lists cost nothing."""
     bounds = [np.array(r, dtype=np.int64).reshape(-1, 2) for r in range_lists]
     sums = [np.zeros((len(b), x.shape[1])) for b in bounds]

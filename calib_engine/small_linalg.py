@@ -6,7 +6,8 @@ and converting their arguments and entering ``np.errstate`` than LAPACK spends o
 gufuncs (``numpy.linalg._umath_linalg``) in the same floating-point error state numpy.linalg
 sets, built once instead of at every call, so the results are the same bits and the failures
 the same exceptions: a singular matrix raises LinAlgError("Singular matrix"), a failed
-eigen-decomposition LinAlgError("Eigenvalues did not converge"), NaN inputs give NaN outputs.
+eigen-decomposition LinAlgError("Eigenvalues did not converge"); NaN inputs give NaN outputs
+from solve and inv (eigh and eigvalsh raise, as numpy's do).
 Both are numpy internals: where either is missing (another numpy), the public functions are
 used, with the same results.
 

@@ -40,7 +40,10 @@ class SolveResult:
     ``weights`` are the final 1/sigma_k^2 (gnls) or ones (gn, lm); ``sigma_r`` the predicted
     standard deviation of each residual from the pose covariances (NaN when none were given);
     ``normal_matrix`` is J^T W J at the solution in the solver's normalised units, for
-    identifiability diagnostics (its conditioning does not depend on the input units).
+    identifiability diagnostics (its conditioning does not depend on the input units). After a
+    last polish step below ``POLISH_LAST`` of theta, the weights, ``normal_matrix`` and so ``cov``
+    are those of the point before it, at most 1e-12 (relative) away: the same to the digits
+    that matter, without one more linearisation.
     """
 
     method: str
@@ -209,10 +212,11 @@ def _step(normal: np.ndarray, rhs: np.ndarray, damping: np.ndarray | None = None
 
 
 POLISH_STEPS = 4
-# An accepted, barely damped step this small (relative to theta) hands over to the polish. From
-# there Gauss-Newton steps shrink 20 to 1e6 times each on every realdata case, and the polish
-# never takes one that does not halve; it skips the damped steps' trials and bookkeeping.
-POLISH_START = 1e-5
+# An accepted, barely damped step this small (relative to theta) hands over to the polish. Not
+# larger: on noisy rests (pose-mean noise of 0.1 g and up) Gauss-Newton steps shrink slowly from
+# 1e-5, the polish's four halving steps stop short and the result lands up to 10x further from
+# the minimum (reviewed: 2.3e-8 relative instead of 2.7e-9), for 7 us saved per solve.
+POLISH_START = 1e-6
 POLISH_DONE = 1e-15  # a step this small (relative) is rounding noise: the point is the minimum
 POLISH_LAST = 1e-12  # a step this small (relative) may be the last: no new linearisation after it
 

@@ -212,3 +212,13 @@ def test_the_sweeps_segment_means_are_reduceat_over_rows_of_three_to_the_bit():
         lengths = np.diff(np.array(ranges).reshape(-1, 2), axis=1)
         want = np.add.reduceat(x, idx, axis=0)[::2] / lengths if ranges else np.zeros((0, 3))
         assert np.array_equal(got, want)
+
+
+def test_screening_with_given_limits_inside_the_data_still_finds_the_clipped_axis():
+    # limits a caller chose (not the recording's extremes): a block holding the limit must be looked at
+    rng = np.random.default_rng(3)
+    x = rng.normal([0.1, -0.2, 0.0], 0.004, (4000, 3))
+    x[:, 2] = rng.choice([0.85, 0.9, 0.9, 0.9, 0.95], 4000)
+    screened = detection.screen_rests(x, [(100, 3900)], 1e-6 * np.ones(3), -np.ones(3), np.array([1.0, 1.0, 0.9]),
+                                      None, 25)  # fmt: skip
+    assert screened.kept == [] and screened.clipped == [(100, 3900, [(2, 0.9)])]

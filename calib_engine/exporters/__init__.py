@@ -52,8 +52,8 @@ def _formats() -> dict[str, Format]:
     """FORMATS, built (and kept as the module's attribute) the first time it is needed."""
     formats = globals().get("FORMATS")
     if formats is None:
-        formats = {name: _fmt(name, importlib.import_module(f".{mod}", __name__)) for name, mod in _MODULES.items()}
-        globals()["FORMATS"] = formats
+        built = {name: _fmt(name, importlib.import_module(f".{mod}", __name__)) for name, mod in _MODULES.items()}
+        formats = globals().setdefault("FORMATS", built)  # threads building it at once all get the first one
     return formats
 
 
