@@ -190,6 +190,21 @@ def test_the_result_is_the_minimum_to_1e_12_a_further_step_would_not_move_it(met
     assert np.linalg.norm(step) <= 1e-12 * np.linalg.norm(result.theta)
 
 
+def test_on_very_noisy_rests_the_fit_still_stops_near_the_minimum():
+    # pose means with 0.1 g of noise: Gauss-Newton steps shrink slowly there, so the hand-over to
+    # the polish must come late enough (at 1e-5 of theta this case stops 1.05e-5 away)
+    rng = np.random.default_rng(36)
+    k = int(rng.integers(10, 40))
+    d = rng.normal(size=(k, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    c = np.broadcast_to(np.eye(3) * 0.1**2, (k, 3, 3)).copy()
+    means = d + rng.normal(0, 0.1, (k, 3))
+    result = solve(means, c, method="lm")
+    m, _ = normal_equations(evaluate(result.theta, means), free_index("symmetric"), None)
+    step = np.linalg.solve(m[:9, :9], m[:9, 9])
+    assert result.converged and np.linalg.norm(step) <= 2e-6 * np.linalg.norm(result.theta)
+
+
 def test_a_last_polish_step_below_1e_12_needs_no_new_jacobian(rng, monkeypatch):
     c = covs(50)
     means = draw_means(spread_directions(50, rng), c, rng)
