@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from calib_engine.blas_threads import BLAS_THREAD_VARIABLES
+from calib_engine.blas_threads import BLAS_THREAD_VARIABLES, user_environment
 
 _PROJECT = Path(__file__).resolve().parents[1]
 _DEFAULT_REALDATA = _PROJECT.parent / "shared" / "realdata"
@@ -52,10 +52,8 @@ def _env(extra: dict | None = None) -> dict:
     """The child's environment: the user's (without the BLAS thread limit ``accelcal`` set for
     itself), this source tree first on the path, as the tests run it, the bytecode cache chosen
     in ``main``, and ``extra``."""
-    from calib_engine.blas_threads import SET_HERE
-
     path = os.environ.get("PYTHONPATH", "")
-    env = {k: v for k, v in os.environ.items() if k not in SET_HERE}
+    env = user_environment()
     env["PYTHONPATH"] = str(_PROJECT) + (os.pathsep + path if path else "")
     env.update(extra or {})
     if _PYC:

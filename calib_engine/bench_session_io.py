@@ -150,9 +150,9 @@ print(json.dumps(out))
 def _child_env() -> dict:
     """The children's environment: the user's, without the thread limits this process set for
     itself (each child sets them again as the command line does), this source tree on the path."""
-    from .blas_threads import SET_HERE
+    from .blas_threads import user_environment
 
-    env = {k: v for k, v in os.environ.items() if k not in SET_HERE}
+    env = user_environment()
     env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
     return env
 
@@ -186,7 +186,9 @@ def _parsers() -> list[str]:
 def _long_rows(tmp: Path) -> list[tuple[str, str, str, str]]:
     out = []
     parsers = _parsers()
-    bases = {"numpy": _baseline_rss(), "pyarrow blocks": _baseline_rss(with_pyarrow=True)}
+    bases = {"numpy": _baseline_rss()}
+    if "pyarrow blocks" in parsers:
+        bases["pyarrow blocks"] = _baseline_rss(with_pyarrow=True)
     out.append(("process with the reader imported", "-", "-", f"peak RSS {bases['numpy'] / 1e6:.0f} MB"
                 + (f"; with pyarrow {bases['pyarrow blocks'] / 1e6:.0f} MB" if len(parsers) > 1 else "")))  # fmt: skip
     for hours in (1, 10):

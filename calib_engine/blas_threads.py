@@ -32,3 +32,9 @@ def use_one_blas_thread() -> list[str]:
         os.environ[name] = "1"
     SET_HERE.extend(chosen)
     return chosen
+
+
+def user_environment() -> dict[str, str]:
+    """This process's environment without the limits ``use_one_blas_thread`` set here: what a
+    benchmark's child should start from, so it measures as the user's own process would."""
+    return {k: v for k, v in os.environ.items() if k not in SET_HERE}

@@ -26,10 +26,7 @@ def run_probe(code: str, env: dict | None = None) -> str:
 
 def modules_after(code: str) -> set[str]:
     """The modules loaded once ``code`` has run in a fresh interpreter."""
-    probe = code + "\nimport sys; print(' '.join(sorted(sys.modules)))"
-    proc = subprocess.run([sys.executable, "-c", probe], cwd=PROJECT, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    return set(proc.stdout.split())
+    return set(run_probe(code + "\nimport sys; print(' '.join(sorted(sys.modules)))").split())
 
 
 def test_importing_the_cli_imports_neither_numpy_nor_scipy_nor_any_subcommand():

@@ -55,11 +55,7 @@ class CoveragePanel(QtWidgets.QWidget):
              "Show the coverage on a 3D sphere"))
         self.view_button.toggled.connect(self.set_3d)
 
-        self.headline = QtWidgets.QLabel("poses: 0 / 20 · coverage 0 %")
-        f = self.headline.font()
-        f.setPointSizeF(f.pointSizeF() * 1.25)
-        f.setBold(True)
-        self.headline.setFont(f)
+        self.headline = theme.emphasise(QtWidgets.QLabel("poses: 0 / 20 · coverage 0 %"), 1.25)
         self.coverage_bar = QtWidgets.QProgressBar()
         self.coverage_bar.setRange(0, 100)
         self.coverage_bar.setFormat("coverage %p %")

@@ -141,11 +141,8 @@ class SolvePanel(QtWidgets.QWidget):
         self.gates = QtWidgets.QListWidget()
         self.gates.setWordWrap(True)
         self.gates.setMinimumHeight(90)
-        self.verdict = QtWidgets.QLabel("")
+        self.verdict = theme.emphasise(QtWidgets.QLabel(""))
         self.verdict.setAlignment(QtCore.Qt.AlignCenter)
-        f = self.verdict.font()
-        f.setBold(True)
-        self.verdict.setFont(f)
 
         top = QtWidgets.QHBoxLayout()
         top.addWidget(QtWidgets.QLabel("<b>Solve</b>"))

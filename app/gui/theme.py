@@ -71,6 +71,16 @@ def apply(mode: str, app: QtWidgets.QApplication | None = None) -> None:
     pg.setConfigOptions(foreground=app.palette().color(QtGui.QPalette.WindowText))
 
 
+def emphasise(label: QtWidgets.QLabel, scale: float = 1.0) -> QtWidgets.QLabel:
+    """Bold ``label``'s font, ``scale`` times its size: a panel's headline or verdict."""
+    f = label.font()
+    if scale != 1.0:
+        f.setPointSizeF(f.pointSizeF() * scale)
+    f.setBold(True)
+    label.setFont(f)
+    return label
+
+
 def mark_hint(label: QtWidgets.QWidget) -> QtWidgets.QWidget:
     """Draw ``label`` as secondary text, readable on the palette in use (palette(mid) is not)."""
     label.setProperty(HINT_PROPERTY, True)

@@ -23,11 +23,7 @@ class VerifyPanel(QtWidgets.QWidget):
 
     def __init__(self, parent: QtWidgets.QWidget | None = None):
         super().__init__(parent)
-        self.live = QtWidgets.QLabel("|a| − 1 g: —")
-        f = self.live.font()
-        f.setPointSizeF(f.pointSizeF() * 1.6)
-        f.setBold(True)
-        self.live.setFont(f)
+        self.live = theme.emphasise(QtWidgets.QLabel("|a| − 1 g: —"), 1.6)
         self.live.setToolTip("The newest quarter second through the current calibration, against 1 g")
         self.button = QtWidgets.QPushButton("Check new rests")
         self.button.setToolTip(f"Hold the board still in {VERIFY_RESTS} new orientations; each is checked "
@@ -40,11 +36,8 @@ class VerifyPanel(QtWidgets.QWidget):
         self.table.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
         self.table.horizontalHeader().setSectionResizeMode(QtWidgets.QHeaderView.Stretch)
         self.table.verticalHeader().setVisible(False)
-        self.verdict = QtWidgets.QLabel("")
+        self.verdict = theme.emphasise(QtWidgets.QLabel(""))
         self.verdict.setAlignment(QtCore.Qt.AlignCenter)
-        vf = self.verdict.font()
-        vf.setBold(True)
-        self.verdict.setFont(vf)
         top = QtWidgets.QHBoxLayout()
         top.addWidget(self.live, 1)
         top.addWidget(self.button)
