@@ -181,6 +181,21 @@ def board_numbers(cal: Calibration, hello: Hello) -> tuple[np.ndarray, np.ndarra
                      f"{hello.raw_units!r}: recalibrate from the board's own stream")
 
 
+NAMES = tuple(f"M[{i}][{j}]" for i in range(3) for j in range(3)) + tuple(f"o[{i}]" for i in range(3))
+
+
+def bit_mismatches(sent: tuple[np.ndarray, np.ndarray], held: tuple[np.ndarray, np.ndarray]) -> list[tuple[str, float, float]]:
+    """(name, sent, held) of every number whose float32 bit pattern differs (-0.0 is not +0.0)."""
+    a = np.concatenate([np.ravel(sent[0]), np.ravel(sent[1])])
+    b = np.concatenate([np.ravel(held[0]), np.ravel(held[1])])
+    differ = calproto.bits(a) != calproto.bits(b)
+    return [(n, float(x), float(y)) for n, x, y, d in zip(NAMES, a, b, differ) if d]
+
+
+class StoreNotHeld(ProtocolError):
+    """The board acknowledged STORE but does not hold what was sent (it reset on the way)."""
+
+
 @dataclass
 class WriteReport:
     """What ``accelcal write`` did: the numbers sent (float32), the echo, the mismatches."""
@@ -192,10 +207,8 @@ class WriteReport:
 
     @property
     def mismatches(self) -> list[tuple[str, float, float]]:
-        names = [f"M[{i}][{j}]" for i in range(3) for j in range(3)] + [f"o[{i}]" for i in range(3)]
-        sent = np.concatenate([self.sent[0].reshape(9), self.sent[1]])
-        echo = np.concatenate([self.echo[0].reshape(9), self.echo[1]])
-        return [(n, float(s), float(e)) for n, s, e in zip(names, sent, echo) if s != e]
+        """Numbers the board echoed with another bit pattern than was sent."""
+        return bit_mismatches(self.sent, self.echo)
 
     @property
     def exact(self) -> bool:
@@ -203,7 +216,9 @@ class WriteReport:
 
 
 def write_calibration(link: BoardLink, cal: Calibration, store: bool = True) -> WriteReport:
-    """Set the calibration, read it back, and store it only when the echo is exact."""
+    """Set the calibration, read it back, and store it only when the echo is exact; then read
+    it back again (GET and HELLO's stored flag): a board that reset between the echo and STORE
+    has stored what it held after the reset, and that is a :class:`StoreNotHeld`, never "stored"."""
     hello = link.hello_info or link.hello()
     m, o = calproto.as_float32(*board_numbers(cal, hello))
     link.set(m, o)
@@ -211,5 +226,15 @@ def write_calibration(link: BoardLink, cal: Calibration, store: bool = True) -> 
     report = WriteReport(hello.board_id, (m, o), echo, stored=False)
     if report.exact and store:
         link.store()
+        held = link.get()
+        after = link.hello()
+        wrong = bit_mismatches((m, o), held)
+        if wrong or not after.stored:
+            what = (", ".join(f"{n}: sent {s!r}, holds {h!r}" for n, s, h in wrong[:3])
+                    + (f" and {len(wrong) - 3} more" if len(wrong) > 3 else "")) if wrong else \
+                "its HELLO says no calibration is stored"
+            raise StoreNotHeld(f"board {hello.board_id} acknowledged STORE but does not hold the calibration sent "
+                               f"({what}): it probably reset between the read-back and STORE and stored what it held "
+                               "then; the calibration is not stored: run `accelcal write` again")
         report.stored = True
     return report

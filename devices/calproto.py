@@ -32,6 +32,9 @@ CAL_COUNTS_PER_G = 8192  # corrected output in binary frames: int16 counts of 1/
 BOARD_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,32}$")
 _MSG = re.compile(rb"\$(AC,[\x20-\x29\x2b-\x7e]{0,190})\*([0-9A-F]{4})\r?$")
 MODES = ("RAW", "CAL")
+# A board streaming counts reports its LSB per g in HELLO; outside this range it is a firmware bug
+# (an 8-bit part at +-16 g has 8 LSB/g, a 20-bit ADXL355 at +-2 g 256000): refused, never applied.
+LSB_PER_G_RANGE = (1.0, 1.0e7)
 
 
 class ProtocolError(Exception):
@@ -65,6 +68,17 @@ def hex_f32(s: str) -> float:
     if not re.fullmatch(r"[0-9A-Fa-f]{8}", s):
         raise ProtocolError(f"not a float32 bit pattern: {s!r}")
     return struct.unpack(">f", bytes.fromhex(s))[0]
+
+
+def bits(values) -> np.ndarray:
+    """The float32 bit patterns of ``values`` (uint32): what the echo check compares, so that
+    -0.0 is not taken for +0.0 nor one NaN for another (PROTOCOL.md: "compares bits")."""
+    return np.ascontiguousarray(np.asarray(values, float), dtype=np.float32).view(np.uint32)
+
+
+def same_bits(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether two (matrix, offset) pairs are the same 12 float32 bit patterns."""
+    return all(np.array_equal(bits(np.ravel(x)), bits(np.ravel(y))) for x, y in zip(a, b))
 
 
 def cal_fields(matrix: np.ndarray, offset: np.ndarray) -> list[str]:
@@ -114,6 +128,14 @@ class Hello:
             raise ProtocolError(f"bad HELLO fields {fields}") from e
         if not BOARD_ID.match(fields[1]) or fields[2] not in ("counts", "g") or fields[4] not in MODES:
             raise ProtocolError(f"bad HELLO fields {fields}")
+        lo, hi = LSB_PER_G_RANGE
+        if fields[2] == "counts" and not lo <= lsb <= hi:  # NaN fails this comparison too
+            raise ProtocolError(f"the board's HELLO gives LSB per g = {fields[3]} for its counts: not a number "
+                                f"between {lo:g} and {hi:g}, so nothing it streams can be read as g; fix the "
+                                "firmware's HELLO (devices/firmware/PROTOCOL.md: the datasheet's LSB/g for its range)")
+        if fields[2] == "g" and lsb != 0.0:
+            raise ProtocolError(f"the board's HELLO gives LSB per g = {fields[3]} for a stream in g: PROTOCOL.md "
+                                "says 0 there; fix the firmware's HELLO")
         return cls(ver, fields[1], fields[2], lsb, fields[4], fields[5] == "1")
 
 

@@ -186,3 +186,84 @@ def test_a_board_without_the_protocol_is_named_as_such_after_the_timeout():
     with pytest.raises(ProtocolError, match="PROTOCOL.md"):
         link.hello()
     assert port.written.count(b"$AC,HELLO") >= 2  # resent while a board may still be booting
+
+
+class _ScriptedPort:
+    """A board (the protocol's board side) on a port whose test can act between two commands:
+    ``before[VERB](board)`` runs when that command arrives, before the board answers it."""
+
+    kind, reconnectable, finished, is_open = "bytes", False, False, True
+
+    def __init__(self, board: BoardCalibration, **before):
+        self.board, self.before, self.out = board, before, b""
+
+    def read(self, timeout):
+        out, self.out = self.out, b""
+        return out
+
+    def write(self, data):
+        msg = calproto.decode(data)
+        if msg is not None and msg[0] in self.before:
+            self.before.pop(msg[0])(self.board)
+        self.out += self.board.receive(data)
+        return len(data)
+
+    def open(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def _scripted_link(board: BoardCalibration, **before) -> BoardLink:
+    return BoardLink(ProtocolTap(_ScriptedPort(board, **before)), timeout_s=0.5, boot_s=0.5)
+
+
+_CAL = Calibration(matrix=[[1.01, 0.002, 0], [0.002, 0.99, 0.001], [0, 0.001, 1.02]], offset=[0.01, -0.02, 0.03])
+
+
+def test_a_board_that_resets_between_the_read_back_and_store_is_not_called_stored():
+    from devices.board_link import StoreNotHeld
+
+    board = _board()
+    with pytest.raises(StoreNotHeld, match="reset between the read-back and STORE"):
+        write_calibration(_scripted_link(board, STORE=BoardCalibration.reset), _CAL)
+    assert np.array_equal(board.stored[0], np.eye(3))  # what it really stored: identity, and we said so
+
+
+def test_a_board_that_resets_after_store_still_holds_the_stored_calibration_and_is_stored():
+    board = _board()
+    report = write_calibration(_scripted_link(board), _CAL)
+    board.reset()
+    assert report.stored and calproto.same_bits((board.matrix, board.offset), report.sent)
+
+
+def test_the_echo_check_compares_bit_patterns_so_minus_zero_is_not_plus_zero():
+    cal = Calibration(matrix=[[1.0, -0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], offset=[0.0, 0.0, 0.0])
+
+    def normalise_zeros(b):  # a firmware that loses the sign of zero on the way in
+        b.matrix = b.matrix + 0.0
+
+    board = _board()
+    report = write_calibration(_scripted_link(board, GET=normalise_zeros), cal)
+    assert not report.exact and not report.stored and board.stored is None
+    assert [name for name, _, _ in report.mismatches] == ["M[0][1]"]
+
+
+@pytest.mark.parametrize("lsb", ["nan", "NaN", "0", "-16384", "1e9", "inf"])
+def test_a_hello_with_an_absurd_lsb_per_g_is_refused_naming_it(lsb):
+    with pytest.raises(ProtocolError, match=f"LSB per g = {lsb}"):
+        Hello.parse(["1", "B-1", "counts", lsb, "RAW", "0"])
+
+
+def test_a_hello_of_a_board_streaming_g_must_give_lsb_per_g_zero():
+    with pytest.raises(ProtocolError, match="LSB per g = nan"):
+        Hello.parse(["1", "B-1", "g", "nan", "RAW", "0"])
+    assert Hello.parse(["1", "B-1", "counts", "4096", "RAW", "0"]).lsb_per_g == 4096.0
+
+
+def test_write_to_a_board_with_a_nan_lsb_per_g_sends_nothing():
+    board = _board(raw_units="counts", lsb_per_g=float("nan"))
+    with pytest.raises(ProtocolError, match="LSB per g = nan"):
+        write_calibration(_scripted_link(board), _CAL)
+    assert np.array_equal(board.matrix, np.eye(3))
