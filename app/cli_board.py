@@ -7,7 +7,8 @@ exactly what was sent. ``verify`` collects new rests of the board's corrected ou
 the calibration on the host for a board without the protocol) and checks |a| - g at each
 against the calibration's predicted uncertainty: exit 0 pass, 3 fail; with a record store the
 calibration can come from it (the one in force for the board's id) and the verification is kept
-with that record, for the certificate.
+with that record, for the certificate. A board that holds other numbers than the calibration
+verifies those numbers, not the calibration: exit 3, and nothing is kept with its record.
 """
 
 from __future__ import annotations
@@ -122,9 +123,7 @@ def run_verify(args: argparse.Namespace) -> int:
     how = "the board's own corrected output" if result.on_board else "raw output corrected on this computer"
     print(f"{who}: {len(ver.checks)} new rests of {how}, each |a| - 1 g against its predicted uncertainty "
           f"(k = {ver.k:g})")
-    if result.holds_calibration is False:
-        print(f"  note: the board holds other numbers than {args.cal or 'the stored calibration'} "
-              "(run `accelcal write` to send it)")
+    named = args.cal or (f"record {record.id}" if record is not None else "the calibration")
     for i, c in enumerate(ver.checks, 1):
         print(f"  rest {i}: {c.residual_mg:+8.3f} mg  (limit +-{c.limit_mg:.3f} mg)  {'pass' if c.passed else 'FAIL'}")
     if args.json:
@@ -135,6 +134,13 @@ def run_verify(args: argparse.Namespace) -> int:
         print(f"accelcal verify: only {len(ver.checks)} of {args.rests} distinct rests in {args.duration:g} s: "
               "hold the board still in more orientations, or give --duration more time", file=sys.stderr)
         return EXIT_FAILED
+    if not result.of_calibration:
+        shown = "; ".join(f"{n}: {named} has {want!r}, the board {got!r}" for n, want, got in result.differences[:3])
+        more = f" and {len(result.differences) - 3} more" if len(result.differences) > 3 else ""
+        print(f"verification FAILED: the board holds other numbers than {named} ({shown}{more}); its rests "
+              f"verify what the board holds, not {named} (rests {'within' if ver.passed else 'beyond'} the limits), "
+              f"so nothing is kept with {named}'s record: run `accelcal write {args.url} {args.cal or 'CAL.json'}` first")
+        return EXIT_GATE
     verdict = "PASSED" if ver.passed else "FAILED"
     print(f"verification {verdict}: rms {ver.rms_mg:.3f} mg, worst {ver.max_abs_mg:.3f} mg")
     if store is not None:
@@ -170,8 +176,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "verify", help="check a calibrated board against gravity in new rests",
         description="Collect new rests from the board (its corrected output when it speaks the calibration "
                     "protocol, else its raw output corrected here with --cal) and check |a| - 1 g at each "
-                    "against the calibration's predicted uncertainty. Exit 0 pass, 3 fail, 1 when not enough "
-                    "rests were seen.")
+                    "against the calibration's predicted uncertainty. Exit 0 pass, 3 fail (also when the board holds "
+                    "other numbers than the calibration: then nothing is stored with its record), 1 when not "
+                    "enough rests were seen.")
     v.add_argument("url", help="device URL or serial port path")
     v.add_argument("--cal", help="the calibration the board should hold (its uncertainty is the yardstick); "
                                  "default: the one in force for the board in the record store")

@@ -22,7 +22,7 @@ from calib_engine.poses import Pose
 from calib_engine.verification import Verification, verify_rests
 
 from . import calproto
-from .board_link import BoardLink, ProtocolTap, board_numbers
+from .board_link import BoardLink, ProtocolTap, bit_mismatches, board_numbers
 from .calproto import ProtocolError
 from .stream import SampleStream
 from .urls import open_transport, parse_url
@@ -40,12 +40,25 @@ class BoardVerification:
     on_board: bool  # True: the board's own corrected output; False: applied on the host
     holds_calibration: bool | None  # the board's numbers equal the calibration's (None: not asked)
     rests: list[Pose] = field(default_factory=list)
+    differences: list[tuple[str, float, float]] = field(default_factory=list)  # (number, calibration's, board's)
+
+    @property
+    def of_calibration(self) -> bool:
+        """Whether these rests verify the calibration: not when the board corrected them with
+        other numbers (then they verify what the board holds, which is not on record)."""
+        return self.holds_calibration is not False
+
+    @property
+    def passed(self) -> bool:
+        """The verdict on the calibration: every rest within its limit, on the calibration's numbers."""
+        return self.verification.passed and self.of_calibration
 
     def to_dict(self) -> dict:
         """JSON-ready, in the shape the record store and the certificate read (``residuals``
         of |a| - g and their sigma per rest, in ``units``), plus every rest's check."""
         d = self.verification.to_dict()
-        d.update(board_id=self.board_id, corrected_on="board" if self.on_board else "host",
+        d.update(passed=self.passed, rests_passed=self.verification.passed, of_calibration=self.of_calibration,
+                 board_id=self.board_id, corrected_on="board" if self.on_board else "host",
                  holds_calibration=self.holds_calibration, units="mg",
                  residuals=[{"pose": i, "residual": c.residual_mg, "sigma": c.sigma_mg}
                             for i, c in enumerate(self.verification.checks, 1)],
@@ -177,10 +190,11 @@ def verify_on_stream(stream: SampleStream, tap: ProtocolTap, cal: Calibration, r
             if protocol:
                 raise
     holds = None
+    differences: list[tuple[str, float, float]] = []
     if hello is not None:
         want = calproto.as_float32(*board_numbers(cal, hello))
-        got = link.get()
-        holds = bool(np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]))
+        differences = bit_mismatches(want, link.get())  # bits, as the write's echo check
+        holds = not differences
         link.mode("CAL")
         # raw samples read in the same chunk as the ACK reach the ring just after it: let them
         # pass before the verification subscribes, so every sample it sees is corrected
@@ -206,4 +220,4 @@ def verify_on_stream(stream: SampleStream, tap: ProtocolTap, cal: Calibration, r
         covs.append(c)
     kw = {} if k is None else {"k": k}
     ver = verify_rests(cal, np.array(means).reshape(-1, 3), np.array(covs).reshape(-1, 3, 3), **kw)
-    return BoardVerification(ver, hello.board_id if hello else None, hello is not None, holds, got_rests)
+    return BoardVerification(ver, hello.board_id if hello else None, hello is not None, holds, got_rests, differences)

@@ -219,11 +219,26 @@ def test_verify_on_the_host_applies_the_calibration_to_the_raw_stream(board, boa
 
 
 @pytest.mark.slow
-def test_verify_says_when_the_board_holds_other_numbers_than_the_file(board, board_cal, tmp_path, run):
+def test_verify_of_a_board_holding_other_numbers_fails_with_exit_3_and_keeps_nothing_with_the_record(
+        board, board_cal, tmp_path, run):
     host_logic_only(board)
-    assert run("write", board.url, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0
-    proc = run("verify", board.url, "--cal", str(board_cal), "--rests", rests(board, 3), "--duration", "60")
-    assert "the board holds other numbers than" in proc.stdout
+    from calib_engine.production.store import open_store
+
+    store = f"sqlite:///{tmp_path / 'records.db'}"
+    board_id = run("write", board.url, str(board_cal)).stdout.split()[1].rstrip(":")
+    assert run("history", "add", str(board_cal), "--device", board_id, "--store", store).returncode == 0
+    assert run("write", board.url, str(scaled(board_cal, 1.001, tmp_path))).returncode == 0  # close enough to pass rests
+    proc = run("verify", board.url, "--cal", str(board_cal), "--rests", rests(board, 3), "--duration", "60",
+               "--k", "4", "--store", store, "--json", str(tmp_path / "v.json"))
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert "the board holds other numbers than" in proc.stdout and "verification FAILED" in proc.stdout
+    assert "M[0][0]" in proc.stdout and "stored with record" not in proc.stdout
+    v = json.loads((tmp_path / "v.json").read_text())
+    assert v["passed"] is False and v["of_calibration"] is False and v["holds_calibration"] is False
+    with open_store(store) as s:
+        assert s.get(1).verification is None
+    assert run("certificate", board_id, "--store", store, "--out", str(tmp_path / "c.html")).returncode == 0
+    assert "Not verified" in (tmp_path / "c.html").read_text()
 
 
 @pytest.mark.slow
