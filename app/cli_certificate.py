@@ -15,7 +15,7 @@ from pathlib import Path
 from calib_engine.atomic import write_text_atomic
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 
-from .cli_history import STORE_HELP, store_from_args, warn_skipped
+from .cli_history import STORE_HELP, store_from_args
 
 
 def write_certificate(html: str, out: str | Path, title: str) -> Path:
@@ -38,12 +38,13 @@ def run_certificate(args: argparse.Namespace) -> int:
             if rec.device != args.device:
                 raise InputError(f"record {args.record} belongs to {rec.device!r}, not {args.device!r}")
         else:
-            skipped: list = []
+            from calib_engine.production.history import parse_date
+
             try:
-                rec = store.in_force(args.device, args.at, passed_only=not args.any, skipped=skipped)
+                at = None if args.at is None else parse_date(args.at)
             except ValueError as e:
                 raise InputError(f"--at: {e}") from None
-            warn_skipped(skipped)
+            rec = store.in_force(args.device, at, passed_only=not args.any)  # a damaged newest record: exit 2
             if rec is None:
                 which = "calibration" if args.any else "passed calibration"
                 known = ", ".join(store.devices()) or "none"
@@ -62,7 +63,8 @@ def run_certificate(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("certificate", help="a board's calibration certificate (PDF or HTML) from the record store",
                        description=__doc__.split("\n\n")[1] + " Exit status: 0 the board passed, 3 it failed a gate "
-                       "or its verification, 1 the store could not be read, 2 bad usage.")
+                       "or its verification, 1 the store could not be reached, 2 bad usage or a store (file or record) that "
+                       "cannot be read: the newest record is never replaced by an older one.")
     p.add_argument("device", help="the board's device id")
     p.add_argument("--out", required=True, help="FILE.pdf or FILE.html")
     p.add_argument("--store", metavar="URL", help=STORE_HELP)

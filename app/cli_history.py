@@ -73,10 +73,10 @@ def record_calibration(cal: Calibration, args: argparse.Namespace, kept: str | N
         with store:
             rec = store.add(cal, station=args.station, operator=args.operator)
             return f"stored as record {rec.id} of {rec.device!r} in {store.where}"
-    except StoreError as e:
+    except StoreError as e:  # of its kind: a damaged store file is exit 2, an unreachable or read-only one 1
         where = kept or str(keep_unstored(cal))
-        raise StoreError(f"{e}\nnothing is lost: the calibration is in {where}; store it later with "
-                         f"accelcal history --store URL add {where}") from e
+        raise type(e)(f"{e}\nnothing is lost: the calibration is in {where}; store it later with "
+                      f"accelcal history --store URL add {where}") from e
 
 
 def warn_skipped(skipped: list[Skipped]) -> None:
@@ -170,12 +170,15 @@ def run_history_drift(args: argparse.Namespace) -> int:
 
 
 def run_history_at(args: argparse.Namespace) -> int:
+    from calib_engine.production.history import parse_date
+
     with _store(args) as s:
         _entries_or_fail(s, args.device)
         try:
-            e = s.in_force(args.device, args.date, passed_only=not args.any)
+            when = parse_date(args.date)
         except ValueError as err:
             raise InputError(str(err)) from None
+        e = s.in_force(args.device, when, passed_only=not args.any)  # a damaged newest record: StoreDamaged
         if e is None:
             which = "calibration" if args.any else "passed calibration"
             raise InputError(f"device {args.device!r} has no {which} at or before {args.date}")

@@ -12,7 +12,7 @@ import pytest
 
 from calib_engine.calibration import Calibration, CalibrationFileError
 from calib_engine.errors import InputError
-from calib_engine.production.store import Store, StoreError, open_store, resolve_url
+from calib_engine.production.store import StoreDamaged, Store, StoreError, open_store, resolve_url
 from tests.export_fixtures import make_calibration
 from tests.store_fixtures import store, store_url  # noqa: F401
 
@@ -122,9 +122,22 @@ def test_a_corrupt_or_newer_record_is_reported_and_skipped_never_breaking_the_li
     assert [e.id for e in listing] == [ids[0]]
     reasons = {s.id: s.reason for s in listing.skipped}
     assert "not valid JSON" in reasons[ids[1]] and "newer AccelCal" in reasons[ids[2]] and "matrix" in reasons[ids[3]]
+    assert store.devices() == ["board-7"] and store.in_force("board-7", "2026-01-31").id == ids[0]
+
+
+@pytest.mark.parametrize("damage", ["not JSON", "newer record version", "invalid matrix"])
+def test_in_force_fails_naming_a_damaged_newest_record_rather_than_serving_an_older_one(store, damage):
+    ids = [store.add(_cal(seed=k, created=f"2026-0{k}-05T10:00:00+00:00")).id for k in (1, 2)]
+    _raw(store, *{"not JSON": ("UPDATE calibration_records SET document = '{\"format\": \"acc' WHERE id = ?", (ids[1],)),
+                  "newer record version": ("UPDATE calibration_records SET record_version = 99 WHERE id = ?", (ids[1],)),
+                  "invalid matrix": ("UPDATE calibration_records SET document = ? WHERE id = ?",
+                                     (json.dumps({"format": "accelcal.calibration", "format_version": 1,
+                                                  "matrix": [[1, 0]], "offset": [0, 0, 0]}), ids[1]))}[damage])
     skipped = []
-    assert store.in_force("board-7", skipped=skipped).id == ids[0]  # the damaged later ones are passed over
-    assert {s.id for s in skipped} == set(ids[1:]) and store.devices() == ["board-7"]
+    with pytest.raises(StoreDamaged, match=f"newest passed calibration of 'board-7' .* is record {ids[1]}"):
+        store.in_force("board-7", skipped=skipped)
+    assert [s.id for s in skipped] == [ids[1]]
+    assert store.in_force("board-7", "2026-01-31").id == ids[0]  # before the damaged one, the older one is right
 
 
 def test_a_store_made_by_a_newer_accelcal_is_read_but_not_written(store_url):

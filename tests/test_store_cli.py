@@ -105,3 +105,68 @@ def test_batch_store_records_every_board_and_an_unreachable_store_fails_each_row
         (row,) = list(csv.DictReader(f))
     assert row["status"] == "failed" and "cannot reach the PostgreSQL server" in row["reason"]
     assert json.loads((tmp_path / "out2" / row["folder"] / "calibration.json").read_text())["device"]["id"] == "bench-3"
+
+
+def _damage_newest(store_url: str) -> int:
+    """Two passed calibrations of board-7 (January, February); February's document damaged."""
+    with open_store(store_url) as s:
+        s.add(make_calibration(seed=1))
+        bad = s.add(make_calibration(seed=2, created="2026-02-05T10:00:00+00:00"))
+        s._run(lambda c: s._q(c, "UPDATE calibration_records SET document = ? WHERE id = ?", ("{", bad.id)))
+    return bad.id
+
+
+def test_history_at_fails_naming_a_damaged_newest_record_instead_of_serving_the_older_one(store_url, tmp_path, capsys):
+    bad = _damage_newest(store_url)
+    out = tmp_path / "inforce.json"
+    assert main(["history", "--store", store_url, "at", "board-7", "2026-03-01", "--out", str(out)]) == EXIT_USAGE
+    captured = capsys.readouterr()
+    assert f"is record {bad}, and it cannot be read" in captured.err and "record 1" not in captured.out
+    assert not out.exists()
+
+
+def test_certificate_fails_naming_a_damaged_newest_record_instead_of_certifying_the_older_one(store_url, tmp_path,
+                                                                                           capsys):
+    bad = _damage_newest(store_url)
+    out = tmp_path / "c.html"
+    assert main(["certificate", "board-7", "--store", store_url, "--out", str(out)]) == EXIT_USAGE
+    assert f"is record {bad}, and it cannot be read" in capsys.readouterr().err and not out.exists()
+    assert main(["certificate", "board-7", "--store", store_url, "--at", "2026-01-31", "--out", str(out)]) == EXIT_OK
+
+
+STORE_COMMANDS = [["history", "list", "board-7"], ["history", "devices"], ["history", "at", "board-7", "2026-03-01"],
+                  ["history", "drift", "board-7"], ["history", "add", "{tmp}/one.json"],
+                  ["certificate", "board-7", "--out", "{tmp}/c.html"]]
+
+
+def _damaged_file(tmp_path, how: str):
+    path = tmp_path / "accelcal.db"
+    with open_store(f"sqlite:///{path}") as s:
+        for k in range(1, 13):
+            s.add(make_calibration(seed=k, created=f"2026-{k:02d}-05T10:00:00+00:00"))
+    data = path.read_bytes()
+    path.write_bytes(bytes(range(256)) * 20 if how == "garbage" else data[: len(data) // 2])
+    return path
+
+
+@pytest.mark.parametrize("how", ["garbage", "truncated"])
+@pytest.mark.parametrize("command", STORE_COMMANDS, ids=lambda c: " ".join(c[:2]))
+def test_a_damaged_sqlite_file_is_exit_2_naming_the_file_for_every_store_command(tmp_path, capsys, how, command):
+    path = _damaged_file(tmp_path, how)
+    make_calibration(seed=20).save(tmp_path / "one.json")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in command]
+    assert main([args[0], "--store", f"sqlite:///{path}", *args[1:]] if args[0] == "history" else
+                [*args, "--store", f"sqlite:///{path}"]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"record store {path}: the file is damaged" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("how", ["garbage", "truncated"])
+def test_calibrate_store_into_a_damaged_file_keeps_the_calibration_and_says_how_to_store_it_later(
+        session, tmp_path, capsys, how):
+    path = _damaged_file(tmp_path, how)
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(session), "--out", str(out), "--store", f"sqlite:///{path}"]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "the file is damaged" in err and f"the calibration is in {out}; store it later" in err
+    assert Calibration.load(out).device["id"] == "bench-3"

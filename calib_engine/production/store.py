@@ -27,14 +27,24 @@ Behaviour both back ends share, and why:
 - Reading never fails on one bad row: a document that is not valid JSON, fails calibration
   validation (``Calibration.from_dict``) or has a newer ``record_version`` is skipped, and the
   listing's ``skipped`` says which record and why.
+- ... but a question about one record never gets another's answer: ``in_force`` (history at,
+  certificate, verify) fails naming the newest record when that one cannot be read, rather than
+  serve the calibration before it (``StoreDamaged``).
+- A damaged SQLite file (garbage, truncated) is a ``StoreDamaged`` naming the file and what is
+  wrong; a store on a read-only mount or in a read-only file is read (SQLite ``mode=ro``, or
+  ``immutable`` for a WAL store whose ``-shm`` cannot be created) and a write is a
+  ``StoreReadOnly`` saying so.
 - PostgreSQL connections are re-opened once when the server went away (a restart between two
-  calibrations); an unreachable server is a ``StoreError`` naming the URL (without password).
+  calibrations); a server that is still starting up ("the database system is starting up",
+  SQLSTATE 57P03) is polled for up to ``startup_wait_s``; an unreachable server is a
+  ``StoreError`` naming the URL (without password).
 """
 
 from __future__ import annotations
 
 import copy
 import datetime as _dt
+import errno
 import getpass
 import hashlib
 import json
@@ -45,7 +55,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
-from urllib.parse import unquote, urlsplit
+from urllib.parse import quote, unquote, urlsplit
 
 from ..calibration import Calibration, CalibrationFileError
 from ..errors import InputError
@@ -60,6 +70,29 @@ TABLE = "calibration_records"
 
 class StoreError(OSError):
     """The store could not be opened, reached or written; the message says which and what to do."""
+
+
+class StoreDamaged(StoreError, InputError):
+    """The store's file, or the record a question is about, cannot be read: unreadable input
+    (exit 2), named with what is wrong; nothing is answered from another record instead."""
+
+
+class StoreReadOnly(StoreError):
+    """The store can be read but not written (a read-only mount or file)."""
+
+
+_SQLITE_DAMAGE = {11: "its pages are corrupt or the file is truncated",  # SQLITE_CORRUPT
+                  26: "it is not an SQLite database (garbage bytes, or another kind of file)"}  # SQLITE_NOTADB
+
+
+def sqlite_damage(path: Path, e: BaseException) -> StoreDamaged | None:
+    """The ``StoreDamaged`` for an sqlite3 error that says the file is damaged, else None."""
+    why = _SQLITE_DAMAGE.get(int(getattr(e, "sqlite_errorcode", 0) or 0) & 0xFF)
+    if why is None:
+        return None
+    return StoreDamaged(f"record store {path}: the file is damaged: {why} (sqlite: {e}); nothing can be read from "
+                        f"or written to it: restore it from a backup (`sqlite3 {path} .recover` saves what is "
+                        "readable), or name another store with --store")
 
 
 def _schema(identity: str) -> list[str]:
@@ -198,6 +231,7 @@ class _SQLite:
 
     name = "sqlite"
     identity = "INTEGER PRIMARY KEY AUTOINCREMENT"
+    read_only = False
     begin = "BEGIN IMMEDIATE"
     busy_timeout_s = 60.0
 
@@ -208,24 +242,70 @@ class _SQLite:
         self.path = Path(unquote(path.split("?", 1)[0]))
         self.url = url
 
-    def connect(self):
+    def _is_read_only(self) -> bool:
+        """An existing store this process cannot write: the file, or (WAL needs its ``-wal`` and
+        ``-shm`` files beside it) the folder when those cannot be made. ``access`` answers for a
+        read-only mount even to root."""
+        p = self.path
+        if not p.exists():
+            return False
+        if not os.access(p, os.W_OK):
+            return True
+        if os.access(p.parent, os.W_OK):
+            return False
+        return not all(os.access(Path(f"{p}{suffix}"), os.W_OK) for suffix in ("-wal", "-shm"))
+
+    def _connect_read_only(self):
+        """The store opened for reading only: ``mode=ro``; a WAL store whose ``-shm`` cannot be
+        made opens only as ``immutable``, which is right when no write-ahead log is waiting."""
+        base = "file:" + quote(str(self.path))
+        conn = sqlite3.connect(base + "?mode=ro", uri=True, timeout=self.busy_timeout_s, isolation_level=None)
         try:
+            conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError:
+            conn.close()
+        wal = Path(f"{self.path}-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            raise StoreReadOnly(f"record store {self.path}: read-only, and its write-ahead log {wal} holds records "
+                                "not yet in the file, which a read-only folder cannot merge: open it once where it "
+                                "is writable, or copy the .db, -wal and -shm files to a writable folder")
+        conn = sqlite3.connect(base + "?immutable=1", uri=True, timeout=self.busy_timeout_s, isolation_level=None)
+        conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        return conn
+
+    def connect(self):
+        self.read_only = self._is_read_only()
+        try:
+            if self.read_only:
+                conn = self._connect_read_only()
+                conn.execute("PRAGMA foreign_keys=ON")
+                return conn
             self.path.parent.mkdir(parents=True, exist_ok=True)
             conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
-        except (OSError, sqlite3.Error) as e:
+        except sqlite3.Error as e:
+            raise sqlite_damage(self.path, e) or StoreError(f"record store {self.path}: cannot open: {e}") from e
+        except OSError as e:
+            if getattr(e, "errno", None) in (errno.EROFS, errno.EACCES):
+                raise StoreReadOnly(f"record store {self.path}: cannot be created: {e.strerror} (a read-only folder "
+                                    "or mount); name a writable --store") from e
             raise StoreError(f"record store {self.path}: cannot open: {e}") from e
         deadline = time.monotonic() + self.busy_timeout_s
         while True:  # the first switch to WAL needs the file to itself for an instant
             try:
                 conn.execute("PRAGMA journal_mode=WAL")
                 break
-            except sqlite3.OperationalError as e:
-                if "locked" not in str(e) and "busy" not in str(e) or time.monotonic() > deadline:
+            except sqlite3.Error as e:
+                retry = isinstance(e, sqlite3.OperationalError) and ("locked" in str(e) or "busy" in str(e))
+                if not retry or time.monotonic() > deadline:
                     conn.close()
-                    raise StoreError(f"record store {self.path}: {e}") from e
+                    raise sqlite_damage(self.path, e) or StoreError(f"record store {self.path}: {e}") from e
                 time.sleep(0.05)
         conn.execute("PRAGMA foreign_keys=ON")
         return conn
+
+    def damage(self, e: BaseException) -> StoreDamaged | None:
+        return sqlite_damage(self.path, e)
 
     def sql(self, text: str) -> str:
         return text
@@ -250,6 +330,8 @@ class _Postgres:
     identity = "BIGINT GENERATED BY DEFAULT AS IDENTITY PRIMARY KEY"
     begin = "BEGIN"
     connect_timeout_s = 5
+    startup_wait_s = 30.0  # how long a server that is starting up (recovery after a crash, a restart) is waited for
+    read_only = False
 
     def __init__(self, url: str):
         try:
@@ -260,13 +342,40 @@ class _Postgres:
         self.psycopg = psycopg
         self.url = url if not url.startswith("postgres://") else "postgresql://" + url.split("://", 1)[1]
 
-    def connect(self):
-        try:
-            return self.psycopg.connect(self.url, autocommit=True, connect_timeout=self.connect_timeout_s)
-        except self.psycopg.Error as e:
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise StoreError(f"record store {display_url(self.url)}: cannot reach the PostgreSQL server ({first}); "
-                             "check that it runs and the URL (host, port or ?host=/socket/dir, user, database)") from e
+    @staticmethod
+    def starting_up(e: BaseException) -> bool:
+        """The server answers but does not take connections yet (SQLSTATE 57P03, cannot_connect_now:
+        "the database system is starting up", or "not yet accepting connections" in recovery)."""
+        if getattr(e, "sqlstate", None) == "57P03":
+            return True
+        text = str(e)
+        return "database system is starting up" in text or "not yet accepting connections" in text
+
+    def connect(self, wait: Callable[[float], object] = time.sleep):
+        """A connection; a server still starting up is asked again (every 0.1 s, growing to 1 s) for
+        up to ``startup_wait_s``, then the error says it never finished starting. ``wait(s)``
+        pauses between attempts (tests pass one that signals an event)."""
+        deadline = time.monotonic() + self.startup_wait_s
+        pause = 0.1
+        while True:
+            try:
+                return self.psycopg.connect(self.url, autocommit=True, connect_timeout=self.connect_timeout_s)
+            except self.psycopg.Error as e:
+                first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                if self.starting_up(e):
+                    left = deadline - time.monotonic()
+                    if left > 0:
+                        wait(min(pause, left))
+                        pause = min(pause * 2, 1.0)
+                        continue
+                    raise StoreError(f"record store {display_url(self.url)}: the PostgreSQL server is still starting "
+                                     f"up after {self.startup_wait_s:g} s ({first}); wait until it accepts "
+                                     "connections (pg_isready) and try again") from e
+                raise StoreError(f"record store {display_url(self.url)}: cannot reach the PostgreSQL server ({first}); "
+                                 "check that it runs and the URL (host, port or ?host=/socket/dir, user, database)") from e
+
+    def damage(self, e: BaseException) -> StoreDamaged | None:
+        return None
 
     def sql(self, text: str) -> str:
         return text.replace("?", "%s")
@@ -341,7 +450,8 @@ class Store:
                     continue
                 if self.backend.broken(conn):
                     self.close()
-                raise StoreError(f"record store {self.where}: {str(e).strip() or type(e).__name__}") from e
+                raise self.backend.damage(e) or StoreError(
+                    f"record store {self.where}: {str(e).strip() or type(e).__name__}") from e
         raise AssertionError("unreachable")
 
     def _write(self, conn, fn: Callable[[Any], Any]) -> Any:
@@ -374,16 +484,30 @@ class Store:
                     ("schema_version", str(SCHEMA_VERSION)))
 
         try:
-            self._write(conn, create)
+            if self.backend.read_only:  # read as it is: a store without our tables is an empty one
+                if not self._q(conn, "SELECT name FROM sqlite_master WHERE type = 'table' AND name = ?",
+                               (TABLE,)).fetchone():
+                    raise StoreDamaged(f"record store {self.where}: read-only and holds no AccelCal records "
+                                       f"(no table {TABLE}): is it the right file?")
+            else:
+                self._write(conn, create)
             row = self._q(conn, "SELECT value FROM accelcal_meta WHERE key = ?", ("schema_version",)).fetchone()
         except self.backend.errors() as e:
             self._conn = None
             conn.close()
-            raise StoreError(f"record store {self.where}: cannot set up its tables: {str(e).strip()}") from e
+            raise self.backend.damage(e) or StoreError(
+                f"record store {self.where}: cannot set up its tables: {str(e).strip()}") from e
+        except StoreError:
+            self._conn = None
+            conn.close()
+            raise
         self.schema_version = int(row[0]) if row else SCHEMA_VERSION
 
     def _check_writable(self) -> None:
         self._connection()
+        if self.backend.read_only:
+            raise StoreReadOnly(f"record store {self.where}: read-only (a read-only mount, folder or file): it can be "
+                                "read but not written; name a writable --store, or make it writable")
         if self.schema_version > SCHEMA_VERSION:
             raise StoreError(f"record store {self.where}: made by a newer AccelCal (schema {self.schema_version}, "
                              f"this one writes {SCHEMA_VERSION}); upgrade AccelCal to add records")
@@ -547,7 +671,7 @@ class Store:
             raise InputError(f"record store {self.where}: no record {record_id}")
         rec = self._record(rows[0])
         if isinstance(rec, Skipped):
-            raise StoreError(f"record store {self.where}: {rec}")
+            raise StoreDamaged(f"record store {self.where}: record {rec.id} of {rec.device!r} cannot be read: {rec.reason}")
         return rec
 
     def devices(self) -> list[str]:
@@ -572,23 +696,28 @@ class Store:
 
     def in_force(self, device: str, at: str | _dt.datetime | _dt.date | None = None,
                  passed_only: bool = True, skipped: list[Skipped] | None = None) -> Record | None:
-        """The latest readable calibration made at or before ``at`` (default now); by default only
-        passed ones. Unreadable rows on the way are passed over (and appended to ``skipped``)."""
+        """The latest calibration made at or before ``at`` (default now); by default only passed
+        ones (by the row's pass column). None when there is none.
+
+        When that record cannot be read it is a ``StoreDamaged`` naming it (and it is appended to
+        ``skipped``): the calibration before it was not in force then, and answering with it would
+        certify the wrong numbers."""
         when = parse_date(at) if at is not None else _dt.datetime.now(_dt.timezone.utc)
         cond = " AND passed = 1" if passed_only else ""
-        offset, page = 0, 1  # almost always the first row is readable: fetch one document, not several
-        while True:
-            rows = self._rows(f"{_SELECT} WHERE device = ? AND created_us <= ?{cond} "
-                              f"ORDER BY created_us DESC, id DESC LIMIT {page} OFFSET {offset}", (device, _us(when)))
-            for row in rows:
-                rec = self._record(row)
-                if isinstance(rec, Record):
-                    return rec
-                if skipped is not None:
-                    skipped.append(rec)
-            if len(rows) < page:
-                return None
-            offset, page = offset + page, page * 4
+        rows = self._rows(f"{_SELECT} WHERE device = ? AND created_us <= ?{cond} "
+                          "ORDER BY created_us DESC, id DESC LIMIT 1", (device, _us(when)))
+        if not rows:
+            return None
+        rec = self._record(rows[0])
+        if isinstance(rec, Skipped):
+            if skipped is not None:
+                skipped.append(rec)
+            which = "passed calibration" if passed_only else "calibration"
+            raise StoreDamaged(
+                f"record store {self.where}: the newest {which} of {device!r} at or before {when.isoformat()} is "
+                f"record {rec.id}, and it cannot be read: {rec.reason}; an older record is not given in its place "
+                f"(it was not in force then): repair or restore record {rec.id}")
+        return rec
 
     def drift(self, device: str) -> list[Drift]:
         """Drift between each pair of consecutive readable calibrations of the device."""
