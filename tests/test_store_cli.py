@@ -170,3 +170,66 @@ def test_calibrate_store_into_a_damaged_file_keeps_the_calibration_and_says_how_
     err = capsys.readouterr().err
     assert "the file is damaged" in err and f"the calibration is in {out}; store it later" in err
     assert Calibration.load(out).device["id"] == "bench-3"
+
+
+@pytest.fixture
+def read_only_mount(tmp_path):
+    """``run(argv)``: ``accelcal ARGV`` in a process that sees ``tmp_path/src`` read-only at
+    ``tmp_path/ro`` (a bind mount in a mount namespace of its own: a real read-only mount, which
+    refuses writes even to root, as a write-protected card or a network share does)."""
+    import shlex
+    import shutil
+    import subprocess
+    import sys
+
+    src, mnt = tmp_path / "src", tmp_path / "ro"
+    src.mkdir()
+    mnt.mkdir()
+    script = (f"mount --bind {shlex.quote(str(src))} {shlex.quote(str(mnt))} && "
+              f"mount -o remount,bind,ro {shlex.quote(str(mnt))} && exec \"$@\"")
+    if not shutil.which("unshare") or subprocess.run(["unshare", "-m", "sh", "-c", script, "sh", "true"],
+                                                     capture_output=True).returncode != 0:
+        pytest.skip("a read-only mount needs unshare(1) and the right to mount (root, CAP_SYS_ADMIN)")
+
+    def run(*argv: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["unshare", "-m", "sh", "-c", script, "sh", sys.executable, "-m", "app", *argv],
+                              capture_output=True, text=True, timeout=300)
+    run.src, run.mnt = src, mnt
+    return run
+
+
+def test_a_store_on_a_read_only_mount_is_read_and_a_write_says_it_is_read_only(read_only_mount, tmp_path):
+    with open_store(f"sqlite:///{read_only_mount.src / 'accelcal.db'}") as s:
+        s.add(make_calibration(seed=1))
+    url = f"sqlite:///{read_only_mount.mnt / 'accelcal.db'}"
+    listing = read_only_mount("history", "--store", url, "list", "board-7")
+    assert listing.returncode == 0 and "2026-01-05" in listing.stdout, listing.stderr
+    at = read_only_mount("history", "--store", url, "at", "board-7", "2026-03-01")
+    assert at.returncode == 0 and "record 1" in at.stdout, at.stderr
+    cert = read_only_mount("certificate", "board-7", "--store", url, "--out", str(tmp_path / "c.html"))
+    assert cert.returncode == 0 and (tmp_path / "c.html").exists(), cert.stderr
+    make_calibration(seed=2, created="2026-02-05T10:00:00+00:00").save(tmp_path / "two.json")
+    add = read_only_mount("history", "--store", url, "add", str(tmp_path / "two.json"))
+    assert add.returncode == EXIT_FAILED and "read-only" in add.stderr and "Traceback" not in add.stderr
+    assert sorted(p.name for p in read_only_mount.src.iterdir()) == ["accelcal.db"]  # nothing written beside it
+
+
+def test_verify_takes_the_calibration_in_force_from_a_read_only_store(read_only_mount):
+    with open_store(f"sqlite:///{read_only_mount.src / 'accelcal.db'}") as s:
+        s.add(make_calibration(seed=1))
+    proc = read_only_mount("verify", "sim://?speed=max&seed=1", "--apply-on", "host", "--device", "board-7",
+                           "--rests", "1", "--duration", "60", "--quiet",
+                           "--store", f"sqlite:///{read_only_mount.mnt / 'accelcal.db'}")
+    assert "verifying record 1 of 'board-7'" in proc.stdout, proc.stderr
+    assert "read-only" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_calibrate_store_on_a_read_only_mount_keeps_the_calibration_and_says_how_to_store_it_later(
+        read_only_mount, session, tmp_path):
+    with open_store(f"sqlite:///{read_only_mount.src / 'accelcal.db'}") as s:
+        s.add(make_calibration(seed=1))
+    out = tmp_path / "cal.json"
+    proc = read_only_mount("calibrate", str(session), "--out", str(out),
+                           "--store", f"sqlite:///{read_only_mount.mnt / 'accelcal.db'}")
+    assert proc.returncode == EXIT_FAILED and "read-only" in proc.stderr
+    assert f"the calibration is in {out}; store it later" in proc.stderr and Calibration.load(out)
