@@ -217,3 +217,96 @@ def test_add_many_stores_documents_in_chunks_with_the_same_rules_as_add(store):
         entries = store.entries(dev)
         assert [e.supersedes for e in entries] == [None] + [e.id for e in entries[:-1]]
         assert {e.station for e in entries} == {"import"}
+
+
+@pytest.fixture
+def not_yet_accepting(pg_server):
+    """A second real PostgreSQL server that answers but refuses connections with SQLSTATE 57P03
+    until it is promoted: a standby with hot_standby off (as a server is while it starts up or
+    recovers, for as long as the test wants). ``promote()`` makes it accept connections."""
+    import subprocess
+
+    from tests.pg_server import TempPostgres
+
+    pg = TempPostgres().start()
+    try:
+        pg.stop_server()
+        (pg.data / "standby.signal").touch()
+        with open(pg.data / "postgresql.conf", "a") as f:
+            f.write("\nhot_standby = off\n")
+        pg_ctl = [*pg._as, str(pg.bindir / "pg_ctl"), "-D", str(pg.data), "-l", str(pg.root / "server.log")]
+        subprocess.run([*pg_ctl, "-W", "-o", f"-k {pg.socket_dir} -c listen_addresses='' -c fsync=off", "start"],
+                       check=True, capture_output=True)
+        pg.promote = lambda: subprocess.run([*pg_ctl, "-w", "promote"], check=True, capture_output=True)
+        yield pg
+    finally:
+        pg.close()
+
+
+def _answers_57p03(backend) -> None:
+    """Wait until the server is up enough to refuse with 57P03 (its socket exists and it answers)."""
+    import threading
+
+    pause = threading.Event()
+    for _ in range(1200):  # pg_ctl -W returns at once; the socket appears a moment later
+        try:
+            backend.psycopg.connect(backend.url, autocommit=True, connect_timeout=5).close()
+            raise AssertionError("the standby accepted a connection before it was promoted")
+        except backend.psycopg.OperationalError as e:
+            if backend.starting_up(e):
+                return
+        pause.wait(0.05)
+    raise AssertionError("the standby never answered")
+
+
+def test_a_server_that_never_finishes_starting_is_waited_for_a_bounded_time_then_named(not_yet_accepting):
+    from calib_engine.production.store import _Postgres
+
+    backend = _Postgres(not_yet_accepting.url())
+    _answers_57p03(backend)
+    backend.startup_wait_s = 0.5
+    pauses = []
+    with pytest.raises(StoreError, match="still starting up after 0.5 s .*not accepting connections"):
+        backend.connect(wait=pauses.append)
+    assert len(pauses) >= 2 and max(pauses) <= 1.0
+
+
+def test_a_server_that_is_starting_up_is_waited_out_and_then_used(not_yet_accepting):
+    import threading
+
+    from calib_engine.production.store import _Postgres
+
+    backend = _Postgres(not_yet_accepting.url())
+    _answers_57p03(backend)
+    refused = threading.Event()
+    result = {}
+
+    def wait(s):  # the store's pause between attempts: the test promotes the server at the first one
+        refused.set()
+        threading.Event().wait(s)
+
+    def connect():
+        try:
+            result["conn"] = backend.connect(wait=wait)
+        except Exception as e:  # handed to the test thread
+            result["error"] = e
+
+    worker = threading.Thread(target=connect)
+    worker.start()
+    refused.wait()
+    not_yet_accepting.promote()
+    worker.join()
+    assert "error" not in result, result.get("error")
+    with result["conn"] as conn:
+        assert conn.execute("SELECT 1").fetchone() == (1,)
+
+
+def test_the_words_of_a_starting_server_are_recognised_on_the_real_psycopg_error_class():
+    psycopg = pytest.importorskip("psycopg")
+    from calib_engine.production.store import _Postgres
+
+    starting = psycopg.OperationalError('connection failed: connection to server on socket "/s/.s.PGSQL.5432" '
+                                        "failed: FATAL:  the database system is starting up")
+    gone = psycopg.OperationalError('connection failed: connection to server on socket "/s/.s.PGSQL.5432" '
+                                    "failed: No such file or directory")
+    assert _Postgres.starting_up(starting) and not _Postgres.starting_up(gone)

@@ -49,6 +49,7 @@ import getpass
 import hashlib
 import json
 import os
+import re
 import socket
 import sqlite3
 import time
@@ -342,14 +343,16 @@ class _Postgres:
         self.psycopg = psycopg
         self.url = url if not url.startswith("postgres://") else "postgresql://" + url.split("://", 1)[1]
 
-    @staticmethod
-    def starting_up(e: BaseException) -> bool:
-        """The server answers but does not take connections yet (SQLSTATE 57P03, cannot_connect_now:
-        "the database system is starting up", or "not yet accepting connections" in recovery)."""
-        if getattr(e, "sqlstate", None) == "57P03":
-            return True
-        text = str(e)
-        return "database system is starting up" in text or "not yet accepting connections" in text
+    # SQLSTATE 57P03 (cannot_connect_now) while a server starts: libpq gives no SQLSTATE for a
+    # refused connection (psycopg's ``sqlstate`` is None there), so the server's words are matched
+    NOT_YET = re.compile(r"the database system is (starting up|in recovery mode|not yet accepting connections"
+                         r"|not accepting connections)")
+
+    @classmethod
+    def starting_up(cls, e: BaseException) -> bool:
+        """The server answers but does not take connections yet: starting up, in crash recovery,
+        before a consistent state, or a standby not (yet) promoted."""
+        return getattr(e, "sqlstate", None) == "57P03" or cls.NOT_YET.search(str(e)) is not None
 
     def connect(self, wait: Callable[[float], object] = time.sleep):
         """A connection; a server still starting up is asked again (every 0.1 s, growing to 1 s) for
@@ -363,6 +366,7 @@ class _Postgres:
             except self.psycopg.Error as e:
                 first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
                 if self.starting_up(e):
+                    first = " ".join(line.strip() for line in str(e).strip().splitlines())  # with its DETAIL
                     left = deadline - time.monotonic()
                     if left > 0:
                         wait(min(pause, left))
