@@ -1071,6 +1071,8 @@ def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows:
 def _read_mat_table(path: Path, kind: str) -> _Table:
     """A MAT file as the table a text copy of its numbers gives (rows numbered from 1)."""
     names, values, note, rate = read_mat(path, kind)
+    if "does not verify" in note:
+        warnings.warn(f"{path}: {note.split('; ', 1)[1]}", SessionWarning, stacklevel=3)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     n, k = values.shape
     if n == 0:

@@ -111,3 +111,52 @@ def test_hassan2020_mat_phone_samples_are_the_csv_samples(realdata):
     b = read_session(d / "lis3dh_phone_raw_mps2.csv", units="m/s^2", rate_hz=100)
     assert a.acc.shape == b.acc.shape == (8042, 3)
     np.testing.assert_allclose(a.acc, b.acc, rtol=0, atol=5e-7)  # the CSV has 6 decimals
+
+
+def _compressed_mat(path, variables):
+    """A compressed MAT v5 file and its top-level elements as (start, length) byte ranges."""
+    import struct
+
+    scipy.io.savemat(path, variables, do_compression=True)
+    buf = bytearray(path.read_bytes())
+    pos, elements = 128, []
+    while pos < len(buf):
+        mdtype, nbytes = struct.unpack("<II", buf[pos : pos + 8])
+        assert mdtype == 15  # miCOMPRESSED
+        elements.append((pos, 8 + nbytes))
+        pos += 8 + nbytes
+    return buf, elements
+
+
+def test_a_mat_v5_file_whose_zlib_checksums_do_not_verify_is_read_as_matlab_reads_it(tmp_path, session):
+    table = np.column_stack([session.t, session.acc])
+    buf, elements = _compressed_mat(tmp_path / "ok.mat", {"data": table})
+    for start, length in elements:
+        buf[start + length - 1] ^= 0xFF  # the adler32 trailer's last byte
+    (tmp_path / "bad.mat").write_bytes(bytes(buf))
+    with pytest.raises(Exception, match="incorrect data check"):
+        scipy.io.loadmat(tmp_path / "bad.mat")  # what scipy alone does with it
+    with pytest.warns(UserWarning, match=r"zlib checksum of 'data' does not verify"):
+        rec = read_session(tmp_path / "bad.mat")
+    np.testing.assert_array_equal(rec.acc, session.acc)
+    np.testing.assert_array_equal(rec.t, session.t)
+    assert "read as MATLAB reads it" in rec.metadata["read.mat"]
+
+
+def test_a_mat_v5_file_with_a_broken_deflate_stream_exits_2_naming_the_variable(tmp_path, session, capsys):
+    import zlib
+
+    from app.cli import main
+
+    buf, elements = _compressed_mat(tmp_path / "ok.mat", {"t": session.t, "acc": session.acc})
+    start, length = elements[-1]  # scipy writes the variables in order: the last is 'acc'
+    stream = bytes(buf[start + 8 : start + length])
+    assert b"acc" in zlib.decompress(stream)[:48]
+    broken = stream[:200] + b"\xff" * 64 + stream[264:]  # an invalid block of codes after the name
+    with pytest.raises(zlib.error):
+        zlib.decompressobj(-15).decompress(broken[2:])
+    buf[start + 8 : start + length] = broken
+    (tmp_path / "bad.mat").write_bytes(bytes(buf))
+    assert main(["calibrate", str(tmp_path / "bad.mat"), "--out", str(tmp_path / "cal.json")]) == 2
+    err = capsys.readouterr().err
+    assert "the compressed data of variable 'acc' are corrupt" in err and "Traceback" not in err
