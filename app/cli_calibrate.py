@@ -22,7 +22,7 @@ from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
 from calib_engine.production.summary import format_summary
 
-from .cli_types import NON_NEGATIVE, POSITIVE
+from .cli_types import NOISE, NON_NEGATIVE, POSITIVE
 from .cli_types import number as _number
 
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
@@ -194,35 +194,19 @@ def parse_exports(specs: list[str] | None) -> list[tuple[str, str]]:
 
 
 def _pose_means_calibration(args: argparse.Namespace, opts: CalibrateOptions):
-    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets.
-
-    Such a table has no per-rest noise. The fit is made with each rest's sigma proportional to its
-    mean's norm, then every sigma is scaled so that chi2/dof = 1 (the fit's own scatter) and the
-    fit repeated: S and b do not move, and the uncertainties are the ones the scatter supports
-    rather than those of an assumed 1 mg.
-    """
-    from calib_engine.pipeline import calibrate_poses
-    from calib_engine.poses import poses_from_means
+    """Calibrate from a table of pose means (one rest per row), e.g. published pose sets: the
+    noise is --noise, else the fit's own scatter with its degrees of freedom said
+    (calib_engine.pose_means)."""
+    from calib_engine.pose_means import calibrate_means
     from calib_engine.recording import STANDARD_GRAVITY
     from calib_engine.session_io import read_pose_table
 
     table = read_pose_table(args.session, columns=_columns(args.columns), delimiter=args.delimiter,
                             skip_rows=args.skip_rows, units=args.units)
     gravity = gravity_from_args(args) or STANDARD_GRAVITY
-    poses = poses_from_means(table.means)
-    kwargs = dict(input_units=table.units, lsb_per_g=args.lsb_per_g, gravity=gravity, opts=opts)
-    cal = calibrate_poses(poses, **kwargs)
-    chi2 = cal.quality.get("chi2_dof")
-    unit = {"counts": "counts", "m/s^2": "m/s^2"}.get(table.units, "g")
-    if chi2 is not None and np.isfinite(chi2) and chi2 > 0:
-        for p in poses:
-            p.cov, p.mean_cov = p.cov * chi2, p.mean_cov * chi2
-        cal = calibrate_poses(poses, **kwargs)
-        sigma = 1e-3 * np.sqrt(chi2) * float(np.median(np.linalg.norm(table.means, axis=1)))
-        how = f"sigma {sigma:.3g} {unit} from the fit's own scatter: chi2/dof = 1 by construction"
-    else:
-        how = "too few rests to estimate sigma from the scatter: 1e-3 of each mean's norm assumed"
-    cal.extra["input"] = f"pose means in {table.units} ({table.units_source}); no per-rest noise: {how}"
+    cal, how = calibrate_means(table.means, table.units, args.lsb_per_g, gravity, opts, noise=args.noise)
+    per_rest = "" if args.noise is not None else "no per-rest noise: "
+    cal.extra["input"] = f"pose means in {table.units} ({table.units_source}); {per_rest}{how}"
     print(cal.extra["input"])
     return cal
 
@@ -247,6 +231,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                         detector=opts.detector)
     elif not Path(args.session).exists():
         raise InputError(f"{args.session}: no such file (give a session file or a device URL such as sim://)")
+    if args.noise is not None and not args.means:
+        raise InputError("--noise is the per-rest noise of a pose-means table: it goes with --means")
     if args.means:
         cal = _pose_means_calibration(args, opts)
     else:
@@ -355,6 +341,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing --record-to file")
     p.add_argument("--means", action="store_true",
                    help="SESSION is a table of pose means (one rest per row, e.g. a published pose set), not samples")
+    p.add_argument("--noise", type=NOISE, metavar="SIGMA|SX,SY,SZ",
+                   help="with --means: the noise (standard deviation) of one rest's mean, in the table's units, or "
+                   "one per axis; default: estimated from the fit's scatter (with its degrees of freedom said)")
     p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
                    help="also store the calibration in the record store (--store, else $ACCELCAL_STORE, else the "

@@ -30,3 +30,17 @@ def number(kind=float, low: float | None = None, strict: bool = True, high: floa
 
 POSITIVE = number(float, 0.0)
 NON_NEGATIVE = number(float, 0.0, strict=False)
+
+
+def noise(text: str) -> float | tuple[float, float, float]:
+    """An argparse type for a noise level: one positive finite number, or three (x, y, z)
+    separated by commas; anything else is a usage error (exit 2) naming the value."""
+    parts = [s.strip() for s in text.split(",")]
+    if len(parts) not in (1, 3):
+        raise argparse.ArgumentTypeError(f"{text!r}: give one noise level, or three (x,y,z) separated by commas")
+    values = tuple(POSITIVE(s) for s in parts)
+    return values[0] if len(values) == 1 else values  # type: ignore[return-value]
+
+
+noise.__name__ = "noise"
+NOISE = noise

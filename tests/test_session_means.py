@@ -65,3 +65,69 @@ def test_hassan_means_sigma_comes_from_the_scatter_and_s_b_do_not_move(realdata,
     # and the published LM result (hassan2020/PROVENANCE.md)
     np.testing.assert_allclose(cal["offset"], [8.532240217593794e-04, -5.181945094812548e-03, 1.355429934560954e-02],
                                atol=1e-9)  # fmt: skip
+
+
+def _g_table(tmp_path, k: int, sd: float, seed: int = 5):
+    """A table of k pose means in g whose rests scatter by ``sd`` g about the truth."""
+    rng = np.random.default_rng(seed)
+    means = draw_means(spread_directions(k, rng), np.tile(np.eye(3) * sd**2, (k, 1, 1)), rng)
+    p = tmp_path / f"means_{k}.csv"
+    p.write_text("ax,ay,az\n" + "".join(f"{m[0]:.7f},{m[1]:.7f},{m[2]:.7f}\n" for m in means))
+    return p
+
+
+def test_ten_rests_say_their_one_degree_of_freedom_and_do_not_gate_on_its_sigmas(tmp_path, capsys):
+    out = tmp_path / "cal.json"
+    # 20 mg of scatter: the scatter's sigmas are above their limits, yet rest on 1 dof
+    code = main(["calibrate", str(_g_table(tmp_path, 10, 2e-2)), "--means", "--min-poses", "6", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert "1 degree(s) of freedom (10 rests - 9 parameters)" in text
+    skipped = [ln for ln in text.splitlines() if ln.startswith("  [skip] sigma_")]
+    assert len(skipped) == 2
+    assert all("1 degree(s) of freedom, fewer than 5; give the rests' noise with --noise" in ln for ln in skipped)
+    assert code == 0  # every gate that is judged passes
+    checks = {c["name"]: c for c in json.loads(out.read_text())["quality"]["checks"]}
+    assert checks["sigma_bias"]["skipped"] and checks["sigma_bias"]["value"] > checks["sigma_bias"]["limit"]
+
+
+def test_fifteen_rests_have_enough_degrees_of_freedom_to_gate_on_the_scatter(tmp_path, capsys):
+    code = main(["calibrate", str(_g_table(tmp_path, 24, 3e-2)), "--means", "--min-poses", "6"])
+    text = capsys.readouterr().out
+    assert "15 degree(s) of freedom (24 rests - 9 parameters)" in text
+    assert "[FAIL] sigma_bias" in text and "[skip]" not in text and code == 3
+
+
+def test_with_noise_the_sigmas_follow_the_given_noise(tmp_path, capsys):
+    table = _g_table(tmp_path, 10, 1e-4)
+    sigmas = []
+    for noise in ("1e-3", "2e-3"):
+        out = tmp_path / f"cal_{noise}.json"
+        assert main(["calibrate", str(table), "--means", "--min-poses", "6", "--noise", noise, "--out", str(out)]) == 0
+        sigmas.append(json.loads(out.read_text())["sigma"])
+    text = capsys.readouterr().out
+    assert "per-rest noise 0.002 g given by --noise; every sigma follows from it" in text
+    assert "[skip]" not in text
+    for name in ("sx", "sxy", "bz"):
+        assert sigmas[1][name] == pytest.approx(2 * sigmas[0][name], rel=1e-6)
+    # 1 mg of noise on a mean of 10 well-spread rests: scale sigmas of a few 1e-4
+    assert 2e-4 < sigmas[0]["sx"] < 2e-3
+
+
+def test_noise_per_axis_weights_each_axis_by_its_own_noise(tmp_path, capsys):
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(_g_table(tmp_path, 10, 1e-4)), "--means", "--min-poses", "6",
+                 "--noise", "1e-3,3e-3,1e-3", "--max-sigma-scale", "0.01", "--out", str(out)]) == 0  # fmt: skip
+    sigma = json.loads(out.read_text())["sigma"]
+    assert sigma["by"] > 1.3 * max(sigma["bx"], sigma["bz"]) and sigma["sy"] > 1.3 * max(sigma["sx"], sigma["sz"])
+    assert "(0.001, 0.003, 0.001) g on x, y, z" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["--noise", "0"], ["--noise", "1,2"], ["--noise", "nan"], ["--noise", "x"]])
+def test_a_bad_noise_is_a_usage_error_naming_the_option(tmp_path, capsys, argv):
+    assert main(["calibrate", str(_g_table(tmp_path, 10, 1e-4)), "--means", *argv]) == 2
+    assert "argument --noise" in capsys.readouterr().err
+
+
+def test_noise_without_means_is_refused(tmp_path, capsys):
+    assert main(["calibrate", str(_g_table(tmp_path, 10, 1e-4)), "--noise", "1e-3"]) == 2
+    assert "--noise is the per-rest noise of a pose-means table: it goes with --means" in capsys.readouterr().err

@@ -80,7 +80,7 @@ def format_summary(cal: Calibration) -> str:
         lines.append(f"note: {note}")
     lines.append("quality gates:")
     for c in q.get("checks", []):
-        mark = "pass" if c["pass"] else "FAIL"
+        mark = "skip" if c.get("skipped") else "pass" if c["pass"] else "FAIL"
         shown = c.get("display") or f"{c['value']:.4g} (limit {c['limit']:.4g})"
         text = f"  [{mark}] {c['name']}: {shown}"
         if not c["pass"]:
