@@ -18,7 +18,7 @@ import sys
 
 from calib_engine.errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE
 
-from .cli_types import POSITIVE, number
+from .cli_types import POSITIVE, TEXT, number
 
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
 
@@ -175,7 +175,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("url", help="device URL or serial port path")
     v.add_argument("--cal", help="the calibration the board should hold (its uncertainty is the yardstick); "
                                  "default: the one in force for the board in the record store")
-    v.add_argument("--device", help="the board's id in the record store (default: the id the board reports)")
+    v.add_argument("--device", type=TEXT, help="the board's id in the record store (default: the id the board reports)")
     v.add_argument("--rests", type=number(int, 1, strict=False), default=6, help="distinct new rests to check (default 6)")
     v.add_argument("--duration", type=POSITIVE, default=180.0, help="give up after this many seconds (default 180)")
     v.add_argument("--k", type=POSITIVE, default=3.0, help="a rest fails beyond k predicted sigmas (default 3)")

@@ -22,7 +22,7 @@ from calib_engine.recording import Recording
 from calib_engine.solvers import METHODS
 from calib_engine.production.summary import format_summary
 
-from .cli_types import NOISE, NON_NEGATIVE, POSITIVE
+from .cli_types import NOISE, NON_NEGATIVE, POSITIVE, TEXT
 from .cli_types import number as _number
 
 LIVE_SCHEMES = ("serial://", "hid://", "sim://", "replay://")
@@ -344,7 +344,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=NOISE, metavar="SIGMA|SX,SY,SZ",
                    help="with --means: the noise (standard deviation) of one rest's mean, in the table's units, or "
                    "one per axis; default: estimated from the fit's scatter (with its degrees of freedom said)")
-    p.add_argument("--device", help="device id stored with the calibration (default: from the session, else the file name)")
+    p.add_argument("--device", type=TEXT, help="device id stored with the calibration (default: from the session, else the file name)")
     p.add_argument("--history", nargs="?", const="", metavar="DIR",
                    help="also store the calibration in the record store (--store, else $ACCELCAL_STORE, else the "
                    "per-user accelcal.db; DIR: the folder of an accelcal.db)")

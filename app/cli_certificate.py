@@ -16,6 +16,7 @@ from calib_engine.atomic import write_text_atomic
 from calib_engine.errors import EXIT_GATE, EXIT_OK, InputError
 
 from .cli_history import STORE_HELP, store_from_args, warn_skipped
+from .cli_types import TEXT
 
 
 def write_certificate(html: str, out: str | Path, title: str) -> Path:
@@ -63,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("certificate", help="a board's calibration certificate (PDF or HTML) from the record store",
                        description=__doc__.split("\n\n")[1] + " Exit status: 0 the board passed, 3 it failed a gate "
                        "or its verification, 1 the store could not be read, 2 bad usage.")
-    p.add_argument("device", help="the board's device id")
+    p.add_argument("device", type=TEXT, help="the board's device id")
     p.add_argument("--out", required=True, help="FILE.pdf or FILE.html")
     p.add_argument("--store", metavar="URL", help=STORE_HELP)
     p.add_argument("--at", help="the calibration in force at this ISO 8601 date (default: now)")

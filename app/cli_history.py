@@ -24,6 +24,8 @@ from calib_engine.exporters.identity import device_id, file_slug
 from calib_engine.paths import user_path
 from typing import TYPE_CHECKING
 
+from .cli_types import TEXT
+
 if TYPE_CHECKING:  # the store (sqlite3, psycopg) is imported when a command uses it: not at calibrate's start-up
     from calib_engine.production.store import Skipped, Store
 
@@ -35,8 +37,8 @@ def add_store_options(p: argparse.ArgumentParser) -> None:
     """``--store``, ``--station``, ``--operator`` (``--store`` alone also asks for storing)."""
     g = p.add_argument_group("record store")
     g.add_argument("--store", metavar="URL", help=STORE_HELP)
-    g.add_argument("--station", help="station name stored with the record (default $ACCELCAL_STATION or the host name)")
-    g.add_argument("--operator", help="operator stored with the record (default $ACCELCAL_OPERATOR or the login name)")
+    g.add_argument("--station", type=TEXT, help="station name stored with the record (default $ACCELCAL_STATION or the host name)")
+    g.add_argument("--operator", type=TEXT, help="operator stored with the record (default $ACCELCAL_OPERATOR or the login name)")
 
 
 def store_from_args(args: argparse.Namespace, always: bool = False) -> Store | None:
@@ -199,12 +201,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         return p
 
     def who(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--station", help="station stored with the records (default $ACCELCAL_STATION or the host name)")
-        p.add_argument("--operator", help="operator stored with the records (default $ACCELCAL_OPERATOR or the login)")
+        p.add_argument("--station", type=TEXT, help="station stored with the records (default $ACCELCAL_STATION or the host name)")
+        p.add_argument("--operator", type=TEXT, help="operator stored with the records (default $ACCELCAL_OPERATOR or the login)")
 
     a = where(hs.add_parser("add", help="store calibration JSON files under their device id"))
     a.add_argument("calibrations", nargs="+")
-    a.add_argument("--device", help="device id to store under (default: the file's device id)")
+    a.add_argument("--device", type=TEXT, help="device id to store under (default: the file's device id)")
     who(a)
     a.set_defaults(func=run_history_add)
     im = where(hs.add_parser("import", help="move a JSON history folder of earlier versions into the store"))
@@ -214,13 +216,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = where(hs.add_parser("devices", help="list the devices with stored calibrations"))
     d.set_defaults(func=run_history_devices)
     ls = where(hs.add_parser("list", help="a device's calibrations, oldest first"))
-    ls.add_argument("device")
+    ls.add_argument("device", type=TEXT)
     ls.set_defaults(func=run_history_list)
     dr = where(hs.add_parser("drift", help="changes between consecutive calibrations, in sigma units"))
-    dr.add_argument("device")
+    dr.add_argument("device", type=TEXT)
     dr.set_defaults(func=run_history_drift)
     at = where(hs.add_parser("at", help="the calibration in force at a date (latest passed one at or before it)"))
-    at.add_argument("device")
+    at.add_argument("device", type=TEXT)
     at.add_argument("date", help="ISO 8601 date or date-time; a bare date means the end of that day (UTC)")
     at.add_argument("--any", action="store_true", help="also consider calibrations that failed their gates")
     at.add_argument("--out", help="write that calibration JSON here")

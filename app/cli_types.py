@@ -44,3 +44,22 @@ def noise(text: str) -> float | tuple[float, float, float]:
 
 noise.__name__ = "noise"
 NOISE = noise
+
+
+def text(value: str) -> str:
+    """An argparse type for a free-text option stored in records and files (--device,
+    --operator, --station): valid UTF-8. On POSIX, argv bytes that are not UTF-8 arrive as lone
+    surrogates (surrogateescape) that no file, store or terminal can encode: a usage error
+    (exit 2) naming the option and the byte, instead of a UnicodeEncodeError later."""
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as e:
+        bad = value[e.start]
+        byte = f"byte 0x{ord(bad) - 0xDC00:02x}" if 0xDC80 <= ord(bad) <= 0xDCFF else f"{bad!r}"
+        raise argparse.ArgumentTypeError(f"not valid UTF-8 text ({byte} at character {e.start + 1}): "
+                                         "give it in UTF-8") from None  # fmt: skip
+    return value
+
+
+text.__name__ = "text"
+TEXT = text

@@ -26,6 +26,7 @@ import numpy as np
 from . import models
 from .atomic import write_text_atomic
 from .calibration_schema import FORMAT, FORMAT_VERSION, CalibrationFileError, validate
+from .calibration_schema import parse as parse_json
 from .poses import Pose
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Calibration", "CalibrationFileError", "DIAGONAL_NOTE"]
@@ -197,11 +198,7 @@ class Calibration:
             raise CalibrationFileError(f"{path}: cannot read: {e.strerror or e}") from e
         except UnicodeDecodeError as e:
             raise CalibrationFileError(f"{path}: not a text file (byte {e.start} is not UTF-8)") from e
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise CalibrationFileError(f"{path}: line {e.lineno} column {e.colno}: not valid JSON ({e.msg})") from e
-        return cls.from_dict(d, where=str(path))
+        return cls.from_dict(parse_json(text, where=str(path)), where=str(path))
 
 
 def _jsonable(obj):

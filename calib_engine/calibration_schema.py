@@ -5,12 +5,21 @@ or a hand edit. ``validate`` walks the parsed JSON and raises one error type,
 ``CalibrationFileError``, whose message names the field path (``poses[3].mean[1]``) and what
 was expected there, so a bad file is a usage error (exit 2) with a pointer, never a traceback
 deep in an exporter. Unknown keys are allowed (later versions only add keys).
+
+``parse`` turns the file's text into that JSON first, refusing what Python's json module
+accepts but nothing downstream survives, each naming where it is: nesting deeper than
+MAX_DEPTH (json's recursion fails near 1,000 levels), integers too large for a float (or of
+more than MAX_INT_DIGITS digits), strings or keys holding a lone UTF-16 surrogate (``"\ud800"``:
+no UTF-8 encoding exists, so any print or export of it fails), and duplicate keys in one object
+(json keeps the last one silently: which value did the author mean?).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -23,6 +32,8 @@ INPUT_UNITS = ("g", "m/s^2", "counts")
 OUTPUT_UNITS = ("g", "m/s^2")
 MODELS = ("symmetric", "upper-triangular", "diagonal")
 MAX_CONDITION = 1e12  # a calibration matrix worse than this maps distinct readings onto one
+MAX_DEPTH = 32  # nesting of a calibration file: ours is at most 5 deep (poses[i].cov[j][k])
+MAX_INT_DIGITS = 400  # longer integer literals are refused before Python converts them
 
 
 class CalibrationFileError(InputError):
@@ -53,6 +64,11 @@ class _Check:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
         if ok and integer and isinstance(value, float):
             ok = value.is_integer()
+        if ok and isinstance(value, int):
+            try:
+                float(value)
+            except OverflowError:
+                self.fail(path, f"{kind} (at most about 1.8e308)", value)
         if not ok or not math.isfinite(value):
             self.fail(path, kind, value)
         if low is not None and (value <= low if low_open else value < low):
@@ -122,6 +138,110 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+class _HugeInteger:
+    """An integer literal of more than MAX_INT_DIGITS digits, kept as text so it can be named."""
+
+    def __init__(self, text: str):
+        self.digits = len(text.lstrip("-"))
+
+    def __repr__(self) -> str:
+        return f"an integer of {self.digits} digits"
+
+
+class _Duplicated(dict):
+    """A JSON object in which ``key`` appeared more than once (json would keep the last)."""
+
+    key: str = ""
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> dict:
+    d = dict(pairs)
+    if len(d) == len(pairs):
+        return d
+    seen: set[str] = set()
+    dup = _Duplicated(d)
+    dup.key = next(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore[func-returns-value]
+    return dup
+
+
+def _parse_int(text: str) -> int | _HugeInteger:
+    return _HugeInteger(text) if len(text.lstrip("-")) > MAX_INT_DIGITS else int(text)
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+
+
+def _line_col(text: str, pos: int) -> str:
+    line = text.count("\n", 0, pos) + 1
+    return f"line {line} column {pos - text.rfind(chr(10), 0, pos)}"
+
+
+def _check_depth(text: str, where: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH, naming the line and the top-level field it is in."""
+    blank = _STRING.sub(lambda m: '"' + " " * (len(m.group()) - 2) + '"', text)  # brackets in strings are text
+    depth, key = 0, ""
+    for m in re.finditer(r'[\[\]{}]|"\s*:', blank):
+        ch = m.group()
+        if ch in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                field = f"{key}: " if key else ""
+                raise CalibrationFileError(f"{where}: {field}{_line_col(text, m.start())}: nested more than "
+                                           f"{MAX_DEPTH} levels deep (a calibration file needs at most 5)",
+                                           field=key)  # fmt: skip
+        elif ch in "]}":
+            depth -= 1
+        elif depth == 1:  # the closing quote of a key of the top-level object
+            start = blank.rfind('"', 0, m.start())
+            try:
+                key = ascii(json.loads(text[start : m.start() + 1]))[1:-1]
+            except ValueError:
+                key = ""
+
+
+def _walk(node: Any, path: str, c: "_Check") -> None:
+    """Refuse duplicate keys and strings no UTF-8 can hold, naming the field."""
+    stack = [(node, path)]
+    while stack:
+        value, at = stack.pop()
+        if isinstance(value, dict):
+            if isinstance(value, _Duplicated):
+                c.fail(f"{at + '.' if at else ''}{value.key}", "each key once in its object (it appears twice; "
+                       "json would silently keep the last)", show=False)  # fmt: skip
+            for k, v in value.items():
+                sub = f"{at + '.' if at else ''}{k}"
+                if _lone_surrogate(k):
+                    c.fail(ascii(sub), "a key that is valid Unicode (it holds a lone UTF-16 surrogate)", show=False)
+                stack.append((v, sub))
+        elif isinstance(value, list):
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value))
+        elif isinstance(value, str) and _lone_surrogate(value):
+            c.fail(at or "top level", "valid Unicode text (it holds a lone UTF-16 surrogate, such as \\ud800, "
+                   "which no UTF-8 file can hold)", value)  # fmt: skip
+
+
+def _lone_surrogate(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
+
+
+def parse(text: str, where: str = "calibration") -> Any:
+    """The JSON of a calibration file's ``text``, or CalibrationFileError naming the line or field:
+    bad JSON, nesting deeper than MAX_DEPTH, duplicate keys, lone surrogates, huge integers."""
+    _check_depth(text, where)
+    try:
+        d = json.loads(text, object_pairs_hook=_pairs, parse_int=_parse_int)
+    except json.JSONDecodeError as e:
+        raise CalibrationFileError(f"{where}: line {e.lineno} column {e.colno}: not valid JSON ({e.msg})") from None
+    except (RecursionError, ValueError) as e:
+        raise CalibrationFileError(f"{where}: not valid JSON ({e})") from None
+    _walk(d, "", _Check(where))
+    return d
+
+
 def validate(d: Any, where: str = "calibration") -> None:
     """Raise CalibrationFileError unless ``d`` (parsed JSON) is a calibration this version reads."""
     c = _Check(where)
@@ -164,6 +284,8 @@ def validate(d: Any, where: str = "calibration") -> None:
     for key, v in device.items():
         if v is not None and not isinstance(v, (str, int, float, bool)):
             c.fail(f"device.{key}", "a string, number, true/false or null", v)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            c.number(v, f"device.{key}")
     created = c.string(d.get("created", ""), "created")
     if created:
         try:
@@ -218,6 +340,8 @@ def _quality(c: _Check, quality: Any) -> None:
         for key in ("unit", "display", "reason", "advice"):
             if key in check:
                 c.string(check[key], f"{path}.{key}")
+        if "skipped" in check:
+            c.boolean(check["skipped"], f"{path}.skipped")
     for key in ("pose_index", "outliers", "removed_outliers"):
         for i, v in enumerate(c.array(q.get(key, []), f"quality.{key}")):
             c.number(v, f"quality.{key}[{i}]", low=0, integer=True)

@@ -6,9 +6,8 @@ missing (only keys are added); reading is ``Calibration.from_dict`` with its che
 
 from __future__ import annotations
 
-import json
-
-from ..calibration import Calibration, CalibrationFileError
+from ..calibration import Calibration
+from ..calibration_schema import parse as parse_json
 from .errors import ExportError
 from .identity import with_provenance
 
@@ -30,8 +29,4 @@ def render(cal: Calibration, device: str | None = None, session=None, **_: objec
 
 
 def parse(text: str, where: str = "calibration", **_: object) -> Calibration:
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise CalibrationFileError(f"{where}: line {e.lineno} column {e.colno}: not valid JSON ({e.msg})") from e
-    return Calibration.from_dict(d, where=where)
+    return Calibration.from_dict(parse_json(text, where=where), where=where)
