@@ -44,7 +44,8 @@ def record_live(url: str, duration: float | None = None, out: str | None = None)
     return record_until_calibratable(url, duration=duration, out=out, progress=progress)
 
 
-def build_jobs(args: argparse.Namespace) -> list:
+def build_jobs(args: argparse.Namespace, skipped: list | None = None) -> list:
+    """One BatchJob per recording or device URL; broken links in folders go to ``skipped``."""
     from calib_engine.production.batch import BatchJob, expand_inputs
     from calib_engine.exporters import FORMATS
 
@@ -54,7 +55,7 @@ def build_jobs(args: argparse.Namespace) -> list:
     opts = options_from_args(args)
     read_opts = read_options(args)  # the same mapping as `calibrate`, so every input option works here too
     jobs = []
-    for k, source in enumerate(expand_inputs(args.inputs)):
+    for k, source in enumerate(expand_inputs(args.inputs, skipped=skipped)):
         if is_live(source):
             rec_out = str(Path(args.out) / "recordings" / f"device{k + 1}.csv")
             jobs.append(BatchJob(source, opts, {"duration": args.duration, "out": rec_out}, tuple(args.export or ()),
@@ -69,7 +70,10 @@ def run_batch_command(args: argparse.Namespace) -> int:
 
     from .cli_history import store_from_args
 
-    jobs = build_jobs(args)
+    skipped: list[tuple[str, str]] = []
+    jobs = build_jobs(args, skipped)
+    for path, why in skipped:
+        print(f"accelcal: warning: {path}: {why}", file=sys.stderr)
     if not jobs:
         raise InputError("no recordings or device URLs given")
     live = sum(1 for j in jobs if j.reader is record_live)
@@ -83,7 +87,8 @@ def run_batch_command(args: argparse.Namespace) -> int:
     history = store_from_args(args)
     try:
         summary = run_batch(jobs, args.out, workers=workers, progress=None if args.quiet else Progress(len(jobs)),
-                            history=history, pdf_writer=pdf_writer, station=args.station, operator=args.operator)
+                            history=history, pdf_writer=pdf_writer, station=args.station, operator=args.operator,
+                            skipped=skipped)
     finally:
         if history is not None:
             history.close()

@@ -278,6 +278,7 @@ def _read_for(cal: Calibration, args: argparse.Namespace) -> Recording:
     from calib_engine.session_io import SessionWarning, read_session
 
     opts = read_options(args)
+    opts["finite_temperature"] = True  # a NaN or inf temperature is refused by line (or skipped), never written
     if opts["units"] is not None:
         rec = read_session(args.session, **opts)
     else:
@@ -323,6 +324,8 @@ def run_apply(args: argparse.Namespace) -> int:
                   "calibrated_from": str(args.session)},
     )
     write_session(args.out, out)
+    if rec.metadata.get("read.temperature"):
+        print(f"{args.session}: {rec.metadata['read.temperature']}")
     norm = np.linalg.norm(out.acc, axis=1)
     print(f"wrote {args.out}: {len(out)} samples, |a| median {np.median(norm):.5g} {cal.output_units}")
     return EXIT_OK

@@ -1500,6 +1500,7 @@ def read_session(
     skip_bad_rows: bool = False,
     time_scale: float | None = None,
     extra_columns: bool = True,
+    finite_temperature: bool = False,
 ) -> Recording:
     """Read a session file (DESIGN.md format, or a comma/semicolon/tab/space-separated table).
 
@@ -1524,6 +1525,11 @@ def read_session(
     - ``extra_columns``: keep the other columns in ``Recording.columns`` (True), or read only the
       time, the three acceleration columns and a temperature (False: a long recording then costs
       about 32 bytes a sample, read in chunks; what calibrating needs).
+    - ``finite_temperature``: a temperature that is not a finite number (NaN, inf) is a bad row
+      like a non-finite acceleration: refused naming the line, or skipped with
+      ``skip_bad_rows`` (what ``apply`` asks, so it never writes one through); a column with no
+      finite temperature at all is left out ("not measured", said in ``read.temperature``).
+      Default False: a NaN temperature means "not measured" and is kept.
 
     Returns a Recording with ``sha256`` of the file bytes, ``source`` the path, ``metadata`` the
     ``# key: value`` lines plus the reader's ``read.*`` notes, ``temp`` a temperature column if
@@ -1559,6 +1565,13 @@ def read_session(
 
     # drop (or refuse) rows whose used values are not finite
     used = [*ch.acc] + ([ch.time] if ch.time is not None else [])  # temp may be NaN: "not measured"
+    temp_note, left_out = None, None
+    if finite_temperature and ch.temp is not None:
+        if np.isfinite(body.col(ch.temp)).any():
+            used.append(ch.temp)
+        else:
+            temp_note = f"{_col_label(lay, ch.temp)} holds no finite temperature (not measured): left out"
+            ch.temp, left_out = None, ch.temp
     quick = all(np.isfinite(body.col(j).sum()) for j in used)  # a NaN or inf makes its column sum one
     finite = None if quick else np.isfinite(body.cols(used)).all(axis=1)
     if finite is not None and not finite.all():
@@ -1581,6 +1594,8 @@ def read_session(
     meta = dict(lay.meta)
     notes = {"read.delimiter": _delimiter_name(lay.delimiter),
              "read.header": f"line {lay.header_line}" if lay.header_line else "none"}  # fmt: skip
+    if temp_note:
+        notes["read.temperature"] = temp_note
     if lay.preamble:
         notes["read.preamble"] = lay.preamble
     if lay.mat:
@@ -1638,7 +1653,7 @@ def read_session(
 
     # the other columns
     extras: dict[str, np.ndarray] = {}
-    used_set = set(ch.acc) | {ch.time, ch.temp}
+    used_set = set(ch.acc) | {ch.time, ch.temp, left_out}
     for j in range(lay.ncols):
         if j in used_set and not (j == ch.time and ch.time_kind == "index"):
             continue

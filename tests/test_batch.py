@@ -398,3 +398,34 @@ def test_killing_the_batch_process_leaves_no_worker_behind(sessions, tmp_path):
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(_alive(w) for w in workers)
+
+
+def test_a_broken_symlink_in_a_folder_is_named_as_skipped_with_its_target(sessions, tmp_path, capsys):
+    from app.cli import main
+
+    _, p = sessions
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "board0.csv").symlink_to(p["board-0"])
+    (folder / "gone.csv").symlink_to(tmp_path / "deleted.csv")  # its target does not exist
+    code = main(["batch", str(folder), "--out", str(tmp_path / "out"), "--no-pdf", "--quiet"])
+    captured = capsys.readouterr()
+    why = f"skipped: a broken symbolic link (to {tmp_path / 'deleted.csv'}, which does not exist)"
+    assert f"accelcal: warning: {folder / 'gone.csv'}: {why}" in captured.err
+    row = next(ln for ln in captured.out.splitlines() if ln.startswith("gone "))
+    assert "skipped" in row and "broken symbolic link" in row
+    assert "1 recordings in" in captured.out and "; 1 skipped (broken links)" in captured.out
+    with open(tmp_path / "out" / "summary.csv", newline="") as f:
+        rows = {r["source"]: r for r in csv.DictReader(f)}
+    assert rows[str(folder / "gone.csv")]["status"] == "skipped" and rows[str(folder / "gone.csv")]["reason"] == why
+    assert "1 skipped (broken links)" in (tmp_path / "out" / "summary.html").read_text()
+    assert code == EXIT_OK  # the one real recording passed; the skipped link is named, not judged
+
+
+def test_expand_inputs_reports_broken_links_only_when_asked(tmp_path):
+    (tmp_path / "x.csv").write_text("t,ax,ay,az\n")
+    (tmp_path / "dead.csv").symlink_to(tmp_path / "nowhere.csv")
+    skipped: list = []
+    assert expand_inputs([str(tmp_path)], skipped=skipped) == [str(tmp_path / "x.csv")]
+    assert skipped == [(str(tmp_path / "dead.csv"), f"skipped: a broken symbolic link (to {tmp_path / 'nowhere.csv'}, "
+                                                    "which does not exist)")]  # fmt: skip

@@ -1,7 +1,8 @@
 """Batch calibration: many recordings (or live devices) in parallel processes, one result each.
 
 ``expand_inputs`` turns files, folders and glob patterns into a list of recordings (an input that
-matches nothing stays in the list, so its row says so instead of vanishing). ``run_batch`` runs one
+matches nothing stays in the list, so its row says so instead of vanishing; a broken symbolic
+link in a folder is named as skipped, with its target, in the summary rather than dropped). ``run_batch`` runs one
 ``BatchJob`` per recording, each in a process of its own, ``workers`` (2 by default) at a time:
 each job reads the recording (``session_io.read_session``, or a given reader such as a
 live-device recorder), calls ``pipeline.calibrate_recording`` and renders its files (calibration
@@ -42,25 +43,46 @@ SUMMARY_COLUMNS = ("device", "source", "status", "poses", "rms_residual", "units
                    "folder", "seconds")
 
 
-def expand_inputs(inputs: list[str], suffixes: tuple[str, ...] = RECORDING_SUFFIXES) -> list[str]:
+def expand_inputs(inputs: list[str], suffixes: tuple[str, ...] = RECORDING_SUFFIXES,
+                  skipped: list[tuple[str, str]] | None = None) -> list[str]:  # fmt: skip
     """Files as given, folders searched recursively for recording files, globs expanded (sorted).
 
     Device URLs (``scheme://...``) pass through. An input matching nothing is kept as it is, so
-    the batch reports it ("no such file") rather than losing it. Duplicates are removed.
+    the batch reports it ("no such file") rather than losing it. Duplicates are removed. A
+    recording-named broken symbolic link found in a folder is appended to ``skipped`` as (path,
+    reason) so the batch names it (``run_batch(skipped=...)``).
     """
     out: list[str] = []
     for item in inputs:
         if "://" in item:
             out.append(item)
         elif os.path.isdir(item):
-            found = sorted(str(p) for p in Path(item).rglob("*") if p.is_file() and p.suffix.lower() in suffixes)
-            out.extend(found or [item])
+            found, broken = [], []
+            for p in Path(item).rglob("*"):
+                if p.suffix.lower() not in suffixes:
+                    continue
+                if p.is_file():
+                    found.append(str(p))
+                elif p.is_symlink() and not p.exists():
+                    broken.append(str(p))
+            if skipped is not None:
+                skipped.extend((b, broken_link_reason(Path(b))) for b in sorted(broken))
+            out.extend(sorted(found) or [item])
         elif any(c in item for c in "*?["):
             out.extend(sorted(glob.glob(item, recursive=True)) or [item])
         else:
             out.append(item)
     seen: set[str] = set()
     return [x for x in out if not (x in seen or seen.add(x))]
+
+
+def broken_link_reason(path: Path) -> str:
+    """Why a broken symbolic link is skipped: what it points to, and that it is not there."""
+    try:
+        target = os.readlink(path)
+    except OSError as e:
+        return f"skipped: an unreadable symbolic link ({e.strerror or e})"
+    return f"skipped: a broken symbolic link (to {target}, which does not exist)"
 
 
 @dataclass
@@ -199,7 +221,9 @@ class BatchSummary:
 
     @property
     def exit_code(self) -> int:
-        if not self.rows:
+        """Skipped rows (broken links) are named, not judged: they change the status only when
+        nothing else was there (2, nothing to do)."""
+        if not any(r.status != "skipped" for r in self.rows):
             return EXIT_USAGE
         if self.summary_error:
             return EXIT_FAILED
@@ -211,7 +235,7 @@ class BatchSummary:
 
     def table(self, max_reason: int = 70) -> str:
         """The summary as an aligned text table (what the CLI prints)."""
-        label = {"passed": "passed", "gate_failed": "GATE FAILED", "failed": "FAILED"}
+        label = {"passed": "passed", "gate_failed": "GATE FAILED", "failed": "FAILED", "skipped": "skipped"}
         head = ("folder", "result", "poses", "rms", "why")
         body = []
         for r in self.rows:
@@ -223,8 +247,9 @@ class BatchSummary:
         lines = ["  ".join(h.ljust(w) for h, w in zip(head[:4], widths)) + "  why"]
         lines += ["  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4] for row in body]
         n = {k: sum(r.status == k for r in self.rows) for k in label}
-        lines.append(f"{len(self.rows)} recordings in {self.seconds:.1f} s: {n['passed']} passed, "
-                     f"{n['gate_failed']} failed a quality gate, {n['failed']} could not be calibrated")
+        lines.append(f"{len(self.rows) - n['skipped']} recordings in {self.seconds:.1f} s: {n['passed']} passed, "
+                     f"{n['gate_failed']} failed a quality gate, {n['failed']} could not be calibrated"
+                     + (f"; {n['skipped']} skipped (broken links)" if n["skipped"] else ""))
         return "\n".join(lines)
 
 
@@ -418,8 +443,12 @@ def run_batch(
     pdf_writer: Callable[[str, Path], object] | None = None,
     station: str | None = None,
     operator: str | None = None,
+    skipped: list[tuple[str, str]] = (),  # type: ignore[assignment]
 ) -> BatchSummary:
     """Run every job (``workers`` processes), write the result folders and the summary files.
+
+    ``skipped`` (path, reason) pairs, the broken links ``expand_inputs`` found, become rows of
+    status "skipped" after the jobs' rows, so the summary names them.
 
     Each calibrated board also gets ``certificate.html`` (and ``certificate.pdf`` through
     ``pdf_writer``) and, with ``history`` (a record store), a record (see ``ResultWriter``). The
@@ -442,6 +471,7 @@ def run_batch(
     if jobs:
         run_jobs(jobs, min(workers, len(jobs)), finish)
     rows = [rows_by_index[i] for i in range(len(jobs))]
+    rows += [SummaryRow(source=path, device=_device_guess(path), status="skipped", reason=why) for path, why in skipped]
     summary = BatchSummary(rows, out, time.perf_counter() - t0, [results[i] for i in range(len(jobs))])
     try:
         write_text_atomic(out / "summary.csv", summary_csv(rows))

@@ -249,9 +249,9 @@ class SummaryRow:
 
 def summary_page(rows: list[SummaryRow], title: str = "AccelCal batch summary") -> str:
     """The batch's summary page: counts, then one row per device linking to its report."""
-    n = {k: sum(r.status == k for r in rows) for k in ("passed", "gate_failed", "failed")}
+    n = {k: sum(r.status == k for r in rows) for k in ("passed", "gate_failed", "failed", "skipped")}
     badge = {"passed": '<span class="pass">passed</span>', "gate_failed": '<span class="gate">gate failed</span>',
-             "failed": '<span class="fail">could not calibrate</span>'}
+             "failed": '<span class="fail">could not calibrate</span>', "skipped": "skipped"}
     trs = []
     for r in rows:
         link = f'<a href="{_e(r.folder)}/report.html">{_e(r.device)}</a>' if r.folder else _e(r.device)
@@ -259,8 +259,9 @@ def summary_page(rows: list[SummaryRow], title: str = "AccelCal batch summary") 
         trs.append(f"<tr><td>{link}</td><td>{_e(r.source)}</td><td>{badge.get(r.status, _e(r.status))}</td>"
                    f"<td class=num>{_fmt(r.poses)}</td><td class=num>{_fmt(r.rms_residual, 3)} {_e(r.units)}</td>"
                    f"<td class=num>{_fmt(r.seconds, 3)}</td><td>{_e(why)}</td></tr>")
-    body = (f"<h1>{_e(title)}</h1><p>{len(rows)} recordings: {n['passed']} passed, {n['gate_failed']} failed a quality gate, "
-            f"{n['failed']} could not be calibrated.</p>"
+    skipped = f"; {n['skipped']} skipped (broken links)" if n["skipped"] else ""
+    body = (f"<h1>{_e(title)}</h1><p>{len(rows) - n['skipped']} recordings: {n['passed']} passed, {n['gate_failed']} "
+            f"failed a quality gate, {n['failed']} could not be calibrated{skipped}.</p>"
             "<table><tr><th>device</th><th>recording</th><th>result</th><th>poses</th><th>RMS residual</th><th>seconds</th>"
             "<th>why</th></tr>" + "".join(trs) + "</table>")
     return _page(title, body)
