@@ -12,14 +12,12 @@ below MIN_SCATTER_DOF (a scatter estimate with 5 dof is within a factor 2 of the
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from .calibration import Calibration
 from .models import fit_model
 from .pipeline import CalibrateOptions, calibrate_poses
-from .poses import Pose, poses_from_means
+from .poses import poses_from_means
 
 MIN_SCATTER_DOF = 5  # fewer degrees of freedom in the scatter: the sigma gates are not judged
 SIGMA_GATES = ("sigma_scale", "sigma_bias")
@@ -59,7 +57,7 @@ def calibrate_means(means: np.ndarray, units: str, lsb_per_g: float | None, grav
     dof = scatter_dof(len(means), opts.model)
     if noise is not None:
         sigma = np.broadcast_to(np.asarray(noise, dtype=float), (3,))
-        poses = [_with_noise(p, sigma) for p in poses_from_means(means)]
+        poses = poses_from_means(means, sigma=sigma)
         cal = calibrate_poses(poses, **kwargs)
         given = f"{sigma[0]:.3g} {unit}" if np.all(sigma == sigma[0]) else \
             "(" + ", ".join(f"{s:.3g}" for s in sigma) + f") {unit} on x, y, z"  # fmt: skip
@@ -85,8 +83,3 @@ def calibrate_means(means: np.ndarray, units: str, lsb_per_g: float | None, grav
         how += (f"; the sigma gates are not judged below {MIN_SCATTER_DOF} degrees of freedom (give the "
                 "rests' noise with --noise)")  # fmt: skip
     return cal, how
-
-
-def _with_noise(p: Pose, sigma: np.ndarray) -> Pose:
-    c = np.diag(np.square(sigma))
-    return replace(p, cov=c, mean_cov=c.copy())

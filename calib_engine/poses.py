@@ -141,14 +141,15 @@ def pose_from_samples(
 def poses_from_means(means: np.ndarray, sigma: float | np.ndarray | None = None) -> list[Pose]:
     """Poses known only by their means (e.g. published pose tables), with an assumed noise.
 
-    Without per-pose covariances every pose gets the same isotropic ``sigma`` (default 1e-3 of
-    the mean norm): GNLS then weights by the propagated residual variance only.
+    Without per-pose covariances every pose gets the same ``sigma``: one number (isotropic) or
+    three (x, y, z: a diagonal covariance), in the means' units; default 1e-3 of the mean's
+    norm. GNLS then weights by the propagated residual variance only.
     """
     means = np.asarray(means, dtype=float)
     out = []
     for k, m in enumerate(means):
-        s = sigma if sigma is not None else 1e-3 * float(np.linalg.norm(m))
-        c = np.eye(3) * np.square(s)
+        s = np.asarray(sigma, dtype=float) if sigma is not None else 1e-3 * float(np.linalg.norm(m))
+        c = np.diag(np.broadcast_to(np.square(s), (3,))).astype(float)
         out.append(Pose(t_start=float(k), t_end=float(k), n=1, mean=m, cov=c, mean_cov=c.copy()))
     return out
 
