@@ -206,12 +206,13 @@ def _walk(node: Any, path: str, c: "_Check") -> None:
         value, at = stack.pop()
         if isinstance(value, dict):
             if isinstance(value, _Duplicated):
-                c.fail(f"{at + '.' if at else ''}{value.key}", "each key once in its object (it appears twice; "
+                dup = f"{at + '.' if at else ''}{value.key}"
+                c.fail(ascii(dup)[1:-1] if _lone_surrogate(dup) else dup, "each key once in its object (it appears twice; "
                        "json would silently keep the last)", show=False)  # fmt: skip
             for k, v in value.items():
                 sub = f"{at + '.' if at else ''}{k}"
                 if _lone_surrogate(k):
-                    c.fail(ascii(sub), "a key that is valid Unicode (it holds a lone UTF-16 surrogate)", show=False)
+                    c.fail(ascii(sub)[1:-1], "a key that is valid Unicode (it holds a lone UTF-16 surrogate)", show=False)
                 stack.append((v, sub))
         elif isinstance(value, list):
             stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value))
