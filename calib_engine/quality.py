@@ -288,6 +288,7 @@ GATE_DISPLAY: dict[str, tuple[float, str]] = {
     "sigma_scale": (100.0, "%"),
     "sigma_bias": (1000.0, "mg"),
     "chi2_dof": (1.0, ""),
+    "clipping": (1.0, ""),
 }
 
 
@@ -392,6 +393,46 @@ def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagona
                   f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
                   f"direction, e.g. one rest split by a knock), fewer than the {need} required",
                   "collect rests in new orientations; another rest in the same orientation does not count")
+
+
+def clipping_check(clipped_rests: list[dict], matrix: np.ndarray, offset: np.ndarray, output_g: float,
+                   input_units: str = "g") -> dict:
+    """The clipping gate: fails when any rest sat with an axis pinned at a clip level.
+
+    ``clipped_rests`` are the detector's (``DetectionResult.extra["clipped_rests"]``: sample
+    range, times and the raw value each clipped axis sat on). Such a rest is left out of the fit
+    (its mean is not the reading of gravity), so the calibration may look good while the part
+    cannot read gravity lying that way at all (an axis that stops at 0.85 g reads 0.85 g flat):
+    the gate names the axis, its clip level (raw, and in g through the fitted calibration) and
+    the fix, the part's range setting. Clipping during motion only (a shake beyond the range,
+    at 1.2 g and more) pins no rest and passes."""
+    n = len(clipped_rests)
+    if not n:
+        check = _check("clipping", 0, 0, True, "", "")
+        check["display"] = "no rest clipped (limit 0)"
+        return check
+    m = np.asarray(matrix, float)
+    b = np.asarray(offset, float)
+    per_axis: dict[int, list[float]] = {}
+    for rest in clipped_rests:
+        for name, raw in rest.get("axes", {}).items():
+            per_axis.setdefault("xyz".index(name), []).append(float(raw))
+    parts = []
+    for i, raws in sorted(per_axis.items()):
+        vals, counts = np.unique(raws, return_counts=True)
+        raw = float(vals[int(np.argmax(counts))])
+        level_g = m[i, i] * (raw - b[i]) / output_g
+        parts.append(f"{AXES[i]} at {level_g:+.3g} g (raw {raw:.6g} {input_units}) in {len(raws)} rest(s)")
+    first = clipped_rests[0]
+    check = _check("clipping", n, 0, False,
+                   f"{n} rest(s) sat with an axis clipped ({'; '.join(parts)}; the first at t "
+                   f"{first['t_start']:.1f}-{first['t_end']:.1f} s): lying that way the part cannot read gravity, "
+                   "so those rests were left out and the calibration says nothing about it there",
+                   "set a wider range on the part (its full-scale setting, e.g. +-4 g instead of +-2 g) and "
+                   "record again; if the range is already wide, the axis's offset pushes it into the limit: "
+                   "the part is faulty")
+    check["display"] = f"{n} rest(s) clipped (limit 0)"
+    return check
 
 
 def chi2_check(chi2_dof: float, limit: float) -> dict:

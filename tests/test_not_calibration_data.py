@@ -13,6 +13,7 @@ from calib_engine.detection import DetectorConfig, detect_offline, drift_ratio
 from calib_engine.errors import CalibrationError
 from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.quality import Gates
+from calib_engine.recording import Recording
 from calib_engine.session_io import read_session
 from calib_engine.simulate import Environment, mpu6050, simulate_recording, simulate_slow_rotation
 
@@ -69,7 +70,79 @@ def test_a_rest_pinned_at_a_plausible_full_scale_is_clipped_even_when_a_glitch_r
     assert detection.clipped_axes(seg[:, [0, 1, 0]], -hi, hi, units="g") == []
 
 
+@pytest.fixture(scope="module")
+def z_stops_at_0_85_g():
+    """A part whose z output stops at 0.85 g: every rest lying flat (z up) reads 0.85 on z."""
+    rec, _ = simulate_recording(mpu6050(), seed=3)
+    rec.acc[:, 2] = np.minimum(rec.acc[:, 2], 0.85)
+    return rec
+
+
+def test_an_axis_clipping_below_1_g_fails_the_clipping_gate_naming_the_axis_its_level_and_the_range(z_stops_at_0_85_g):
+    cal = calibrate_recording(z_stops_at_0_85_g)
+    failed = [c for c in cal.quality["checks"] if not c["pass"]]
+    assert [c["name"] for c in failed] == ["clipping"]  # the rests left fit well: only this gate sees it
+    assert not cal.passed
+    assert "Z at" in failed[0]["reason"] and "raw 0.85 g" in failed[0]["reason"]
+    assert "cannot read gravity" in failed[0]["reason"] and "range" in failed[0]["advice"]
+
+
+def test_calibrate_exits_3_when_an_axis_clips_below_1_g(z_stops_at_0_85_g, tmp_path, capsys):
+    rec = z_stops_at_0_85_g
+    path = logger_csv(tmp_path / "clips.csv", rec.t, rec.acc)
+    assert main(["calibrate", str(path)]) == 3
+    out = capsys.readouterr().out
+    assert "[FAIL] clipping" in out and "Z at" in out and "wider range" in out
+
+
+def test_clipping_only_during_motion_above_1_2_g_passes():
+    rec, _ = simulate_recording(mpu6050(), seed=3, env=Environment(hand_accel_g=0.3))
+    assert np.mean(np.abs(rec.acc) > 1.2) > 0.005  # the moves do go beyond the range
+    rec.acc = np.clip(rec.acc, -1.2, 1.2)
+    cal = calibrate_recording(rec)
+    assert cal.passed
+    assert [c["pass"] for c in cal.quality["checks"] if c["name"] == "clipping"] == [True]
+
+
 # -- slow continuous rotation ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def steady_turns():
+    """Steady turns with no pause, by turn speed (deg/s), the board on a smooth mount."""
+    return {dps: simulate_slow_rotation(deg_per_s=dps, env=Environment(hand_accel_g=0.0), seed=1,
+                                        turn_deg_per_s=60.0) for dps in (2.0, 6.0, 10.0)}
+
+
+@pytest.mark.parametrize("assumed_rate", [10.0, 16.0, 22.0, 50.0, 83.0, 300.0, 1000.0])
+@pytest.mark.parametrize("deg_per_s", [2.0, 6.0, 10.0])
+def test_a_steady_turn_never_passes_at_any_assumed_rate_even_with_the_chi2_gate_off(steady_turns, deg_per_s,
+                                                                                     assumed_rate):
+    turn = steady_turns[deg_per_s]
+    rec = Recording(t=np.arange(len(turn.acc)) / assumed_rate, acc=turn.acc, units="g")  # rows at a rate assumed
+    try:
+        cal = calibrate_recording(rec, CalibrateOptions(gates=Gates(max_chi2_dof=None)))
+    except CalibrationError:
+        return
+    assert not cal.passed, f"{len(cal.poses)} rests found in a steady turn"
+
+
+def test_two_still_rests_with_a_gentle_tilt_between_them_are_both_kept(rng):
+    # no window between them moves above the hysteresis: one still period that wanders, yet each is still
+    still = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.08, 1.0])]
+    tilt = np.linspace(still[0], still[1], 40)
+    acc = np.concatenate([np.tile(still[0], (300, 1)), tilt, np.tile(still[1], (300, 1))])
+    acc = acc + rng.normal(0, 0.004, acc.shape)
+    cfg = DetectorConfig(multiplier=10.0, min_rest_s=1.2)
+    det = detect_offline(np.arange(len(acc)) / 100.0, acc, cfg)
+    assert len(det.poses) == 2 and not det.notes
+
+
+def test_the_rests_own_slopes_carry_the_step_between_pieces_of_a_turn_but_not_between_still_rests(rng):
+    ramp = np.outer(np.arange(400), [1e-3, 0.0, 0.0]) + rng.normal(0, 0.004, (400, 3))
+    assert 0.7 < detection.carried_fraction(ramp[:150], ramp[250:], 250.0) < 1.3
+    step = np.concatenate([np.zeros((150, 3)), np.full((150, 3), [0.3, 0.0, 0.0])]) + rng.normal(0, 0.004, (300, 3))
+    assert abs(detection.carried_fraction(step[:150], step[150:], 200.0)) < 0.1
 
 
 @pytest.mark.parametrize("assumed_rate", [95.0, 80.0])
