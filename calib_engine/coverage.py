@@ -104,7 +104,13 @@ ZONES: tuple[tuple[int, int, float, float], ...] = (
 
 COVER_RADIUS_DEG = 35.0  # a point of the sphere is covered when a rest lies within this angle
 DEFAULT_TARGET_POSES = 20  # the "poses: N / target" a view shows unless told otherwise
-MERGE_DEG = 10.0  # rests closer than this count as one direction
+# Rests closer than this are one direction: the one definition of "distinct directions" that
+# the identifiability check, the poses gate, the live "enough rests" and the views all count
+# with (quality.DISTINCT_ANGLE_DEG). One rest split by a knock or by the detector's maximum
+# length is a few hundredths of a degree from itself; a board put down again on the same face
+# is a degree or two away. (It was 10 degrees for identifiability and 3 for the gate: on the
+# realdata recordings the refusals count the same at both, and 10 would fail chk3's 12.)
+MERGE_DEG = 3.0
 BOX_FACE_TOL_DEG = 15.0  # a rest this close to a sensor axis counts as a box face (as quality.py)
 HEMISPHERE_MIN_COMPONENT = 0.5  # "+x present": a rest with u_x >= 0.5 (within 60 deg of +X)
 MIN_DISTINCT = 9  # nine parameters need nine distinct directions

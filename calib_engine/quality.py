@@ -22,17 +22,15 @@ from .errors import CalibrationError
 from .models import PARAM_NAMES, theta_to_sb
 from .solvers import N_PARAMS, SolveResult
 
-DISTINCT_ANGLE_DEG = 10.0  # directions closer than this count as one
+DISTINCT_ANGLE_DEG = coverage.MERGE_DEG  # directions closer than this count as one (everywhere)
 BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"
 HEMISPHERE_MARGIN = np.sin(np.radians(5.0))  # all directions 5 deg inside one half-space
 MAX_CONDITION = 1e10
 # A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
 MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
-# The poses gate counts directions, not rests: rests closer than this are one direction (one
-# long rest split by a knock or by the detector's maximum length is a few hundredths of a
-# degree from itself; a board put down again on the same face is a degree or two away).
-GATE_DISTINCT_DEG = 3.0
+# The poses gate counts directions, not rests, by the same definition (coverage.MERGE_DEG).
+GATE_DISTINCT_DEG = DISTINCT_ANGLE_DEG
 # Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
 # meaningless: with K - 9 = 1 every residual is nearly zero by construction.
 MIN_DOF = 3
@@ -179,7 +177,7 @@ def check_identifiable(directions: np.ndarray) -> dict:
     if info["distinct_directions"] < 9:
         raise CalibrationError(
             f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
-            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the 9 parameters need at least 9 "
+            f"(directions within {DISTINCT_ANGLE_DEG:g} deg count once): the 9 parameters need at least 9 "
             "well-spread directions",
             advice="add rests in new orientations"
             + (f", starting with {', '.join(missing_faces)} up" if missing_faces else "")
@@ -230,7 +228,7 @@ def check_identifiable_diagonal(directions: np.ndarray) -> dict:
         missing = [k for k, seen in info["axes_seen"].items() if not seen]
         raise CalibrationError(
             f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
-            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the diagonal model's 6 parameters "
+            f"(directions within {DISTINCT_ANGLE_DEG:g} deg count once): the diagonal model's 6 parameters "
             f"need at least {DIAGONAL_MIN_DIRECTIONS} well-spread directions",
             advice="add rests in new orientations" + (f", starting with {', '.join(missing)} up" if missing else "")
             + "; the six faces of a box (each axis up and down) are enough",
@@ -389,10 +387,13 @@ def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagona
                       f"{rests} poses, fewer than the {need} required",
                       "collect more rests in new orientations")
     n = coverage.distinct_directions(unit(directions), GATE_DISTINCT_DEG)
-    return _check("poses", n, need, n >= need,
-                  f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
-                  f"direction, e.g. one rest split by a knock), fewer than the {need} required",
-                  "collect rests in new orientations; another rest in the same orientation does not count")
+    check = _check("poses", n, need, n >= need,
+                   f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
+                   f"direction, e.g. one rest split by a knock), fewer than the {need} required",
+                   "collect rests in new orientations; another rest in the same orientation does not count")
+    check["display"] = (f"{n} distinct directions among {rests} rests, within {GATE_DISTINCT_DEG:g} deg counting once "
+                        f"(limit {need})")
+    return check
 
 
 def clipping_check(clipped_rests: list[dict], matrix: np.ndarray, offset: np.ndarray, output_g: float,

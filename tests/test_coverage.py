@@ -253,7 +253,7 @@ def test_rests_twenty_degrees_apart_count_as_two():
 
 
 def test_jittered_box_faces_are_six_directions(rng):
-    d = jitter(np.repeat(BOX, 3, axis=0), rng, 3.0)
+    d = jitter(np.repeat(BOX, 3, axis=0), rng, 0.5)  # put down again on each face, a degree or so off
     labels, centres = cov.merge_directions(d)
     assert len(centres) == 6
     assert len(set(labels[::3].tolist())) == 6

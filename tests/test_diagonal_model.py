@@ -196,7 +196,7 @@ def test_cli_calibrates_box_faces_with_model_diagonal_and_refuses_them_without(r
     assert main([*args, "--model", "diagonal", "--refit-without-outliers", "--out", str(tmp_path / "cal.json")]) == 0
     out = capsys.readouterr().out
     assert "sxy = unknown" in out
-    assert "[pass] poses: 6 (limit 6)" in out
+    assert "[pass] poses: 6 distinct directions among 12 rests" in out and "(limit 6)" in out
     assert json.loads((tmp_path / "cal.json").read_text())["model"] == "diagonal"
 
 

@@ -54,9 +54,20 @@ def test_hemisphere_axis_is_none_for_a_whole_sphere(rng):
     assert axis is None and margin <= 0
 
 
-def test_direction_analysis_merges_rests_closer_than_ten_degrees(rng):
-    d = np.array([[0, 0, 1.0], [0, np.sin(0.1), np.cos(0.1)], [1.0, 0, 0]])
-    assert quality.analyse_directions(d)["distinct_directions"] == 2
+def test_direction_analysis_merges_rests_closer_than_three_degrees_and_no_further(rng):
+    near = np.radians(2.0)  # a board put down again on the same face
+    d = np.array([[0, 0, 1.0], [0, np.sin(near), np.cos(near)], [1.0, 0, 0], [np.cos(0.1), np.sin(0.1), 0]])
+    assert quality.analyse_directions(d)["distinct_directions"] == 3
+
+
+def test_the_summary_prints_one_count_of_distinct_directions_the_poses_gate_s(rng):
+    from calib_engine.production.summary import format_summary
+
+    cal = calibrate_poses(poses_for(spread_directions(20, rng), rng))
+    text = format_summary(cal)
+    assert text.count("distinct directions") == 1
+    assert f"[pass] poses: 20 distinct directions among 20 rests, within {quality.GATE_DISTINCT_DEG:g} deg" in text
+    assert quality.DISTINCT_ANGLE_DEG == quality.GATE_DISTINCT_DEG
 
 
 def test_well_spread_poses_pass_every_gate(rng):

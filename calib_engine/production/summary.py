@@ -37,11 +37,8 @@ def format_summary(cal: Calibration) -> str:
     det_txt = f" (detector multiplier {det['multiplier']:g})" if "multiplier" in det else ""
     lines.append(f"rests found: {len(cal.poses)}, used: {q.get('poses', len(cal.poses))}{det_txt}")
     ident = q.get("identifiability", {})
-    if ident:
-        lines.append(
-            f"directions: {ident.get('distinct_directions')} distinct, normal matrix condition "
-            f"{ident.get('condition', float('nan')):.3g}"
-        )
+    if ident:  # the distinct directions are the poses gate's (printed there, once)
+        lines.append(f"normal matrix condition: {ident.get('condition', float('nan')):.3g}")
     s = cal.solver
     lines.append(
         f"solver: {s.get('name')} ({s.get('iterations')} iterations, "
