@@ -48,7 +48,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .coverage import distinct_directions, unit_directions
+from .coverage import MERGE_DEG, distinct_directions, unit_directions
 from .poses import Pose, pose_from_samples
 from .recording import median_exact
 
@@ -452,9 +452,9 @@ def _lengths(min_rest_s: float, max_rest_s: float | None, edge_trim_s: float, ra
 # will not (box faces only: the cross-axis terms are undetermined, and 100 iterations of step
 # halvings cost 5x the whole detection of an accepted session), so the ellipsoid score stands in.
 SCORE_MAX_ITER = 20
-# Rests within this angle count as one direction; with fewer than 9 distinct ones the solve is
-# not even tried (it cannot determine 9 parameters).
-SCORE_DISTINCT_DEG = 10.0
+# Rests within this angle count as one direction (the one definition, coverage.MERGE_DEG); with
+# fewer than 9 distinct ones the solve is not even tried (it cannot determine 9 parameters).
+SCORE_DISTINCT_DEG = MERGE_DEG
 
 
 def consistency(means: np.ndarray) -> tuple[float, str]:
