@@ -388,9 +388,9 @@ def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagona
                       "collect more rests in new orientations")
     n = coverage.distinct_directions(unit(directions), GATE_DISTINCT_DEG)
     check = _check("poses", n, need, n >= need,
-                   f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
-                   f"direction, e.g. one rest split by a knock), fewer than the {need} required",
+                   f"fewer than the {need} required (one rest split by a knock is one direction)",
                    "collect rests in new orientations; another rest in the same orientation does not count")
+    # the count and its definition, said once (the summary prints no other count of directions)
     check["display"] = (f"{n} distinct directions among {rests} rests, within {GATE_DISTINCT_DEG:g} deg counting once "
                         f"(limit {need})")
     return check

@@ -289,7 +289,7 @@ def test_one_rest_split_in_six_counts_as_one_direction_in_the_poses_gate(rng):
     cal = calibrate_poses(poses_for(split, rng))
     poses = _check_named(cal, "poses")
     assert not poses["pass"] and poses["value"] == 9
-    assert "9 distinct directions among 14 rests" in poses["reason"]
+    assert "9 distinct directions among 14 rests" in poses["display"] and "split" in poses["reason"]
 
 
 def test_a_half_g_offset_in_signed_data_is_not_blamed_on_an_unsigned_adc(rng):
