@@ -699,6 +699,8 @@ class _Screen:
     kept: list[tuple[int, int]]
     drifting: list[tuple[int, int, float]]
     clipped: list[tuple[int, int, list[tuple[int, float]]]]
+    # rests dropped as pieces of a slow turn (screen_still_periods), with their period's drift_ratio
+    turning: list[tuple[int, int, float]] = field(default_factory=list)
 
 
 class _BlockStats:
@@ -990,7 +992,7 @@ def screen_still_periods(stat: np.ndarray, runs: list[tuple[int, int]], moving_t
         return screen
     kept = [r for r in screen.kept if owner[r] not in turning]
     dropped = [(a, b, ratio[owner[(a, b)]]) for a, b in screen.kept if owner[(a, b)] in turning]
-    return _Screen(kept, sorted(screen.drifting + dropped), screen.clipped)
+    return _Screen(kept, screen.drifting, screen.clipped, sorted(screen.turning + dropped))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1206,7 +1208,8 @@ def detect_offline(
             note = ""
             if not np.isfinite(score):
                 score, note = None, "not scored"
-        dropped = [f"{len(v)} {what}" for v, what in ((sc.drifting, "drifting"), (sc.clipped, "clipped")) if v]
+        dropped = [f"{len(v)} {what}" for v, what in ((sc.drifting, "drifting"), (sc.clipped, "clipped"),
+                                                      (sc.turning, "turning")) if v]
         if dropped:
             note = "; ".join(filter(None, [note, "dropped " + ", ".join(dropped)]))
         rows.append(SweepRow(k, thr, len(ranges), samples, score, method, note=note))
@@ -1264,6 +1267,12 @@ def _screen_notes(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> li
         notes.append(f"{len(sc.drifting)} still-looking segment(s) left out because their mean drifts beyond their "
                      f"noise (a slow turn, not a rest), the first at t {t[a]:.1f}-{t[b - 1]:.1f} s ({r:.0f}x its noise, "
                      f"limit {DRIFT_LIMIT:g}x)")
+    if sc.turning:
+        a, b, r = sc.turning[0]
+        notes.append(f"{len(sc.turning)} still-looking segment(s) left out because, taken with the segments next to "
+                     f"them (no move in between), their mean drifts beyond their noise and each drifts inside: a slow "
+                     f"continuous turn cut up by noise, not rests (judged in samples, whatever the sample rate), the "
+                     f"first at t {t[a]:.1f}-{t[b - 1]:.1f} s ({r:.0f}x the noise, limit {DRIFT_LIMIT:g}x)")
     return notes
 
 
@@ -1277,6 +1286,10 @@ def _screen_extra(sc: _Screen, t: np.ndarray, kept_idx: np.ndarray | None) -> di
         out["drifting_rests"] = [{"i_start": _original(a, kept_idx), "i_end": _original(b - 1, kept_idx) + 1,
                                   "t_start": float(t[a]), "t_end": float(t[b - 1]), "drift_over_noise": float(r)}
                                  for a, b, r in sc.drifting]
+    if sc.turning:
+        out["turning_rests"] = [{"i_start": _original(a, kept_idx), "i_end": _original(b - 1, kept_idx) + 1,
+                                 "t_start": float(t[a]), "t_end": float(t[b - 1]), "drift_over_noise": float(r)}
+                                for a, b, r in sc.turning]
     return out
 
 

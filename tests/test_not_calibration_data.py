@@ -122,7 +122,8 @@ def test_a_steady_turn_never_passes_at_any_assumed_rate_even_with_the_chi2_gate_
     rec = Recording(t=np.arange(len(turn.acc)) / assumed_rate, acc=turn.acc, units="g")  # rows at a rate assumed
     try:
         cal = calibrate_recording(rec, CalibrateOptions(gates=Gates(max_chi2_dof=None)))
-    except CalibrationError:
+    except CalibrationError as e:
+        assert "slow" in every_message(e) and "turn" in every_message(e)  # the refusal says what was seen
         return
     assert not cal.passed, f"{len(cal.poses)} rests found in a steady turn"
 
