@@ -966,19 +966,16 @@ def screen_still_periods(stat: np.ndarray, runs: list[tuple[int, int]], moving_t
     if len(screen.kept) < 2:
         return screen
     period = still_periods(stat, runs, moving_threshold)
-    span: dict[int, list[int]] = {}
     owner: dict[tuple[int, int], int] = {}
     for (j0, j1), g in zip(runs, period.tolist()):
         a, b = _sample_range(j0, j1, window, trim)
-        b = min(b, len(stats.x))
-        if b - a < 2:
-            continue
-        owner[(a, b)] = g
-        lo_hi = span.setdefault(g, [a, b])
-        lo_hi[0], lo_hi[1] = min(lo_hi[0], a), max(lo_hi[1], b)
+        owner[(a, min(b, len(stats.x)))] = g
+    span: dict[int, list[int]] = {}  # first sample of the period's first kept rest, end of its last
     members: dict[int, int] = {}
-    for r in screen.kept:
-        members[owner[r]] = members.get(owner[r], 0) + 1
+    for a, b in screen.kept:  # in order
+        g = owner[(a, b)]
+        span.setdefault(g, [a, b])[1] = b
+        members[g] = members.get(g, 0) + 1
     ratio = {g: stats.drift(span[g][0], span[g][1], step) for g, m in members.items() if m >= 2}
     wandering = {g for g, r in ratio.items() if r > DRIFT_LIMIT}
     if not wandering:
