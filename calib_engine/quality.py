@@ -22,17 +22,15 @@ from .errors import CalibrationError
 from .models import PARAM_NAMES, theta_to_sb
 from .solvers import N_PARAMS, SolveResult
 
-DISTINCT_ANGLE_DEG = 10.0  # directions closer than this count as one
+DISTINCT_ANGLE_DEG = coverage.MERGE_DEG  # directions closer than this count as one (everywhere)
 BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"
 HEMISPHERE_MARGIN = np.sin(np.radians(5.0))  # all directions 5 deg inside one half-space
 MAX_CONDITION = 1e10
 # A good spread has scatter eigenvalues near 1/3; this small means all directions hug a plane.
 MIN_SCATTER_EIGENVALUE = 0.02
 OUTLIER_SIGMA = 4.0
-# The poses gate counts directions, not rests: rests closer than this are one direction (one
-# long rest split by a knock or by the detector's maximum length is a few hundredths of a
-# degree from itself; a board put down again on the same face is a degree or two away).
-GATE_DISTINCT_DEG = 3.0
+# The poses gate counts directions, not rests, by the same definition (coverage.MERGE_DEG).
+GATE_DISTINCT_DEG = DISTINCT_ANGLE_DEG
 # Fewer residual degrees of freedom than this make residual-based judgements (outliers, refits)
 # meaningless: with K - 9 = 1 every residual is nearly zero by construction.
 MIN_DOF = 3
@@ -179,7 +177,7 @@ def check_identifiable(directions: np.ndarray) -> dict:
     if info["distinct_directions"] < 9:
         raise CalibrationError(
             f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
-            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the 9 parameters need at least 9 "
+            f"(directions within {DISTINCT_ANGLE_DEG:g} deg count once): the 9 parameters need at least 9 "
             "well-spread directions",
             advice="add rests in new orientations"
             + (f", starting with {', '.join(missing_faces)} up" if missing_faces else "")
@@ -230,7 +228,7 @@ def check_identifiable_diagonal(directions: np.ndarray) -> dict:
         missing = [k for k, seen in info["axes_seen"].items() if not seen]
         raise CalibrationError(
             f"only {info['distinct_directions']} distinct directions among {info['poses']} poses "
-            f"(directions within {DISTINCT_ANGLE_DEG:.0f} deg count once): the diagonal model's 6 parameters "
+            f"(directions within {DISTINCT_ANGLE_DEG:g} deg count once): the diagonal model's 6 parameters "
             f"need at least {DIAGONAL_MIN_DIRECTIONS} well-spread directions",
             advice="add rests in new orientations" + (f", starting with {', '.join(missing)} up" if missing else "")
             + "; the six faces of a box (each axis up and down) are enough",
@@ -288,6 +286,7 @@ GATE_DISPLAY: dict[str, tuple[float, str]] = {
     "sigma_scale": (100.0, "%"),
     "sigma_bias": (1000.0, "mg"),
     "chi2_dof": (1.0, ""),
+    "clipping": (1.0, ""),
 }
 
 
@@ -388,10 +387,53 @@ def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagona
                       f"{rests} poses, fewer than the {need} required",
                       "collect more rests in new orientations")
     n = coverage.distinct_directions(unit(directions), GATE_DISTINCT_DEG)
-    return _check("poses", n, need, n >= need,
-                  f"{n} distinct directions among {rests} rests (rests within {GATE_DISTINCT_DEG:g} deg are one "
-                  f"direction, e.g. one rest split by a knock), fewer than the {need} required",
-                  "collect rests in new orientations; another rest in the same orientation does not count")
+    check = _check("poses", n, need, n >= need,
+                   f"fewer than the {need} required (one rest split by a knock is one direction)",
+                   "collect rests in new orientations; another rest in the same orientation does not count")
+    # the count and its definition, said once (the summary prints no other count of directions)
+    check["display"] = (f"{n} distinct directions among {rests} rests, within {GATE_DISTINCT_DEG:g} deg counting once "
+                        f"(limit {need})")
+    return check
+
+
+def clipping_check(clipped_rests: list[dict], matrix: np.ndarray, offset: np.ndarray, output_g: float,
+                   input_units: str = "g") -> dict:
+    """The clipping gate: fails when any rest sat with an axis pinned at a clip level.
+
+    ``clipped_rests`` are the detector's (``DetectionResult.extra["clipped_rests"]``: sample
+    range, times and the raw value each clipped axis sat on). Such a rest is left out of the fit
+    (its mean is not the reading of gravity), so the calibration may look good while the part
+    cannot read gravity lying that way at all (an axis that stops at 0.85 g reads 0.85 g flat):
+    the gate names the axis, its clip level (raw, and in g through the fitted calibration) and
+    the fix, the part's range setting. Clipping during motion only (a shake beyond the range,
+    at 1.2 g and more) pins no rest and passes."""
+    n = len(clipped_rests)
+    if not n:
+        check = _check("clipping", 0, 0, True, "", "")
+        check["display"] = "no rest clipped (limit 0)"
+        return check
+    m = np.asarray(matrix, float)
+    b = np.asarray(offset, float)
+    per_axis: dict[int, list[float]] = {}
+    for rest in clipped_rests:
+        for name, raw in rest.get("axes", {}).items():
+            per_axis.setdefault("xyz".index(name), []).append(float(raw))
+    parts = []
+    for i, raws in sorted(per_axis.items()):
+        vals, counts = np.unique(raws, return_counts=True)
+        raw = float(vals[int(np.argmax(counts))])
+        level_g = m[i, i] * (raw - b[i]) / output_g
+        parts.append(f"{AXES[i]} at {level_g:+.3g} g (raw {raw:.6g} {input_units}) in {len(raws)} rest(s)")
+    first = clipped_rests[0]
+    check = _check("clipping", n, 0, False,
+                   f"{n} rest(s) sat with an axis clipped ({'; '.join(parts)}; the first at t "
+                   f"{first['t_start']:.1f}-{first['t_end']:.1f} s): lying that way the part cannot read gravity, "
+                   "so those rests were left out and the calibration says nothing about it there",
+                   "set a wider range on the part (its full-scale setting, e.g. +-4 g instead of +-2 g) and "
+                   "record again; if the range is already wide, the axis's offset pushes it into the limit: "
+                   "the part is faulty")
+    check["display"] = f"{n} rest(s) clipped (limit 0)"
+    return check
 
 
 def chi2_check(chi2_dof: float, limit: float) -> dict:
