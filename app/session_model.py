@@ -132,6 +132,7 @@ class Session:
     exported_key: str | None = None  # pose key of the result last exported
     files: list[str] = field(default_factory=list)  # the session files it was recorded into
     board_reported: bool = False  # the id came from the board itself
+    collecting: bool = True  # new rests become calibration rests (False after export: "Collect more")
     verify_rests: list = field(default_factory=list)
     verification: object | None = None  # calib_engine.verification.Verification
 
@@ -242,15 +243,49 @@ class Session:
         return True if len(v.checks) >= VERIFY_RESTS else None
 
     def step(self, connected: bool, enough: bool, verifying: bool = False) -> int:
-        """Index in :data:`STEPS` of the step the technician is at now."""
+        """Index in :data:`STEPS` of the step the technician is at now.
+
+        A result that failed its gates stays at Solve (collect more, or Export anyway): the flow never
+        walks past Verify on a result that cannot be verified."""
         if not self.poses and not connected:
             return 0
         st = self.state
+        if st == CURRENT_FAILED and self.exported_key != self.key:
+            return 2
         if st not in (CURRENT_PASSED, CURRENT_FAILED):
             return 2 if enough or st == OUT_OF_DATE or self.result is not None else 1
         if st == CURRENT_PASSED and (verifying or self.verified is None) and self.exported_key != self.key:
             return 3
         return 4
+
+    def done_steps(self, connected: bool, enough: bool, verifying: bool = False) -> set[int]:
+        """The steps that are done for the current result (ticked): Verify only once this result was
+        verified and passed, Export only once this result was exported."""
+        step = self.step(connected, enough, verifying)
+        done = {i for i in range(min(step, 3))}
+        if self.verified is True:
+            done.add(3)
+        if self.state in (CURRENT_PASSED, CURRENT_FAILED) and self.exported_key == self.key:
+            done.add(4)
+        return done
+
+    @property
+    def exported_current(self) -> bool:
+        """The result shown now is the one last exported (nothing changed since)."""
+        return self.state in (CURRENT_PASSED, CURRENT_FAILED) and self.exported_key == self.key
+
+    def verification_record(self) -> dict:
+        """What an export says of this result's verification: ``{"verified": true|false|null,
+        "checked_rests": n, ...}`` (null: never verified on new rests)."""
+        v = self.verification
+        verdict = self.verified
+        rec = {"verified": verdict, "checked_rests": 0 if v is None else len(v.checks)}
+        if verdict is None:
+            rec["note"] = "not verified: no new rests were checked against this calibration before export"
+        elif v is not None:
+            rec["rms_mg"] = float(v.rms_mg)
+            rec["max_abs_mg"] = float(v.max_abs_mg)
+        return rec
 
     def device(self, url: str = "") -> dict:
         """The calibration's ``device`` block: the board id names it, the port is only where it was."""
@@ -265,9 +300,10 @@ class Session:
 def reconnect_decision(session: Session | None, port: str, board_id: str, reported: bool) -> str:
     """'new', 'resume' or 'ask' for a connection to ``port`` of the board ``board_id``.
 
-    A board that reports its own id is known: the same id resumes, another starts anew. A typed
-    or remembered id that equals the session's is only a guess, so the window asks "same board?";
-    a recovered session resumes on its own board id (recovering it was the explicit choice).
+    A board that reports its own id is known: the same id resumes, another starts anew (and a board
+    that reports none is not one that reported its id). A typed id that equals the session's is
+    only a guess, so the window asks "same board?" (a recovered session too: its file's board id is
+    a guess unless the board reported it).
     """
     if session is None or not session.poses:
         return "new"
@@ -275,8 +311,19 @@ def reconnect_decision(session: Session | None, port: str, board_id: str, report
         return "new"
     if reported and session.board_reported:
         return "resume"
-    if session.origin == "recovered":
-        return "resume"
+    if session.board_reported and not reported:
+        return "new"  # that board reported its id; one that reports none is another board
+    return "ask"
+
+
+def reconnect_identity(session: Session, reported: str | None) -> str:
+    """'same', 'other' or 'ask' for the board found behind a port that was lost and came back.
+
+    Only what boards report decides by itself: the same reported id is the same board, another
+    reported id (or none, where the session's board reported one) another board; without a
+    reported id on both sides only the technician can say (the window asks "same board?")."""
+    if session.board_reported:
+        return "same" if reported == session.board_id else "other"
     return "ask"
 
 
@@ -325,15 +372,49 @@ def enough(predicted: dict | None, distinct_directions: int, gates) -> Enough:
 _VECTOR = re.compile(r"\(\s*([+-]?\d*\.?\d+)\s*,\s*([+-]?\d*\.?\d+)\s*,\s*([+-]?\d*\.?\d+)\s*\)")
 
 
+_AXES = ("X", "Y", "Z")
+
+
+def direction_words(v) -> str:
+    """A gravity direction in words, as a technician holds it: the axis that points up and how far,
+    and toward which axes, it is tilted ("+X up, tilted 30 deg toward +Y"; a corner: "+X, -Y and +Z
+    equally up")."""
+    u = np.asarray(v, float)
+    u = u / np.linalg.norm(u)
+    name = [("+" if c >= 0 else "-") + a for c, a in zip(u, _AXES)]
+    if np.all(np.abs(np.abs(u) - 1 / np.sqrt(3)) < 0.06):
+        return f"{name[0]}, {name[1]} and {name[2]} equally up (a corner)"
+    i = int(np.argmax(np.abs(u)))
+    tilt = int(5 * round(float(np.degrees(np.arccos(min(1.0, abs(u[i]))))) / 5))
+    if tilt == 0:
+        return f"{name[i]} up"
+    rest = [(abs(u[j]), j) for j in range(3) if j != i]
+    rest.sort(reverse=True)
+    (a1, j1), (a2, j2) = rest
+    toward = name[j1] if a2 < 0.4 * a1 else f"{name[j1]} and {name[j2]}"
+    return f"{name[i]} up, tilted {tilt} deg toward {toward}"
+
+
 def vectors_in_words(text: str) -> str:
-    """``text`` with every raw direction vector such as "(+0.58, -0.58, +0.58)" said in words."""
-    from calib_engine.guidance import describe_direction
+    """``text`` with every raw direction vector such as "(+0.58, -0.58, +0.50)" said in words."""
 
     def words(m: re.Match) -> str:
         v = np.array([float(m.group(i)) for i in (1, 2, 3)])
-        return f"\"{describe_direction(v)}\"" if np.linalg.norm(v) > 0 else m.group(0)
+        return direction_words(v) if np.linalg.norm(v) > 0 else m.group(0)
 
     return _VECTOR.sub(words, text or "")
+
+
+def enough_for(state: str, e: Enough) -> Enough:
+    """"Enough" only where no result says otherwise: once a solve of these rests could not calibrate
+    or failed its gates, the technician is told to keep going, never "you can stop" beside it."""
+    if not e.reached:
+        return e
+    if state == NOT_CALIBRATED:
+        return Enough(False, ["these rests could not be calibrated: add rests in new orientations"])
+    if state == CURRENT_FAILED:
+        return Enough(False, ["the calibration failed its gates: add rests in new orientations"])
+    return e
 
 
 def refusal_text(reason: str, next_pose: str | None) -> str:
@@ -373,5 +454,5 @@ def pose_feedback(cursor, target, still_s: float | None, min_rest_s: float, just
 
 
 __all__ = ["Session", "Result", "Enough", "enough", "reconnect_decision", "pose_key", "board_id_problem",
-           "reported_board_id", "new_board_id", "port_key", "id_from_file", "vectors_in_words", "refusal_text",
+           "reported_board_id", "reconnect_identity", "new_board_id", "port_key", "id_from_file", "vectors_in_words", "direction_words", "enough_for", "refusal_text",
            "pose_feedback", "angle_deg", "STEPS"]

@@ -21,7 +21,8 @@ serial: ``baud``, ``bytesize``, ``parity`` (N/E/O), ``stopbits``, ``rtscts``, ``
 ``speed`` times faster than the wall clock, timestamps keep the nominal spacing; default 1;
 max = as fast as the reader takes them), ``rest`` (the tour's rest length in s: rests last
 rest..1.3*rest, moves 0.6-1 s when rest < 2, else 1-2 s; default rests 2-5 s), ``part`` (another
-part of the preset's kind, with errors of its own: several boards on one jig). replay: ``speed`` (1 = real time; max or 0 = as fast as
+part of the preset's kind, with errors of its own: several boards on one jig), ``protocol`` (1/0,
+default 1: 0 is a sketch that speaks no calibration protocol and so reports no board id). replay: ``speed`` (1 = real time; max or 0 = as fast as
 possible), ``loop`` (1/0). Query options that are not ours stay in a pyserial URL
 (``loop://?logging=debug``).
 """
@@ -39,7 +40,7 @@ COMMON = {"format", "units", "lsb_per_g", "columns", "delimiter", "time_unit", "
 SCHEME_OPTIONS = {
     "serial": {"baud", "bytesize", "parity", "stopbits", "rtscts", "xonxoff", "dsrdtr", "exclusive", "spy"},
     "hid": {"layout", "report_size"},
-    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults", "speed", "rest", "part"},
+    "sim": {"seed", "rate", "preset", "wire", "tour", "count", "faults", "speed", "rest", "part", "protocol"},
     "replay": {"speed", "loop"},
 }
 PYSERIAL_SCHEMES = {"loop", "spy", "socket", "rfc2217", "hwgrep", "alt", "cp2110"}
@@ -93,7 +94,7 @@ def _typed(key: str, value: str):
         if not 0 < v < math.inf:
             raise DeviceURLError(f"rest={value!r} must be a positive number of seconds")
         return v
-    if key in ("rtscts", "xonxoff", "dsrdtr", "exclusive", "tour", "reconnect", "loop"):
+    if key in ("rtscts", "xonxoff", "dsrdtr", "exclusive", "tour", "reconnect", "loop", "protocol"):
         return _bool(key, value)
     if key == "units":
         u = value.strip().lower().replace("m/s2", "m/s^2").replace("mps2", "m/s^2")
@@ -200,7 +201,7 @@ def open_transport(spec: DeviceSpec, *, hid_module=None, serial_module=None, on_
             return SimTransport(rate=o.get("rate", 200.0), seed=o.get("seed", 1), preset=o.get("preset", "mpu6050"),
                                 wire=o.get("wire", "text"), tour=o.get("tour", True), count=o.get("count"),
                                 faults=faults, on_sent=on_sent, speed=o.get("speed", 1.0), rest=o.get("rest"),
-                                part=o.get("part"))
+                                part=o.get("part"), protocol=o.get("protocol", True))
         except ValueError as e:
             raise DeviceURLError(f"sim URL {spec.url!r}: {e}") from None
     if spec.scheme == "replay":

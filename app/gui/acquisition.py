@@ -6,6 +6,14 @@ detector and pushes them into the :class:`SampleRing` the plot reads. Poses and 
 messages go into queues the GUI timer drains; nothing here touches Qt, so the GUI thread only
 ever copies what is ready. Every sample the stream delivers is counted, so "dropped" is a
 number (stream losses + plot-ring overwrites the GUI never needed are not drops).
+
+When the device is lost (a ``lost`` message), whatever the port delivers afterwards may be another
+board (a swapped cable, a stable symlink): it is *held* (plotted, but neither recorded nor fed to the
+rest detector) until the window knows who is there and calls :meth:`Acquisition.resume` (the same
+board: the held samples are processed in order) or stops this acquisition (another board).
+While :attr:`recording` is off (after an export, during a verification) samples are plotted and
+fed to the detector but not written to the session file, so the file holds exactly the rests the
+calibration came from and a replay of it gives the same calibration.
 """
 
 from __future__ import annotations
@@ -67,6 +75,9 @@ class Acquisition:
         self._cursor_n = 0
         self._lock = threading.Lock()
         self.still_since: float | None = None
+        self._held: list | None = None  # batches since the device was lost, until resume()
+        self._resume = threading.Event()
+        self.recording = True  # samples go to the session file (off: plotted and detected only)
 
     # -- life cycle ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -118,19 +129,59 @@ class Acquisition:
                     break
                 self._stop.wait(POLL_S)
 
+    def resume(self) -> None:
+        """The board behind the port again is the same board: process what was held, go on."""
+        self._resume.set()
+
+    @property
+    def holding(self) -> bool:
+        """Samples are being held until the board behind the port is known again."""
+        return self._held is not None
+
     def _pull_once(self) -> int:
+        if self._resume.is_set():
+            self._resume.clear()
+            with self._lock:
+                held, self._held = self._held or [], None
+            for batch in held:
+                self._process(*batch)
+        lost = False
         events = getattr(self.stream, "events", None)
         if events is not None:
             for ev in events():
                 self.messages.put(ev)
+                lost = lost or ev[0] == "lost"
         t, acc, temp = self.stream.read_new()
         n = len(t)
-        if n == 0:
-            return 0
+        if n:
+            acc = np.asarray(acc, float).reshape(-1, 3)
+            t = np.asarray(t, float)
+            if self._held is not None:
+                self._show(t, acc)
+                with self._lock:
+                    if self._held is not None:
+                        self._held.append((t, acc, temp))
+                self.stats.samples += n
+            else:
+                self._process(t, acc, temp)
+        if lost:  # everything read so far came before the loss; what comes next waits for its board
+            with self._lock:
+                self._held = []
+        return n
+
+    def _show(self, t: np.ndarray, acc: np.ndarray) -> None:
+        """Into the plot ring and the live cursor."""
+        self.ring.push(np.column_stack([t, acc]))
+        k = max(1, int(CURSOR_SAMPLES * max(self._rate_guess(t), 1.0)))
+        with self._lock:
+            self._cursor = acc[-k:].mean(axis=0)
+            self._cursor_n = min(k, len(t))
+
+    def _process(self, t: np.ndarray, acc: np.ndarray, temp) -> None:
+        """Record, plot and detect one batch."""
+        n = len(t)
         arrived = time.monotonic()
-        acc = np.asarray(acc, float).reshape(-1, 3)
-        t = np.asarray(t, float)
-        if self.writer is not None:
+        if self.writer is not None and self.recording:
             try:
                 self.writer.write(t, acc, temp)
                 self.stats.written += n
@@ -138,11 +189,7 @@ class Acquisition:
                 self.stats.errors += 1
                 self.messages.put(("warning", f"not recording any more: {e}"))
                 self._drop_writer()
-        self.ring.push(np.column_stack([t, acc]))
-        k = max(1, int(CURSOR_SAMPLES * max(self._rate_guess(t), 1.0)))
-        with self._lock:
-            self._cursor = acc[-k:].mean(axis=0)
-            self._cursor_n = min(k, n)
+        self._show(t, acc)
         if self.detector is None and self.detector_factory is not None:
             self._probe.append((t, acc))
             tt = np.concatenate([b[0] for b in self._probe])
@@ -159,7 +206,6 @@ class Acquisition:
         self.stats.samples += n
         self.stats.last_t = float(t[-1])
         self.stats.lag_s = time.monotonic() - arrived
-        return n
 
     @staticmethod
     def _rate_guess(t: np.ndarray) -> float:

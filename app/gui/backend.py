@@ -44,6 +44,7 @@ class Backend:
     detector_config: object | None = None
     gravity: float = STANDARD_GRAVITY
     device: dict = field(default_factory=dict)
+    hello_timeout_s: float | None = None  # how long a board may take to answer HELLO (None: devices' default)
     history_root: Path | None = None  # the record store (a URL or folder); None: $ACCELCAL_STORE, else the per-user accelcal.db
 
     # -- devices -------------------------------------------------------------------------------
@@ -86,16 +87,18 @@ class Backend:
         return OnlineDetector(self.detector_config, rate_hz) if self.detector_config is not None else OnlineDetector(
             rate_hz=rate_hz)
 
-    def open_session_writer(self, url: str, stream, board: str | None = None):
+    def open_session_writer(self, url: str, stream, board: str | None = None, reported: bool = False):
         """A session writer for this connection and its path; the recovery marker is set.
 
         The file's header is written at the first batch, from the device layer's metadata
         (units and LSB/g as the parser detected them, the transport, the stream format), plus
-        ``# board: ID`` so a recovered session knows its board."""
+        ``# board: ID`` so a recovered session knows its board (and ``# board_reported: yes`` when
+        the board reported that id itself)."""
         path = session_store.new_session_path(self.sessions_dir, board)
         meta = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if board:
             meta["board"] = board
+            meta["board_reported"] = "yes" if reported else "no"
         writer = session_store.StreamSessionWriter(path, getattr(stream, "stream", stream), meta)
         session_store.mark_open(self.sessions_dir, path)
         return writer, str(path)
@@ -103,17 +106,13 @@ class Backend:
     def session_closed(self, path: str) -> None:
         session_store.mark_closed(self.sessions_dir, path)
 
-    @staticmethod
-    def reported_board_id(stream) -> str | None:
-        """The id the board reports itself (a USB serial number), None when it reports none."""
-        from app.session_model import reported_board_id
-
-        inner = getattr(stream, "stream", None)
-        try:
-            info = inner.metadata() if inner is not None else {}
-        except Exception:  # a transport without metadata reports no id
-            info = {}
-        return reported_board_id(info)
+    def reported_board_id(self, stream) -> str | None:
+        """The id the board reports itself (USB serial number, else the calibration protocol's
+        HELLO id), None when it reports none. May wait ``hello_timeout_s``: call it off the GUI thread."""
+        ask = getattr(stream, "identity", None)
+        if ask is None:
+            return None
+        return ask(self.hello_timeout_s)
 
     @staticmethod
     def _file_metadata(path: str) -> dict:
@@ -137,6 +136,10 @@ class Backend:
 
         board = str(self._file_metadata(path).get("board") or "").strip()
         return board if board and board_id_problem(board) is None else id_from_file(path)
+
+    def board_reported_in_file(self, path: str) -> bool:
+        """The session file says its board reported its id itself (``# board_reported: yes``)."""
+        return str(self._file_metadata(path).get("board_reported") or "").lower() == "yes"
 
     def url_of_file(self, path: str) -> str:
         """The device URL a session file was recorded from ("" when it does not say)."""

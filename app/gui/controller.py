@@ -20,7 +20,8 @@ import numpy as np
 from PySide6 import QtCore
 
 from app.permissions import device_error_text
-from app.session_model import NO_RESULT, OUT_OF_DATE, Session, enough, new_board_id, port_key, reconnect_decision
+from app.session_model import (NO_RESULT, OUT_OF_DATE, Session, enough, enough_for, new_board_id, port_key,
+                               reconnect_decision, reconnect_identity)
 from calib_engine.pipeline import rough_directions
 
 from .acquisition import Acquisition
@@ -46,6 +47,9 @@ class Connection:
     is_replay: bool = False
     replay_path: str | None = None
     started: float = field(default_factory=time.monotonic)
+    options: dict = field(default_factory=dict)
+    collect_from: float = float("-inf")  # stream time from which rests are collected (after "Collect more")
+    identifying: bool = False  # the port came back: asking the board who it is
 
 
 class SessionController(QtCore.QObject):
@@ -66,6 +70,9 @@ class SessionController(QtCore.QObject):
     resultChanged = QtCore.Signal()  # the result's state changed (solved, out of date, exported)
     verificationChanged = QtCore.Signal()
     poseCaptured = QtCore.Signal(int)  # number (from 1) of the rest just found
+    deviceLost = QtCore.Signal(str)  # the port went away (in words); cleared by deviceBack
+    deviceBack = QtCore.Signal(str)  # the port is back and who is behind it is settled (in words)
+    collectingChanged = QtCore.Signal(bool)  # new rests become calibration rests, or not
 
     def __init__(self, backend, parent: QtCore.QObject | None = None, frame_ms: int = FRAME_MS):
         super().__init__(parent)
@@ -76,7 +83,7 @@ class SessionController(QtCore.QObject):
         self.coverage = backend.coverage_summary(np.zeros((0, 3)))
         self.suggestion = None
         self.predicted = None
-        self.enough = enough(None, 0, backend.quality_gates())
+        self._enough = enough(None, 0, backend.quality_gates())
         self.last_session_path: str | None = None
         self.frames = 0
         self.verifying = False
@@ -84,6 +91,10 @@ class SessionController(QtCore.QObject):
         # (session, port, board id, reported) -> ("new" | "resume" | "cancel", board id); the window
         # asks "same board?" and gives a new id to a board that is not the same
         self.decide_session = _decide_headless
+        # port -> a board id typed for a board that reports none (None: cancel); the window asks
+        self.ask_board_id = lambda port: new_board_id()
+        self._identifying = False
+        self._ident_jobs: dict[int, tuple[CallJob, Connection]] = {}
         self._jobs: dict[int, SolveJob | CallJob] = {}
         self._replay_paths: dict[int, str] = {}  # job id -> the replayed file it re-reads
         self._job_generation: dict[int, int] = {}  # job id -> the session generation it solved
@@ -135,18 +146,56 @@ class SessionController(QtCore.QObject):
         self.resultChanged.emit()
         return self.session
 
+    @property
+    def enough(self):
+        """"Enough, you can stop" for the rests shown, never beside a refused or failed result."""
+        return enough_for(self.state, self._enough)
+
+    @property
+    def collecting(self) -> bool:
+        return self.session is not None and self.session.collecting
+
+    def set_collecting(self, on: bool) -> None:
+        """Rests found from now on become calibration rests (on), or are left out (off: after an
+        export, a verification or "Stop collecting"); the session file records only while collecting,
+        so a replay of it gives the rests and the calibration exported from it."""
+        s = self.session
+        if s is None or s.collecting == on:
+            return
+        s.collecting = on
+        conn = self.connection
+        if conn is not None:
+            conn.acquisition.recording = on and not self.verifying
+            if on:  # a rest already under way began before the technician asked: it is not taken
+                last = conn.acquisition.stats.last_t
+                conn.collect_from = float(last) if np.isfinite(last) else float("-inf")
+        self.collectingChanged.emit(on)
+
+    def mark_exported(self) -> None:
+        """The current result was exported: this board is done, collection stops until "Collect more"."""
+        if self.session is not None:
+            self.session.mark_exported()
+            self.set_collecting(False)
+            self.resultChanged.emit()
+
     # -- connection ----------------------------------------------------------------------------
     @property
     def connected(self) -> bool:
         return self.connection is not None
 
     def connect_device(self, url: str, options: dict | None = None, record: bool = True,
-                       board_id: str | None = None) -> bool:
+                       board_id: str | None = None, fresh: bool = False) -> bool:
         """Open ``url``, start reading, recording and detecting. False (with a message) on failure.
 
-        The board is ``board_id`` unless it reports its own; whether this continues the session
-        shown or starts another is :attr:`decide_session`'s answer (the window asks "same board?").
+        The board is the id it reports itself (USB serial number, protocol HELLO), else
+        ``board_id`` (typed), else the one :attr:`ask_board_id` gets (the window asks; never a
+        leftover of another board). Whether this continues the session shown or starts another is
+        :attr:`decide_session`'s answer (the window asks "same board?" where only a typed id says
+        so); ``fresh`` starts a new session without asking (another board is known to be there).
         """
+        if self._identifying:
+            self.message.emit("warning", "Still asking the board who it is: wait a moment.")
+            return False
         if self.connection is not None:
             self.disconnect_device()
         options = dict(options or {})
@@ -165,12 +214,28 @@ class SessionController(QtCore.QObject):
             return False
         is_replay = url.startswith("replay:")
         port = port_key(url)
-        reported = self.backend.reported_board_id(stream)
-        ident = reported or board_id or new_board_id()
+        reported = None
+        if not is_replay:
+            self.statusChanged.emit(f"opened {url}: asking the board who it is…")
+            reported = self._identify(stream)
+        s = self.session
         if is_replay:
-            choice = "new"
+            choice, ident = "new", board_id or "replay"
+        elif fresh:
+            choice, ident = "new", reported or board_id
         else:
-            choice, ident = self.decide_session(self.session, port, ident, reported is not None)
+            shown = s.board_id if s is not None and s.poses else None
+            guess = reported or board_id or shown
+            if guess is None:
+                choice, ident = "new", None
+            else:
+                choice, ident = self.decide_session(s, port, guess, reported is not None)
+                if choice == "new" and ident == shown and not reported and not board_id:
+                    ident = None  # not that board: it gets an id of its own, never the one shown
+        if choice == "new" and not ident:
+            ident = self.ask_board_id(port)
+            if not ident:
+                choice = "cancel"
         if choice == "cancel":
             stream.stop()
             self.statusChanged.emit("not connected")
@@ -178,8 +243,10 @@ class SessionController(QtCore.QObject):
         if choice == "resume" and self.session is not None:
             self.session.port = port
             self.session.origin = "live"
+            if reported and reported == self.session.board_id:
+                self.session.board_reported = True
         else:
-            self.new_session(ident, port, "replay" if is_replay else "live", reported is not None)
+            self.new_session(ident, port, "replay" if is_replay else "live", reported is not None and ident == reported)
         session = self.session
         # The parser detects units (g, m/s^2, counts) and LSB/g from the first records, so these
         # are provisional until the first batch arrives (_confirm_units), as devices.recorder does.
@@ -189,7 +256,8 @@ class SessionController(QtCore.QObject):
         writer = path = None
         if record and not is_replay:
             try:
-                writer, path = self.backend.open_session_writer(url, stream, board=session.board_id)
+                writer, path = self.backend.open_session_writer(url, stream, board=session.board_id,
+                                                                reported=session.board_reported)
             except Exception as e:
                 self.message.emit("warning", f"This session is not being recorded: {e}")
         self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
@@ -198,6 +266,7 @@ class SessionController(QtCore.QObject):
         acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
                           detector_factory=lambda r, s=stream, u=units, b=lsb: self.backend.make_detector(
                               r, getattr(s, "units", None) or u, getattr(s, "lsb_per_g", None) or b))
+        acq.recording = session.collecting
         try:
             acq.start()
         except Exception as e:
@@ -206,7 +275,7 @@ class SessionController(QtCore.QObject):
                 writer.close()
             self.message.emit("error", f"Could not start {url}: {e}")
             return False
-        self.connection = Connection(url, units, lsb, rate, acq, stream, path, is_replay)
+        self.connection = Connection(url, units, lsb, rate, acq, stream, path, is_replay=is_replay, options=options)
         if path:
             self.last_session_path = path
             session.files.append(path)
@@ -218,6 +287,98 @@ class SessionController(QtCore.QObject):
         resumed = " (continuing this board's session)" if choice == "resume" else ""
         self.statusChanged.emit(f"connected to {url}{resumed}")
         return True
+
+    def _identify(self, stream) -> str | None:
+        """The id the board reports, asked off the GUI thread (HELLO may wait for a board that
+        boots, or never answers); the window keeps painting meanwhile."""
+        result: dict = {}
+        loop = QtCore.QEventLoop()
+        job = CallJob(0, self.backend.reported_board_id, stream)
+
+        def done(_job_id: int, r: tuple) -> None:
+            result["r"] = r
+            loop.quit()
+
+        job.signals.finished.connect(done)
+        self._identifying = True
+        try:
+            QtCore.QThreadPool.globalInstance().start(job)
+            while "r" not in result:
+                loop.exec()
+        finally:
+            self._identifying = False
+        value, error = result["r"]
+        return value if error is None and value else None
+
+    # -- the port lost and back ----------------------------------------------------------------
+    def _on_lost(self, conn: Connection, text: str) -> None:
+        where = _port_words(conn.url)
+        n = len(self.poses)
+        words = (f"Lost the connection to {where}: the cable may be unplugged or the board reset. "
+                 f"Waiting for it to come back; the {n} rests so far are kept.")
+        self.statusChanged.emit(f"lost {where}: waiting for it to come back")
+        self.deviceLost.emit(words)
+
+    def _on_port_back(self, conn: Connection) -> None:
+        """The port is back: who is behind it is asked before anything it sends is used."""
+        if conn.identifying:
+            return
+        conn.identifying = True
+        self.statusChanged.emit(f"{_port_words(conn.url)} is back: asking the board who it is…")
+        job_id = next(self._job_ids)
+        job = CallJob(job_id, self.backend.reported_board_id, conn.stream)
+        job.signals.finished.connect(self._on_reidentified)
+        self._ident_jobs[job_id] = (job, conn)
+        QtCore.QThreadPool.globalInstance().start(job)
+
+    @QtCore.Slot(int, object)
+    def _on_reidentified(self, job_id: int, result: tuple) -> None:
+        _job, conn = self._ident_jobs.pop(job_id, (None, None))
+        if conn is None or conn is not self.connection:
+            return  # disconnected meanwhile
+        conn.identifying = False
+        value, error = result
+        reported = value if error is None and value else None
+        s = self.session
+        where = _port_words(conn.url)
+        verdict = reconnect_identity(s, reported)
+        if verdict == "ask" and not s.poses:
+            verdict = "same"  # nothing collected yet: nothing can be mixed
+        if verdict == "ask":
+            choice, ident = self.decide_session(s, s.port, s.board_id, False)
+            if conn is not self.connection:
+                return
+            if choice == "resume":
+                verdict = "same"
+            elif choice == "cancel":
+                self.disconnect_device()
+                self.deviceBack.emit(f"{where} is back; not knowing which board it is, AccelCal disconnected. "
+                                     f"Board {s.board_id}'s {len(s.poses)} rests are kept.")
+                return
+            else:
+                self._restart_as_new(conn, ident)
+                return
+        if verdict == "same":
+            conn.acquisition.resume()
+            how = "it reports its id" if reported else "as you said"
+            self.statusChanged.emit(self.status_text())
+            self.deviceBack.emit(f"Reconnected to {where}: the same board {s.board_id} ({how}); its session goes on.")
+            return
+        self._restart_as_new(conn, reported)
+
+    def _restart_as_new(self, conn: Connection, board_id: str | None) -> None:
+        """Another board is behind the port now: the old session stops here, the new board starts its own."""
+        old = self.session
+        url, options = conn.url, dict(conn.options)
+        self.disconnect_device()
+        files = ", ".join(_short_path(f) for f in old.files) or "no session file"
+        if self.connect_device(url, options, board_id=board_id, fresh=True):
+            self.deviceBack.emit(f"Another board is behind {_port_words(url)} now ({self.session.board_id}, was "
+                                 f"{old.board_id}): it starts a session of its own. Board {old.board_id}'s "
+                                 f"{len(old.poses)} rests are kept in {files}.")
+        else:
+            self.deviceBack.emit(f"Another board is behind {_port_words(url)} now; it was not connected. Board "
+                                 f"{old.board_id}'s {len(old.poses)} rests are kept in {files}.")
 
     @QtCore.Slot()
     def disconnect_device(self) -> None:
@@ -259,7 +420,8 @@ class SessionController(QtCore.QObject):
         thread; connecting the same board afterwards continues it."""
         if self.connection is not None:
             self.disconnect_device()
-        self.new_session(self.backend.board_of_file(path), self.backend.port_of_file(path), "recovered")
+        self.new_session(self.backend.board_of_file(path), self.backend.port_of_file(path), "recovered",
+                         reported=self.backend.board_reported_in_file(path))
         self.session.files.append(str(path))
         self._finish_replay(str(path))
 
@@ -291,6 +453,7 @@ class SessionController(QtCore.QObject):
         s.units, s.lsb_per_g, s.gravity = rec.units, rec.lsb_per_g, rec.gravity
         s.replace_poses(poses, rec)
         self._rests_changed()
+        self.posesChanged.emit()  # the table shows the rests found, at once, not only after a solve
         if s.origin == "recovered":
             self.statusChanged.emit(f"recovered {len(poses)} rests of board {s.board_id} from {path}; "
                                     "connect the board to continue")
@@ -313,7 +476,16 @@ class SessionController(QtCore.QObject):
                 if path:
                     self._finish_replay(path)
                 return
+            if level == "lost":
+                self._take_poses(acq)  # the lost board's last rests are its own
+                self._on_lost(conn, text)
+                continue
+            if level == "reconnected":
+                self._on_port_back(conn)
+                continue
             self.message.emit(level, text)
+        if conn is not self.connection:
+            return
         if not conn.units_known and acq.stats.samples > 0:
             self._confirm_units(conn)
         if self._take_poses(acq):
@@ -348,6 +520,11 @@ class SessionController(QtCore.QObject):
         if self.verifying:
             self.session.verify_rests.extend(new)
             self._verify()
+            return False
+        conn = self.connection
+        start = conn.collect_from if conn is not None and conn.acquisition is acq else float("-inf")
+        new = [p for p in new if p.t_start >= start] if self.session.collecting else []
+        if not new:
             return False
         self.session.add_poses(new)
         self._rests_changed()
@@ -414,6 +591,7 @@ class SessionController(QtCore.QObject):
         """Rests were added, removed or replaced: coverage, guidance, and the result's state."""
         self._update_coverage()
         self.resultChanged.emit()
+        self.verificationChanged.emit()  # a verification of a result now out of date is gone with it
         self._resolve_if_out_of_date()
 
     def _update_coverage(self) -> None:
@@ -424,7 +602,7 @@ class SessionController(QtCore.QObject):
         except Exception as e:  # guidance is advice: never let it break the session
             self.suggestion, self.predicted = None, None
             self.message.emit("warning", f"guidance unavailable: {e}")
-        self.enough = enough(self.predicted, self.backend.distinct_directions(d), self.backend.quality_gates())
+        self._enough = enough(self.predicted, self.backend.distinct_directions(d), self.backend.quality_gates())
         self.guidanceChanged.emit()
 
     def units_info(self) -> dict:
@@ -523,7 +701,9 @@ class SessionController(QtCore.QObject):
         """New rests from now on are checked against the current calibration, not added to it."""
         if self.best_calibration() is None or self.connection is None:
             return False
+        self.set_collecting(False)  # the verification rests, and the rest lying after them, stay out
         self.verifying = True
+        self.connection.acquisition.recording = False
         self.session.verify_rests = []
         self.session.verification = None
         self.verificationChanged.emit()
@@ -531,6 +711,9 @@ class SessionController(QtCore.QObject):
 
     def stop_verification(self) -> None:
         self.verifying = False
+        conn = self.connection
+        if conn is not None and self.session is not None:
+            conn.acquisition.recording = self.session.collecting
         self.verificationChanged.emit()
 
     def _verify(self) -> None:
@@ -591,10 +774,22 @@ class SessionController(QtCore.QObject):
         return True
 
 
-def _decide_headless(session, port: str, board_id: str, reported: bool) -> tuple[str, str]:
-    """Without a window to ask: a guessed "same board" starts a new session (never mixes boards)."""
+def _decide_headless(session, port: str, board_id: str, reported: bool) -> tuple[str, str | None]:
+    """Without a window to ask: a guessed "same board" starts a new session under an id of its own
+    (never mixes boards, never reuses the shown board's id)."""
     choice = reconnect_decision(session, port, board_id, reported)
-    return ("new" if choice == "ask" else choice), board_id
+    return ("new", None) if choice == "ask" else (choice, board_id)
+
+
+def _port_words(url: str) -> str:
+    """The port of ``url`` as a person names it (``/dev/ttyACM0``, ``the simulated board``)."""
+    key = port_key(url)
+    scheme, _, rest = key.partition("://")
+    if scheme == "serial":
+        return rest or url
+    if scheme == "sim":
+        return "the simulated board"
+    return f"{scheme} device {rest}".strip()
 
 
 def _short_path(path: str) -> str:

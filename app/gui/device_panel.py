@@ -22,6 +22,7 @@ class DevicePanel(QtWidgets.QWidget):
     connectRequested = QtCore.Signal(str, dict)
     disconnectRequested = QtCore.Signal()
     deviceChosen = QtCore.Signal(str)  # a device was picked: the window loads its settings
+    collectToggled = QtCore.Signal(bool)  # "Collect more" (True) / "Stop collecting" (False)
 
     def __init__(self, discover, parent: QtWidgets.QWidget | None = None, recent=None):
         super().__init__(parent)
@@ -41,8 +42,16 @@ class DevicePanel(QtWidgets.QWidget):
         self.board_box.setPlaceholderText("serial no. / asset tag")
         self.board_box.setMaximumWidth(170)
         self.board_box.setToolTip("Who this board is (not which port it is on): names its files, history and C "
-                                  "symbols. Remembered per port; a board that reports its serial number fills it in.")
+                                  "symbols. A board that reports its id (USB serial number, calibration protocol) "
+                                  "fills it in; for one that reports none, type it here or when asked.")
         self.board_box.returnPressed.connect(self._toggle)
+        self.board_box.textEdited.connect(lambda _t: setattr(self, "_typed", True))
+        self._typed = False  # the box holds an id typed for the next board (not the shown board's)
+        self.collect_button = QtWidgets.QPushButton("Stop collecting")
+        self.collect_button.setToolTip("Stop or resume turning new rests into calibration rests (after an export or "
+                                       "a verification, collection stops until you ask for more)")
+        self.collect_button.clicked.connect(lambda: self.collectToggled.emit(self.collect_button.text() == "Collect more"))
+        self.collect_button.setVisible(False)
         self.refresh_button = QtWidgets.QToolButton(text="⟳")
         self.refresh_button.setToolTip("Look for serial ports and HID devices again")
         self.refresh_button.clicked.connect(self.refresh)
@@ -89,6 +98,7 @@ class DevicePanel(QtWidgets.QWidget):
         row.addWidget(self.units_box)
         row.addWidget(self.lsb_box)
         row.addSpacing(6)
+        row.addWidget(self.collect_button)
         row.addWidget(self.connect_button)
         lay = QtWidgets.QVBoxLayout(self)
         lay.setContentsMargins(6, 4, 6, 2)
@@ -176,10 +186,24 @@ class DevicePanel(QtWidgets.QWidget):
         self.lsb_box.setEnabled(not connected and self.units_box.currentText() == "counts")
 
     def board_id(self) -> str:
-        return self.board_box.text().strip()
+        """The id typed for the next board ("" when the box only shows the board connected before:
+        that id never passes on to another board)."""
+        return self.board_box.text().strip() if self._typed else ""
 
     def set_board_id(self, board_id: str) -> None:
+        """Type ``board_id`` for the next board (as the technician would)."""
         self.board_box.setText(board_id)
+        self._typed = bool(board_id)
+
+    def show_board_id(self, board_id: str) -> None:
+        """Show the connected session's board id (not an id for the next board)."""
+        self.board_box.setText(board_id)
+        self._typed = False
+
+    def set_collecting(self, connected: bool, collecting: bool) -> None:
+        """The collect button: shown while connected, saying what a click does."""
+        self.collect_button.setVisible(connected)
+        self.collect_button.setText("Stop collecting" if collecting else "Collect more")
 
     def set_status(self, text: str) -> None:
         self.status.setText(text)

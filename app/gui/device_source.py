@@ -111,12 +111,30 @@ class DeviceStream:
         return b.t, b.acc, b.temp
 
     def events(self) -> list[tuple[str, str]]:
+        """The stream's events for the window: ``lost`` (the port went away), ``reconnected`` (the
+        port is back; who is behind it is not known yet), and warnings and errors."""
         out = []
         for ev in self.stream.poll_events():
-            level = {"error": "error", "disconnected": "warning", "warning": "warning"}.get(ev.kind)
-            if level:
-                out.append((level, ev.message))
+            if ev.kind == "disconnected":
+                out.append(("lost", ev.message))
+            elif ev.kind == "connected" and ev.message.startswith("reconnected"):
+                out.append(("reconnected", ev.message))
+            elif ev.kind in ("error", "warning"):
+                out.append((ev.kind, ev.message))
         return out
+
+    def identity(self, hello_timeout_s: float | None = None) -> str | None:
+        """The id the board behind the port reports now (USB serial number, else protocol HELLO),
+        None when it reports none. Waits up to ``hello_timeout_s`` for a HELLO answer: call it off
+        the GUI thread."""
+        from devices.identity import HELLO_WAIT_S, board_identity
+
+        try:
+            info = self.stream.metadata()
+        except Exception:  # a transport without metadata reports no USB serial
+            info = {}
+        ident = board_identity(self.tap, info, HELLO_WAIT_S if hello_timeout_s is None else hello_timeout_s)
+        return None if ident is None else ident.board_id
 
     def stats(self) -> dict:
         st = self.stream.stats()

@@ -7,6 +7,8 @@ inside (a comment where the format has comments, ``extra.export_status`` in the 
 out-of-date result (rests changed since the solve) never exports. Files are named
 ``<board>-<date>.<suffix>`` in the chosen folder (or picked one by one with "Save as…");
 every write is atomic. What a format drops or converts (its warnings) is shown, not hidden.
+The JSON records whether the result was verified on new rests (``quality.verification``: verified
+true, false or null, the rests checked), and a file of an unverified result is said to be one.
 """
 
 from __future__ import annotations
@@ -46,6 +48,26 @@ def write_export(cal, fmt: str, path, tag: str = "", session: str | None = None)
     elif fmt != "json":
         warnings.append(f"{fmt} files hold no comment: only the file name says FAILED")
     return ExportResult(write_text_atomic(path, text), fmt, warnings)
+
+
+def with_verification(cal, record: dict | None):
+    """A copy of ``cal`` whose ``quality.verification`` is ``record`` (``cal`` itself when None)."""
+    if record is None:
+        return cal
+    from calib_engine.calibration import Calibration
+
+    out = Calibration.from_dict(cal.to_dict())
+    out.quality = {**(out.quality or {}), "verification": dict(record)}
+    return out
+
+
+def verification_words(record: dict | None) -> str:
+    """What an export message says of the result's verification ("" when verified and passed)."""
+    if record is None or record.get("verified") is True:
+        return ""
+    if record.get("verified") is False:
+        return " — its verification on new rests FAILED (the JSON says so)"
+    return " — not verified: no new rests were checked against it (the JSON says so)"
 
 
 def default_stem(cal, tag: str = "") -> str:
@@ -124,6 +146,7 @@ class ExportPanel(QtWidgets.QWidget):
         lay.addStretch(1)
         self.permission = _nothing
         self.session_file: str | None = None  # the recording the rests came from, when it is one closed file
+        self.verification = None  # () -> the result's verification record (quality.verification), or None
         self.set_calibration(None)
 
     def set_calibration(self, cal, permission=None) -> None:
@@ -161,7 +184,8 @@ class ExportPanel(QtWidgets.QWidget):
         ok, tag = self.permission(anyway)
         if self.calibration is None or not ok:
             raise ValueError(tag or "there is no calibration to export yet: solve first")
-        res = write_export(self.calibration, fmt, path, tag, self.session_file)
+        cal = with_verification(self.calibration, self.verification() if self.verification else None)
+        res = write_export(cal, fmt, path, tag, self.session_file)
         self.settings.set_folder("export", str(Path(path).parent))
         return res
 
@@ -188,7 +212,8 @@ class ExportPanel(QtWidgets.QWidget):
         self.result.setText("\n".join(lines) or "tick at least one format")
         if done:
             marked = " marked FAILED" if tag else ""
-            self.exported.emit(f"Exported {len(done)} file(s){marked} to {folder}")
+            said = verification_words(self.verification() if self.verification else None)
+            self.exported.emit(f"Exported {len(done)} file(s){marked} to {folder}{said}")
         return done
 
     @QtCore.Slot()
@@ -208,7 +233,8 @@ class ExportPanel(QtWidgets.QWidget):
             return
         self.folder.setText(str(Path(path).parent))
         self.result.setText(f"✔ {name}: {res.path}")
-        self.exported.emit(f"Exported {name} to {res.path}")
+        said = verification_words(self.verification() if self.verification else None)
+        self.exported.emit(f"Exported {name} to {res.path}{said}")
 
 
 

@@ -164,6 +164,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.messages.logged.connect(lambda *_: self.log_button.setText(f"Messages ({len(self.messages.history)})"))
         self._captured: tuple[int, float] | None = None  # (pose number, when) for "pose captured"
         self.controller.decide_session = self._decide_session
+        self.controller.ask_board_id = self._ask_board_id
+        self._banner: tuple | None = None  # (text, the result it describes) of a banner about a result
+        self._lost_text: str | None = None  # the "lost ... waiting" banner shown now
         self._min_rest_s = backend.min_rest_s(backend.detector_config)
 
         self._build_actions()
@@ -213,7 +216,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.act_connect = self._action("&Connect / disconnect", self.toggle_connection, "Ctrl+K")
         self.act_refresh = self._action("&Refresh device list", self.device_panel.refresh, "F5")
         self.act_pause = self._action("&Pause plot", lambda: self.plot.set_paused(not self.plot.paused), "Space")
-        for a in (self.act_connect, self.act_refresh, self.act_pause):
+        self.act_collect = self._action("Stop collecting", lambda: self.set_collecting(not self.controller.collecting),
+                                        "Ctrl+M", "Stop or resume turning new rests into calibration rests")
+        self.act_collect.setEnabled(False)
+        for a in (self.act_connect, self.act_refresh, self.act_pause, self.act_collect):
             dev_menu.addAction(a)
         cal_menu = mb.addMenu("&Calibration")
         self.act_solve = self._action("&Solve", self.solve, "Ctrl+R", "Solve with the chosen solver")
@@ -262,6 +268,10 @@ class MainWindow(QtWidgets.QMainWindow):
         c.resultChanged.connect(self.on_result)
         c.verificationChanged.connect(self.on_verification)
         c.poseCaptured.connect(lambda n: setattr(self, "_captured", (n, time.monotonic())))
+        c.deviceLost.connect(self.on_device_lost)
+        c.deviceBack.connect(self.on_device_back)
+        c.collectingChanged.connect(lambda _on: self._show_collecting())
+        self.device_panel.collectToggled.connect(self.set_collecting)
         self.verify_panel.startRequested.connect(self.start_verification)
         self.verify_panel.stopRequested.connect(self.stop_verification)
         dp = self.device_panel
@@ -293,7 +303,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if opts:
             self.device_panel.set_options(opts)
         self.device_panel.set_url(url)
-        self.device_panel.set_board_id(self.settings.board_id(url))
+        # the board id is not restored: a port is where, not who (another board may be on it now)
 
     @QtCore.Slot()
     def toggle_connection(self) -> None:
@@ -304,25 +314,46 @@ class MainWindow(QtWidgets.QMainWindow):
 
     @QtCore.Slot(str, dict)
     def connect_device(self, url: str, options: dict | None = None, board_id: str | None = None) -> bool:
-        """Connect ``url`` as the board ``board_id`` (else the board id box, else the id remembered
-        for this port, else a new one); a board that reports its serial number is that board."""
+        """Connect ``url``. The board is the id it reports itself (USB serial number, calibration
+        protocol HELLO); a board that reports none is ``board_id``, else the id typed in the box for
+        it, else the id asked for (an empty prompt: never the id of the board shown before)."""
         options = dict(options or self.device_panel.options())
-        typed = board_id or self.device_panel.board_id()
         if self.device_panel.url() != url:
             self.device_panel.set_url(url)
-            typed = board_id or self.settings.board_id(url)
+        typed = board_id or self.device_panel.board_id()
         if typed and board_id_problem(typed):
             self.messages.show_message("error", board_id_problem(typed))
             return False
-        ok = self.controller.connect_device(url, options, board_id=typed or new_board_id())
+        ok = self.controller.connect_device(url, options, board_id=typed or None)
         if ok:
             self.settings.set_device_options(url, options)
             if self.device_panel.device_box.findData(url) < 0:
                 self.settings.add_recent_url(url)
-            ident = self.controller.session.board_id
-            self.settings.set_board_id(url, ident)
-            self.device_panel.set_board_id(ident)
+            s = self.controller.session
+            self.device_panel.show_board_id(s.board_id)
+            if typed and s.board_reported and typed != s.board_id:
+                self.messages.show_message("info", f"The board reports its own id, {s.board_id}: it names this "
+                                                   f"session and its files (the typed {typed} is not used).")
         return ok
+
+    def _ask_board_id(self, port: str) -> str | None:
+        """An id for a board that reports none, typed by the technician (None: cancel)."""
+        hint = ""
+        while True:
+            text, ok = QtWidgets.QInputDialog.getText(
+                self, "Which board is this?",
+                f"{hint}The board on {port} reports no id of its own.\nType its serial number or asset tag "
+                "(it names the session, the exported files and the C symbols);\nleave it empty for a dated id.",
+                QtWidgets.QLineEdit.Normal, "")
+            if not ok:
+                return None
+            text = text.strip()
+            if not text:
+                return new_board_id()
+            why = board_id_problem(text)
+            if why is None:
+                return text
+            hint = why[0].upper() + why[1:] + ".\n\n"
 
     def _decide_session(self, session, port: str, board_id: str, reported: bool) -> tuple[str, str]:
         """New session or the same board's: asks "same board?" when only a typed id says so."""
@@ -340,7 +371,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if answer == QtWidgets.QMessageBox.Yes:
             return "resume", board_id
         if answer == QtWidgets.QMessageBox.No:
-            return "new", new_board_id()
+            return "new", None  # another board: it is asked for its own id, never given this one's
         return "cancel", board_id
 
     @QtCore.Slot(str)
@@ -352,9 +383,44 @@ class MainWindow(QtWidgets.QMainWindow):
 
             self.plot.set_units(conn.units, one_g(conn.units, conn.lsb_per_g))
 
+    @QtCore.Slot(str)
+    def on_device_lost(self, text: str) -> None:
+        """The port went away: said in words, until it is back."""
+        self._lost_text = text
+        self.messages.show_message("warning", text)
+
+    @QtCore.Slot(str)
+    def on_device_back(self, text: str) -> None:
+        """The port is back and who is behind it is settled: the "lost" banner goes, this says what happened."""
+        if self._lost_text is not None and self.messages.isVisible() and self.messages.label.text() == self._lost_text:
+            self.messages.hide()
+        self._lost_text = None
+        self.messages.show_message("info", text)
+        s = self.controller.session
+        if s is not None:
+            self.device_panel.show_board_id(s.board_id)
+
+    @QtCore.Slot(bool)
+    def set_collecting(self, on: bool) -> None:
+        """"Collect more" / "Stop collecting"."""
+        self.controller.set_collecting(on)
+        self._show_collecting()
+        self._show_step()
+
+    def _show_collecting(self) -> None:
+        c = self.controller
+        self.device_panel.set_collecting(c.connected and not c.connection.is_replay, c.collecting)
+        self.act_collect.setEnabled(c.connected)
+        self.act_collect.setText("Stop collecting" if c.collecting else "Collect more")
+
     @QtCore.Slot(bool)
     def on_connection(self, connected: bool) -> None:
         self.device_panel.set_connected(connected)
+        self._show_collecting()
+        if not connected and self._lost_text is not None:
+            if self.messages.isVisible() and self.messages.label.text() == self._lost_text:
+                self.messages.hide()  # the connection is closed: no longer waiting for it
+            self._lost_text = None
         conn = self.controller.connection
         if connected and conn is not None:
             self.plot.rate_hz = conn.rate_hz
@@ -437,27 +503,33 @@ class MainWindow(QtWidgets.QMainWindow):
         if s is None:
             self.steps.set_step(0, "Connect a board (Ctrl+K), or pick the simulated board to try the whole flow.")
             return
-        step = s.step(c.connected, c.enough.reached, c.verifying)
+        enough = c.enough  # never "enough" beside a result that could not calibrate or failed
+        step = s.step(c.connected, enough.reached, c.verifying)
         st = s.state
+        paused = c.connected and not s.collecting and not c.verifying
         if step <= 1:
-            todo = c.enough.text if s.poses else "Hold the board still in one orientation after another."
+            todo = enough.text if s.poses else "Hold the board still in one orientation after another."
         elif step == 2:
             todo = {OUT_OF_DATE: "Out of date: the rests changed since the solve — solving again…"
                     if c.solving or c.auto_resolve else "Out of date: Solve (Ctrl+R)",
-                    NOT_CALIBRATED: "Not calibrated yet: " + c.enough.text}.get(
-                        st, "Enough, you can stop: Solve (Ctrl+R)" if c.enough.reached else c.enough.text)
+                    NOT_CALIBRATED: "Not calibrated yet: " + enough.text,
+                    CURRENT_FAILED: "The calibration failed its gates: collect more rests in new orientations, "
+                                    "or Export anyway (marked FAILED)."}.get(
+                        st, "Enough, you can stop: Solve (Ctrl+R)" if enough.reached else enough.text)
         elif step == 3:
             n = 0 if s.verification is None else len(s.verification.checks)
             todo = (f"Verifying: {n} of {VERIFY_RESTS} new rests checked (Verify tab)." if c.verifying else
                     f"Solved, gates passed. Verify: check {VERIFY_RESTS} new rests (Verify tab), or Export.")
-        elif st == CURRENT_FAILED:
-            todo = "The calibration failed its gates: collect more rests, or Export anyway (marked FAILED)."
-        elif s.exported_key == s.key:
-            todo = f"Exported: board {s.board_id} is done. Connect the next board."
+        elif s.exported_current:
+            todo = f"Exported: board {s.board_id} is done. Connect the next board" + \
+                (", or Collect more to add rests." if paused else ".")
         else:
-            verdict = {None: "", True: "verified, ", False: "verification FAILED, "}[s.verified]
+            verdict = {None: "not verified, ", True: "verified, ", False: "verification FAILED, "}[s.verified]
             todo = f"Board {s.board_id}: {verdict}Export (Ctrl+E)."
-        self.steps.set_step(step, todo, enough=c.enough.reached and step <= 2)
+        if paused and not s.exported_current and step in (1, 2):
+            todo = "Collection stopped: Collect more (Ctrl+M) to add rests. " + todo
+        self.steps.set_step(step, todo, enough=enough.reached and step <= 2,
+                            done=s.done_steps(c.connected, enough.reached, c.verifying))
 
     # -- solving -------------------------------------------------------------------------------------
     @QtCore.Slot()
@@ -522,7 +594,9 @@ class MainWindow(QtWidgets.QMainWindow):
             self.solve_panel.set_out_of_date(len(s.poses), c.auto_resolve)
         else:
             self.solve_panel.show_outcomes(s.result.outcomes)
+        self._drop_stale_banner()
         self.export_panel.session_file = None if s is None else self._source_file(s)
+        self.export_panel.verification = None if s is None else s.verification_record
         self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
                                         "connect the board to verify" if st == CURRENT_PASSED else
@@ -565,6 +639,7 @@ class MainWindow(QtWidgets.QMainWindow):
         s = self.controller.session
         v = None if s is None else s.verification
         self.verify_panel.show_verification(v)
+        self._drop_stale_banner()
         if v is not None and self.controller.verifying and (len(v.checks) >= VERIFY_RESTS or not v.passed):
             self.stop_verification()
         self._show_step()
@@ -575,10 +650,31 @@ class MainWindow(QtWidgets.QMainWindow):
         self.tabs.setCurrentWidget(self.export_panel)
         self.export_panel.export_dialog()
 
+    def _result_identity(self):
+        """What a banner about "the result" refers to: this session's current result (None: none)."""
+        s = self.controller.session
+        if s is None or s.state not in (CURRENT_PASSED, CURRENT_FAILED):
+            return None
+        return (s.generation, id(s.result), s.key)
+
+    def _result_banner(self, level: str, text: str) -> None:
+        """A message about the current result: it goes when that result is gone or replaced."""
+        self.messages.show_message(level, text)
+        self._banner = (text, self._result_identity())
+
+    def _drop_stale_banner(self) -> None:
+        if self._banner is None:
+            return
+        text, ident = self._banner
+        if ident == self._result_identity():
+            return
+        self._banner = None
+        if self.messages.isVisible() and self.messages.label.text() == text:
+            self.messages.hide()
+
     def _exported(self, text: str) -> None:
-        if self.controller.session is not None:
-            self.controller.session.mark_exported()
-        self.messages.show_message("info", text)
+        self.controller.mark_exported()
+        self._result_banner("info", text)
         self._show_step()
 
     @QtCore.Slot()
@@ -592,7 +688,7 @@ class MainWindow(QtWidgets.QMainWindow):
         except Exception as e:
             self.messages.show_message("error", f"Could not save to the device history: {e}")
             return
-        self.messages.show_message("info", f"Saved to the device history: {where}")
+        self._result_banner("info", f"Saved to the device history: {where}")
 
     @QtCore.Slot()
     def send_to_board(self) -> None:
@@ -618,8 +714,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self.export_panel.board_button.setEnabled(self.export_panel.permission(False)[0])
         if error is not None:
             self.messages.show_message("error", f"Not written to the board: {error}")
-        else:
-            self.messages.show_message("info", text)
+            return
+        s = self.controller.session
+        said = text.split()[1] if text.startswith("board ") else None
+        if s is not None and said and said != s.board_id:
+            text += (f". Note: the board answers to {said}, but this session names it {s.board_id} "
+                     f"(exported files use {s.board_id}); check that the right board is connected.")
+        self._result_banner("info", text)
 
     # -- sessions ----------------------------------------------------------------------------------
     @QtCore.Slot()

@@ -301,7 +301,7 @@ class SolvePanel(QtWidgets.QWidget):
         if first is None:
             self.verdict.setText("NO CALIBRATION")
             self.verdict.setStyleSheet(f"color: {theme.colour('bad')};")
-            self.status.setText(failed[0].error if failed else "")
+            self.status.setText(vectors_in_words(failed[0].error) if failed else "")  # directions in words
             return
         q = first.calibration.quality
         for check in q.get("checks", []):

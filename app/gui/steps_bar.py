@@ -42,10 +42,13 @@ class StepsBar(QtWidgets.QWidget):
         self.current = 0
         self.set_step(0, "")
 
-    def set_step(self, index: int, todo: str, enough: bool = False) -> None:
+    def set_step(self, index: int, todo: str, enough: bool = False, done: set | None = None) -> None:
+        """Highlight step ``index``; ``done`` the steps ticked (default: every one before ``index``;
+        the window passes those done for the current result, so a skipped Verify is not ticked)."""
         self.current = index
+        done = set(range(index)) if done is None else set(done)
         for i, lab in enumerate(self.labels):
-            if i < index:
+            if i in done and i != index:
                 style = f"color: {theme.colour('good')};"  # done
                 lab.setText(f"✔ {STEPS[i]}")
             elif i == index:

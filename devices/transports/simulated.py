@@ -46,7 +46,7 @@ class SimulatedBoard:
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
                  on_sent=None, header: bool = True, speed: float = 1.0, rest: float | None = None,
-                 part: int | None = None):
+                 part: int | None = None, protocol: bool = True):
         if not MIN_RATE <= float(rate) <= MAX_RATE:
             raise ValueError(f"simulated rate must be within {MIN_RATE:g}..{MAX_RATE:g} Hz, got {rate}")
         if preset not in PRESETS:
@@ -84,6 +84,7 @@ class SimulatedBoard:
         self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}" + ("" if part is None else f"-{part}"), raw_units="counts" if wire == "binary" else "g",
                                     lsb_per_g=self.lsb_per_g if wire == "binary" else 0.0)
         self._replies = bytearray()  # protocol replies waiting for the next record boundary
+        self.protocol = bool(protocol)  # False: a sketch that speaks no calibration protocol (reports no id)
 
     @property
     def wall_rate(self) -> float:
@@ -120,6 +121,8 @@ class SimulatedBoard:
 
     def receive(self, data: bytes) -> None:
         """Bytes the host wrote; protocol replies go out before the next record."""
+        if not self.protocol:
+            return  # a board without the protocol ignores what the host writes
         with self.lock:
             self._replies += self.cal.receive(data)
 
@@ -182,8 +185,9 @@ class SimulatedBoard:
     def info(self) -> dict:
         part = "" if self.part is None else f", part {self.part}"
         out = {"device": f"simulated {self.errors.name} ({self.preset}{part}, seed {self.seed})",
-               "board_id": self.cal.board_id,
                "rate_hz": f"{self.rate:g}", "wire": self.wire}
+        if self.protocol:
+            out["board_id"] = self.cal.board_id
         if self.speed != 1:
             out["speed"] = "max" if math.isinf(self.speed) else f"{self.speed:g}"
         if self.rest is not None:
@@ -204,10 +208,10 @@ class SimTransport(Transport):
     def __init__(self, rate: float = 200.0, seed: int = 1, preset: str = "mpu6050", wire: str = "text",
                  tour: bool = True, count: int | None = None, faults: FaultInjector | None = None,
                  on_sent=None, realtime: bool = True, chunk_s: float = 0.01, speed: float = 1.0,
-                 rest: float | None = None, part: int | None = None):
+                 rest: float | None = None, part: int | None = None, protocol: bool = True):
         super().__init__()
         self.board = SimulatedBoard(rate, seed, preset, wire, tour, count, faults, on_sent, speed=speed, rest=rest,
-                                    part=part)
+                                    part=part, protocol=protocol)
         self.realtime = realtime and not math.isinf(self.board.speed)
         self.chunk_s = float(chunk_s)
         self._open = False
