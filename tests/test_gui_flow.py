@@ -262,9 +262,10 @@ def test_the_device_layers_simulated_board_streams_and_can_be_turned(qtbot, wind
 
 def test_save_to_history_stores_the_calibration_under_its_board_id(qtbot, window, tmp_path):
     window.controller.backend.history_root = tmp_path / "history"
-    window.device_panel.set_url(FAST_SIM)
+    mute = FAST_SIM + "&protocol=0"  # a board that reports no id of its own: the typed one names it
+    window.device_panel.set_url(mute)
     window.device_panel.set_board_id("B-0042")
-    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert window.connect_device(mute, {"units": "g"})
     qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
     window.controller.disconnect_device()
     assert solve_and_wait(qtbot, window, "gnls")[0].ok
@@ -293,7 +294,7 @@ def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot,
     feeder = threading.Thread(target=feed, name="test-feeder", daemon=True)
     feeder.start()
     try:
-        assert window.connect_device(port.path, {})
+        assert window.connect_device(port.path, {}, board_id="MS2-1")  # a board that reports no id
         c = window.controller
         qtbot.waitUntil(lambda: len(c.poses) >= 8, timeout=20000)
         assert c.connection.units == "m/s^2"

@@ -21,6 +21,7 @@ from calib_engine.session_io import read_session  # noqa: E402
 pytestmark = pytest.mark.gui
 
 FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
+MUTE_SIM = FAST_SIM + "&protocol=0"  # a board that reports no id: only a typed id says who it is
 
 
 # the window (closing without the close guard's dialog), its settings and a recorded session
@@ -40,9 +41,9 @@ def solve(qtbot, window, method="gnls"):
     return window.controller.outcomes
 
 
-def collect_and_solve(qtbot, window, n=14):
+def collect_and_solve(qtbot, window, n=14, url=FAST_SIM):
     c = window.controller
-    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert window.connect_device(url, {"units": "g"})
     qtbot.waitUntil(lambda: len(c.poses) >= n, timeout=30000)
     c.disconnect_device()
     assert solve(qtbot, window)[0].calibration.passed
@@ -58,10 +59,18 @@ def answer(monkeypatch, button):
     monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: button)
 
 
+def typed_ids(monkeypatch, *ids):
+    """The technician's answers, in turn, when asked for the id of a board that reports none."""
+    it = iter(ids)
+    monkeypatch.setattr(QtWidgets.QInputDialog, "getText", lambda *a, **k: (next(it), True))
+
+
 def test_reconnecting_a_new_board_shows_and_exports_nothing_of_the_old_result(qtbot, window, monkeypatch, tmp_path):
-    collect_and_solve(qtbot, window)
+    typed_ids(monkeypatch, "B-1", "B-2")
+    collect_and_solve(qtbot, window, url=MUTE_SIM)
     answer(monkeypatch, QtWidgets.QMessageBox.No)  # "same board?" -> no
-    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert window.connect_device(MUTE_SIM, {"units": "g"})
+    assert window.controller.session.board_id == "B-2"
     assert window.controller.poses == [] and shows_no_result(window)
     window.export_panel.folder.setText(str(tmp_path / "out"))
     assert window.export_panel.export_selected() == [] and not (tmp_path / "out").exists()
@@ -72,9 +81,11 @@ def test_a_board_that_is_not_the_same_gets_a_new_board_id(qtbot, window, monkeyp
     load(window, session_file)
     first = window.controller.session.board_id
     answer(monkeypatch, QtWidgets.QMessageBox.No)
-    assert window.connect_device(FAST_SIM, {"units": "g"}, board_id=first)
-    assert window.controller.session.board_id != first
-    assert window.device_panel.board_id() == window.controller.session.board_id
+    prompts = []
+    monkeypatch.setattr(QtWidgets.QInputDialog, "getText", lambda *a, **k: (prompts.append(a[-1]) or "B-8", True))
+    assert window.connect_device(MUTE_SIM, {"units": "g"}, board_id=first)
+    assert window.controller.session.board_id == "B-8" and prompts == [""]  # asked, never given the old id
+    assert window.device_panel.board_box.text() == "B-8"
 
 
 def test_the_same_board_continues_its_session_and_its_result_is_solved_again(qtbot, window, monkeypatch):
@@ -94,7 +105,7 @@ def test_cancel_in_same_board_connects_nothing_and_keeps_the_session(qtbot, wind
     load(window, session_file)
     session = window.controller.session
     answer(monkeypatch, QtWidgets.QMessageBox.Cancel)
-    assert not window.connect_device(FAST_SIM, {"units": "g"}, board_id="B-7")
+    assert not window.connect_device(MUTE_SIM, {"units": "g"}, board_id="B-7")
     assert window.controller.session is session and not window.controller.connected
 
 
@@ -108,12 +119,13 @@ def test_opening_a_replay_after_a_solve_clears_the_old_result_at_once(qtbot, win
     assert window.controller.session.board_id == "recorded"  # the file's board, not the earlier one
 
 
-def _crashed(window, session_file, board="B-9"):
+def _crashed(window, session_file, board="B-9", url=FAST_SIM, reported=False):
     folder = window.controller.backend.sessions_dir
     folder.mkdir(parents=True, exist_ok=True)
     crashed = folder / "session-crashed.csv"
     text = session_file.read_text()
-    crashed.write_text(f"# board: {board}\n# url: {FAST_SIM}\n" + text)
+    said = "yes" if reported else "no"
+    crashed.write_text(f"# board: {board}\n# board_reported: {said}\n# url: {url}\n" + text)
     (folder / "session-crashed.csv.open").write_text('{"pid": 999999999, "session": "x"}\n')
     return crashed
 
@@ -129,17 +141,36 @@ def test_crash_recovery_after_a_solve_clears_the_old_result(qtbot, window, sessi
     assert shows_no_result(window) and window.controller.session.board_id == "B-9"
 
 
-def test_crash_recovery_resumes_when_the_board_is_connected_again(qtbot, window, session_file, monkeypatch):
-    _crashed(window, session_file)
+def test_crash_recovery_resumes_without_asking_when_the_board_reports_the_files_id(qtbot, window, session_file,
+                                                                                  monkeypatch):
+    _crashed(window, session_file, board="SIM-mpu6050-1", reported=True)
     answer(monkeypatch, QtWidgets.QMessageBox.Open)
     assert window.offer_recovery()
     c = window.controller
     qtbot.waitUntil(lambda: c.recording is not None, timeout=20000)
     recovered = len(c.poses)
-    assert recovered >= 12 and window.device_panel.board_id() == "B-9" and window.device_panel.url() == FAST_SIM
-    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("a recovered session resumes"))
+    assert recovered >= 12 and window.device_panel.board_box.text() == "SIM-mpu6050-1"
+    assert window.device_panel.url() == FAST_SIM
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: pytest.fail("the board said who it is"))
     assert window.connect_device(window.device_panel.url(), {"units": "g"})
     qtbot.waitUntil(lambda: len(c.poses) > recovered, timeout=20000)
+    assert c.session.board_id == "SIM-mpu6050-1" and c.session.origin == "live"
+    c.disconnect_device()
+
+
+def test_crash_recovery_of_a_typed_board_id_shows_its_rests_and_asks_same_board(qtbot, window, session_file,
+                                                                                monkeypatch):
+    _crashed(window, session_file, board="B-9", url=MUTE_SIM)
+    answer(monkeypatch, QtWidgets.QMessageBox.Open)
+    assert window.offer_recovery()
+    c = window.controller
+    qtbot.waitUntil(lambda: c.recording is not None, timeout=20000)
+    assert window.poses_table.table.rowCount() == len(c.poses) >= 12  # shown at once, not after a Solve
+    asked = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: asked.append(self.text()) or QtWidgets.QMessageBox.Yes)
+    window.device_panel.set_board_id("B-9")
+    assert window.connect_device(window.device_panel.url(), {"units": "g"})
+    assert asked and "same board, B-9" in asked[0]
     assert c.session.board_id == "B-9" and c.session.origin == "live"
     c.disconnect_device()
 
@@ -229,9 +260,9 @@ def test_the_board_id_names_the_files_the_c_symbols_and_the_device_id(qtbot, win
 
 
 def test_the_autosaved_session_file_is_named_and_headed_by_its_board(qtbot, window):
-    window.device_panel.set_url(FAST_SIM)
+    window.device_panel.set_url(MUTE_SIM)
     window.device_panel.set_board_id("IMU-3")
-    assert window.connect_device(FAST_SIM, {"units": "g"})
+    assert window.connect_device(MUTE_SIM, {"units": "g"})
     qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 100, timeout=5000)
     path = window.controller.connection.session_path
     window.controller.disconnect_device()
@@ -239,10 +270,12 @@ def test_the_autosaved_session_file_is_named_and_headed_by_its_board(qtbot, wind
     assert read_session(path).metadata.get("board") == "IMU-3"
 
 
-def test_a_serial_port_path_never_becomes_the_board_id(qtbot, window):
+def test_a_serial_port_path_never_becomes_the_board_id(qtbot, window, monkeypatch):
     from devices.virtual_port import VirtualSerialPort
 
     port = VirtualSerialPort(None).open()
+    # a silent port reports no id: the technician is asked, and an empty answer gives a dated id
+    monkeypatch.setattr(QtWidgets.QInputDialog, "getText", lambda *a, **k: ("", True))
     try:
         assert window.connect_device(port.path, {})
         ident = window.controller.session.board_id
@@ -258,18 +291,6 @@ def test_a_typed_board_id_that_cannot_name_files_is_refused_with_the_reason(qtbo
     window.device_panel.set_board_id("serial:/dev/pts/0")
     assert not window.connect_device(FAST_SIM, {"units": "g"})
     assert "letters, digits" in window.messages.label.text()
-
-
-def test_the_board_id_is_remembered_per_port(qtbot, window, tmp_path, settings):
-    window.device_panel.set_url(FAST_SIM)
-    window.device_panel.set_board_id("IMU-12")
-    assert window.connect_device(FAST_SIM, {"units": "g"})
-    window.controller.disconnect_device()
-    again = default_window(Backend(sessions_dir=tmp_path / "s2"), settings, allow_gl=False)
-    qtbot.addWidget(again)
-    assert again.device_panel.board_id() == "IMU-12"
-    again.ask_on_close = False
-    again.close()
 
 
 def test_cancel_in_the_replay_speed_prompt_replays_nothing(qtbot, window, session_file, monkeypatch):
@@ -473,7 +494,7 @@ def test_a_board_that_reports_its_serial_number_is_known_without_asking(qtbot, w
     assert window.connect_device(FAST_SIM, {"units": "g"})
     qtbot.waitUntil(lambda: len(c.poses) >= 2, timeout=20000)
     first = c.session
-    assert first.board_id == "SN-A1" and window.device_panel.board_id() == "SN-A1"
+    assert first.board_id == "SN-A1" and window.device_panel.board_box.text() == "SN-A1"
     assert window.connect_device(FAST_SIM, {"units": "g"})  # the same serial: its session goes on
     assert c.session is first and len(c.poses) >= 2
     assert window.connect_device(FAST_SIM, {"units": "g"})  # another serial: another board, a new session

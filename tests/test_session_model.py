@@ -102,8 +102,9 @@ def test_reconnecting_asks_same_board_only_when_the_id_is_a_guess():
     assert reconnect_decision(s, "serial:///dev/ttyUSB0", "B2", False) == "new"
     s.board_reported = True
     assert reconnect_decision(s, "serial:///dev/ttyUSB1", "B1", True) == "resume"
+    assert reconnect_decision(s, "serial:///dev/ttyUSB0", "B1", False) == "new"  # it reported its id before
     s.board_reported, s.origin = False, "recovered"
-    assert reconnect_decision(s, "serial:///dev/ttyUSB0", "B1", False) == "resume"
+    assert reconnect_decision(s, "serial:///dev/ttyUSB0", "B1", False) == "ask"  # a file's id is a guess too
 
 
 def test_enough_needs_every_predicted_sigma_below_its_gate_and_enough_directions():
