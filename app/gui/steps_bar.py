@@ -48,7 +48,7 @@ class StepsBar(QtWidgets.QWidget):
         self.current = index
         done = set(range(index)) if done is None else set(done)
         for i, lab in enumerate(self.labels):
-            if i in done and i != index:
+            if i in done:
                 style = f"color: {theme.colour('good')};"  # done
                 lab.setText(f"✔ {STEPS[i]}")
             elif i == index:
