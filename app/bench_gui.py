@@ -222,9 +222,9 @@ class PaintMeter:
         self.names: dict[int, str] = {}
         classes = [(pg.GraphicsView, "paintEvent")]
         if with_gl:
-            import pyqtgraph.opengl as gl
+            from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 
-            classes.append((gl.GLViewWidget, "paintGL"))
+            classes.append((GLViewMixin, "paintGL"))  # the sphere's scene (a GL window) paints through it
         for cls, meth in classes:
             setattr(cls, meth, self._wrap(getattr(cls, meth)))
         self.reset()
@@ -232,7 +232,7 @@ class PaintMeter:
     def watch(self, window) -> None:
         self.names = {id(window.plot.plot): "live plot", id(window.coverage.map): "2D map"}
         if window.coverage.sphere is not None and window.coverage.uses_gl:
-            self.names[id(window.coverage.sphere)] = "3D sphere"
+            self.names[id(window.coverage.sphere.scene)] = "3D sphere"
         window.controller.frame.connect(lambda: self.frame_times.append(time.monotonic()))
 
     def _wrap(self, orig):

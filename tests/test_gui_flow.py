@@ -108,6 +108,7 @@ def test_automatic_tour_collects_rests_until_the_gates_pass_with_every_solver(qt
     assert window.connect_device(FAST_SIM, {"units": "g"})
     qtbot.waitUntil(lambda: len(window.controller.poses) >= 18, timeout=30000)
     window.controller.disconnect_device()
+    window.tabs.setCurrentWidget(window.poses_table)  # the table fills its rows when its tab is shown
     assert window.poses_table.table.rowCount() == len(window.controller.poses)
     assert window.controller.coverage.score > 0.8
     for method in ("gn", "lm", "gnls"):
@@ -162,6 +163,7 @@ def test_a_removed_pose_is_left_out_of_the_fit_and_can_be_restored(qtbot, loaded
     loaded.controller.set_pose_enabled(0, False)
     outcome = solve_and_wait(qtbot, loaded, "gnls")[0]
     assert outcome.pose_index == list(range(1, n))
+    loaded.tabs.setCurrentWidget(loaded.poses_table)
     assert loaded.poses_table.table.item(0, 6).text() == "removed"
     loaded.controller.set_pose_enabled(0, True)
     outcome = solve_and_wait(qtbot, loaded, "gnls")[0]
@@ -366,6 +368,7 @@ def test_gravity_directions_of_an_unsigned_adc_are_centred_before_normalising(qt
     np.testing.assert_allclose(window.controller.directions(), truth, atol=1e-12)
     from app.gui.poses_table import describe_direction
 
+    window.tabs.setCurrentWidget(window.poses_table)
     shown = [window.poses_table.table.item(r, 4).text() for r in range(len(truth))]
     assert shown == [describe_direction(d) for d in truth]
 

@@ -97,8 +97,11 @@ class DemoDriver(QtCore.QObject):
         if c.session is not None and c.session.verification is not None:
             self.stage = "export"
             folder = self.export_dir or tempfile.mkdtemp(prefix="accelcal-demo-")
-            self.window.export_panel.folder.setText(folder)
-            self.window.export_panel.export_selected()
+            panel = self.window.export_panel
+            before = panel.folder.text()
+            panel.folder.setText(folder)
+            panel.export_selected(remember=False)  # the demo's folder never becomes a real board's default
+            panel.folder.setText(before)
             self.stage = "done"
 
 
@@ -124,10 +127,29 @@ def _size(text: str) -> tuple[int, int]:
         return 1280, 800
 
 
-def save_screenshot(window, path: str) -> bool:
-    """Grab the whole window (GL views included) into a PNG."""
+def grab_window(window) -> QtGui.QPixmap:
+    """The window as drawn, GL views included: the 3D sphere is a native child window (see
+    ``sphere_gl``), which a widget grab leaves blank, so its own framebuffer is painted in."""
     QtWidgets.QApplication.processEvents()
     img = window.grab()
+    try:
+        from .sphere_gl import SphereView
+    except ImportError:  # no OpenGL bindings: there is no sphere to paint in
+        return img
+    painter = QtGui.QPainter(img)
+    try:
+        for view in window.findChildren(SphereView):
+            if view.isVisible():
+                at = view.mapTo(window, QtCore.QPoint(0, 0))
+                painter.drawImage(QtCore.QRect(at, view.size()), view.grabFramebuffer())
+    finally:
+        painter.end()
+    return img
+
+
+def save_screenshot(window, path: str) -> bool:
+    """Grab the whole window (GL views included) into a PNG."""
+    img = grab_window(window)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return img.save(str(path), "PNG")
 

@@ -153,12 +153,18 @@ class Backend:
 
         return self.gates if self.gates is not None else Gates()
 
-    @staticmethod
-    def distinct_directions(directions: np.ndarray) -> int:
+    def distinct_directions(self, directions: np.ndarray, exact: bool = False) -> int:
+        """Distinct orientations among the rests, counted up to the gate's minimum (all that
+        "enough" asks: whether the minimum is met, else how many are missing), unless ``exact``.
+        The capped count stops after a few dozen rests, so a long session's every new rest does
+        not cost the GUI thread a pass over hundreds of them."""
         from calib_engine.quality import DISTINCT_ANGLE_DEG
 
         d = np.asarray(directions, float)
-        return 0 if d.size == 0 else int(coverage.distinct_directions(d, DISTINCT_ANGLE_DEG))
+        if d.size == 0:
+            return 0
+        at_most = None if exact else int(self.quality_gates().min_poses)
+        return int(coverage.distinct_directions(d, DISTINCT_ANGLE_DEG, at_most))
 
     @staticmethod
     def min_rest_s(detector_config=None) -> float:

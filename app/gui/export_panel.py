@@ -12,49 +12,15 @@ every write is atomic. What a format drops or converts (its warnings) is shown, 
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 from PySide6 import QtCore, QtWidgets
 
 from . import theme
 
+from app.export_files import COMMENT_LINE, FAILED_NOTE, default_stem, free_stem, write_export  # noqa: F401
+
 DEFAULT_CHECKED = ("json", "header")
-FAILED_NOTE = "FAILED: this calibration did not pass its quality gates and was exported anyway"
-# how each format carries a comment line (formats absent here cannot hold one: their name says it)
-COMMENT_LINE = {"header": "/* {} */", "ardupilot": "# {}", "px4": "# {}", "ros-yaml": "# {}"}
-
-
-def write_export(cal, fmt: str, path, tag: str = "", session: str | None = None):
-    """Write ``cal`` as ``fmt`` (atomically); a ``tag`` (FAILED) is said inside the file too.
-    ``session``: the one closed session file the rests came from (the JSON records its sha256)."""
-    from calib_engine.atomic import write_text_atomic
-    from calib_engine.calibration import Calibration
-    from calib_engine.exporters import ExportResult, render
-
-    options = {"session": session} if session and fmt == "json" else {}
-    if not tag:
-        from calib_engine.exporters import export
-
-        return export(cal, fmt, path, **options)
-    marked = Calibration.from_dict(cal.to_dict())
-    marked.extra = {**(marked.extra or {}), "export_status": FAILED_NOTE}
-    text, warnings = render(marked, fmt, path=path, **options)
-    warnings = list(warnings)
-    if fmt in COMMENT_LINE:
-        text = COMMENT_LINE[fmt].format(FAILED_NOTE) + "\n" + text
-    elif fmt != "json":
-        warnings.append(f"{fmt} files hold no comment: only the file name says FAILED")
-    return ExportResult(write_text_atomic(path, text), fmt, warnings)
-
-
-def default_stem(cal, tag: str = "") -> str:
-    """``<board>-<YYYYmmdd-HHMMSS>[-TAG]`` from the calibration's board id (or 'accel')."""
-    dev = ""
-    if cal is not None and isinstance(cal.device, dict):
-        dev = str(cal.device.get("id") or cal.device.get("name") or "")
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in dev).strip("_.") or "accel"
-    return f"{safe}-{time.strftime('%Y%m%d-%H%M%S')}" + (f"-{tag}" if tag else "")
 
 
 class ExportPanel(QtWidgets.QWidget):
@@ -123,7 +89,9 @@ class ExportPanel(QtWidgets.QWidget):
         lay.addWidget(self.result)
         lay.addStretch(1)
         self.permission = _nothing
-        self.session_file: str | None = None  # the recording the rests came from, when it is one closed file
+        # the recording the rests came from: one closed file's path, or session_source()'s dict of
+        # the files recorded so far (hashed as they stand at the export), or a callable giving either
+        self.session_file = None
         self.set_calibration(None)
 
     def set_calibration(self, cal, permission=None) -> None:
@@ -155,29 +123,35 @@ class ExportPanel(QtWidgets.QWidget):
     def selected(self) -> list[str]:
         return [n for n, b in self.boxes.items() if b.isChecked()]
 
-    def export_to(self, fmt: str, path: str | os.PathLike, anyway: bool = False):
+    def export_to(self, fmt: str, path: str | os.PathLike, anyway: bool = False, remember: bool = True,
+                  exclusive: bool = False):
         """Write one format to ``path``; returns the engine's ExportResult (raises on failure or
-        when the guard refuses: out of date, or failed without ``anyway``)."""
+        when the guard refuses: out of date, or failed without ``anyway``). ``remember``: the
+        folder becomes the next export's default (the demo's temporary folder does not)."""
         ok, tag = self.permission(anyway)
         if self.calibration is None or not ok:
             raise ValueError(tag or "there is no calibration to export yet: solve first")
-        res = write_export(self.calibration, fmt, path, tag, self.session_file)
-        self.settings.set_folder("export", str(Path(path).parent))
+        source = self.session_file() if callable(self.session_file) else self.session_file
+        res = write_export(self.calibration, fmt, path, tag, source, exclusive=exclusive)
+        if remember:
+            self.settings.set_folder("export", str(Path(path).parent))
         return res
 
-    def export_selected(self, anyway: bool = False) -> list:
-        """Write every checked format into the folder; failures are reported per format."""
+    def export_selected(self, anyway: bool = False, remember: bool = True) -> list:
+        """Write every checked format into the folder under one time-stamped stem that no file
+        there has yet (nothing is ever written over); failures are reported per format."""
         ok, tag = self.permission(anyway)
         if self.calibration is None or not ok:
             self.result.setText(tag)
             return []
         folder = Path(self.folder.text()).expanduser()
-        stem = default_stem(self.calibration, tag)
+        names = self.selected()
+        stem = free_stem(folder, default_stem(self.calibration, tag), [self.formats[n].suffix for n in names])
         done, lines = [], []
-        for name in self.selected():
+        for name in names:
             path = folder / f"{stem}{self.formats[name].suffix}"
             try:
-                res = self.export_to(name, path, anyway)
+                res = self.export_to(name, path, anyway, remember=remember, exclusive=True)
             except Exception as e:  # a format that cannot carry this calibration says why
                 lines.append(f"✘ {name}: {e}")
                 continue

@@ -522,20 +522,25 @@ class MainWindow(QtWidgets.QMainWindow):
             self.solve_panel.set_out_of_date(len(s.poses), c.auto_resolve)
         else:
             self.solve_panel.show_outcomes(s.result.outcomes)
-        self.export_panel.session_file = None if s is None else self._source_file(s)
+        self.export_panel.session_file = None if s is None else (lambda s=s: self._source_file(s))
         self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
                                         "connect the board to verify" if st == CURRENT_PASSED else
                                         "solve first: verification checks a passed, current calibration")
         self._show_step()
 
-    def _source_file(self, s) -> str | None:
-        """The one finished session file every rest of ``s`` came from (None while it is still being
-        written, or when the rests come from several files)."""
+    def _source_file(self, s) -> str | dict | None:
+        """Where every rest of ``s`` came from, for the JSON's ``source``: the one finished session
+        file (a replay, a recovery), else the files this session recorded, hashed as they stand
+        at the export (the one still being written up to its last complete line)."""
         if s.recording is not None and getattr(s.recording, "source", None):
             return str(s.recording.source)
         if len(s.files) == 1 and not self.controller.connected:
             return s.files[0]
+        if s.files:
+            from app.export_files import session_source
+
+            return session_source(list(s.files))
         return None
 
     def _export_calibration(self):

@@ -1,40 +1,85 @@
 """The coverage sphere in 3D (pyqtgraph.opengl), in the sensor's own frame.
 
-The board model (its X, Y, Z axes) stays still; gravity moves around it. Triangles of a sphere
-mesh are coloured by the count of their equal-area region; accepted rests are dots on the
-surface, the live gravity direction is a red needle, the suggested next pose an orange star.
-Left-drag orbits the camera; Shift+drag (or the arrow keys, handled by the window) turns the
-simulated board. Only built after :func:`app.gui.qt.opengl_problem` said OpenGL works.
+The board model (its X, Y, Z axes) stays still; gravity moves around it. The sphere's mesh is
+built along the equal-area regions' own boundaries (:func:`region_mesh`), so each region is
+filled up to its edge with no staircase; accepted rests are dots on the surface, the live
+gravity direction is a red needle, the suggested next pose an orange star. Left-drag orbits the
+camera; Shift+drag (or the arrow keys, handled by the window) turns the simulated board. Only
+built after :func:`app.gui.qt.opengl_problem` said OpenGL works.
+
+The scene is a ``QOpenGLWindow`` in a window container, not a ``QOpenGLWidget``: a GL widget
+makes Qt compose the *whole* top-level window through OpenGL on every frame, which on a software
+renderer (llvmpipe) at 1920x1080 held the window to 1-8 fps even while the sphere stood still
+(measured: a plot updating at 30 Hz beside a still sphere, 7.8 fps as a widget, 30 fps as a
+window). As a native child window the sphere repaints only itself, only when it changed.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pyqtgraph.opengl as gl
-from PySide6 import QtCore, QtGui, QtWidgets
+from pyqtgraph.opengl.GLViewWidget import GLViewMixin
+from PySide6 import QtCore, QtGui, QtOpenGL, QtWidgets
 
 from . import sphere_colours as sc
 from .sphere_map import cursor_still
 
-MESH_ROWS = 40  # coverage.face_regions asks for rows >= 40, cols >= 80 for clean region edges
-MESH_COLS = 80
+MESH_STEP_DEG = 3.0  # rows and columns of the region-aligned mesh at most this far apart
+AXIS_LABEL_AT = 1.42  # the +X/+Y/+Z labels' distance from the centre (the camera keeps them in view)
 
 
-class SphereView(gl.GLViewWidget):
-    """3D coverage sphere; ``turnRequested(dx_deg, dy_deg)`` on Shift+drag."""
+def region_mesh(zones=None, step_deg: float = MESH_STEP_DEG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (F, 3), region of each face (F,)) of a unit sphere whose rows lie on
+    the zones' latitude limits and whose columns divide every zone's sectors evenly, so that no
+    triangle straddles two regions (a UV sphere's triangles do: its region edges are jagged).
+
+    ``zones``: ``calib_engine.coverage.ZONES`` (first region, sectors, lat_lo, lat_hi)."""
+    if zones is None:
+        from calib_engine.coverage import ZONES as zones
+    step = np.radians(step_deg)
+    verts, faces, regions = [], [], []
+    n = 0
+    for first, sectors, lo, hi in zones:
+        per = max(1, int(np.ceil(2 * np.pi / step / sectors)))  # columns per sector
+        cols = per * sectors
+        rows = max(1, int(np.ceil((hi - lo) / step)))
+        lat = np.linspace(lo, hi, rows + 1)
+        lon = np.linspace(0.0, 2 * np.pi, cols + 1)
+        la, lo_ = np.meshgrid(lat, lon, indexing="ij")
+        c = np.cos(la)
+        verts.append(np.stack([c * np.cos(lo_), c * np.sin(lo_), np.sin(la)], axis=-1).reshape(-1, 3))
+        r, k = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+        a = n + r * (cols + 1) + k
+        b, cc, d = a + 1, a + cols + 1, a + cols + 2
+        faces.append(np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, cc], -1).reshape(-1, 3)]))
+        reg = (first + k // per).reshape(-1)
+        regions.append(np.concatenate([reg, reg]))
+        n += (rows + 1) * (cols + 1)
+    return np.vstack(verts), np.vstack(faces).astype(np.int32), np.concatenate(regions)
+
+
+def camera_distance(radius: float, fov_deg: float, width: int, height: int) -> float:
+    """How far the camera must stand for a ball of ``radius`` to fit the view: pyqtgraph's field of
+    view is horizontal, so a view taller than wide fits by its width, a wide one by its height."""
+    aspect = max(width, 1) / max(height, 1)
+    half_h = np.arctan(np.tan(np.radians(fov_deg) / 2) / aspect)  # vertical half-angle
+    half = min(np.radians(fov_deg) / 2, half_h)
+    return float(radius / np.sin(half))
+
+
+class SphereScene(GLViewMixin, QtOpenGL.QOpenGLWindow):
+    """The 3D coverage scene (a native GL window); ``turnRequested(dx_deg, dy_deg)`` on Shift+drag."""
 
     turnRequested = QtCore.Signal(float, float)
 
-    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None):
-        super().__init__(parent)
+    def __init__(self, geometry, background: QtGui.QColor | None = None):
+        super().__init__()
         self.geometry = geometry
-        self.setBackgroundColor(self.palette().color(QtGui.QPalette.Base))  # light or dark theme
+        if background is not None:
+            self.setBackgroundColor(background)
         self.setCameraPosition(distance=3.1, elevation=24, azimuth=40)
-        self.setMinimumSize(200, 200)
-        md = gl.MeshData.sphere(rows=MESH_ROWS, cols=MESH_COLS, radius=1.0)
-        verts, faces = md.vertexes(), md.faces()
-        centres = verts[faces].mean(axis=1)
-        self._face_region = np.asarray(geometry.region_of(centres), int)
+        verts, faces, self._face_region = region_mesh()
+        md = gl.MeshData(vertexes=verts, faces=faces)
         self._md = md
         self._counts: np.ndarray | None = None
         self._rests = np.zeros((0, 3))
@@ -44,24 +89,29 @@ class SphereView(gl.GLViewWidget):
         # all region borders as one line item (one draw call, not one per region)
         segments = []
         for curve in geometry.outline_curves:
-            c = 1.003 * np.asarray(curve, float)
+            c = 1.004 * np.asarray(curve, float)
             segments.append(np.repeat(c, 2, axis=0)[1:-1])
         borders = gl.GLLinePlotItem(pos=np.vstack(segments), color=(0.42, 0.45, 0.50, 1.0), width=1,
                                     antialias=False, mode="lines")
         borders.setGLOptions("opaque")  # depth-tested: borders on the far side stay hidden
         self.addItem(borders)
+        self.labels = []
         for axis, colour, name in ((0, (0.84, 0.37, 0.0, 1), "X"), (1, (0.0, 0.62, 0.45, 1), "Y"),
                                    (2, (0.0, 0.45, 0.70, 1), "Z")):
             tip = np.zeros(3)
-            tip[axis] = 1.45
+            tip[axis] = 1.3
             axis_line = gl.GLLinePlotItem(pos=np.array([np.zeros(3), tip]), color=colour, width=3, antialias=True)
             axis_line.setGLOptions("opaque")
             self.addItem(axis_line)
             font = QtGui.QFont()
             font.setBold(True)
+            label_at = np.zeros(3)
+            label_at[axis] = AXIS_LABEL_AT
             # 'translucent', not the default 'additive': added to a light background it vanishes
-            self.addItem(gl.GLTextItem(pos=tip * 1.08, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour),
-                                       font=font, glOptions="translucent"))
+            label = gl.GLTextItem(pos=label_at, text=f"+{name}", color=QtGui.QColor.fromRgbF(*colour),
+                                  font=font, glOptions="translucent")
+            self.labels.append(label)
+            self.addItem(label)
         self.rests = gl.GLScatterPlotItem(pos=np.zeros((0, 3)), size=9, color=sc.REST_MARKER, pxMode=True)
         self.rests.setGLOptions("translucent")
         self.addItem(self.rests)
@@ -73,6 +123,19 @@ class SphereView(gl.GLViewWidget):
             self.addItem(item)
         self._drag_from: QtCore.QPointF | None = None
         self._cursor: np.ndarray | None = None
+
+    def devicePixelRatioF(self) -> float:  # noqa: N802 (the mixin asks a widget's name for it)
+        return float(self.devicePixelRatio())
+
+    def rect(self) -> QtCore.QRect:  # the text items ask their view for a widget's rect
+        return QtCore.QRect(0, 0, self.width(), self.height())
+
+    def resizeEvent(self, ev: QtGui.QResizeEvent) -> None:  # noqa: N802 (Qt override)
+        """Keep the whole sphere and its axis labels in view, whatever the view's shape."""
+        super().resizeEvent(ev)
+        # the labels' text is drawn beside their anchor: leave room for it around the tips
+        self.opts["distance"] = camera_distance(AXIS_LABEL_AT + 0.1, self.opts["fov"], self.width(), self.height())
+        self.update()
 
     def set_counts(self, counts: np.ndarray) -> None:
         counts = np.minimum(np.asarray(counts, int), 2)  # the colour says empty, once, or twice and more
@@ -131,3 +194,46 @@ class SphereView(gl.GLViewWidget):
             ev.accept()
             return
         super().mouseReleaseEvent(ev)
+
+
+class SphereView(QtWidgets.QWidget):
+    """The 3D sphere as a widget of the window: a container around its :class:`SphereScene`.
+
+    It forwards what the coverage panel sets (counts, rests, cursor, guide) and the scene's
+    ``turnRequested``; :meth:`grabFramebuffer` is the scene's image (screenshots paint it in,
+    since a native child window is not part of a widget grab)."""
+
+    turnRequested = QtCore.Signal(float, float)
+
+    def __init__(self, geometry, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.scene = SphereScene(geometry, self.palette().color(QtGui.QPalette.Base))  # light or dark theme
+        self.scene.turnRequested.connect(self.turnRequested)
+        self.container = QtWidgets.QWidget.createWindowContainer(self.scene, self)
+        self.container.setFocusPolicy(QtCore.Qt.FocusPolicy.ClickFocus)
+        lay = QtWidgets.QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.container)
+        self.setMinimumSize(200, 200)
+
+    def set_counts(self, counts: np.ndarray) -> None:
+        self.scene.set_counts(counts)
+
+    def set_rests(self, directions: np.ndarray) -> None:
+        self.scene.set_rests(directions)
+
+    def set_cursor(self, direction: np.ndarray | None) -> None:
+        self.scene.set_cursor(direction)
+
+    def set_guide(self, direction: np.ndarray | None) -> None:
+        self.scene.set_guide(direction)
+
+    def set_background(self, colour: QtGui.QColor) -> None:
+        """The sphere's background (the palette's base colour: light or dark)."""
+        self.scene.setBackgroundColor(colour)
+
+    def background(self) -> QtGui.QColor:
+        return QtGui.QColor.fromRgbF(*self.scene.opts["bgcolor"])
+
+    def grabFramebuffer(self) -> QtGui.QImage:  # noqa: N802 (the GL widget's name, kept)
+        return self.scene.grabFramebuffer()
