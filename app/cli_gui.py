@@ -31,6 +31,9 @@ def register(subparsers) -> None:
     p.add_argument("--jig", nargs="+", metavar="URL",
                    help="a station of several boards turned together on one fixture: their device URLs, or one "
                         "number N for N simulated boards (turned by the window, --speed times faster)")
+    p.add_argument("--store", metavar="URL", default=None,
+                   help="the record store that \"Save to device history\" and the jig's exports add rows to "
+                        "(default $ACCELCAL_STORE, else accelcal.db in the per-user data folder)")
     p.add_argument("--self-check", action="store_true",
                    help="build the window offscreen, stream the simulated board for two seconds, print one line, exit")
     p.set_defaults(func=run)

@@ -6,6 +6,12 @@ verification), and is judged on its own. They share the fixture's orientation: t
 window shows is the reference board's (the first that streams), since all point the same way.
 Plain Python, no Qt: the jig window (``app/gui/jig_window.py``) is a view over this, and its
 background tasks call the methods marked "worker".
+
+It keeps the single-board window's guarantees with the same code: every board records its own
+session file as its samples arrive (``Backend.open_session_writer``, with the crash-recovery
+marker), an export writes time-stamped files that never replace another
+(``app.export_files``) and adds the board's row to the record store (``Backend.save_history``),
+and :meth:`Jig.unexported_work` says what closing would lose.
 """
 
 from __future__ import annotations
@@ -17,8 +23,10 @@ import numpy as np
 
 from app.session_model import NO_RESULT, OUT_OF_DATE, Session, board_id_problem, enough, vectors_in_words
 
-# what a row says while nothing else is going on
-IDLE, MOVING, STILL, WARMING, OFFLINE = "idle", "moving", "still", "warming up", "offline"
+# what a row's "Live" column says
+IDLE, MOVING, STILL, OFFLINE = "idle", "moving", "still", "OFFLINE"
+STARTING = "starting: 1 s of samples to learn its rate"  # the rest detector needs the stream's rate first
+PAUSED = "streaming, not collecting (Collect more)"  # after Solve all: no new rests until asked
 
 
 @dataclass
@@ -39,44 +47,66 @@ class JigBoard:
     _pending: list = field(default_factory=list)
     _guidance: tuple | None = None  # (pose key, (suggestion, predicted sigma)) of the last pose set
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    writer: object | None = None  # the board's session file writer (opened at its first samples)
+    session_path: str | None = None
+    record_error: str | None = None  # why this board's samples are not being recorded
 
     @property
     def label(self) -> str:
         return self.session.board_id
 
     @property
-    def live_state(self) -> str:
-        if self.error:
+    def offline(self) -> bool:
+        """The board cannot be reached: its port did not open, or its stream ended."""
+        return bool(self.error) or (self.stream is not None and not self.stream.running)
+
+    def live_state(self, collecting: bool = True) -> str:
+        """What the board does now, in words (``collecting``: the jig adds rests)."""
+        if self.offline:
             return OFFLINE
-        if self.stream is None or not self.stream.running:
-            return OFFLINE if self.stream is not None else IDLE
+        if self.stream is None:
+            return IDLE
+        if self.task:
+            return f"{self.task}…"
+        if not collecting:
+            return PAUSED
         d = self._detector
         if d is None:
-            return WARMING
+            return STARTING
         return d.state
 
     @property
     def verdict(self) -> str:
         """The board's result in one phrase: what a row's verdict column shows."""
+        return self.verdict_and_level[0]
+
+    @property
+    def verdict_and_level(self) -> tuple[str, str]:
+        """(verdict, level): level "good" (passed), "bad" (failed, offline, could not calibrate),
+        "warn" (out of date, busy) or "" (nothing yet), the colour the row shows it in."""
         s = self.session
-        if self.error:
-            return f"offline: {self.error}"
+        if self.offline:
+            return f"OFFLINE: {self.error or 'its stream ended'}", "bad"
         if self.task:
-            return f"{self.task}…"
+            return f"{self.task}…", "warn"
         if s.state == NO_RESULT:
-            return "not solved"
+            return "not solved", ""
         if s.state == OUT_OF_DATE:
-            return "out of date: Solve"
+            return "out of date: Solve", "warn"
         cal = s.current_calibration
         if cal is None:
-            return "could not calibrate"
+            return "COULD NOT CALIBRATE", "bad"
         v = s.verification
         words = "PASSED" if cal.passed else "FAILED gates"
+        level = "good" if cal.passed else "bad"
         if v is not None:
             words += f", verify {'passed' if v.passed else 'FAILED'} ({v.rms_mg:.2f} mg rms)"
+            level = level if v.passed else "bad"
         if self.written:
             words += ", on the board"
-        return words
+        if s.exported_key == s.key:
+            words += ", exported"
+        return words, level
 
 
 class Jig:
@@ -115,9 +145,36 @@ class Jig:
                 b.session.board_id, b.session.board_reported = str(bid), True
 
     def close_all(self) -> None:
+        """Stop every board and close its session file (its recovery marker goes: a clean end)."""
         for b in self.boards:
             if b.stream is not None:
                 b.stream.stop()
+                if b._sub is not None:
+                    self._record(b, b._sub.pull())
+            if b.writer is not None:
+                try:
+                    b.writer.close()
+                finally:
+                    b.writer = None
+                    self.backend.session_closed(b.session_path)
+
+    def _record(self, b: JigBoard, batch) -> None:
+        """Append ``batch`` to the board's session file (opened at its first samples, once the
+        board's id and units are known, as the single-board window's recorder does)."""
+        if not len(batch) or b.record_error:
+            return
+        try:
+            if b.writer is None:
+                b.writer, b.session_path = self.backend.open_session_writer(b.url, b.stream, board=b.session.board_id)
+                b.session.files.append(b.session_path)
+            b.writer.write(batch.t, batch.acc, batch.temp)
+        except (OSError, ValueError) as e:  # a full disk stops recording, never the jig
+            b.record_error = f"not recorded: {e}"
+
+    def unexported_work(self) -> str | None:
+        """What closing the jig now would leave unexported, one sentence per board (None: nothing)."""
+        lines = [w for w in (b.session.unexported_work for b in self.boards) if w]
+        return "\n".join(lines) if lines else None
 
     def ask_ids(self, timeout_s: float = 3.0) -> None:
         """(worker) Ask every open board for its own id over the calibration protocol."""
@@ -144,11 +201,11 @@ class Jig:
         for b in self.boards:
             if b._sub is None:
                 continue
+            batch = b._sub.pull()
+            self._record(b, batch)  # every sample reaches the session file, collecting or not
             if not self.collecting or b.task is not None:
-                b._sub.pull()
                 b._detector, b._pending = None, []
                 continue
-            batch = b._sub.pull()
             if not len(batch):
                 continue
             s = b.session
@@ -266,18 +323,31 @@ class Jig:
         return verify_on_stream(b.stream, b.tap, cal, rests=rests, duration_s=duration_s, k=self.verify_k)
 
     def export(self, b: JigBoard, folder, anyway: bool = False) -> list[str]:
-        """The board's current calibration as JSON and C header in ``folder``, named by its id."""
+        """The board's current calibration as JSON and C header in ``folder``, under the single-board
+        window's names (``<board>-<YYYYmmdd-HHMMSS>[-FAILED]``, never an existing file's), the JSON
+        tracing its session file by hash; FAILED results only ``anyway``, and marked inside."""
         from pathlib import Path
+
+        from app.export_files import default_stem, free_stem, session_source, write_export
 
         ok, tag = b.session.export_permission(anyway)
         if not ok:
             raise ValueError(tag)
         cal = b.session.current_calibration
-        stem = b.session.board_id + (f"-{tag}" if tag else "")
+        suffixes = (("json", ".json"), ("header", ".h"))
+        folder = Path(folder).expanduser()
+        stem = free_stem(folder, default_stem(cal, tag), [ext for _, ext in suffixes])
+        source = session_source(list(b.session.files))
         out = []
-        for fmt, ext in (("json", "json"), ("header", "h")):
-            path = Path(folder) / f"{stem}.{ext}"
-            self.backend.export(cal, fmt, str(path))
-            out.append(str(path))
+        for fmt, ext in suffixes:
+            out.append(str(write_export(cal, fmt, folder / f"{stem}{ext}", tag, source, exclusive=True).path))
         b.session.mark_exported()
         return out
+
+    def store(self, b: JigBoard) -> str:
+        """Add the board's current calibration to the record store (``--store``, else
+        ``$ACCELCAL_STORE``, else the per-user file): where it went, in words."""
+        cal = b.session.current_calibration
+        if cal is None:
+            raise ValueError("nothing current to store: Solve first")
+        return self.backend.save_history(cal)

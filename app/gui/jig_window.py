@@ -4,7 +4,10 @@ One row per board (its id, live state, rests, predicted sigma, verdict, and its 
 Write and Verify), one coverage map for the fixture (the boards point the same way), one
 "Solve all". The model is :class:`app.jig_model.Jig`; solves, writes and verifications run in
 the thread pool and come back through ``@Slot`` methods (PRACTICES.md), never touching a widget
-from a worker. With simulated boards the window turns the whole fixture itself (``JigTour``),
+from a worker. As the single-board window: each board records its session file, an export
+never replaces a file and adds the board's row to the record store, closing with unexported
+boards asks first, and a verdict is coloured (a failed or offline board's row is red at a
+glance) and wraps instead of being cut off. With simulated boards the window turns the whole fixture itself (``JigTour``),
 as a technician would turn the real one.
 """
 
@@ -16,6 +19,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from app.jig_model import Jig, JigBoard
 from app.session_model import vectors_in_words
 
+from . import theme
+from .close_guard import confirm_close
 from .coverage_model import CoverageGeometry
 from .solve_worker import CallJob
 from .sphere_map import SphereMap
@@ -36,6 +41,7 @@ class JigWindow(QtWidgets.QMainWindow):
         self._pool = QtCore.QThreadPool.globalInstance()
         self._rests_seen = -1
         self.tour: "JigTour | None" = None  # simulated boards: the window turns the fixture
+        self.ask_on_close = True  # closing with unexported boards asks (tests and --screenshot turn it off)
 
         central = QtWidgets.QWidget()
         self.setCentralWidget(central)
@@ -49,7 +55,9 @@ class JigWindow(QtWidgets.QMainWindow):
         self.export_all_button = QtWidgets.QPushButton("Export all passed")
         self.export_all_button.clicked.connect(self.export_all)
         self.folder = QtWidgets.QLineEdit(self.export_dir)
-        self.folder.setToolTip("exports go here, one JSON and one C header per board, named by its board id")
+        self.folder.setToolTip("exports go here: one JSON and one C header per board, named by its board id and "
+                               "the time (never over an earlier file); each export also adds the board's row "
+                               "to the record store")
         top.addWidget(self.solve_button)
         top.addWidget(self.collect_button)
         top.addWidget(self.export_all_button)
@@ -81,7 +89,10 @@ class JigWindow(QtWidgets.QMainWindow):
             self.table.setCellWidget(b.index, 5, cell)
             self.buttons.append(btns)
             for col in range(5):
-                self.table.setItem(b.index, col, QtWidgets.QTableWidgetItem(""))
+                item = QtWidgets.QTableWidgetItem("")
+                if col == 4:
+                    theme.emphasise_item(item)
+                self.table.setItem(b.index, col, item)
         split.addWidget(self.table)
         side = QtWidgets.QWidget()
         sl = QtWidgets.QVBoxLayout(side)
@@ -126,6 +137,7 @@ class JigWindow(QtWidgets.QMainWindow):
                                     f"(the gate asks for {gates.min_poses})")
 
     def refresh(self) -> None:
+        changed = False
         for b in self.jig.boards:
             s = b.session
             pred = self.jig.predicted(b)
@@ -135,17 +147,44 @@ class JigWindow(QtWidgets.QMainWindow):
                                   for g in (sc, bi) if g is not None)
             else:
                 sigma = "—"
-            texts = (s.board_id, b.live_state, str(s.enabled_count), sigma.replace("+-", "±"), b.verdict)
+            verdict, level = b.verdict_and_level
+            texts = (s.board_id, b.live_state(self.jig.collecting), str(s.enabled_count), sigma.replace("+-", "±"),
+                     verdict)
             for col, text in enumerate(texts):
                 item = self.table.item(b.index, col)
                 if item.text() != text:
                     item.setText(text)
+                    item.setToolTip(text)
+                    changed = True
+            self._colour_row(b, level)
             cal_ok = s.current_calibration is not None and not b.task
             self.buttons[b.index]["Export"].setEnabled(cal_ok)
-            self.buttons[b.index]["Write"].setEnabled(cal_ok and b.tap is not None)
-            self.buttons[b.index]["Verify"].setEnabled(cal_ok and b.stream is not None)
+            self.buttons[b.index]["Write"].setEnabled(cal_ok and b.tap is not None and not b.offline)
+            self.buttons[b.index]["Verify"].setEnabled(cal_ok and b.stream is not None and not b.offline)
+            board = self.table.item(b.index, 0)
+            where = b.session_path or b.record_error or "no samples yet"
+            if board.toolTip() != where:
+                board.setToolTip(f"{b.url}\nsession file: {where}")
+        if changed:
+            self.table.resizeRowsToContents()  # a long verdict wraps onto another line, never cut off
         self.solve_button.setEnabled(any(b.session.poses and not b.task for b in self.jig.boards))
         self.collect_button.setEnabled(not self.jig.collecting)
+
+    def _colour_row(self, b: JigBoard, level: str) -> None:
+        """The verdict in its level's colour; an offline or failed board's whole row tinted red."""
+        key = (level, theme.is_dark())
+        if getattr(b, "_shown_level", None) == key:
+            return
+        b._shown_level = key
+        fg = QtGui.QBrush(QtGui.QColor(theme.colour(level))) if level else QtGui.QBrush()
+        tint = QtGui.QColor(theme.colour("bad"))
+        tint.setAlpha(40)
+        bg = QtGui.QBrush(tint) if level == "bad" else QtGui.QBrush()
+        for col in range(5):
+            item = self.table.item(b.index, col)
+            item.setBackground(bg)
+            if col in (1, 4):
+                item.setForeground(fg if (col == 4 or b.offline) else QtGui.QBrush())
 
     def say(self, text: str) -> None:
         self.message.setText(text)
@@ -221,20 +260,33 @@ class JigWindow(QtWidgets.QMainWindow):
         self.refresh()
 
     def export_board(self, b: JigBoard, anyway: bool = False) -> list[str]:
+        """Export one board's files (never over an earlier file) and add its row to the store."""
         try:
             paths = self.jig.export(b, self.folder.text(), anyway)
         except (ValueError, OSError) as e:
             self.say(f"{b.label}: not exported: {e}")
             return []
-        self.say(f"{b.label}: exported {', '.join(paths)}")
+        try:
+            stored = f"; store: {self.jig.store(b)}"
+        except Exception as e:  # the files are written: a store that cannot be reached loses nothing
+            stored = f"; NOT in the record store: {e}"
+        self.say(f"{b.label}: exported {', '.join(paths)}{stored}")
+        self.refresh()
         return paths
 
     @QtCore.Slot()
     def export_all(self) -> None:
-        done = [p for b in self.jig.boards if b.session.state == "passed" for p in self.export_board(b)]
-        self.say(f"exported {len(done)} files to {self.folder.text()}" if done else "no passed calibration to export")
+        """Every passed board not exported yet (an exported one is not written a second time)."""
+        todo = [b for b in self.jig.boards if b.session.state == "passed" and b.session.exported_key != b.session.key]
+        done = [p for b in todo for p in self.export_board(b)]
+        boards = {p.rsplit("/", 1)[0] for p in done}
+        self.say(f"exported {len(done) // 2} boards ({len(done)} files) to {', '.join(sorted(boards))} and the store"
+                 if done else "no passed calibration left to export")
 
     def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
+        if self.ask_on_close and not confirm_close(self, self.jig.unexported_work()):
+            ev.ignore()
+            return
         self.timer.stop()
         self._pool.waitForDone(5000)
         self.jig.close_all()
@@ -313,9 +365,11 @@ def run_jig(app: QtWidgets.QApplication, args) -> int:
             print("accelcal gui: --jig N takes 1 to 16 simulated boards", file=sys.stderr)
             return 2
         urls = demo_urls(n, speed)
-    jig = Jig(urls, Backend())
+    jig = Jig(urls, Backend(history_root=getattr(args, "store", None)))
     jig.open_all()
     window = JigWindow(jig)
+    if args.screenshot:
+        window.ask_on_close = False  # a scripted run: closing must not wait for a dialog
     fit_to_screen(window, _size(args.size) if args.size else None)
     window.show()
     if simulated:

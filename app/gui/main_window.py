@@ -746,18 +746,11 @@ class MainWindow(QtWidgets.QMainWindow):
         return None if s is None else s.unexported_work
 
     def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
-        work = self.unexported_work() if self.ask_on_close else None
-        if work:
-            box = QtWidgets.QMessageBox(self)
-            box.setIcon(QtWidgets.QMessageBox.Warning)
-            box.setWindowTitle("Close without exporting?")
-            box.setText(work)
-            box.setInformativeText("The session file stays on disk, but the calibration is not exported.")
-            box.setStandardButtons(QtWidgets.QMessageBox.Close | QtWidgets.QMessageBox.Cancel)
-            box.setDefaultButton(QtWidgets.QMessageBox.Cancel)
-            if box.exec() != QtWidgets.QMessageBox.Close:
-                ev.ignore()
-                return
+        from .close_guard import confirm_close
+
+        if self.ask_on_close and not confirm_close(self, self.unexported_work()):
+            ev.ignore()
+            return
         self.controller.shutdown()
         self.settings.sync()
         super().closeEvent(ev)

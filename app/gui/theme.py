@@ -81,6 +81,14 @@ def emphasise(label: QtWidgets.QLabel, scale: float = 1.0) -> QtWidgets.QLabel:
     return label
 
 
+def emphasise_item(item: QtWidgets.QTableWidgetItem) -> QtWidgets.QTableWidgetItem:
+    """Bold a table cell (a verdict), as :func:`emphasise` does a label."""
+    f = item.font()
+    f.setBold(True)
+    item.setFont(f)
+    return item
+
+
 def mark_hint(label: QtWidgets.QWidget) -> QtWidgets.QWidget:
     """Draw ``label`` as secondary text, readable on the palette in use (palette(mid) is not)."""
     label.setProperty(HINT_PROPERTY, True)
