@@ -105,18 +105,80 @@ class DemoDriver(QtCore.QObject):
             self.stage = "done"
 
 
-def fit_to_screen(window, size: tuple[int, int] | None = None) -> None:
-    """Open at the screen's available size (task bars excluded), or at ``size`` within it."""
-    screen = window.screen() or QtGui.QGuiApplication.primaryScreen()
-    avail = screen.availableGeometry() if screen is not None else QtCore.QRect(0, 0, 1280, 800)
-    # the frame (title bar, borders) is outside the size we set: leave room for it where a WM draws one
-    frame = window.frameGeometry().size() - window.geometry().size()
-    w = avail.width() - max(0, frame.width())
-    h = avail.height() - max(0, frame.height())
+# the frame a window manager typically draws (title bar and borders), assumed until it has framed
+# the window and Qt knows the real one; without a window manager the real one is none
+ASSUMED_FRAME = QtCore.QMargins(4, 34, 4, 4)
+REFIT_FOR_MS = 3000  # after showing, the window is fitted again once its real frame is known
+
+
+def fitted_geometry(avail: QtCore.QRect, frame: QtCore.QMargins, minimum: QtCore.QSize,
+                    size: tuple[int, int] | None = None) -> tuple[QtCore.QRect, QtCore.QSize]:
+    """(client geometry, minimum size) that put the whole window, ``frame`` (title bar, borders)
+    included, inside ``avail`` (the screen less its panels): the client area is the available
+    size less the frame, at most ``size``; a screen smaller than ``minimum`` lowers the minimum
+    to what fits (the layout then wraps and scrolls) instead of pushing the frame off-screen."""
+    w = avail.width() - frame.left() - frame.right()
+    h = avail.height() - frame.top() - frame.bottom()
     if size is not None:
         w, h = min(size[0], w), min(size[1], h)
-    window.resize(max(w, window.minimumWidth()), max(h, window.minimumHeight()))
-    window.move(avail.topLeft())
+    least = QtCore.QSize(min(minimum.width(), w), min(minimum.height(), h))
+    return QtCore.QRect(avail.left() + frame.left(), avail.top() + frame.top(), w, h), least
+
+
+def frame_margins(window) -> QtCore.QMargins:
+    """The frame around ``window``'s client area as the window system reports it once the window
+    is shown (none without a window manager); before that, :data:`ASSUMED_FRAME`."""
+    handle = window.windowHandle()
+    if window.isVisible() and handle is not None:
+        return handle.frameMargins()
+    return QtCore.QMargins(ASSUMED_FRAME)
+
+
+class _Refit(QtCore.QObject):
+    """Fits the window again when its real frame becomes known (the window manager framed it
+    after it was shown), for :data:`REFIT_FOR_MS`; a move or resize by the user after that is theirs."""
+
+    def __init__(self, window, size):
+        super().__init__(window)
+        self.window, self.size = window, size
+        self.fitted_with: QtCore.QMargins | None = None
+        self.until = None
+        window.installEventFilter(self)
+
+    def eventFilter(self, obj, ev) -> bool:  # noqa: N802 (Qt override)
+        kind = ev.type()
+        if kind == QtCore.QEvent.Type.Show and self.until is None:
+            self.until = time.monotonic() + REFIT_FOR_MS / 1000
+            QtCore.QTimer.singleShot(0, self.refit)
+        elif kind in (QtCore.QEvent.Type.Move, QtCore.QEvent.Type.Resize) and self.until is not None:
+            if time.monotonic() < self.until:
+                QtCore.QTimer.singleShot(0, self.refit)
+            else:
+                self.window.removeEventFilter(self)
+        return False
+
+    @QtCore.Slot()
+    def refit(self) -> None:
+        m = frame_margins(self.window)
+        if m != self.fitted_with:
+            fit_to_screen(self.window, self.size, m)
+
+
+def fit_to_screen(window, size: tuple[int, int] | None = None, frame: QtCore.QMargins | None = None) -> None:
+    """Open with the whole frame, title bar included, inside the screen's available geometry (task
+    bars excluded), at ``size`` when it fits; fitted again once the window manager has framed it."""
+    screen = window.screen() or QtGui.QGuiApplication.primaryScreen()
+    avail = screen.availableGeometry() if screen is not None else QtCore.QRect(0, 0, 1280, 800)
+    if not hasattr(window, "_design_minimum"):
+        window._design_minimum = window.minimumSize()
+    frame = frame_margins(window) if frame is None else frame
+    rect, least = fitted_geometry(avail, frame, window._design_minimum, size)
+    window.setMinimumSize(least)
+    window.setGeometry(rect)
+    refit = getattr(window, "_refit", None)
+    if refit is None:
+        refit = window._refit = _Refit(window, size)
+    refit.fitted_with = QtCore.QMargins(frame)
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -91,7 +91,9 @@ class CoveragePanel(QtWidgets.QWidget):
         self.info.addLayout(self.small_map_slot, 2)
         self.info.addWidget(self.guide)
         self.info.addWidget(self.still)
-        self.info.addWidget(QtWidgets.QLabel("<b>Accuracy if you stopped now</b> (1σ, Cramér-Rao)"))
+        accuracy = QtWidgets.QLabel("<b>Accuracy if you stopped now</b> (1σ, Cramér-Rao)")
+        accuracy.setWordWrap(True)  # a narrow window wraps it rather than setting the window's width
+        self.info.addWidget(accuracy)
         self.info.addWidget(self.predicted)
         self.info.addStretch(1)
         self.info.addWidget(self.tour_box)
@@ -108,7 +110,7 @@ class CoveragePanel(QtWidgets.QWidget):
         lay.setContentsMargins(4, 4, 4, 4)
         lay.addLayout(left, 3)
         lay.addLayout(self.info, 2)
-        self.map.setMinimumSize(300, 200)
+        self.map.setMinimumSize(280, 200)
         self.main_slot.addWidget(self.map)
         self._last = {}
         want_3d = self.gl_problem is None and (gl_mode == "always" or soft is None)
@@ -148,7 +150,7 @@ class CoveragePanel(QtWidgets.QWidget):
         else:
             self.small_map_slot.removeWidget(self.map)
             self.main_slot.addWidget(self.map)
-            self.map.setMinimumSize(300, 200)
+            self.map.setMinimumSize(280, 200)
         self._update_hint()
 
     def _update_hint(self) -> None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtWidgets
 
+from .flow_layout import FlowLayout, pair
+
 
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)  # 250000, 500000: exact on 16 MHz AVRs
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary")
@@ -72,23 +74,13 @@ class DevicePanel(QtWidgets.QWidget):
         self.status = QtWidgets.QLabel("not connected")
         self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
 
-        row = QtWidgets.QHBoxLayout()
-        row.setContentsMargins(0, 0, 0, 0)
-        row.addWidget(QtWidgets.QLabel("Device"))
-        row.addWidget(self.device_box, 3)
-        row.addWidget(self.refresh_button)
-        row.addSpacing(6)
-        row.addWidget(QtWidgets.QLabel("board id"))
-        row.addWidget(self.board_box)
-        row.addSpacing(6)
-        row.addWidget(QtWidgets.QLabel("baud"))
-        row.addWidget(self.baud_box)
-        row.addWidget(QtWidgets.QLabel("format"))
-        row.addWidget(self.format_box)
-        row.addWidget(QtWidgets.QLabel("units"))
-        row.addWidget(self.units_box)
-        row.addWidget(self.lsb_box)
-        row.addSpacing(6)
+        # one line when the window is wide enough, wrapping onto a second when it is not
+        row = FlowLayout(spacing=8)
+        row.add(pair("Device", self.device_box, self.refresh_button, expanding=True), expand=True)
+        row.addWidget(pair("board id", self.board_box))
+        row.addWidget(pair("baud", self.baud_box))
+        row.addWidget(pair("format", self.format_box))
+        row.addWidget(pair("units", self.units_box, self.lsb_box))
         row.addWidget(self.connect_button)
         lay = QtWidgets.QVBoxLayout(self)
         lay.setContentsMargins(6, 4, 6, 2)

@@ -17,6 +17,7 @@ from pathlib import Path
 from PySide6 import QtCore, QtWidgets
 
 from . import theme
+from .flow_layout import FlowLayout
 
 from app.export_files import COMMENT_LINE, FAILED_NOTE, default_stem, free_stem, write_export  # noqa: F401
 
@@ -74,13 +75,9 @@ class ExportPanel(QtWidgets.QWidget):
         folder_row.addWidget(QtWidgets.QLabel("folder"))
         folder_row.addWidget(self.folder, 1)
         folder_row.addWidget(browse)
-        buttons = QtWidgets.QHBoxLayout()
-        buttons.addWidget(self.export_button)
-        buttons.addWidget(self.save_as_button)
-        buttons.addWidget(self.anyway_button)
-        buttons.addStretch(1)
-        buttons.addWidget(self.board_button)
-        buttons.addWidget(self.history_button)
+        buttons = FlowLayout()  # wraps onto a second line in a narrow window instead of widening it
+        for b in (self.export_button, self.save_as_button, self.anyway_button, self.board_button, self.history_button):
+            buttons.addWidget(b)
         lay = QtWidgets.QVBoxLayout(self)
         lay.addWidget(QtWidgets.QLabel("<b>Export the calibration</b>"))
         lay.addLayout(grid)

@@ -97,6 +97,34 @@ class MessageSlot(QtWidgets.QWidget):
         lay.addWidget(bar)
 
 
+class ScrollWhenShort(QtWidgets.QScrollArea):
+    """Holds ``widget`` at exactly its own height, as a layout would, until that is less than the
+    widget's minimum: then it keeps the minimum and scrolls (a small screen never clips it).
+
+    (A plain resizable scroll area sizes a widget with word-wrapped labels by its height for the
+    width, its preferred height, and scrolls long before it must.)"""
+
+    def __init__(self, widget: QtWidgets.QWidget, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.setWidget(widget)
+        self.setWidgetResizable(False)
+        self.setFrameShape(QtWidgets.QFrame.NoFrame)
+        self.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarAlwaysOff)
+
+    def minimumSizeHint(self) -> QtCore.QSize:  # noqa: N802 (the widget's width; any height scrolls)
+        return QtCore.QSize(self.widget().minimumSizeHint().width() + self.verticalScrollBar().sizeHint().width(), 80)
+
+    def resizeEvent(self, ev: QtGui.QResizeEvent) -> None:  # noqa: N802 (Qt override)
+        super().resizeEvent(ev)
+        self._fit()
+
+    def _fit(self) -> None:
+        vp = self.viewport().size()
+        need = self.widget().minimumSizeHint().height()
+        bar = self.verticalScrollBar().sizeHint().width() if need > vp.height() else 0
+        self.widget().resize(max(vp.width() - bar, 1), max(vp.height(), need))
+
+
 class MainWindow(QtWidgets.QMainWindow):
     """The application window over a controller (tests pass their own backend and settings)."""
 
@@ -123,7 +151,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.verify_panel = VerifyPanel()
 
         right = QtWidgets.QTabWidget()
-        right.addTab(self.solve_panel, "Calibration")
+        # at the window's minimum height the calibration's tables scroll instead of being clipped
+        right.addTab(ScrollWhenShort(self.solve_panel), "Calibration")
         right.addTab(self.poses_table, "Poses")
         right.addTab(self.verify_panel, "Verify")
         right.addTab(self.export_panel, "Export")
