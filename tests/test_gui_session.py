@@ -389,17 +389,19 @@ def test_the_map_has_a_legend(window):
     assert all(word in text for word in ("rest", "next pose", "board now", "covered"))
 
 
+@pytest.mark.qt_log_ignore("does not support propagateSizeHints")  # the offscreen plugin, on a new minimum
 def test_the_window_opens_at_the_screens_available_size(qtbot, window):
     from app.gui.app import fit_to_screen
 
     avail = window.screen().availableGeometry()
     fit_to_screen(window)
-    frame = window.frameGeometry().size() - window.geometry().size()
-    for got, room, least in ((window.width(), avail.width() - frame.width(), MIN_SIZE[0]),
-                             (window.height(), avail.height() - frame.height(), MIN_SIZE[1])):
-        assert got == max(room, least)  # the whole available size, title bar included; never below the minimum
+    frame = window.windowHandle().frameMargins()
+    # the whole available size, title bar included (a screen below the minimum lowers the minimum:
+    # the layout wraps and scrolls rather than the frame running off the screen)
+    assert window.geometry().marginsAdded(frame) == avail
+    assert window.minimumWidth() == min(MIN_SIZE[0], window.width())
     fit_to_screen(window, (1000, 650))
-    assert window.width() <= max(1000, MIN_SIZE[0])
+    assert window.width() <= 1000 and window.height() <= 650
 
 
 def test_the_demo_stops_collecting_when_enough_then_verifies_and_exports(qtbot, window, tmp_path):

@@ -232,11 +232,13 @@ class MainWindow(QtWidgets.QMainWindow):
                                      "Open a recorded session and replay it through the pipeline")
         self.act_recover = self._action("&Recover last session…", self.offer_recovery, None,
                                         "Open a session left by a crash")
+        self.act_sessions = self._action("Session &files…", self.show_session_files, None,
+                                         "The recorded sessions on disk: their size and date, open the folder, remove")
         self.act_export = self._action("&Export…", self.export_dialog, "Ctrl+E", "Export the calibration")
         self.act_history = self._action("Save to device &history", self.save_history, "Ctrl+H",
                                         "Add the calibration to this device's history")
         self.act_quit = self._action("&Quit", self.close, QtGui.QKeySequence.Quit)
-        for a in (self.act_open, self.act_recover, None, self.act_export, self.act_history, None, self.act_quit):
+        for a in (self.act_open, self.act_recover, self.act_sessions, None, self.act_export, self.act_history, None, self.act_quit):
             file_menu.addSeparator() if a is None else file_menu.addAction(a)
         dev_menu = mb.addMenu("&Device")
         self.act_connect = self._action("&Connect / disconnect", self.toggle_connection, "Ctrl+K")
@@ -273,6 +275,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.palette_actions[self.settings.dark()].setChecked(True)
         help_menu = mb.addMenu("&Help")
         help_menu.addAction(self._action("&Keyboard shortcuts", self.show_shortcuts, "F1"))
+        self.act_about = self._action("&About AccelCal", self.show_about, None, "Version and environment")
+        help_menu.addAction(self.act_about)
 
     def _wire(self) -> None:
         c = self.controller
@@ -753,6 +757,41 @@ class MainWindow(QtWidgets.QMainWindow):
             "Arrow keys  turn the simulated board", "Del  remove the selected poses", "F5  refresh devices",
         ]
         QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", "\n".join(lines))
+
+    def about_text(self) -> str:
+        """What Help > About says: the version, and what this copy runs on (for a bug report)."""
+        import platform
+
+        import numpy
+        import pyqtgraph
+        import PySide6
+
+        from app.cli import version
+
+        return "\n".join([
+            f"AccelCal {version()}",
+            "Field calibration of MEMS accelerometers (GNLS, Hassan & Bao 2020).",
+            "",
+            f"Python {platform.python_version()}, PySide6 {PySide6.__version__} (Qt {QtCore.qVersion()}), "
+            f"pyqtgraph {pyqtgraph.__version__}, numpy {numpy.__version__}",
+            f"coverage view: {self.coverage.view_description}",
+            f"sessions: {self.controller.backend.sessions_dir}",
+        ])
+
+    @QtCore.Slot()
+    def show_about(self) -> None:
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Information, "About AccelCal", self.about_text(),
+                                    QtWidgets.QMessageBox.Close, self)
+        box.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        box.open()  # never blocks the session
+        self._about_box = box
+
+    @QtCore.Slot()
+    def show_session_files(self) -> None:
+        from .sessions_dialog import SessionFilesDialog
+
+        dialog = self._sessions_dialog = SessionFilesDialog(self.controller.backend.sessions_dir, self)
+        dialog.open()
 
     @QtCore.Slot()
     def show_log(self) -> None:

@@ -128,3 +128,67 @@ def crashed_sessions(folder: Path) -> list[Path]:
 def dismiss(path: Path) -> None:
     """Forget a crashed session (the file stays; only the marker goes)."""
     mark_closed(Path(path).parent, path)
+
+
+# -- the session files on disk, for the window's "Session files" dialog -------------------------
+RECORDING, INTERRUPTED, CLOSED = "recording now", "interrupted (File > Recover)", "closed"
+
+
+def session_files(folder: Path) -> list[dict]:
+    """Every session file in ``folder``, newest first: path, size in bytes, modified (epoch s),
+    the board its header names, and its state (recording now, interrupted by a crash, closed)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    out = []
+    for path in folder.glob("*.csv"):
+        try:
+            st = path.stat()
+        except OSError:  # removed meanwhile
+            continue
+        marker = _marker(path)
+        state = CLOSED
+        if marker.exists():
+            try:
+                pid = int(json.loads(marker.read_text(encoding="utf-8")).get("pid", -1))
+            except (OSError, ValueError):
+                pid = -1
+            state = RECORDING if _alive(pid) else INTERRUPTED
+        out.append({"path": path, "size": st.st_size, "modified": st.st_mtime, "board": _board_line(path),
+                    "state": state})
+    return sorted(out, key=lambda f: f["modified"], reverse=True)
+
+
+def _board_line(path: Path) -> str:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if not line.startswith("#"):
+                    break
+                key, sep, value = line[1:].partition(":")
+                if sep and key.strip() == "board":
+                    return value.strip()
+    except OSError:
+        pass
+    return ""
+
+
+def remove_session_files(paths: list) -> tuple[list[Path], list[str]]:
+    """Delete the given session files (and an interrupted one's marker); a file still being
+    recorded by a running AccelCal is kept. (removed paths, reasons for those kept)."""
+    removed, kept = [], []
+    for p in map(Path, paths):
+        states = {f["path"]: f["state"] for f in session_files(p.parent)}
+        if states.get(p) == RECORDING:
+            kept.append(f"{p.name}: being recorded now (disconnect first)")
+            continue
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as e:
+            kept.append(f"{p.name}: {e.strerror or e}")
+            continue
+        mark_closed(p.parent, p)
+        removed.append(p)
+    return removed, kept

@@ -131,11 +131,14 @@ class SphereScene(GLViewMixin, QtOpenGL.QOpenGLWindow):
         return QtCore.QRect(0, 0, self.width(), self.height())
 
     def resizeEvent(self, ev: QtGui.QResizeEvent) -> None:  # noqa: N802 (Qt override)
-        """Keep the whole sphere and its axis labels in view, whatever the view's shape."""
         super().resizeEvent(ev)
-        # the labels' text is drawn beside their anchor: leave room for it around the tips
-        self.opts["distance"] = camera_distance(AXIS_LABEL_AT + 0.1, self.opts["fov"], self.width(), self.height())
+        self.fit_camera(self.width(), self.height())
         self.update()
+
+    def fit_camera(self, width: int, height: int) -> None:
+        """Keep the whole sphere and its axis labels in view, whatever the view's shape (the
+        labels' text is drawn beside their anchor: room is left for it around the tips)."""
+        self.opts["distance"] = camera_distance(AXIS_LABEL_AT + 0.1, self.opts["fov"], width, height)
 
     def set_counts(self, counts: np.ndarray) -> None:
         counts = np.minimum(np.asarray(counts, int), 2)  # the colour says empty, once, or twice and more

@@ -96,11 +96,19 @@ def mark_hint(label: QtWidgets.QWidget) -> QtWidgets.QWidget:
 
 
 def restyle_plots(root: QtWidgets.QWidget) -> None:
-    """Give every plot under ``root`` the palette's text colour (axes, ticks, titles, map labels)."""
+    """Give every plot under ``root`` the palette's colours: its base colour behind the plots (the
+    live plot, the result's plots, the 2D map, the 3D sphere) and its text colour for axes, ticks,
+    titles and map labels, so a switch of palette at run time reaches every one of them."""
     import pyqtgraph as pg
 
-    fg = QtWidgets.QApplication.palette().color(QtGui.QPalette.WindowText)
+    palette = QtWidgets.QApplication.palette()
+    fg = palette.color(QtGui.QPalette.WindowText)
+    base = palette.color(QtGui.QPalette.Base)
+    for w in root.findChildren(QtWidgets.QWidget):
+        if hasattr(w, "set_background") and hasattr(w, "grabFramebuffer"):  # the 3D sphere
+            w.set_background(base)
     for w in root.findChildren(pg.PlotWidget):
+        w.setBackground(base)
         item = w.getPlotItem()
         for name in ("left", "bottom", "right", "top"):
             ax = item.getAxis(name)
