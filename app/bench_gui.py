@@ -13,7 +13,11 @@ start (after ``--warmup``, the plot's time window filling) and again after ``--p
 detector hands them, while the board keeps streaming. Each time it prints, per view (the
 live plot, the 2D map, the 3D sphere when it is shown), paints per second and the GUI-thread
 cost of one paint, plus the window's frame rate, GUI-thread CPU and its longest frame gap.
-Pass ``--3d`` under Xvfb to measure the sphere on software OpenGL.
+Pass ``--3d`` under Xvfb to measure the sphere on software OpenGL, ``--size 1920x1080`` for a
+full-HD window. Unless ``--no-solve``, the injected rests are solved, so every rest found in the
+second phase re-solves in the background and hands its result to the GUI thread (the solve
+hand-over, the result's views, the guidance): the longest frame gap then shows a stall that
+the mean frame rate hides.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 TARGET_FPS = {"live plot": 30.0, "2D map": 30.0, "3D sphere": 20.0}
+TARGET_WINDOW_FPS = {"2D": 25.0, "3D": 15.0}  # issue 19, on this machine's software renderer, at 300 rests
 TARGET_CPU_PERCENT = 50.0
 
 
@@ -56,7 +61,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds before the first measurement (default: the plot's 10 s window, at most duration / 3)")
     ap.add_argument("--3d", dest="sphere_3d", action="store_true",
                     help="show the 3D sphere even on software OpenGL (llvmpipe under Xvfb)")
+    ap.add_argument("--size", default="1280x800", help="window size WxH (default 1280x800; 1920x1080 for a full-HD screen)")
+    ap.add_argument("--no-solve", action="store_true",
+                    help="do not solve the injected rests (by default they are solved, so every rest found "
+                         "afterwards re-solves in the background and the result comes back to the GUI thread, as "
+                         "in a live session)")
     args = ap.parse_args(argv)
+    try:
+        size = tuple(int(v) for v in args.size.lower().split("x"))
+        assert len(size) == 2 and min(size) > 0
+    except (ValueError, AssertionError):
+        ap.error(f"--size takes WxH, e.g. 1920x1080, got {args.size!r}")
     if not args.speed > 0 or args.speed == float("inf"):
         ap.error(f"--speed must be a positive number, got {args.speed:g}")
     if args.poses < 0:
@@ -80,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         settings = Settings(QtCore.QSettings(os.path.join(tmp, "s.ini"), QtCore.QSettings.IniFormat))
         window = default_window(Backend(sessions_dir=Path(tmp)), settings, allow_gl=not args.no_gl,
                                 gl_mode="always" if args.sphere_3d else "auto")
-        window.resize(1280, 800)
+        window.resize(*size)
         window.ask_on_close = False  # a measurement, not a session: closing must not wait for a dialog
         window.show()
         app.processEvents()
@@ -110,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         phase = args.phase if args.phase is not None else args.duration / 3
         warmup = args.warmup if args.warmup is not None else min(window.plot.window_s / args.speed, args.duration / 3)
         phases: list[dict] = []
+        all_gaps: list[float] = []
+        solves = [0]
+        c.solved.connect(lambda _o: solves.__setitem__(0, solves[0] + 1))
 
         def pump(seconds: float) -> None:
             t0 = time.monotonic()
@@ -124,7 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             dt = time.monotonic() - t0
             phases.append({"name": name, "rests": len(c.poses), "wall": dt, "cpu": time.thread_time() - cpu_0,
                            "frames": window.plot.frames_drawn - f0, "views": meter.summary(dt),
-                           "gap_ms": meter.longest_gap_ms()})
+                           "gap_ms": meter.longest_gap_ms(), "gap_p99_ms": meter.gap_percentile_ms(99),
+                           "solves": solves[0]})
+            all_gaps.append(meter.longest_gap_ms())
 
         cpu0, wall0 = time.thread_time(), time.monotonic()
         frames0 = window.plot.frames_drawn
@@ -135,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
             inject_rests(c, args.poses)
             pump(0.2)
             inject_s = time.monotonic() - t_inject
+            if not args.no_solve:  # from here on every new rest re-solves, as in a live session
+                window.solve()
+                pump(1.0)
+            solves[0] = 0
             measure(f"after {len(c.poses)} rests")
         rest_s = args.duration - (time.monotonic() - wall0)
         if rest_s > 0:
@@ -161,7 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     table = [
         ("simulated input", f"{args.rate:g} Hz x{args.speed:g} for {wall:.0f} s ({sim_s:.0f} s of data)"),
         ("coverage view", window.coverage.view_description),
+        ("window size", f"{size[0]}x{size[1]}"),
         ("frame rate", f"{frames / wall:.1f} fps"),
+        ("longest frame gap", f"{max(all_gaps, default=float('nan')):.0f} ms (measured phases)"),
         ("GUI-thread CPU", f"{100 * cpu / wall:.1f} % of one core"),
         ("sample-to-screen latency", f"p50 {np.nanpercentile(lat_ms, 50):.0f} ms, p95 {np.nanpercentile(lat_ms, 95):.0f} ms, "
                                      f"max {np.nanmax(lat_ms):.0f} ms"),
@@ -232,7 +258,8 @@ class PaintMeter:
     def watch(self, window) -> None:
         self.names = {id(window.plot.plot): "live plot", id(window.coverage.map): "2D map"}
         if window.coverage.sphere is not None and window.coverage.uses_gl:
-            self.names[id(window.coverage.sphere.scene)] = "3D sphere"
+            sphere = window.coverage.sphere
+            self.names[id(getattr(sphere, "scene", sphere))] = "3D sphere"  # the GL scene inside the view
         window.controller.frame.connect(lambda: self.frame_times.append(time.monotonic()))
 
     def _wrap(self, orig):
@@ -266,6 +293,10 @@ class PaintMeter:
         t = np.array(self.frame_times)
         return 1000 * float(np.max(np.diff(t))) if len(t) > 1 else float("nan")
 
+    def gap_percentile_ms(self, q: float) -> float:
+        t = np.array(self.frame_times)
+        return 1000 * float(np.percentile(np.diff(t), q)) if len(t) > 1 else float("nan")
+
     def remove(self) -> None:
         """Stop counting. The wrappers stay (they then only pass through): Qt keeps calling the
         override it bound when each view was built, and putting the original back under it fails."""
@@ -281,9 +312,12 @@ def growth_table(phases: list[dict]) -> str:
         for name, v in ph["views"].items():
             lines.append(f"{ph['name']:<18} {name:<10} {v['fps']:8.1f} {v['wall_ms']:13.1f} {v['cpu_ms']:12.1f}  "
                          f">= {TARGET_FPS[name]:.0f} fps")
+        target = TARGET_WINDOW_FPS["3D" if "3D sphere" in ph["views"] else "2D"]
         lines.append(f"{ph['name']:<18} {'window':<10} {ph['frames'] / ph['wall']:8.1f} {'':>13} {'':>12}  "
-                     f"frames/s; GUI-thread CPU {100 * ph['cpu'] / ph['wall']:.0f} % (< {TARGET_CPU_PERCENT:.0f} %), "
-                     f"longest gap {ph['gap_ms']:.0f} ms, {ph['rests']} rests")
+                     f">= {target:.0f} fps; "
+                     f"GUI-thread CPU {100 * ph['cpu'] / ph['wall']:.0f} % (< {TARGET_CPU_PERCENT:.0f} %), "
+                     f"longest gap {ph['gap_ms']:.0f} ms (p99 {ph['gap_p99_ms']:.0f} ms); {ph['rests']} rests, "
+                     f"{ph['solves']} re-solves")
     lines.append("(the map and the sphere repaint only when the cursor, a rest or the next pose moved, so their "
                  "paints/s follow the board; the window's frames/s is the rate every view keeps up with)")
     return "\n".join(lines)

@@ -91,6 +91,52 @@ def test_the_gui_benchmark_compares_the_start_with_after_300_rests(capsys):
     after = [r for r in rows if r.startswith("after ")]
     assert after and int(after[0].split()[1]) >= 300
     assert "GUI-thread CPU" in out and "longest gap" in out
+    assert any(line.startswith("longest frame gap") and line.rstrip().endswith("(measured phases)")
+               for line in out.splitlines())  # the worst stall in the summary, not only the mean rate
+
+
+def test_the_3d_sphere_is_a_gl_window_of_its_own_so_the_window_is_not_composed_through_opengl(qtbot):
+    from PySide6 import QtGui, QtOpenGLWidgets
+
+    from app.gui.sphere_gl import SphereView
+
+    view = SphereView(CoverageGeometry())
+    qtbot.addWidget(view)
+    # a QOpenGLWidget anywhere in a window makes Qt compose all of it through OpenGL every frame
+    # (1-8 fps on llvmpipe at 1920x1080); a native GL window repaints only itself
+    assert not view.findChildren(QtOpenGLWidgets.QOpenGLWidget)
+    assert isinstance(view.scene, QtGui.QWindow) and view.container.parent() is view
+
+
+def _poses(n, seed=2):
+    from calib_engine.poses import Pose
+
+    d = tour_directions(n, seed=seed)
+    return [Pose(t_start=4.0 * i, t_end=4.0 * i + 2, n=400, mean=d[i], cov=np.eye(3) * 1e-5,
+                 mean_cov=np.eye(3) * 2.5e-8) for i in range(n)]
+
+
+def test_the_poses_table_fills_its_rows_when_shown_and_a_re_solve_sets_only_the_residuals(qtbot, monkeypatch):
+    from PySide6 import QtWidgets
+
+    from app.gui.poses_table import PosesTable
+
+    tabs = QtWidgets.QTabWidget()
+    qtbot.addWidget(tabs)
+    tabs.addTab(QtWidgets.QLabel("calibration"), "Calibration")
+    table = PosesTable()
+    tabs.addTab(table, "Poses")
+    tabs.show()
+    poses = _poses(300)
+    table.set_poses(poses, {i: 1e-4 for i in range(300)}, 1000.0)
+    assert table.table.rowCount() == 0 and table.summary.text() == "300 used, 0 removed"  # hidden: no rows built
+    tabs.setCurrentWidget(table)
+    assert table.table.rowCount() == 300 and table.table.item(299, 5).text() == "+0.10 mg"
+    calls = []
+    orig = QtWidgets.QTableWidgetItem.setText
+    monkeypatch.setattr(QtWidgets.QTableWidgetItem, "setText", lambda item, text: (calls.append(text), orig(item, text)))
+    table.set_poses(poses, {i: 2e-4 for i in range(300)}, 1000.0)  # a re-solve: new residuals only
+    assert len(calls) == 300 and set(calls) == {"+0.20 mg"}
 
 
 def test_the_live_plot_shades_only_the_rests_inside_its_window_of_a_long_session(qtbot):

@@ -131,7 +131,7 @@ class JigWindow(QtWidgets.QMainWindow):
         self._rests_seen = len(d)
         self.map.set_counts(self.jig.backend.coverage_summary(d).counts if len(d) else np.zeros(self.map.geometry.n_regions, int))
         self.map.set_rests(d)
-        n = self.jig.backend.distinct_directions(d)
+        n = self.jig.backend.distinct_directions(d, exact=True)
         gates = self.jig.backend.quality_gates()
         self.coverage_label.setText(f"{len(d)} rests of the fixture, {n} distinct orientations "
                                     f"(the gate asks for {gates.min_poses})")
