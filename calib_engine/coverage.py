@@ -288,13 +288,18 @@ def summarize(
         raise ValueError(f"target number of poses must be >= 1, got {target}")
     d = np.asarray(directions, float)
     n = 0 if d.size == 0 else len(unit_directions(d))
-    score = coverage_score(d, radius_deg)
+    # the sample points' nearest rests, once: the score and every region's fill are means of them
+    # (computed twice, they were half of a live session's per-rest cost on the GUI thread)
+    near = _nearest_angle_to(_AREA_POINTS, d) <= radius_deg
+    score = float(np.mean(near))
+    reg = _area_regions()
+    fill = np.bincount(reg, weights=near, minlength=N_REGIONS) / np.bincount(reg, minlength=N_REGIONS)
     return CoverageSummary(
         n_poses=n,
         target=int(target),
         score=score,
         counts=coverage_counts(d),
-        fill=region_coverage(d, radius_deg),
+        fill=fill,
         nearest_deg=region_nearest_angle(d),
         radius_deg=float(radius_deg),
         text=f"poses: {n} / {int(target)}, coverage {round(100 * score)} %",
