@@ -108,6 +108,20 @@ def test_the_3d_sphere_is_a_gl_window_of_its_own_so_the_window_is_not_composed_t
     assert isinstance(view.scene, QtGui.QWindow) and view.container.parent() is view
 
 
+def test_the_arrow_keys_on_the_3d_sphere_still_turn_the_board(qtbot):
+    from PySide6 import QtCore, QtGui
+
+    from app.gui.sphere_gl import SphereView
+
+    view = SphereView(CoverageGeometry())
+    qtbot.addWidget(view)
+    got = []
+    view.turnRequested.connect(lambda dx, dy: got.append((dx, dy)))
+    for key in (QtCore.Qt.Key_Left, QtCore.Qt.Key_Down):  # the sphere has the keyboard focus
+        view.scene.keyPressEvent(QtGui.QKeyEvent(QtCore.QEvent.KeyPress, key, QtCore.Qt.NoModifier))
+    assert got == [(-15.0, 0.0), (0.0, 15.0)]  # as the window's own arrow-key turns
+
+
 def _poses(n, seed=2):
     from calib_engine.poses import Pose
 

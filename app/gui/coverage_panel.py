@@ -110,7 +110,7 @@ class CoveragePanel(QtWidgets.QWidget):
         lay.setContentsMargins(4, 4, 4, 4)
         lay.addLayout(left, 3)
         lay.addLayout(self.info, 2)
-        self.map.setMinimumSize(280, 200)
+        self.map.setMinimumSize(250, 200)
         self.main_slot.addWidget(self.map)
         self._last = {}
         want_3d = self.gl_problem is None and (gl_mode == "always" or soft is None)
@@ -150,7 +150,7 @@ class CoveragePanel(QtWidgets.QWidget):
         else:
             self.small_map_slot.removeWidget(self.map)
             self.main_slot.addWidget(self.map)
-            self.map.setMinimumSize(280, 200)
+            self.map.setMinimumSize(250, 200)
         self._update_hint()
 
     def _update_hint(self) -> None:

@@ -110,6 +110,12 @@ class ScrollWhenShort(QtWidgets.QScrollArea):
         self.setWidgetResizable(False)
         self.setFrameShape(QtWidgets.QFrame.NoFrame)
         self.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarAlwaysOff)
+        widget.installEventFilter(self)  # its minimum changes with what it shows: fit again then
+
+    def eventFilter(self, obj, ev) -> bool:  # noqa: N802 (Qt override)
+        if ev.type() == QtCore.QEvent.Type.LayoutRequest:
+            QtCore.QTimer.singleShot(0, self._fit)
+        return False
 
     def minimumSizeHint(self) -> QtCore.QSize:  # noqa: N802 (the widget's width; any height scrolls)
         return QtCore.QSize(self.widget().minimumSizeHint().width() + self.verticalScrollBar().sizeHint().width(), 80)

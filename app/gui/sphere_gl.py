@@ -174,6 +174,19 @@ class SphereScene(GLViewMixin, QtOpenGL.QOpenGLWindow):
         pos = np.zeros((0, 3)) if direction is None else (1.05 * np.asarray(direction, float)).reshape(1, 3)
         self.guide.setData(pos=pos)
 
+    # The arrow keys turn the (simulated) board, as they do anywhere in the window: focus in a
+    # native GL window does not reach the window's shortcuts, so the scene asks for the turn itself.
+    KEY_TURNS = {QtCore.Qt.Key_Left: (-15.0, 0.0), QtCore.Qt.Key_Right: (15.0, 0.0),
+                 QtCore.Qt.Key_Up: (0.0, -15.0), QtCore.Qt.Key_Down: (0.0, 15.0)}
+
+    def keyPressEvent(self, ev: QtGui.QKeyEvent) -> None:  # noqa: N802 (Qt override)
+        turn = self.KEY_TURNS.get(ev.key())
+        if turn is not None:
+            self.turnRequested.emit(*turn)
+            ev.accept()
+            return
+        super().keyPressEvent(ev)
+
     # Shift+drag turns the board instead of orbiting the camera.
     def mousePressEvent(self, ev: QtGui.QMouseEvent) -> None:  # noqa: N802 (Qt override)
         if ev.modifiers() & QtCore.Qt.ShiftModifier:
