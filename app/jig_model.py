@@ -25,8 +25,8 @@ from app.session_model import NO_RESULT, OUT_OF_DATE, Session, board_id_problem,
 
 # what a row's "Live" column says
 IDLE, MOVING, STILL, OFFLINE = "idle", "moving", "still", "OFFLINE"
-STARTING = "starting: 1 s of samples to learn its rate"  # the rest detector needs the stream's rate first
-PAUSED = "streaming, not collecting (Collect more)"  # after Solve all: no new rests until asked
+STARTING = "starting (learning its rate)"  # the rest detector needs 1 s of samples for the stream's rate
+PAUSED = "paused: Collect more"  # streaming, but after Solve all no new rests until asked
 
 
 @dataclass

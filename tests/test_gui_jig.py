@@ -172,7 +172,7 @@ def test_no_row_says_warming_up_and_a_stopped_collection_says_why(qtbot, jig_win
     solve_all(qtbot, jig_window)
     lives = [jig_window.table.item(i, 1).text() for i in range(4)]
     assert all("warming" not in t for t in lives)
-    assert all(t.startswith("streaming, not collecting") for t in lives), lives
+    assert all(t == "paused: Collect more" for t in lives), lives  # the button that resumes it
 
 
 def test_write_then_verify_one_board_passes_on_its_own_corrected_output(qtbot, jig_window):

@@ -106,7 +106,7 @@ class JigWindow(QtWidgets.QMainWindow):
         split.addWidget(side)
         split.setStretchFactor(0, 3)
         split.setStretchFactor(1, 2)
-        split.setSizes([780, 520])
+        split.setSizes([860, 440])
         outer.addWidget(split, 1)
         self.message = QtWidgets.QLabel("")
         self.message.setWordWrap(True)
