@@ -97,6 +97,40 @@ class MessageSlot(QtWidgets.QWidget):
         lay.addWidget(bar)
 
 
+class ScrollWhenShort(QtWidgets.QScrollArea):
+    """Holds ``widget`` at exactly its own height, as a layout would, until that is less than the
+    widget's minimum: then it keeps the minimum and scrolls (a small screen never clips it).
+
+    (A plain resizable scroll area sizes a widget with word-wrapped labels by its height for the
+    width, its preferred height, and scrolls long before it must.)"""
+
+    def __init__(self, widget: QtWidgets.QWidget, parent: QtWidgets.QWidget | None = None):
+        super().__init__(parent)
+        self.setWidget(widget)
+        self.setWidgetResizable(False)
+        self.setFrameShape(QtWidgets.QFrame.NoFrame)
+        self.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarAlwaysOff)
+        widget.installEventFilter(self)  # its minimum changes with what it shows: fit again then
+
+    def eventFilter(self, obj, ev) -> bool:  # noqa: N802 (Qt override)
+        if ev.type() == QtCore.QEvent.Type.LayoutRequest:
+            QtCore.QTimer.singleShot(0, self._fit)
+        return False
+
+    def minimumSizeHint(self) -> QtCore.QSize:  # noqa: N802 (the widget's width; any height scrolls)
+        return QtCore.QSize(self.widget().minimumSizeHint().width() + self.verticalScrollBar().sizeHint().width(), 80)
+
+    def resizeEvent(self, ev: QtGui.QResizeEvent) -> None:  # noqa: N802 (Qt override)
+        super().resizeEvent(ev)
+        self._fit()
+
+    def _fit(self) -> None:
+        vp = self.viewport().size()
+        need = self.widget().minimumSizeHint().height()
+        bar = self.verticalScrollBar().sizeHint().width() if need > vp.height() else 0
+        self.widget().resize(max(vp.width() - bar, 1), max(vp.height(), need))
+
+
 class MainWindow(QtWidgets.QMainWindow):
     """The application window over a controller (tests pass their own backend and settings)."""
 
@@ -123,7 +157,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.verify_panel = VerifyPanel()
 
         right = QtWidgets.QTabWidget()
-        right.addTab(self.solve_panel, "Calibration")
+        # at the window's minimum height the calibration's tables scroll instead of being clipped
+        right.addTab(ScrollWhenShort(self.solve_panel), "Calibration")
         right.addTab(self.poses_table, "Poses")
         right.addTab(self.verify_panel, "Verify")
         right.addTab(self.export_panel, "Export")
@@ -206,11 +241,13 @@ class MainWindow(QtWidgets.QMainWindow):
                                      "Open a recorded session and replay it through the pipeline")
         self.act_recover = self._action("&Recover last session…", self.offer_recovery, None,
                                         "Open a session left by a crash")
+        self.act_sessions = self._action("Session &files…", self.show_session_files, None,
+                                         "The recorded sessions on disk: their size and date, open the folder, remove")
         self.act_export = self._action("&Export…", self.export_dialog, "Ctrl+E", "Export the calibration")
         self.act_history = self._action("Save to device &history", self.save_history, "Ctrl+H",
                                         "Add the calibration to this device's history")
         self.act_quit = self._action("&Quit", self.close, QtGui.QKeySequence.Quit)
-        for a in (self.act_open, self.act_recover, None, self.act_export, self.act_history, None, self.act_quit):
+        for a in (self.act_open, self.act_recover, self.act_sessions, None, self.act_export, self.act_history, None, self.act_quit):
             file_menu.addSeparator() if a is None else file_menu.addAction(a)
         dev_menu = mb.addMenu("&Device")
         self.act_connect = self._action("&Connect / disconnect", self.toggle_connection, "Ctrl+K")
@@ -250,6 +287,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.palette_actions[self.settings.dark()].setChecked(True)
         help_menu = mb.addMenu("&Help")
         help_menu.addAction(self._action("&Keyboard shortcuts", self.show_shortcuts, "F1"))
+        self.act_about = self._action("&About AccelCal", self.show_about, None, "Version and environment")
+        help_menu.addAction(self.act_about)
 
     def _wire(self) -> None:
         c = self.controller
@@ -595,7 +634,7 @@ class MainWindow(QtWidgets.QMainWindow):
         else:
             self.solve_panel.show_outcomes(s.result.outcomes)
         self._drop_stale_banner()
-        self.export_panel.session_file = None if s is None else self._source_file(s)
+        self.export_panel.session_file = None if s is None else (lambda s=s: self._source_file(s))
         self.export_panel.verification = None if s is None else s.verification_record
         self.export_panel.set_calibration(self._export_calibration(), None if s is None else s.export_permission)
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
@@ -603,13 +642,18 @@ class MainWindow(QtWidgets.QMainWindow):
                                         "solve first: verification checks a passed, current calibration")
         self._show_step()
 
-    def _source_file(self, s) -> str | None:
-        """The one finished session file every rest of ``s`` came from (None while it is still being
-        written, or when the rests come from several files)."""
+    def _source_file(self, s) -> str | dict | None:
+        """Where every rest of ``s`` came from, for the JSON's ``source``: the one finished session
+        file (a replay, a recovery), else the files this session recorded, hashed as they stand
+        at the export (the one still being written up to its last complete line)."""
         if s.recording is not None and getattr(s.recording, "source", None):
             return str(s.recording.source)
         if len(s.files) == 1 and not self.controller.connected:
             return s.files[0]
+        if s.files:
+            from app.export_files import session_source
+
+            return session_source(list(s.files))
         return None
 
     def _export_calibration(self):
@@ -821,6 +865,41 @@ class MainWindow(QtWidgets.QMainWindow):
         ]
         QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", "\n".join(lines))
 
+    def about_text(self) -> str:
+        """What Help > About says: the version, and what this copy runs on (for a bug report)."""
+        import platform
+
+        import numpy
+        import pyqtgraph
+        import PySide6
+
+        from app.cli import version
+
+        return "\n".join([
+            f"AccelCal {version()}",
+            "Field calibration of MEMS accelerometers (GNLS, Hassan & Bao 2020).",
+            "",
+            f"Python {platform.python_version()}, PySide6 {PySide6.__version__} (Qt {QtCore.qVersion()}), "
+            f"pyqtgraph {pyqtgraph.__version__}, numpy {numpy.__version__}",
+            f"coverage view: {self.coverage.view_description}",
+            f"sessions: {self.controller.backend.sessions_dir}",
+        ])
+
+    @QtCore.Slot()
+    def show_about(self) -> None:
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Information, "About AccelCal", self.about_text(),
+                                    QtWidgets.QMessageBox.Close, self)
+        box.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        box.open()  # never blocks the session
+        self._about_box = box
+
+    @QtCore.Slot()
+    def show_session_files(self) -> None:
+        from .sessions_dialog import SessionFilesDialog
+
+        dialog = self._sessions_dialog = SessionFilesDialog(self.controller.backend.sessions_dir, self)
+        dialog.open()
+
     @QtCore.Slot()
     def show_log(self) -> None:
         """Every message of this run, newest last (the message line shows only the latest)."""
@@ -842,18 +921,11 @@ class MainWindow(QtWidgets.QMainWindow):
         return None if s is None else s.unexported_work
 
     def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
-        work = self.unexported_work() if self.ask_on_close else None
-        if work:
-            box = QtWidgets.QMessageBox(self)
-            box.setIcon(QtWidgets.QMessageBox.Warning)
-            box.setWindowTitle("Close without exporting?")
-            box.setText(work)
-            box.setInformativeText("The session file stays on disk, but the calibration is not exported.")
-            box.setStandardButtons(QtWidgets.QMessageBox.Close | QtWidgets.QMessageBox.Cancel)
-            box.setDefaultButton(QtWidgets.QMessageBox.Cancel)
-            if box.exec() != QtWidgets.QMessageBox.Close:
-                ev.ignore()
-                return
+        from .close_guard import confirm_close
+
+        if self.ask_on_close and not confirm_close(self, self.unexported_work()):
+            ev.ignore()
+            return
         self.controller.shutdown()
         self.settings.sync()
         super().closeEvent(ev)
