@@ -1,4 +1,4 @@
-"""Shared test setup: Qt offscreen by default, the real-data folder, a fixed RNG."""
+"""Shared test setup: Qt offscreen by default, the real recordings, a fixed RNG."""
 
 import os
 from pathlib import Path
@@ -10,14 +10,44 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 PROJECT = Path(__file__).resolve().parents[1]
-REALDATA = PROJECT.parent / "shared" / "realdata"
+SHIPPED_REALDATA = PROJECT / "tests" / "data" / "realdata"
+SHARED_REALDATA = PROJECT.parent / "shared" / "realdata"
+
+
+class RealData:
+    """The real recordings, addressed by their path under realdata/ (``realdata / "imu_tk/xsens_acc.mat"``).
+
+    A folder the project ships (tests/data/realdata: those whose licences allow it) is read from
+    the project's own copy; the others only from ../shared/realdata beside the checkout. A path
+    whose folder is in neither skips the test that asked for it, naming the folder, so a fresh
+    clone skips only what cannot be shipped.
+    """
+
+    def __init__(self, shipped: Path = SHIPPED_REALDATA, shared: Path = SHARED_REALDATA) -> None:
+        self.shipped, self.shared = shipped, shared
+
+    def folder(self, rel: str | Path) -> Path | None:
+        """Where the top folder of ``rel`` is (the shipped copy first), or None where it is nowhere."""
+        top = Path(rel).parts[0]
+        for root in (self.shipped, self.shared):
+            if (root / top).is_dir():
+                return root
+        return None
+
+    def __truediv__(self, rel: str | Path) -> Path:
+        root = self.folder(rel)
+        if root is None:
+            pytest.skip(f"realdata/{Path(rel).parts[0]} is not shipped (no redistribution licence) "
+                        f"and {self.shared} is not present")
+        return root / rel
+
+
+REALDATA = RealData()
 
 
 @pytest.fixture
-def realdata() -> Path:
-    """../shared/realdata, or skip the test when this checkout has none beside it."""
-    if not REALDATA.is_dir():
-        pytest.skip("../shared/realdata is not present")
+def realdata() -> RealData:
+    """The real recordings: ``realdata / "folder/file"`` is a Path, or skips the test (see RealData)."""
     return REALDATA
 
 

@@ -1,4 +1,4 @@
-"""Every sample recording in ../shared/realdata, with the reading options it needs.
+"""Every sample recording of the real data (tests/data/realdata, else ../shared/realdata), with the reading options it needs.
 
 One list shared by the pinned-detection test and the script that writes its fixture
 (``python -m tests.realdata_cases`` compares, ``--write`` rewrites), so both read each file exactly the same way.
@@ -73,7 +73,10 @@ def main(argv: list[str]) -> int:
     the commit what moved and by how much)."""
     write = "--write" in argv
     argv = [a for a in argv if a != "--write"]
-    realdata = Path(argv[0]) if argv else Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+    if argv:
+        realdata = Path(argv[0])
+    else:
+        from tests.conftest import REALDATA as realdata  # the shipped copy first, then ../shared/realdata
     data = {name: run_case(realdata, name) for name in cases()}
     if write:
         FIXTURE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")

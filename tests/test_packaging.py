@@ -37,13 +37,13 @@ smoke = _load_smoke_test()
 
 
 def _can_build_without_isolation() -> bool:
-    """The running interpreter has what pyproject's [build-system] asks for (setuptools>=68, wheel)."""
+    """The running interpreter has what pyproject's [build-system] asks for (setuptools>=77, wheel)."""
     try:
         import setuptools
         from packaging.version import Version
     except ImportError:
         return False
-    return Version(setuptools.__version__) >= Version("68") and importlib.util.find_spec("wheel") is not None
+    return Version(setuptools.__version__) >= Version("77") and importlib.util.find_spec("wheel") is not None
 
 
 @pytest.fixture(scope="module")
@@ -57,10 +57,11 @@ def wheel(tmp_path_factory) -> Path:
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         if (PROJECT / name).is_file():
             shutil.copy2(PROJECT / name, src / name)
-    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work / "out"), str(src)]
+    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-v", "-w", str(work / "out"), str(src)]
     if _can_build_without_isolation():
         cmd.insert(4, "--no-build-isolation")
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    (work / "build.log").write_text(p.stdout + p.stderr)  # -v: the build backend's own warnings
     assert p.returncode == 0, f"building the wheel failed:\n{p.stdout}\n{p.stderr}"
     (built,) = (work / "out").glob("accelcal-*.whl")
     return built
@@ -94,6 +95,19 @@ def test_wheel_holds_the_three_packages_and_nothing_else_at_the_top(wheel_names)
     tops = {n.split("/")[0] for n in wheel_names}
     assert {"app", "calib_engine", "devices"} <= tops
     assert tops - {"app", "calib_engine", "devices"} == {f for f in tops if f.endswith(".dist-info")}
+
+
+def test_the_build_gives_no_licence_deprecation_warning(wheel):
+    log = (wheel.parent.parent / "build.log").read_text()
+    warned = [line for line in log.splitlines() if "project.license" in line or "License classifiers" in line]
+    assert not warned, "the build backend warns about the licence metadata:\n" + "\n".join(warned)
+
+
+def test_wheel_metadata_states_the_licence_as_an_spdx_expression(wheel):
+    with zipfile.ZipFile(wheel) as z:
+        (meta,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+        text = z.read(meta).decode()
+    assert "License-Expression: MIT" in text.splitlines()
 
 
 def test_wheel_contains_no_tests_and_no_real_data(wheel_names):

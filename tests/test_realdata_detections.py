@@ -1,6 +1,6 @@
 """Rest detection on every real recording stays what it was pinned to.
 
-The fixture (tests/fixtures/realdata_detections.json) holds, per file of ../shared/realdata,
+The fixture (tests/fixtures/realdata_detections.json) holds, per real recording (tests/data/realdata, else ../shared/realdata),
 the sample ranges of the rests found, the chosen multiplier and the calibration that follows.
 It is rewritten only deliberately (``python -m tests.realdata_cases --write``), with a note in the
 commit saying what moved and by how much.

@@ -1,6 +1,6 @@
 """End to end on real recordings: the published results of other tools, and honest refusals.
 
-Each test reads a file from ../shared/realdata (skipped when absent) through the same path as
+Each test reads a real recording (tests/data/realdata, else ../shared/realdata; skipped when absent) through the same path as
 ``accelcal calibrate``: session reader -> offline rest detection -> identifiability -> solver.
 """
 

@@ -1,7 +1,7 @@
 """Every realdata recording that calibrates gives the same numbers as when the fixture was made.
 
-``realdata_regression.json`` holds, for each recording of ../shared/realdata that calibrates
-(and each published pose-means table), the rests the pipeline fitted (means and their
+``realdata_regression.json`` holds, for each real recording that calibrates (tests/data/realdata,
+else ../shared/realdata) and each published pose-means table, the rests the pipeline fitted (means and their
 covariances) and what each solver (gnls, lm, gn) made of them: matrix, offset, sigmas,
 RMS residual and chi2/dof. Two checks per case and solver:
 
@@ -109,8 +109,6 @@ def _assert_same(got: dict, want: dict, gravity: float, what: str) -> None:
 
 
 def _fixture() -> dict:
-    if not REALDATA.is_dir():
-        pytest.skip("../shared/realdata is not present")
     return json.loads(FIXTURE.read_text())
 
 
