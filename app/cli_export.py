@@ -25,7 +25,7 @@ FORMAT_OPTIONS = {
     "ardupilot_device_id": ("ardupilot",),
     "qgc_vehicle_id": ("px4",),
     "rotation": ("ardupilot", "px4"),
-    "force": ("ardupilot", "px4"),
+    "force": ("ardupilot", "px4", "ros-yaml"),
     "append": ("csv",),
     "lsb_per_g": ("ardupilot", "px4", "ros-yaml"),
     "gravity": ("ardupilot", "px4", "ros-yaml", "imu_tk"),
@@ -106,11 +106,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "ROLL_180) by which the autopilot's driver turns the chip's axes, when the calibration was made "
                    "on the bare chip's axes; right angles only")
     p.add_argument("--force", action="store_true",
-                   help="ardupilot/px4: export offsets beyond what the autopilot accepts (e.g. an unsigned ADC's)")
+                   help="ardupilot/px4: export offsets beyond what the autopilot accepts (e.g. an unsigned ADC's); "
+                   "ardupilot/px4/ros-yaml: export with an --lsb-per-g other than the calibration's own")
     p.add_argument("--gravity", type=_positive("--gravity"),
                    help="m/s^2 per g: ros-yaml: imu_calib's reference (default 9.80665); imu_tk: its g_mag "
                    "(default: the calibration's local gravity); the autopilots always use 9.80665")
     p.add_argument("--lsb-per-g", type=_positive("--lsb-per-g"),
-                   help="counts per g the consumer's driver uses (datasheet), for a calibration on counts")
+                   help="counts per g the consumer's driver uses (datasheet), for a calibration on counts; one other "
+                   "than the calibration's own is refused (exit 2, saying what the consumer would read at rest) "
+                   "unless --force")
     p.add_argument("--append", action="store_true", help="csv: add a row to an existing file")
     p.set_defaults(func=run_export)

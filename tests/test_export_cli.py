@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
 import pytest
 
 from app.cli import main
@@ -241,3 +242,51 @@ def test_calibrate_export_that_the_autopilot_would_refuse_is_a_usage_error_not_a
     err = capsys.readouterr().err
     assert code == EXIT_USAGE and "INS_ACCOFFS_X" in err and "accelcal export" in err
     assert Calibration.load(tmp_path / "c.json").offset[0] == pytest.approx(0.5, abs=0.01)
+
+
+# --lsb-per-g other than the calibration's own: a +-2 g calibration (16384 LSB/g) for a +-16 g driver (2048)
+def _rest_range_said(err: str) -> tuple[float, float]:
+    import re
+
+    m = re.search(r"would read ([0-9.e+-]+)-([0-9.e+-]+) m/s\^2", err)
+    assert m, f"the message does not say what the consumer reads at rest: {err}"
+    return float(m.group(1)), float(m.group(2))
+
+
+@pytest.mark.parametrize("fmt", ["px4", "ardupilot", "ros-yaml"])
+def test_export_with_another_lsb_per_g_than_the_calibrations_is_refused_saying_what_the_consumer_reads(
+        tmp_path, capsys, fmt):
+    make_calibration(lsb_per_g=16384.0).save(tmp_path / "cal.json")
+    out = tmp_path / "out.txt"
+    code = main(["export", str(tmp_path / "cal.json"), "--format", fmt, "--out", str(out), "--lsb-per-g", "2048"])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE and not out.exists()
+    assert "--lsb-per-g 2048 differs from the calibration's own 16384" in err and "--force" in err
+    lo, hi = _rest_range_said(err)
+    # 1/8 g (1.23 m/s^2) moved by up to 7/8 of the offsets (0.035 g): 0.9-1.5 m/s^2, nowhere near 9.8
+    assert 0.85 < lo < 1.23 < hi < 1.6
+
+
+def test_export_with_the_calibrations_own_lsb_per_g_is_not_refused(tmp_path, capsys):
+    make_calibration(lsb_per_g=16384.0).save(tmp_path / "cal.json")
+    args = ["export", str(tmp_path / "cal.json"), "--format", "px4", "--out", str(tmp_path / "p.params")]
+    assert main([*args, "--lsb-per-g", "16384"]) == EXIT_OK
+    assert "differs from the calibration's own" not in capsys.readouterr().err
+
+
+def test_forced_export_with_another_lsb_per_g_reads_at_rest_what_the_warning_said(tmp_path, capsys):
+    from calib_engine.exporters import read
+
+    cal = make_calibration(lsb_per_g=16384.0)
+    cal.save(tmp_path / "cal.json")
+    out = tmp_path / "p.params"
+    code = main(["export", str(tmp_path / "cal.json"), "--format", "px4", "--out", str(out), "--lsb-per-g", "2048",
+                 "--force"])
+    err = capsys.readouterr().err
+    assert code == EXIT_OK and "exported because --force was given" in err
+    lo, hi = _rest_range_said(err)
+    px4 = read(out, "px4")
+    # the sensor at +-16 g gives 1/8 of the +-2 g counts; PX4's driver scales them by 9.80665 / 2048
+    driver = np.array([p.mean for p in cal.poses]) * (2048 / 16384) * 9.80665 / 2048
+    seen = np.linalg.norm(px4.apply(driver), axis=1)
+    assert seen.min() == pytest.approx(lo, rel=0.01) and seen.max() == pytest.approx(hi, rel=0.01)

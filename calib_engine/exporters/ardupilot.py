@@ -49,7 +49,7 @@ def render(cal: Calibration, instance: int = 0, gravity: float | None = None, ls
            **_: object) -> tuple[str, list[str]]:
     """The .param text and its warnings (what ArduPilot drops, will not accept, or needs)."""
     instance = check_int(instance, "--instance (ArduPilot accelerometer: 0 = INS_ACC, 1 = INS_ACC2, 2 = INS_ACC3)", 0, 2)
-    fit = scale_offset_export(cal, "ardupilot", "GRAVITY_MSS", lsb_per_g, rotation, gravity)
+    fit = scale_offset_export(cal, "ardupilot", "GRAVITY_MSS", lsb_per_g, rotation, gravity, force)
     drv, warnings = fit.drv, fit.warnings
     off_name, scal_name = PREFIXES[instance]
     id_name = ID_NAMES[instance]

@@ -62,9 +62,61 @@ class DriverCalibration:
                 f"(1 g -> {self.consumer_g:.9g} m/s^2); driver input: {self.input_note}")
 
 
+def rest_readings_with_other_lsb(cal: Calibration, lsb_per_g: float, consumer_g: float = DRIVER_G) -> np.ndarray:
+    """|a| (m/s^2) the consumer reads at rest when its driver's LSB per g is ``lsb_per_g`` but
+    the calibration was made on counts at its own ``cal.lsb_per_g``, for an export made with
+    ``lsb_per_g``.
+
+    Why: the export then assumes the driver turns the calibration's counts into m/s^2 with
+    9.80665 / lsb_per_g, while the driver really reads the sensor at its own range, whose counts
+    are the calibration's counts x lsb_per_g / cal.lsb_per_g. The consumer computes
+    ``factor * M (raw * lsb_per_g / cal.lsb_per_g - b)`` for a raw reading ``raw`` in the
+    calibration's counts (see ``driver_calibration``). The rests are the calibration's own pose
+    means, or where it has none the six readings ``apply`` turns into +-1 g along each axis.
+    """
+    own = float(cal.lsb_per_g)
+    m, b = np.asarray(cal.matrix, float), np.asarray(cal.offset, float)
+    out_per_g = 1.0 if cal.output_units == "g" else local_gravity(cal)
+    if cal.poses:
+        raw = np.array([np.asarray(p.mean, float) for p in cal.poses])
+    else:
+        ones = np.vstack([np.eye(3), -np.eye(3)]) * out_per_g
+        raw = b + np.linalg.solve(m, ones.T).T
+    seen = (raw * (float(lsb_per_g) / own) - b) @ m.T
+    return np.linalg.norm(seen, axis=1) * (float(consumer_g) / out_per_g)
+
+
+def check_lsb_per_g(cal: Calibration, lsb_per_g: float | None, consumer: str, consumer_g: float = DRIVER_G,
+                    force: bool = False) -> list[str]:
+    """Refuse (ExportError) an ``lsb_per_g`` other than the one a counts calibration was made at,
+    unless ``force`` (then one warning), saying what the consumer would read at rest.
+
+    A calibration on counts holds that sensor's range: exporting it with another LSB per g does
+    not restate it for another range, it scales every reading by the ratio (a +-2 g calibration
+    given to a +-16 g driver reads 1/8 g at rest), so the mismatch is almost always a mistake.
+    """
+    own = finite_number(cal.lsb_per_g)
+    given = finite_number(lsb_per_g)
+    if cal.input_units != "counts" or own is None or own <= 0 or given is None or given <= 0:
+        return []
+    if abs(given - own) <= 1e-9 * own:
+        return []
+    seen = rest_readings_with_other_lsb(cal, given, consumer_g)
+    reason = (f"--lsb-per-g {given:.9g} differs from the calibration's own {own:.9g} LSB per g (the range it was "
+              f"calibrated at): {consumer} would read {seen.min():.3g}-{seen.max():.3g} m/s^2 "
+              f"({seen.min() / consumer_g:.3g}-{seen.max() / consumer_g:.3g} g) at rest instead of "
+              f"{consumer_g:.6g}. Calibrate the sensor at the range its driver uses")
+    if not force:
+        raise ExportError(f"{reason}, or pass --force to export it anyway")
+    return [f"{reason} (exported because --force was given)"]
+
+
 def driver_calibration(cal: Calibration, consumer_g: float = DRIVER_G, lsb_per_g: float | None = None,
                        rotation: np.ndarray | None = None) -> DriverCalibration:
-    """``cal`` restated on the driver's m/s^2 with the gravity convention of the module docstring."""
+    """``cal`` restated on the driver's m/s^2 with the gravity convention of the module docstring.
+
+    ``lsb_per_g`` overrides the calibration's own; callers check it first (``check_lsb_per_g``).
+    """
     rot = np.eye(3) if rotation is None else np.asarray(rotation, float)
     lsb = finite_number(lsb_per_g or cal.lsb_per_g)
     if cal.input_units == "counts":
@@ -189,7 +241,8 @@ class ScaleOffsetExport:
 
 
 def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g: float | None = None,
-                        rotation: str | int | None = None, gravity: float | None = None) -> ScaleOffsetExport:
+                        rotation: str | int | None = None, gravity: float | None = None,
+                        force: bool = False) -> ScaleOffsetExport:
     """The calibration on the driver's m/s^2 (turned by ``rotation``), its best scale+offset model
     (``diagonal.best_diagonal_fit``: the diagonal of S or a direct diagonal fit on the file's rests,
     whichever leaves the smaller RMS of |a| - g there), and the warnings every scale+offset
@@ -198,12 +251,13 @@ def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g
     from .rotations import lookup
 
     number, name, rot = lookup(rotation, autopilot) if rotation is not None else (0, "NONE", np.eye(3))
+    label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]
+    lsb_warnings = check_lsb_per_g(cal, lsb_per_g, label, force=force)
     drv = driver_calibration(cal, lsb_per_g=lsb_per_g, rotation=rot)
     fit = best_diagonal_fit(drv.cal)
     if not (np.all(np.isfinite(fit.scale)) and np.all(np.isfinite(fit.offset))):
         raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
-    label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]
-    warnings = [fit.warning("m/s^2", label)]
+    warnings = [*lsb_warnings, fit.warning("m/s^2", label)]
     turn = frame_turn_deg(np.diag(fit.scale), drv.matrix)
     if turn >= TURN_WARN_DEG:
         warnings.append(frame_turn_warning(label, turn, NO_CROSS_AXIS))

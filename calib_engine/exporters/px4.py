@@ -74,7 +74,7 @@ def render(cal: Calibration, instance: int = 0, px4_device_id: int | None = None
     """The .params text and its warnings (what PX4 drops, will not apply, or needs)."""
     instance = check_int(instance, "--instance (PX4 calibration slot CAL_ACC0..CAL_ACC3)", 0, 3)
     vehicle = check_int(qgc_vehicle_id, "--qgc-vehicle-id (MAVLink system id of the vehicle)", 1, 255)
-    fit = scale_offset_export(cal, "px4", "CONSTANTS_ONE_G", lsb_per_g, rotation, gravity)
+    fit = scale_offset_export(cal, "px4", "CONSTANTS_ONE_G", lsb_per_g, rotation, gravity, force)
     drv, warnings = fit.drv, fit.warnings
     p = f"CAL_ACC{instance}_"
     warnings += offset_limits([f"{p}{a}OFF" for a in "XYZ"], fit.offset, OFFSET_LIMIT, "PX4",

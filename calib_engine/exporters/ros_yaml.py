@@ -10,7 +10,8 @@ Gravity convention (``driver_units.py``): imu_calib's output = ``g_ref / (1 g in
 x ``accelcal apply``'s output, g_ref = imu_calib's own ``reference_acceleration`` (default
 9.80665 m/s^2 in ``do_calib.cpp``, which its own calibration fits to; ``gravity=`` sets it, e.g.
 to the local g for true SI). Input: ``raw`` is the driver's m/s^2, counts x 9.80665 / LSB, so a
-calibration on counts needs ``lsb_per_g`` (the calibration's own or ``lsb_per_g=``).
+calibration on counts needs ``lsb_per_g`` (the calibration's own or ``lsb_per_g=``; another than
+the calibration's own is refused unless ``force``, ``driver_units.check_lsb_per_g``).
 Frame: the Imu message's own frame (``header.frame_id``): SM acts in it, so nothing is turned.
 Nothing is dropped: SM holds the full matrix. A few extra keys (``device_id``, ``created``,
 units) are ignored by imu_calib and let our reader round-trip; their values are YAML
@@ -24,7 +25,7 @@ import re
 import numpy as np
 
 from ..calibration import Calibration, CalibrationFileError
-from .driver_units import DRIVER_G, driver_calibration
+from .driver_units import DRIVER_G, check_lsb_per_g, driver_calibration
 from .errors import ExportError
 from .identity import device_id
 from .text_safety import comment_text, safe_line, yaml_string, yaml_unquote
@@ -34,10 +35,11 @@ DESCRIPTION = "ROS imu_calib YAML (SM, bias; corrected = SM raw - bias, m/s^2, 1
 
 
 def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | None = None,
-           **_: object) -> tuple[str, list[str]]:
+           force: bool = False, **_: object) -> tuple[str, list[str]]:
     """The YAML text and its warnings (the conversion to m/s^2, said once)."""
-    drv = driver_calibration(cal, consumer_g=float(gravity) if gravity else DRIVER_G, lsb_per_g=lsb_per_g)
-    warnings = []
+    consumer_g = float(gravity) if gravity else DRIVER_G
+    warnings = check_lsb_per_g(cal, lsb_per_g, "imu_calib", consumer_g, force)
+    drv = driver_calibration(cal, consumer_g=consumer_g, lsb_per_g=lsb_per_g)
     if abs(drv.factor - 1.0) > 1e-12 or drv.k_in != 1.0:
         warnings.append(f"imu_calib works on sensor_msgs/Imu in m/s^2: {drv.convention()}")
     sm = drv.matrix
