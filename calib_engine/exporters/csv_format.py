@@ -2,7 +2,8 @@
 
 Columns: identity (device_id, created, units, solver, gates), the matrix m00..m22 and offset
 (``a = M (raw - offset)``), the parameters and 1-sigma of both gauges (symmetric ``sx..bz``,
-upper-triangular ``upper_kx..upper_bz``), and the session file and hash. Floats are written
+upper-triangular ``upper_kx..upper_bz``; a diagonal calibration leaves the cross-axis columns
+empty: they are unknown), and the session file and hash. Floats are written
 with 17 significant digits, so reading a row back gives the same matrix and offset bit for bit.
 ``append=True`` adds a row to an existing file with the same columns (rewritten atomically).
 The reader returns a list of calibrations; the covariance is not in the CSV (only its sigma,
@@ -80,11 +81,13 @@ def row(cal: Calibration) -> dict[str, str]:
     }
     d.update(zip(MATRIX_COLS, map(_num, np.asarray(cal.matrix, float).ravel())))
     d.update(zip(OFFSET_COLS, map(_num, cal.offset)))
-    for prefix, model, names in (("", "symmetric", SYM_COLS), ("upper_", "upper-triangular", UPPER_COLS)):
+    for prefix, model in (("", "symmetric"), ("upper_", "upper-triangular")):
+        # by name, never by position: a diagonal calibration has only six parameters (its
+        # cross-axis columns stay empty: unknown, not zero)
         p, sig = cal.params(model), cal.sigma(model)
-        for name, col in zip(p, names):
-            d[col] = _num(p[name])
-            d[f"sigma_{col}"] = _num(sig.get(name))
+        for name, value in p.items():
+            d[prefix + name] = _num(value)
+            d[f"sigma_{prefix}{name}"] = _num(sig.get(name))
     return {c: d.get(c, "") for c in COLUMNS}
 
 
