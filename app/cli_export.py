@@ -25,7 +25,7 @@ FORMAT_OPTIONS = {
     "ardupilot_device_id": ("ardupilot",),
     "qgc_vehicle_id": ("px4",),
     "rotation": ("ardupilot", "px4"),
-    "force": ("ardupilot", "px4", "ros-yaml"),
+    "force": ("ardupilot", "px4", "ros-yaml", "imu_tk"),
     "append": ("csv",),
     "lsb_per_g": ("ardupilot", "px4", "ros-yaml"),
     "gravity": ("ardupilot", "px4", "ros-yaml", "imu_tk"),
@@ -107,7 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "on the bare chip's axes; right angles only")
     p.add_argument("--force", action="store_true",
                    help="ardupilot/px4: export offsets beyond what the autopilot accepts (e.g. an unsigned ADC's); "
-                   "ardupilot/px4/ros-yaml: export with an --lsb-per-g other than the calibration's own")
+                   "ardupilot/px4/ros-yaml: export with an --lsb-per-g other than the calibration's own; "
+                   "imu_tk: export a diagonal calibration (its file cannot say the cross-axis terms are unknown)")
     p.add_argument("--gravity", type=_positive("--gravity"),
                    help="m/s^2 per g: ros-yaml: imu_calib's reference (default 9.80665); imu_tk: its g_mag "
                    "(default: the calibration's local gravity); the autopilots always use 9.80665")

@@ -381,3 +381,36 @@ def test_int16_path_never_overflows_int32_and_holds_its_bound_for_any_plausible_
     got = path.apply(raw)  # the model asserts every int32 intermediate stays in range
     assert np.abs(got / 2.0**16 - cal.apply(raw.astype(float))).max() <= path.max_error
     assert path.max_error < 4 * 2.0**-16 * g  # a few output LSB at worst, for the coarsest sensors
+
+
+def _unsigned_adc_calibration() -> Calibration:
+    """imu_tk's published Xsens result: a 16-bit unsigned ADC, offsets near 33000 counts, m/s^2 out."""
+    t = np.array([[1, -0.0033593, -0.00890639], [0, 1, -0.0213341], [0, 0, 1]])
+    k = np.diag([0.00241278, 0.00242712, 0.00241168])
+    return Calibration(matrix=t @ k, offset=np.array([33124.2, 33275.2, 32364.4]), input_units="counts",
+                       output_units="m/s^2", gravity=9.81744, device={"id": "xsens"})
+
+
+def test_unsigned_adc_header_has_no_int16_path_and_says_why_in_its_comment():
+    text, warnings = render(_unsigned_adc_calibration(), "header")
+    assert "xsens_apply_i16(" not in text and "XSENS_I16_" not in text
+    comment = " ".join(line.lstrip(" /*") for line in text.split("*/", 1)[0].splitlines())
+    assert "No xsens_apply_i16: the readings at +-1 g do not fit int16 counts" in comment
+    assert "unsigned ADC" in comment and "xsens_apply_q" in comment
+    assert any("do not fit int16 counts" in w and "unsigned ADC" in w for w in warnings)
+
+
+def test_a_signed_sensor_whose_readings_fit_int16_keeps_the_int16_path():
+    text, warnings = render(_counts_calibration(4096.0, "m/s^2", (1.0, -1.0, 0.5)), "header")
+    assert "int16_board_apply_i16(" in text and not any("int16 counts" in w for w in warnings)
+
+
+@needs_cc
+def test_unsigned_adc_header_compiles_and_its_fixed_point_path_is_exact_on_its_readings(tmp_path):
+    cal = _unsigned_adc_calibration()
+    raw = _samples(cal)  # around 33000 counts, up to 4 g away: beyond int16, within int32
+    assert raw.max() > 32767
+    float_err, fixed_err, max_err, fixed_c, fixed_py = _check(tmp_path, cal, raw, 1e-6)
+    np.testing.assert_array_equal(fixed_c, fixed_py)
+    assert fixed_err <= max_err < 2 * 2.0**-16
+    assert float_err <= 2e-5 * cal.gravity  # float32 of counts near 33000 less the offset

@@ -10,7 +10,8 @@ The header holds, for a device whose id becomes the C prefix ``<id>`` (``c_prefi
 * for counts inputs, the 8-bit integer path
   ``static inline void <id>_apply_i16(const int16_t raw[3], int32_t out[3])`` (see ``Int16Path``):
   int16 x int16 -> int32 multiplies only, tables in flash (PROGMEM on AVR), exact to
-  ``<ID>_I16_MAX_ERR`` for every int16 input;
+  ``<ID>_I16_MAX_ERR`` for every int16 input; left out (with a comment saying why) where the
+  readings at +-1 g do not fit int16, e.g. an unsigned ADC's (offsets near 32768 counts);
 * the portable 64-bit fixed-point variant for 32-bit MCUs without an FPU,
   ``static inline void <id>_apply_q(const int32_t raw[3], int32_t out[3])`` (see ``FixedPoint``).
 
@@ -43,6 +44,7 @@ from fractions import Fraction
 import numpy as np
 
 from ..calibration import Calibration
+from .diagonal import unknown_cross_axis
 from .identity import c_identifier, device_id
 from .text_safety import MAX_TEXT, ascii_escape, finite_number
 from .units import UnitError, local_gravity
@@ -90,6 +92,14 @@ def comment_text(value: object, limit: int = MAX_TEXT) -> str:
         out.append(ch)
         prev = ch
     return '"' + "".join(out) + '"'
+
+
+def _comment_lines(text: str, width: int = 96) -> list[str]:
+    """Our own sentence as `` * `` lines of a C block comment, wrapped, escaped by ``comment_text``
+    (its quotes dropped: the text is ours, ends in no backslash)."""
+    import textwrap
+
+    return [f" * {comment_text(chunk, len(chunk) + 1)[1:-1]}" for chunk in textwrap.wrap(text, width, break_on_hyphens=False)]
 
 
 def comment_value(value: object) -> str:
@@ -245,6 +255,32 @@ class Int16Path:
         return out
 
 
+def int16_misfit(cal: Calibration) -> str | None:
+    """Why the sensor's readings at rest cannot be int16 counts, or None when they can.
+
+    Why: the int16 path (and its error bound) takes signed 16-bit readings. An unsigned ADC
+    (offsets near 32768 counts, readings 0..65535) reads +-1 g at ``offset +- 1 g of counts``;
+    where that leaves -32768..32767 the path would be fed wrapped numbers. The readings are
+    ``offset + M^-1 (+-1 g along each output axis)``.
+    """
+    m = np.asarray(cal.matrix, float)
+    b = np.asarray(cal.offset, float)
+    try:
+        one_g = 1.0 if cal.output_units == "g" else local_gravity(cal)
+        cols = np.linalg.inv(m) * one_g
+    except (np.linalg.LinAlgError, UnitError):
+        return None  # Int16Path says what is wrong with such a matrix
+    reach = np.abs(cols).max(axis=1)  # counts per 1 g, at most, on each raw axis
+    lo, hi = b - reach, b + reach
+    bad = [i for i in range(3) if lo[i] < -32768 or hi[i] > 32767]
+    if not bad:
+        return None
+    axes = ", ".join(f"{'xyz'[i]}: offset {b[i]:.0f}, {lo[i]:.0f}..{hi[i]:.0f}" for i in bad)
+    unsigned = " (an unsigned ADC's mid-scale zero)" if np.any(np.abs(b[bad]) >= 16384) else ""
+    return (f"the readings at +-1 g do not fit int16 counts (-32768..32767) ({axes}){unsigned}: "
+            "feed the readings as int32 to the 64-bit fixed-point _apply_q, or as float to _apply")
+
+
 def _rom_block(macro: str) -> list[str]:
     """Where the integer tables live: flash on AVR (PROGMEM, read with pgm_read_*), const elsewhere."""
     return [
@@ -326,7 +362,10 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     warnings: list[str] = []
     i16: Int16Path | None = None
     i16_why = "the input is not counts (the int16 path takes the sensor's raw counts)"
-    if cal.input_units == "counts":
+    misfit = int16_misfit(cal) if cal.input_units == "counts" else None
+    if misfit:
+        i16_why = misfit
+    elif cal.input_units == "counts":
         try:
             i16 = Int16Path(cal)
         except UnitError as e:
@@ -352,6 +391,10 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     lines += [
         f" * Model: a = M (raw - offset); raw in {u_in}, a in {u_out}.",
     ]
+    unknown = unknown_cross_axis(cal, "the off-diagonal elements of the matrix")
+    if unknown:
+        lines += _comment_lines(unknown + ".")
+        warnings.append(unknown)
     sig = cal.sigma("symmetric")
     params = cal.params("symmetric")
     if sig:
@@ -363,7 +406,8 @@ def render(cal: Calibration, name: str | None = None, full_scale_g: float = FULL
     lines += [
         " *",
         f" * {ident}_apply: float. "
-        + (f"{ident}_apply_i16: int16 counts, for 8-bit MCUs (see below)." if i16 else f"No {ident}_apply_i16: {comment_text(i16_why)}."),
+        + (f"{ident}_apply_i16: int16 counts, for 8-bit MCUs (see below)." if i16 else f"No {ident}_apply_i16:"),
+        *([] if i16 else _comment_lines(i16_why + ".")),
         f" * 64-bit fixed point ({ident}_apply_q, for 32-bit MCUs without FPU): raw is int32 with {macro}_Q_IN_FRAC fraction bits",
         f" * ({'the raw ADC counts' if fx.in_frac == 0 else 'Q15.16 of ' + u_in}); out is Q15.16 of {u_out}",
         f" * (resolution 2^-{fx.out_frac} = {fx.lsb:.3g} {u_out}). Worst error against exact arithmetic:",

@@ -117,3 +117,13 @@ def best_diagonal_fit(cal: Calibration) -> DiagonalFit:
         return base
     return DiagonalFit(scale=scale, offset=offset, dropped=base.dropped, max_error=_worst_error(cal, scale, offset),
                        source=DIRECT, rms_rests=rms, rests=len(used))
+
+
+def unknown_cross_axis(cal: Calibration, where: str) -> str | None:
+    """What a full-matrix format (C header, ROS yaml, imu_tk) must say of a diagonal calibration:
+    the cross-axis terms its matrix holds as 0 were never fitted, so they are unknown, not zero;
+    None for a calibration that fitted them. ``where`` names the numbers in the format."""
+    if not cal.is_diagonal:
+        return None
+    return (f"diagonal model: only the 3 scales and 3 offsets were fitted; the cross-axis terms ({where}) are "
+            "UNKNOWN and written as 0, not measured as 0 (calibrate with 12 or more directions for them)")

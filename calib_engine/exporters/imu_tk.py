@@ -4,7 +4,9 @@ Layout (checked against imu_tk's ``include/imu_tk/calibration.h`` save/load and 
 realdata/getovermassif_imu_tk): the 3x3 misalignment matrix T (row-major), a blank line, the
 3x3 scale matrix K, a blank line, the 3 biases one per line, a blank line; numbers right-aligned
 in a common width, as Eigen prints them. imu_tk's loader reads exactly 21 whitespace-separated
-numbers, so the file can hold no comment: the device id etc. stay in the JSON.
+numbers, so the file can hold no comment: the device id etc. stay in the JSON. For the same
+reason a diagonal calibration (cross-axis terms unknown, T would hold them as 0) is refused
+unless ``force`` (then a warning says it).
 
 Model: ``a = T K (y - b)`` (imu_tk's ``unbiasNormalize``) with T unit upper triangular (its
 "body frame" case) and K diagonal: exactly our upper-triangular gauge, nothing dropped. Units:
@@ -29,6 +31,7 @@ import numpy as np
 
 from .. import models
 from ..calibration import Calibration, CalibrationFileError
+from .diagonal import unknown_cross_axis
 from .driver_units import TURN_WARN_DEG, frame_turn_deg, frame_turn_warning
 from .errors import ExportError
 from .units import convert
@@ -44,8 +47,14 @@ def _block(rows: list[list[float]]) -> str:
     return "\n".join(" ".join(c.rjust(width) for c in r) for r in cells)
 
 
-def render(cal: Calibration, gravity: float | None = None, **_: object) -> tuple[str, list[str]]:
+def render(cal: Calibration, gravity: float | None = None, force: bool = False, **_: object) -> tuple[str, list[str]]:
     warnings = []
+    unknown = unknown_cross_axis(cal, "T's txy, txz, tyz")
+    if unknown and not force:
+        raise ExportError(f"{unknown}; an imu_tk .calib holds no comment to say so, so imu_tk would take them "
+                          "as measured. Refused: pass --force to export it anyway")
+    if unknown:
+        warnings.append(f"{unknown} (exported because --force was given; the file cannot say it)")
     if not (np.all(np.isfinite(cal.matrix)) and np.all(np.isfinite(cal.offset))):
         raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
     if cal.output_units != "m/s^2":

@@ -13,7 +13,8 @@ to the local g for true SI). Input: ``raw`` is the driver's m/s^2, counts x 9.80
 calibration on counts needs ``lsb_per_g`` (the calibration's own or ``lsb_per_g=``; another than
 the calibration's own is refused unless ``force``, ``driver_units.check_lsb_per_g``).
 Frame: the Imu message's own frame (``header.frame_id``): SM acts in it, so nothing is turned.
-Nothing is dropped: SM holds the full matrix. A few extra keys (``device_id``, ``created``,
+Nothing is dropped: SM holds the full matrix (a diagonal calibration's unknown cross-axis terms
+are 0 there: a comment and a warning say they are unknown). A few extra keys (``device_id``, ``created``,
 units) are ignored by imu_calib and let our reader round-trip; their values are YAML
 double-quoted strings escaped by ``text_safety.yaml_string``, so no input becomes a key.
 """
@@ -25,6 +26,7 @@ import re
 import numpy as np
 
 from ..calibration import Calibration, CalibrationFileError
+from .diagonal import unknown_cross_axis
 from .driver_units import DRIVER_G, check_lsb_per_g, driver_calibration
 from .errors import ExportError
 from .identity import device_id
@@ -46,6 +48,9 @@ def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | No
     bias = sm @ drv.offset
     if not (np.all(np.isfinite(sm)) and np.all(np.isfinite(bias))):
         raise ExportError("the calibration's matrix or offset is not finite: nothing to export")
+    unknown = unknown_cross_axis(cal, "the off-diagonal elements of SM")
+    if unknown:
+        warnings.append(unknown)
     nums = lambda xs: "[" + ", ".join(repr(float(x)) for x in xs) + "]"  # noqa: E731
     text = (
         f"# AccelCal calibration for device {comment_text(device_id(cal))}, calibrated {comment_text(cal.created)}\n"
@@ -53,6 +58,7 @@ def render(cal: Calibration, gravity: float | None = None, lsb_per_g: float | No
         "(AccelCalib::applyCalib)\n"
         f"# {safe_line(drv.convention())}\n"
         "# frame: the Imu message's frame (imu_calib applies SM in it)\n"
+        + (f"# {safe_line(unknown)}\n" if unknown else "") +
         f"SM: {nums(sm.ravel())}\n"
         f"bias: {nums(bias)}\n"
         f"device_id: {yaml_string(device_id(cal))}\n"
