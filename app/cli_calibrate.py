@@ -314,6 +314,16 @@ def _read_for(cal: Calibration, args: argparse.Namespace) -> Recording:
     return rec
 
 
+def _calibrated_gravity(cal: Calibration, session_gravity: float) -> float:
+    """The local gravity (m/s^2) of ``apply``'s output: the one the calibration was made at (its
+    output is scaled to it: |a| at rest is that g), else the raw session's own where the
+    calibration does not know it (output in g with no recorded local gravity)."""
+    if cal.output_units == "m/s^2" and cal.gravity and cal.gravity > 2.0:
+        return float(cal.gravity)
+    local = cal.extra.get("local_gravity") if isinstance(cal.extra, dict) else None
+    return float(local) if local else float(session_gravity)
+
+
 def run_apply(args: argparse.Namespace) -> int:
     from calib_engine.session_io import write_session
 
@@ -330,7 +340,7 @@ def run_apply(args: argparse.Namespace) -> int:
         t=rec.t,
         acc=cal.apply(rec.acc),
         units=cal.output_units,
-        gravity=rec.gravity,
+        gravity=_calibrated_gravity(cal, rec.gravity),
         temp=rec.temp,
         columns=rec.columns,
         metadata={**rec.metadata, "units": cal.output_units, "calibration": str(args.calibration),

@@ -87,6 +87,17 @@ def test_apply_writes_calibrated_samples_whose_norm_at_rest_is_one_g(session, tm
     assert np.linalg.norm(rec.acc[a:b].mean(axis=0)) == pytest.approx(1.0, abs=2e-3)
 
 
+def test_apply_writes_the_calibrations_gravity_in_its_output_not_the_standard_one(session, tmp_path):
+    path, truth = session
+    cal, out = tmp_path / "cal.json", tmp_path / "calibrated.csv"
+    assert main(["calibrate", str(path), "--out", str(cal), "--gravity", "9.81744", "--output-units", "m/s^2"]) == 0
+    assert main(["apply", str(cal), str(path), "--out", str(out)]) == 0  # the raw session says nothing of gravity
+    rec = read_session(out)
+    assert rec.units == "m/s^2" and rec.gravity == 9.81744
+    a, b = truth.rests[0]
+    assert np.linalg.norm(rec.acc[a:b].mean(axis=0)) == pytest.approx(rec.gravity, abs=2e-2)
+
+
 @pytest.mark.filterwarnings("ignore::UserWarning")  # the reader also warns that the option contradicts the file
 def test_apply_refuses_samples_in_other_units_than_the_calibration(session, tmp_path, capsys):
     path, _ = session

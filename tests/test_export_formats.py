@@ -177,3 +177,32 @@ def test_counts_without_lsb_per_g_cannot_become_m_s2_and_the_error_says_what_to_
     with pytest.raises(ExportError, match="lsb-per-g"):
         export(cal, "ardupilot", tmp_path / "p")
     export(cal, "ardupilot", tmp_path / "p", lsb_per_g=16384.0)
+
+
+@pytest.mark.parametrize("fmt", ["json", "header", "csv", "imu_tk", "ros-yaml", "ardupilot", "px4"])
+def test_every_export_ends_with_a_newline(fmt):
+    text, _ = render(make_calibration(), fmt)
+    assert text.endswith("\n")
+
+
+def test_the_ardupilot_file_of_every_writer_ends_with_a_newline_and_loads_in_pymavlink(tmp_path):
+    from app.cli import main
+    from app.gui.export_panel import write_export
+    from calib_engine.production.batch import BatchJob, run_job
+    from calib_engine.session_io import write_session
+    from calib_engine.simulate import simulate_recording
+    from tests.test_export_consumers import ardupilot_params
+
+    cal = make_calibration()
+    cal.save(tmp_path / "cal.json")
+    rec, _ = simulate_recording(seed=3)
+    write_session(tmp_path / "s.csv", rec)
+    assert main(["export", str(tmp_path / "cal.json"), "--format", "ardupilot", "--out", str(tmp_path / "cli.param")]) == 0
+    assert main(["calibrate", str(tmp_path / "s.csv"), "--export", f"ardupilot:{tmp_path / 'calibrate.param'}"]) == 0
+    write_export(cal, "ardupilot", tmp_path / "gui-FAILED.param", tag="FAILED")
+    res = run_job(BatchJob(str(tmp_path / "s.csv"), exports=("ardupilot",)))
+    (tmp_path / "batch.param").write_text(res.files["calibration.param"])
+    for name in ("cli", "calibrate", "gui-FAILED", "batch"):
+        path = tmp_path / f"{name}.param"
+        assert path.read_bytes().endswith(b"\n"), name
+        assert "INS_ACCSCAL_Z" in ardupilot_params(path), name
