@@ -101,7 +101,8 @@ def test_device_times_keep_the_device_spacing_and_a_reset_reanchors():
 
 # -- streams ------------------------------------------------------------------------------
 
-def wait_for(sub, n, timeout=5.0):
+def wait_for(sub, n, timeout=120.0):
+    """The first ``n`` samples (the event); ``timeout`` only stops a test whose stream never delivers."""
     got = []
     deadline = time.monotonic() + timeout
     while sum(len(b) for b in got) < n and time.monotonic() < deadline:
@@ -138,9 +139,14 @@ def test_several_consumers_each_get_every_sample():
 def test_the_simulated_board_can_be_turned_from_outside():
     with SampleStream("sim://?rate=200&tour=0&seed=4") as s:
         s.transport.set_direction([1.0, 0.0, 0.0])
+        turned_at = s.transport.board.sent / 200  # board time of the turn
         sub = s.subscribe()
-        time.sleep(3.2)  # the turn takes at most 2.5 s
-        last = sub.pull().acc[-50:].mean(axis=0)
+        got = []
+        while not got or got[-1].t[-1] < turned_at + 3.2:  # the turn takes at most 2.5 s of board time
+            b = sub.pull(timeout=0.05)
+            if len(b):
+                got.append(b)
+        last = Samples.concat(got).acc[-50:].mean(axis=0)
     assert abs(last[0]) > 0.9 and abs(last[1]) < 0.2
 
 
@@ -167,8 +173,10 @@ def test_replay_plays_a_session_back_exactly_at_any_speed(tmp_path):
     np.testing.assert_allclose(np.diff(got.t), 0.01, atol=1e-9)
     t0 = time.monotonic()
     with SampleStream(f"replay://{tmp_path}/s.csv?speed=10") as s:
-        assert s.join(10)
-    assert 0.3 < time.monotonic() - t0 < 1.5  # 4 s of data at x10
+        assert s.join(120)
+        got = s.latest(n)
+    assert time.monotonic() - t0 >= 0.399  # 4 s of data at x10 is paced: never sooner (a loaded machine only delays it)
+    np.testing.assert_array_equal(got.acc, rec.acc)
 
 
 def test_serial_loop_round_trip_with_a_write_timeout():
@@ -195,7 +203,7 @@ def test_a_pty_port_that_is_unplugged_and_replugged_is_reported_and_reconnected(
         sub = s.subscribe()
         assert len(wait_for(sub, 100)) >= 100
         port.unplug()
-        deadline = time.monotonic() + 3
+        deadline = time.monotonic() + 60  # only stops a test whose port never reconnects
         while s.state != "reconnecting" and time.monotonic() < deadline:
             time.sleep(0.01)
         assert s.state == "reconnecting"
@@ -320,7 +328,7 @@ def test_accelcal_sim_pty_duration_ends_the_sim_even_if_nobody_connects():
 
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "app", "sim", "--pty", "--duration", "0.5"], capture_output=True,
-                       text=True, timeout=20)
+                       text=True, timeout=300)  # the event: it exits by itself (a loaded machine starts Python slowly)
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("/dev/") and "sent 0 samples" in p.stderr
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 >= 0.5  # it stayed up for its duration

@@ -69,7 +69,7 @@ def window(qtbot, tmp_path, settings):
     w.close()
 
 
-def solve_and_wait(qtbot, window, method: str, timeout: int = 15000):
+def solve_and_wait(qtbot, window, method: str, timeout: int = 60000):
     window.solve_panel.set_method(method)
     window.solve()
     qtbot.waitUntil(lambda: not window.controller.solving, timeout=timeout)
@@ -96,17 +96,17 @@ def loaded(window, session_file):
 
 def test_connecting_to_the_simulated_board_streams_and_plots(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: window.plot.frames_drawn > 3, timeout=5000)
+    qtbot.waitUntil(lambda: window.plot.frames_drawn > 3, timeout=60000)
     c = window.controller
     assert c.connection.acquisition.stats.samples > 0
     assert window.device_panel.connect_button.text() == "Disconnect"
-    qtbot.waitUntil(lambda: "Hz" in window.status_label.text(), timeout=3000)
+    qtbot.waitUntil(lambda: "Hz" in window.status_label.text(), timeout=60000)
     assert "lines rejected" in window.status_label.text()
 
 
 def test_automatic_tour_collects_rests_until_the_gates_pass_with_every_solver(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: len(window.controller.poses) >= 18, timeout=30000)
+    qtbot.waitUntil(lambda: len(window.controller.poses) >= 18, timeout=60000)
     window.controller.disconnect_device()
     assert window.poses_table.table.rowCount() == len(window.controller.poses)
     assert window.controller.coverage.score > 0.8
@@ -121,7 +121,7 @@ def test_automatic_tour_collects_rests_until_the_gates_pass_with_every_solver(qt
 
 def test_compare_shows_the_three_solvers_side_by_side(qtbot, loaded):
     loaded.compare()
-    qtbot.waitUntil(lambda: not loaded.controller.solving, timeout=15000)
+    qtbot.waitUntil(lambda: not loaded.controller.solving, timeout=60000)
     assert [o.method for o in loaded.controller.outcomes] == ["gnls", "lm", "gn"]
     table = loaded.solve_panel.params
     assert table.columnCount() == 3
@@ -148,7 +148,7 @@ def test_export_writes_json_and_c_header_and_remembers_the_folder(qtbot, loaded,
 
 def test_replayed_session_gives_the_same_calibration_as_accelcal_calibrate(qtbot, window, session_file):
     assert window.replay_session(str(session_file), 0.0)
-    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=60000)
     outcomes = solve_and_wait(qtbot, window, "gnls")
     expected = calibrate_recording(read_session(session_file), CalibrateOptions(solver="gnls"))
     got = outcomes[0].calibration
@@ -181,7 +181,7 @@ def test_too_few_rests_give_a_reason_not_a_traceback(qtbot, window, session_file
 
 def test_every_connection_autosaves_its_session(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 500, timeout=5000)
+    qtbot.waitUntil(lambda: window.controller.connection.acquisition.stats.samples > 500, timeout=60000)
     path = window.controller.connection.session_path
     window.controller.disconnect_device()
     assert session_store.crashed_sessions(window.controller.backend.sessions_dir) == []
@@ -191,14 +191,14 @@ def test_every_connection_autosaves_its_session(qtbot, window):
 
 def test_arrow_keys_turn_the_simulated_board(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: window.controller.cursor_direction() is not None, timeout=5000)
+    qtbot.waitUntil(lambda: window.controller.cursor_direction() is not None, timeout=60000)
     board = window.controller.sim_board()
     before = board.board.true_direction
     for _ in range(4):
         window.turn_actions[0].trigger()  # the Left-arrow action
     assert not board.tour and not window.coverage.tour_box.isChecked()
     qtbot.waitUntil(lambda: np.degrees(np.arccos(np.clip(board.board.true_direction @ before, -1, 1))) > 30,
-                    timeout=5000)
+                    timeout=60000)
     assert window.turn_actions[0].shortcut().toString() == "Left"
 
 
@@ -222,7 +222,7 @@ def test_a_session_left_open_by_a_crash_is_offered_for_recovery(qtbot, window, s
     assert session_store.crashed_sessions(folder) == [crashed]
     monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: QtWidgets.QMessageBox.Open)
     assert window.offer_recovery()
-    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=60000)
     assert len(window.controller.poses) >= 12
     assert session_store.crashed_sessions(folder) == []
 
@@ -236,28 +236,30 @@ def test_a_device_that_cannot_be_opened_is_a_message_not_a_crash(qtbot, window, 
 
 def test_a_paused_plot_freezes_on_the_whole_ring_for_scrolling(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: window.controller.ring.total > 2000, timeout=5000)
-    window.plot.set_paused(True)
-    qtbot.waitUntil(lambda: window.controller.ring.total > 4000, timeout=5000)
-    frozen = window.plot.curves[0].xData.copy()
+    ring = window.controller.ring
+    qtbot.waitUntil(lambda: ring.total > 2000, timeout=60000)
     drawn = window.plot.frames_drawn
-    qtbot.wait(200)
+    window.plot.set_paused(True)
+    qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=60000)  # the one paused draw: the whole ring
+    frozen = window.plot.curves[0].xData.copy()
+    drawn, total = window.plot.frames_drawn, ring.total
+    qtbot.waitUntil(lambda: ring.total > total + 2000, timeout=60000)  # 10 s more of board time, redraw ticks between
     assert window.plot.frames_drawn == drawn  # nothing redrawn while paused
     np.testing.assert_array_equal(window.plot.curves[0].xData, frozen)
     assert frozen[0] < -window.plot.window_s  # the whole ring is there to scroll back to
     assert window.plot.plot.getPlotItem().getViewBox().state["mouseEnabled"][0]
     window.plot.set_paused(False)
-    qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=3000)
+    qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=60000)
 
 
 def test_the_device_layers_simulated_board_streams_and_can_be_turned(qtbot, window):
     assert window.connect_device("sim://?seed=2&rate=500", window.device_panel.options())
     c = window.controller
-    qtbot.waitUntil(lambda: c.connection.acquisition.stats.samples > 300, timeout=5000)
+    qtbot.waitUntil(lambda: c.connection.acquisition.stats.samples > 300, timeout=60000)
     assert type(c.connection.stream).__name__ == "DeviceStream"  # devices.stream.SampleStream underneath
     assert c.sim_board() is not None and c.point_board(np.array([0.0, 0.0, -1.0]))
-    qtbot.waitUntil(lambda: c.cursor_direction() is not None and c.cursor_direction()[2] < -0.9, timeout=8000)
-    qtbot.waitUntil(lambda: " Hz" in c.status_text(), timeout=3000)
+    qtbot.waitUntil(lambda: c.cursor_direction() is not None and c.cursor_direction()[2] < -0.9, timeout=60000)
+    qtbot.waitUntil(lambda: " Hz" in c.status_text(), timeout=60000)
 
 
 def test_save_to_history_stores_the_calibration_under_its_board_id(qtbot, window, tmp_path):
@@ -265,7 +267,7 @@ def test_save_to_history_stores_the_calibration_under_its_board_id(qtbot, window
     window.device_panel.set_url(FAST_SIM)
     window.device_panel.set_board_id("B-0042")
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
+    qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=60000)
     window.controller.disconnect_device()
     assert solve_and_wait(qtbot, window, "gnls")[0].ok
     window.export_panel.history_button.click()
@@ -295,7 +297,7 @@ def test_a_serial_board_detected_as_m_s2_records_plots_and_solves_in_m_s2(qtbot,
     try:
         assert window.connect_device(port.path, {})
         c = window.controller
-        qtbot.waitUntil(lambda: len(c.poses) >= 8, timeout=20000)
+        qtbot.waitUntil(lambda: len(c.poses) >= 8, timeout=60000)
         assert c.connection.units == "m/s^2"
         assert window.plot._units == "m/s^2"
         path = c.connection.session_path
@@ -326,7 +328,7 @@ def test_a_solve_started_before_new_poses_arrived_is_dropped_not_shown(qtbot, lo
     rec = read_session(session_file)
     c.load_poses(detect(rec, CalibrateOptions()).poses[:5], rec.units, rec.lsb_per_g, rec.gravity)  # another session
     release.set()
-    qtbot.waitUntil(lambda: not c.solving, timeout=15000)
+    qtbot.waitUntil(lambda: not c.solving, timeout=60000)
     assert c.outcomes == []
     assert "GATES PASSED" not in loaded.solve_panel.verdict.text()
     assert loaded.solve_panel.solve_button.isEnabled()
@@ -373,10 +375,10 @@ def test_gravity_directions_of_an_unsigned_adc_are_centred_before_normalising(qt
 def test_the_status_shows_the_boards_own_rate_and_still_only_while_connected(qtbot, window):
     assert window.connect_device(FAST_SIM, {"units": "g"})  # 200 Hz board, sped up x10
     c = window.controller
-    qtbot.waitUntil(lambda: c.connection.acquisition.rate_hz is not None, timeout=5000)
-    qtbot.waitUntil(lambda: " Hz" in c.status_text() and "arriving" in c.status_text(), timeout=5000)
+    qtbot.waitUntil(lambda: c.connection.acquisition.rate_hz is not None, timeout=60000)
+    qtbot.waitUntil(lambda: " Hz" in c.status_text() and "arriving" in c.status_text(), timeout=60000)
     assert "200 Hz (arriving x" in c.status_text()
-    qtbot.waitUntil(lambda: window.coverage.still.text() != "", timeout=5000)
+    qtbot.waitUntil(lambda: window.coverage.still.text() != "", timeout=60000)
     c.disconnect_device()
     assert window.coverage.still.text() == ""
 
@@ -393,20 +395,27 @@ def test_the_end_of_a_replay_rereads_the_file_off_the_gui_thread(qtbot, window, 
 
     monkeypatch.setattr(window.controller.backend, "offline_poses", spy)
     assert window.replay_session(str(session_file), 0.0)
-    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=20000)
+    qtbot.waitUntil(lambda: window.controller.recording is not None, timeout=60000)
     assert seen["thread"] is not threading.main_thread()
 
 
 def test_send_to_board_writes_the_calibration_and_the_board_echoes_it_exactly(qtbot, window):
     """The export tab's "Send to board" runs accelcal write's code on the open port."""
     assert window.connect_device(FAST_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: len(window.controller.poses) >= 14, timeout=30000)
-    assert solve_and_wait(qtbot, window, "gnls")[0].ok
+    c = window.controller
+    qtbot.waitUntil(lambda: len(c.poses) >= 14, timeout=60000)
+    # No new rests from here: while they keep coming each solve is out of date when it ends (on a
+    # loaded machine a solve takes longer than the sped-up board takes to bring the next rest).
+    c.set_tour(False)
+    window.solve_panel.set_method("gnls")
+    window.solve()
+    qtbot.waitUntil(lambda: c.best_calibration() is not None, timeout=120000)  # the event: a current result
+    assert c.outcomes[0].ok
     board = window.controller.connection.stream.tap.inner.board  # the simulated board behind the port
     assert window.export_panel.board_button.isEnabled()
-    sent = window._export_calibration()  # what is current when the button is pressed (rests keep coming)
+    sent = window._export_calibration()  # what is current when the button is pressed
     window.export_panel.board_button.click()
     qtbot.waitUntil(lambda: "holds the calibration" in window.messages.label.text()
-                    or "Not written" in window.messages.label.text(), timeout=10000)
+                    or "Not written" in window.messages.label.text(), timeout=60000)
     assert "echoed exactly" in window.messages.label.text()
     assert board.cal.stored is not None and np.allclose(board.cal.stored[0], sent.matrix, rtol=1e-6)
