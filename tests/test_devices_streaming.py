@@ -114,9 +114,9 @@ def wait_for(sub, n, timeout=120.0):
 
 @pytest.mark.parametrize("wire", ["text", "binary"])
 def test_the_simulated_board_streams_in_real_time_through_the_parser(wire):
+    t0 = time.monotonic()  # before the board opens (it paces from its opening, however late the reader starts)
     with SampleStream(f"sim://?rate=400&wire={wire}&seed=2") as s:
         sub = s.subscribe("test")
-        t0 = time.monotonic()
         got = wait_for(sub, 200)
         elapsed = time.monotonic() - t0
         st = s.stats()
