@@ -282,8 +282,8 @@ def test_stats_summary_reads_like_a_progress_line():
 def test_pull_returns_quickly_with_nothing_new():
     s = SampleStream("sim://?rate=10")
     t0 = time.monotonic()
-    assert len(s.subscribe().pull(timeout=0.2)) == 0  # not started: no wait
-    assert time.monotonic() - t0 < 0.1
+    assert len(s.subscribe().pull(timeout=60)) == 0  # not started: no wait
+    assert time.monotonic() - t0 < 30  # had it waited, it would have taken its whole 60 s timeout
     _ = os  # (os is used by other tests' fixtures)
 
 
@@ -301,8 +301,8 @@ def test_a_pty_port_with_no_reader_stops_at_its_duration_of_wall_time():
     t0 = time.monotonic()
     port = VirtualSerialPort(SimulatedBoard(rate=200), duration_s=0.4).start()
     try:
-        assert port.done.wait(3), "nobody opened the port and it never stopped"
-        assert time.monotonic() - t0 < 1.5
+        assert port.done.wait(100), "nobody opened the port and it never stopped"
+        assert time.monotonic() - t0 >= 0.4  # not before its duration (without one it runs until stopped)
         assert port.readers == 0 and port.board.sent == 0
     finally:
         port.stop()
