@@ -165,6 +165,7 @@ def test_crash_recovery_of_a_typed_board_id_shows_its_rests_and_asks_same_board(
     assert window.offer_recovery()
     c = window.controller
     qtbot.waitUntil(lambda: c.recording is not None, timeout=20000)
+    window.tabs.setCurrentWidget(window.poses_table)  # the table fills its rows when its tab is shown
     assert window.poses_table.table.rowCount() == len(c.poses) >= 12  # shown at once, not after a Solve
     asked = []
     monkeypatch.setattr(QtWidgets.QMessageBox, "exec", lambda self: asked.append(self.text()) or QtWidgets.QMessageBox.Yes)
