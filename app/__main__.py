@@ -1,5 +1,5 @@
 """``python -m app``: the same as the ``accelcal`` command."""
 
-from app.cli import main
+from app.cli.commands import main
 
 raise SystemExit(main())

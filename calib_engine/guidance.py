@@ -64,10 +64,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import coverage
-from .fisher import ideal_means, information_matrix
-from .models import PARAM_NAMES
-from .residuals import residual_variances, residuals_and_jacobian
+from calib_engine import coverage
+from calib_engine.fit.fisher import ideal_means, information_matrix
+from calib_engine.fit.models import PARAM_NAMES
+from calib_engine.fit.residuals import residual_variances, residuals_and_jacobian
 
 DEFAULT_NOISE_SD = 0.003  # g per sample: a consumer MEMS part at ~100 Hz bandwidth
 DEFAULT_N_PER_POSE = 200  # samples per rest: 2 s at 100 Hz

@@ -13,15 +13,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import quality
-from .calibration import Calibration
-from .coverage import distinct_directions
-from .detection import DetectionResult, DetectorConfig, detect_offline
-from .errors import CalibrationError
-from .models import FILE_MODELS, fit_model, to_symmetric, to_upper
-from .poses import Pose, stack
-from .recording import STANDARD_GRAVITY, Recording
-from .solvers import METHODS, SolveResult, solve
+from calib_engine import quality
+from calib_engine.calibration.result import Calibration
+from calib_engine.coverage import distinct_directions
+from calib_engine.detection.offline import DetectionResult, detect_offline
+from calib_engine.detection.config import DetectorConfig
+from calib_engine.support.errors import CalibrationError
+from calib_engine.fit.models import FILE_MODELS, fit_model, to_symmetric, to_upper
+from calib_engine.poses import Pose, stack
+from calib_engine.sessions.recording import STANDARD_GRAVITY, Recording
+from calib_engine.fit.solvers import METHODS, SolveResult, solve
 
 
 @dataclass

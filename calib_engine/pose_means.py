@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .calibration import Calibration
-from .models import fit_model
-from .pipeline import CalibrateOptions, calibrate_poses
-from .poses import poses_from_means
+from calib_engine.calibration.result import Calibration
+from calib_engine.fit.models import fit_model
+from calib_engine.pipeline import CalibrateOptions, calibrate_poses
+from calib_engine.poses import poses_from_means
 
 MIN_SCATTER_DOF = 5  # fewer degrees of freedom in the scatter: the sigma gates are not judged
 SIGMA_GATES = ("sigma_scale", "sigma_bias")

@@ -17,10 +17,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import coverage, guidance
-from .errors import CalibrationError
-from .models import PARAM_NAMES, theta_to_sb
-from .solvers import N_PARAMS, SolveResult
+from calib_engine import coverage, guidance
+from calib_engine.support.errors import CalibrationError
+from calib_engine.fit.models import PARAM_NAMES, theta_to_sb
+from calib_engine.fit.solvers import N_PARAMS, SolveResult
 
 DISTINCT_ANGLE_DEG = coverage.MERGE_DEG  # directions closer than this count as one (everywhere)
 BOX_FACE_ANGLE_DEG = 15.0  # a direction this close to a +-axis is a "box face"

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .calibration import Calibration
-from .models import theta_to_sb
+from calib_engine.calibration.result import Calibration
+from calib_engine.fit.models import theta_to_sb
 
 DEFAULT_K = 3.0  # a residual beyond 3 sigma fails (0.27 % of good rests would, by chance)
 

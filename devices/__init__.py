@@ -15,7 +15,7 @@ Where things are:
   ``record_until_calibratable`` and its stop rule ``enough_poses`` (for ``accelcal calibrate URL``).
 - ``devices.virtual_port``: the simulated board on a pty (``accelcal sim --pty``), ``SentLog``.
 - ``devices.discovery``: ``list_devices()`` for ``accelcal devices``.
-- ``devices.testing``: ``FakeHid``; ``devices.faults``: ``FaultInjector``.
+- ``tests.fakes.hid``: ``FakeHid``; ``devices.faults``: ``FaultInjector``.
 - ``devices.firmware``: an Arduino MPU-6050 sketch and the portable C frame encoder.
-- ``devices.bench_devices``: ``accelcal bench devices``.
+- ``app.bench.devices``: ``accelcal bench devices``.
 """

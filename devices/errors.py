@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from calib_engine.errors import InputError
+from calib_engine.support.errors import InputError
 
 
 class DeviceError(Exception):

@@ -1,5 +1,5 @@
 """The live hook for ``accelcal calibrate URL``: open a device and hand out sample batches until
-a stop condition, so the caller (the lead's ``app.cli_calibrate``) can detect rests as it goes.
+a stop condition, so the caller (the lead's ``app.cli.calibrate``) can detect rests as it goes.
 
 ::
 
@@ -30,11 +30,11 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from calib_engine.recording import STANDARD_GRAVITY, Recording
+from calib_engine.sessions.recording import STANDARD_GRAVITY, Recording
 
-from .errors import DeviceError
-from .samples import Samples
-from .stream import ERROR, SampleStream, StreamEvent
+from devices.errors import DeviceError
+from devices.samples import Samples
+from devices.stream import ERROR, SampleStream, StreamEvent
 
 
 def live_batches(
@@ -145,17 +145,17 @@ def record_until_calibratable(
     or until Ctrl-C; return the Recording (written to session ``out`` as it arrives when given).
 
     ``out`` is checked before the device is opened: FileExistsError naming it when it exists
-    and not ``overwrite``. Rests are found by ``calib_engine.detection.OnlineDetector`` with
+    and not ``overwrite``. Rests are found by ``calib_engine.detection.offline.OnlineDetector`` with
     ``detector`` (a ``DetectorConfig``; None: its defaults) once the first second has measured
     the sample rate. ``progress`` receives a status line about twice a second ending with the
-    orientation to hold next (default: one ``calib_engine.progress.ProgressLine`` on stderr:
+    orientation to hold next (default: one ``calib_engine.support.progress.ProgressLine`` on stderr:
     in place on a terminal; in a log, a line when the status changes or every 5 s).
     """
-    from calib_engine.detection import OnlineDetector
-    from calib_engine.progress import ProgressLine
-    from calib_engine.session_io import SessionWriter
+    from calib_engine.detection.online import OnlineDetector
+    from calib_engine.support.progress import ProgressLine
+    from calib_engine.sessions.writer import SessionWriter
 
-    from .recorder import check_out, open_session_writer, write_batch
+    from devices.recorder import check_out, open_session_writer, write_batch
 
     if out is not None:
         check_out(out, overwrite)

@@ -1,7 +1,7 @@
 """Record a device stream to a DESIGN.md session file as samples arrive.
 
 ``record(source, out, duration=..., progress=...)`` subscribes to a :class:`SampleStream`,
-writes every batch through ``calib_engine.session_io.SessionWriter`` (queued at once, fsynced
+writes every batch through ``calib_engine.sessions.reader.SessionWriter`` (queued at once, fsynced
 every ``flush_interval_s``, so a crash or an unplug loses at most a fraction of a second and
 leaves a valid file), and stops cleanly at the duration, the sample count, the end of a
 finite source, a disconnect without reconnection, ``stop_event``, or Ctrl-C
@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Callable
 
 
-from calib_engine.session_io import SessionWriter
+from calib_engine.sessions.writer import SessionWriter
 
-from .samples import Samples
-from .stream import ERROR, SampleStream, StreamEvent, StreamStats
+from devices.samples import Samples
+from devices.stream import ERROR, SampleStream, StreamEvent, StreamStats
 
 
 @dataclass

@@ -50,13 +50,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ConnectionLost, DeviceError
-from .parsers.common import FrameParser, Parsed
-from .ringbuffer import Cursor, RingBuffer
-from .samples import Samples
-from .timing import Timestamper
-from .transports.base import Transport
-from .urls import DeviceSpec, make_parser_for, open_transport, parse_url
+from devices.errors import ConnectionLost, DeviceError
+from devices.parsers.common import FrameParser, Parsed
+from devices.ringbuffer import Cursor, RingBuffer
+from devices.samples import Samples
+from devices.timing import Timestamper
+from devices.transports.base import Transport
+from devices.urls import DeviceSpec, make_parser_for, open_transport, parse_url
 
 DEFAULT_CAPACITY = 1 << 17  # 131072 samples: over 2 minutes at 1 kHz
 COLUMNS = 5  # t, ax, ay, az, temp

@@ -34,7 +34,7 @@ import re
 from dataclasses import dataclass, field
 from urllib.parse import parse_qsl, unquote, urlsplit
 
-from .errors import DeviceURLError
+from devices.errors import DeviceURLError
 
 COMMON = {"format", "units", "lsb_per_g", "columns", "delimiter", "time_unit", "reconnect"}
 SCHEME_OPTIONS = {
@@ -102,7 +102,7 @@ def _typed(key: str, value: str):
             raise DeviceURLError(f"units={value!r}: expected g, m/s^2 or counts")
         return u
     if key == "format":
-        from .parsers import FORMATS
+        from devices.parsers import FORMATS
 
         if value not in FORMATS:
             raise DeviceURLError(f"format={value!r}: expected one of {', '.join(FORMATS)}")
@@ -179,8 +179,8 @@ def _options(scheme: str, pairs) -> dict:
 
 def open_transport(spec: DeviceSpec, *, hid_module=None, serial_module=None, on_sent=None):
     """The (unopened) transport for ``spec``."""
-    from .faults import FaultInjector
-    from .transports import HidTransport, ReplayTransport, SerialTransport, SimTransport
+    from devices.faults import FaultInjector
+    from devices.transports import HidTransport, ReplayTransport, SerialTransport, SimTransport
 
     o = spec.options
     if spec.scheme == "serial":
@@ -212,7 +212,7 @@ def open_transport(spec: DeviceSpec, *, hid_module=None, serial_module=None, on_
 
 def make_parser_for(spec: DeviceSpec, transport):
     """The frame parser for ``spec`` on ``transport``: the URL's options over the transport's defaults."""
-    from .parsers import make_parser
+    from devices.parsers import make_parser
 
     opts = dict(transport.defaults())
     fmt = spec.options.get("format") or opts.pop("format", None) or ("hid" if transport.kind == "reports" else "auto")

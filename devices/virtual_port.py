@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .transports.simulated import SimulatedBoard
+from devices.transports.simulated import SimulatedBoard
 
 
 class SentLog:

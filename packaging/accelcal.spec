@@ -14,7 +14,7 @@ from PyInstaller.utils.hooks import collect_submodules, copy_metadata
 ROOT = Path(SPECPATH).resolve().parent  # noqa: F821  (SPECPATH is set by PyInstaller)
 PKG = ROOT / "packaging"
 
-# Our own packages: the CLI imports its subcommand modules by name (app.cli.COMMAND_MODULES),
+# Our own packages: the CLI imports its subcommand modules by name (app.cli.commands.COMMAND_MODULES),
 # the GUI is imported lazily by `accelcal gui`, benchmarks by `accelcal bench NAME`: PyInstaller's
 # static analysis sees none of those, so take every submodule.
 hidden = []

@@ -17,7 +17,7 @@ def _program_name() -> str:
 
 
 def run() -> int:
-    from app.cli import gui_main, main
+    from app.cli.commands import gui_main, main
 
     if _program_name() == "accelcal-gui":
         return gui_main()

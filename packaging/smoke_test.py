@@ -5,7 +5,7 @@
 
 ``--bin`` is the folder holding the ``accelcal`` and ``accelcal-gui`` executables. This script
 runs under the *source* environment (it makes the simulated session with
-``calib_engine.simulate`` and ``calib_engine.session_io``), but every check runs the
+``calib_engine.sim.simulate`` and ``calib_engine.sessions.reader``), but every check runs the
 executables in ``--bin`` in a fresh process, offscreen, from a scratch directory, and prints a
 table of what passed and how long each took. Exit status 0 when every check passed, 1 when one
 failed; a check whose piece of the project does not exist yet is reported as SKIP with the
@@ -68,8 +68,8 @@ def simulated_session(path: Path, seed: int = 7) -> Path | str:
     (a string) when the simulator or the session writer is not in the source tree yet."""
     sys.path.insert(0, str(ROOT))
     try:
-        from calib_engine.simulate import simulate_recording  # type: ignore[import-not-found]
-        from calib_engine.session_io import write_session  # type: ignore[import-not-found]
+        from calib_engine.sim.simulate import simulate_recording  # type: ignore[import-not-found]
+        from calib_engine.sessions.writer import write_session  # type: ignore[import-not-found]
     except ImportError as e:
         return f"cannot make a simulated recording yet ({e})"
     finally:

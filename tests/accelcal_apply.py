@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calib_engine.calibration import Calibration
-from calib_engine.session_io import read_session
+from calib_engine.calibration.result import Calibration
+from calib_engine.sessions.reader import read_session
 
 ROOT = Path(__file__).resolve().parents[1]
 

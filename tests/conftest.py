@@ -56,4 +56,12 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 
 
-from tests.pg_server import pg_server, pg_url  # noqa: E402,F401  (the real PostgreSQL for the store tests)
+from tests.fakes.pg_server import pg_server, pg_url  # noqa: E402,F401  (the real PostgreSQL for the store tests)
+
+
+def pytest_addoption(parser):
+    """Opt-in real-board tests (tests/hardware): skipped unless a port is given."""
+    group = parser.getgroup("hardware", "a real board for tests/hardware (skipped without --hw-serial)")
+    group.addoption("--hw-serial", default=None, metavar="PORT", help="serial port of a real board, e.g. /dev/ttyACM0")
+    group.addoption("--hw-baud", default=115200, type=int, help="its baud rate (default 115200)")
+    group.addoption("--hw-cal", default=None, metavar="CAL.json", help="the board's calibration, for write and verify")

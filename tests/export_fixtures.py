@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from calib_engine.calibration import Calibration
-from calib_engine.fisher import ideal_means
-from calib_engine.models import sb_to_theta
+from calib_engine.calibration.result import Calibration
+from calib_engine.fit.fisher import ideal_means
+from calib_engine.fit.models import sb_to_theta
 from calib_engine.poses import Pose
-from calib_engine.solvers import solve
+from calib_engine.fit.solvers import solve
 
 
 def directions(n: int = 26) -> np.ndarray:
@@ -59,7 +59,7 @@ def make_calibration(
     means = np.array([p.mean for p in poses])
     covs = np.array([p.mean_cov for p in poses])
     res = solve(means, covs, method="gnls", gravity=gravity)
-    from calib_engine.models import theta_to_sb
+    from calib_engine.fit.models import theta_to_sb
 
     s, b = theta_to_sb(res.theta)
     return Calibration(

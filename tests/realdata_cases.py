@@ -10,9 +10,9 @@ import json
 import sys
 from pathlib import Path
 
-from calib_engine.errors import CalibrationError, InputError
+from calib_engine.support.errors import CalibrationError, InputError
 from calib_engine.pipeline import CalibrateOptions, calibrate_poses, detect
-from calib_engine.session_io import read_session
+from calib_engine.sessions.reader import read_session
 
 IMU_TK_G = 9.81744
 FIXTURE = Path(__file__).parent / "fixtures" / "realdata_detections.json"

@@ -11,11 +11,11 @@ def test_import_contracts_hold():
     lint = Path(sys.executable).with_name("lint-imports")
     proc = subprocess.run([str(lint), "--no-cache"], cwd=PROJECT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "2 kept, 0 broken" in proc.stdout
+    assert "7 kept, 0 broken" in proc.stdout
 
 
 def test_the_command_line_imports_neither_qt_nor_pyqtgraph():
-    code = ("import sys, app.cli; app.cli.build_parser(); "
+    code = ("import sys, app.cli.commands; app.cli.commands.build_parser(); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('PySide6', 'pyqtgraph')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=PROJECT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -128,8 +128,8 @@ def test_wheel_declares_both_commands(wheel_names, wheel):
     with zipfile.ZipFile(wheel) as z:
         (ep,) = [n for n in wheel_names if n.endswith(".dist-info/entry_points.txt")]
         text = z.read(ep).decode()
-    assert re.search(r"\[console_scripts\]\s*\naccelcal = app\.cli:main", text)
-    assert re.search(r"\[gui_scripts\]\s*\naccelcal-gui = app\.cli:gui_main", text)
+    assert re.search(r"\[console_scripts\]\s*\naccelcal = app\.cli\.commands:main", text)
+    assert re.search(r"\[gui_scripts\]\s*\naccelcal-gui = app\.cli\.commands:gui_main", text)
 
 
 def test_packaging_folder_never_shadows_pypis_packaging():

@@ -9,11 +9,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from app.gui import qt
+from PySide6 import QtCore, QtGui, QtWidgets
+from app.gui.window_geometry import _size, fit_to_screen, screenshot_later
 
-from . import qt  # noqa: F401  (selects PySide6 for pyqtgraph before it is imported)
-from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 
 DEMO_URL = "sim://?seed=1&rate=200&tour=1&speed={speed}&rest=2.5"
+
+
 DEMO_SOLVE_AFTER = 12  # the demo solves once this many rests are in, and again as more come
 
 
@@ -66,7 +69,7 @@ class DemoDriver(QtCore.QObject):
 
     @QtCore.Slot()
     def on_result(self) -> None:
-        from app.session_model import CURRENT_PASSED
+        from app.model.session import CURRENT_PASSED
 
         c = self.window.controller
         if self.stage == "collect" and c.enough.reached and c.state == CURRENT_PASSED and c.connected:
@@ -105,153 +108,23 @@ class DemoDriver(QtCore.QObject):
             self.stage = "done"
 
 
-# the frame a window manager typically draws (title bar and borders), assumed until it has framed
-# the window and Qt knows the real one; without a window manager the real one is none
-ASSUMED_FRAME = QtCore.QMargins(4, 34, 4, 4)
-REFIT_FOR_MS = 3000  # after showing, the window is fitted again once its real frame is known
-
-
-def fitted_geometry(avail: QtCore.QRect, frame: QtCore.QMargins, minimum: QtCore.QSize,
-                    size: tuple[int, int] | None = None) -> tuple[QtCore.QRect, QtCore.QSize]:
-    """(client geometry, minimum size) that put the whole window, ``frame`` (title bar, borders)
-    included, inside ``avail`` (the screen less its panels): the client area is the available
-    size less the frame, at most ``size``; a screen smaller than ``minimum`` lowers the minimum
-    to what fits (the layout then wraps and scrolls) instead of pushing the frame off-screen."""
-    w = avail.width() - frame.left() - frame.right()
-    h = avail.height() - frame.top() - frame.bottom()
-    if size is not None:
-        w, h = min(size[0], w), min(size[1], h)
-    least = QtCore.QSize(min(minimum.width(), w), min(minimum.height(), h))
-    return QtCore.QRect(avail.left() + frame.left(), avail.top() + frame.top(), w, h), least
-
-
-def frame_margins(window) -> QtCore.QMargins:
-    """The frame around ``window``'s client area as the window system reports it once the window
-    is shown (none without a window manager); before that, :data:`ASSUMED_FRAME`."""
-    handle = window.windowHandle()
-    if window.isVisible() and handle is not None:
-        return handle.frameMargins()
-    return QtCore.QMargins(ASSUMED_FRAME)
-
-
-class _Refit(QtCore.QObject):
-    """Fits the window again when its real frame becomes known (the window manager framed it
-    after it was shown), for :data:`REFIT_FOR_MS`; a move or resize by the user after that is theirs."""
-
-    def __init__(self, window, size):
-        super().__init__(window)
-        self.window, self.size = window, size
-        self.fitted_with: QtCore.QMargins | None = None
-        self.until = None
-        window.installEventFilter(self)
-
-    def eventFilter(self, obj, ev) -> bool:  # noqa: N802 (Qt override)
-        kind = ev.type()
-        if kind == QtCore.QEvent.Type.Show and self.until is None:
-            self.until = time.monotonic() + REFIT_FOR_MS / 1000
-            QtCore.QTimer.singleShot(0, self.refit)
-        elif kind in (QtCore.QEvent.Type.Move, QtCore.QEvent.Type.Resize) and self.until is not None:
-            if time.monotonic() < self.until:
-                QtCore.QTimer.singleShot(0, self.refit)
-            else:
-                self.window.removeEventFilter(self)
-        return False
-
-    @QtCore.Slot()
-    def refit(self) -> None:
-        m = frame_margins(self.window)
-        if m != self.fitted_with:
-            fit_to_screen(self.window, self.size, m)
-
-
-def fit_to_screen(window, size: tuple[int, int] | None = None, frame: QtCore.QMargins | None = None) -> None:
-    """Open with the whole frame, title bar included, inside the screen's available geometry (task
-    bars excluded), at ``size`` when it fits; fitted again once the window manager has framed it."""
-    screen = window.screen() or QtGui.QGuiApplication.primaryScreen()
-    avail = screen.availableGeometry() if screen is not None else QtCore.QRect(0, 0, 1280, 800)
-    if not hasattr(window, "_design_minimum"):
-        window._design_minimum = window.minimumSize()
-    frame = frame_margins(window) if frame is None else frame
-    rect, least = fitted_geometry(avail, frame, window._design_minimum, size)
-    window.setMinimumSize(least)
-    window.setGeometry(rect)
-    refit = getattr(window, "_refit", None)
-    if refit is None:
-        refit = window._refit = _Refit(window, size)
-    refit.fitted_with = QtCore.QMargins(frame)
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-        return w, h
-    except ValueError:
-        return 1280, 800
-
-
-def grab_window(window) -> QtGui.QPixmap:
-    """The window as drawn, GL views included: the 3D sphere is a native child window (see
-    ``sphere_gl``), which a widget grab leaves blank, so its own framebuffer is painted in."""
-    QtWidgets.QApplication.processEvents()
-    img = window.grab()
-    try:
-        from .sphere_gl import SphereView
-    except ImportError:  # no OpenGL bindings: there is no sphere to paint in
-        return img
-    painter = QtGui.QPainter(img)
-    try:
-        for view in window.findChildren(SphereView):
-            if view.isVisible():
-                at = view.mapTo(window, QtCore.QPoint(0, 0))
-                painter.drawImage(QtCore.QRect(at, view.size()), view.grabFramebuffer())
-    finally:
-        painter.end()
-    return img
-
-
-def save_screenshot(window, path: str) -> bool:
-    """Grab the whole window (GL views included) into a PNG."""
-    img = grab_window(window)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return img.save(str(path), "PNG")
-
-
-def screenshot_later(app: QtWidgets.QApplication, window, path: str, after_s: float) -> None:
-    """Save ``window`` as a PNG at ``path`` after ``after_s`` seconds, then close it and end the
-    app (exit 0 only when the file was written): ``--screenshot`` of the window and of the jig."""
-    def shoot() -> None:
-        ok = False
-        try:
-            ok = save_screenshot(window, path)
-            print(f"screenshot {'saved to' if ok else 'FAILED:'} {path}")
-        except Exception as e:  # an exception in a timer slot would leave the app running
-            print(f"screenshot FAILED: {path}: {e}", file=sys.stderr)
-        finally:
-            try:
-                window.close()
-            finally:
-                app.exit(0 if ok else 1)
-
-    QtCore.QTimer.singleShot(int(after_s * 1000), shoot)
-
-
 def run_gui(args) -> int:
     """``accelcal gui`` with its options; returns the exit status."""
     if args.self_check:
         return self_check()
     app = application()
     if getattr(args, "jig", None):
-        from .jig_window import run_jig
+        from app.gui.jig_window import run_jig
 
         return run_jig(app, args)
-    from .backend import Backend
-    from .logfile import start_logging
+    from app.model.backend import Backend
+    from app.model.logfile import start_logging
 
     start_logging()
-    from .main_window import default_window
+    from app.gui.main_window import default_window
 
-    from . import theme
-    from .settings import Settings
+    from app.gui import theme
+    from app.gui.settings import Settings
 
     settings = Settings()
     theme.apply(args.palette or settings.dark(), app)  # before the window: its colours follow the palette
@@ -261,7 +134,7 @@ def run_gui(args) -> int:
     if args.palette:
         window.palette_actions[args.palette].setChecked(True)  # this run only: not remembered
     fit_to_screen(window, _size(args.size) if args.size else None)
-    from .first_paint import after_first_paint, install_from_env
+    from app.gui.first_paint import after_first_paint, install_from_env
 
     install_from_env(window)  # ACCELCAL_FIRST_PAINT=1: print the time to the first painted frame
     window.show()
@@ -296,9 +169,9 @@ def self_check(seconds: float = 2.0) -> int:
     """
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     app = application()
-    from .backend import Backend
-    from .main_window import default_window
-    from .settings import Settings
+    from app.model.backend import Backend
+    from app.gui.main_window import default_window
+    from app.gui.settings import Settings
 
     with tempfile.TemporaryDirectory(prefix="accelcal-selfcheck-") as tmp:
         settings = Settings(QtCore.QSettings(os.path.join(tmp, "settings.ini"), QtCore.QSettings.IniFormat))

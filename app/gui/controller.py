@@ -19,14 +19,24 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6 import QtCore
 
-from app.permissions import device_error_text
-from app.session_model import (NO_RESULT, OUT_OF_DATE, Session, enough, enough_for, new_board_id, port_key,
-                               reconnect_decision, reconnect_identity)
+from app.model.permissions import device_error_text
+from app.model.session import (
+    NO_RESULT,
+    OUT_OF_DATE,
+    Session,
+    enough,
+    enough_for,
+    new_board_id,
+    port_key,
+    reconnect_decision,
+    reconnect_identity,
+)
 from calib_engine.pipeline import rough_directions
 
-from .acquisition import Acquisition
-from .ring import SampleRing
-from .solve_worker import CallJob, SolveJob, SolveOutcome
+from app.model.acquisition import Acquisition
+from app.model.ring import SampleRing
+from app.gui.solve_worker import CallJob, SolveJob
+from app.model.outcome import SolveOutcome
 
 FRAME_MS = 33
 RING_SECONDS = 120.0

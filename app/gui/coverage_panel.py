@@ -10,14 +10,14 @@ from __future__ import annotations
 import numpy as np
 from PySide6 import QtCore, QtWidgets
 
-from . import theme
-from .qt import opengl_problem, software_opengl
-from .sphere_map import SphereMap
+from app.gui import theme
+from app.gui.qt import opengl_problem, software_opengl
+from app.gui.sphere_map import SphereMap
 
 
 def map_legend() -> str:
     """The sphere's and the map's markers in words, in the colours they are drawn with."""
-    from . import sphere_colours as sc
+    from app.gui import sphere_colours as sc
 
     def hexa(rgba) -> str:
         r, g, b, _a = sc.to_qcolor_tuple(rgba)
@@ -126,7 +126,7 @@ class CoveragePanel(QtWidgets.QWidget):
                 self.view_button.setChecked(False)
                 return
             try:
-                from .sphere_gl import SphereView
+                from app.gui.sphere_gl import SphereView
 
                 self.sphere = SphereView(self.geometry)
                 self.sphere.turnRequested.connect(self.turnRequested)

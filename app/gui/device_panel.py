@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtWidgets
 
-from .flow_layout import FlowLayout, pair
+from app.gui.flow_layout import FlowLayout, pair
 
 
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)  # 250000, 500000: exact on 16 MHz AVRs

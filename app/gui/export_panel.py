@@ -18,10 +18,10 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtWidgets
 
-from . import theme
-from .flow_layout import FlowLayout
+from app.gui import theme
+from app.gui.flow_layout import FlowLayout
 
-from app.export_files import COMMENT_LINE, FAILED_NOTE, default_stem, free_stem, write_export  # noqa: F401
+from app.model.export_files import COMMENT_LINE, FAILED_NOTE, default_stem, free_stem, write_export  # noqa: F401
 
 DEFAULT_CHECKED = ("json", "header")
 
@@ -30,7 +30,7 @@ def with_verification(cal, record: dict | None):
     """A copy of ``cal`` whose ``quality.verification`` is ``record`` (``cal`` itself when None)."""
     if record is None:
         return cal
-    from calib_engine.calibration import Calibration
+    from calib_engine.calibration.result import Calibration
 
     out = Calibration.from_dict(cal.to_dict())
     out.quality = {**(out.quality or {}), "verification": dict(record)}

@@ -2,7 +2,7 @@
 
 One row per board (its id, live state, rests, predicted sigma, verdict, and its own Export,
 Write and Verify), one coverage map for the fixture (the boards point the same way), one
-"Solve all". The model is :class:`app.jig_model.Jig`; solves, writes and verifications run in
+"Solve all". The model is :class:`app.model.jig.Jig`; solves, writes and verifications run in
 the thread pool and come back through ``@Slot`` methods (PRACTICES.md), never touching a widget
 from a worker. As the single-board window: each board records its session file, an export
 never replaces a file and adds the board's row to the record store, closing with unexported
@@ -16,14 +16,14 @@ from __future__ import annotations
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from app.jig_model import Jig, JigBoard
-from app.session_model import vectors_in_words
+from app.model.jig import Jig, JigBoard
+from app.model.session import vectors_in_words
 
-from . import theme
-from .close_guard import confirm_close
-from .coverage_model import CoverageGeometry
-from .solve_worker import CallJob
-from .sphere_map import SphereMap
+from app.gui import theme
+from app.gui.close_guard import confirm_close
+from app.model.coverage import CoverageGeometry
+from app.gui.solve_worker import CallJob
+from app.gui.sphere_map import SphereMap
 
 COLUMNS = ("Board", "Live", "Rests", "Predicted σ (scale, bias)", "Verdict", "")
 
@@ -353,8 +353,8 @@ def run_jig(app: QtWidgets.QApplication, args) -> int:
     """``accelcal gui --jig URL... | N``: the jig window, with --screenshot/--after as the main window."""
     import sys
 
-    from .app import _size, fit_to_screen, screenshot_later
-    from .backend import Backend
+    from app.gui.window_geometry import _size, fit_to_screen, screenshot_later
+    from app.model.backend import Backend
 
     urls = list(args.jig)
     simulated = len(urls) == 1 and urls[0].isdigit()

@@ -13,8 +13,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from . import theme
-from .ring import SampleRing
+from app.gui import theme
+from app.model.ring import SampleRing
 
 # Colour-blind-safe (Okabe-Ito) curve colours: ax, ay, az, |a|.
 CURVE_COLOURS = ("#D55E00", "#009E73", "#0072B2", "#7F7F7F")

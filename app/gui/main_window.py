@@ -5,7 +5,7 @@ the steps under it, then a message line of fixed height (messages never move the
 status bar's "Messages" button opens all of them); on the left the live plot over the coverage
 sphere with guidance; on the right the Calibration, Poses, Verify and Export tabs, which never
 switch by themselves. The window is a view over a :class:`SessionController` and its
-:class:`app.session_model.Session`; it holds no engine state of its own.
+:class:`app.model.session.Session`; it holds no engine state of its own.
 """
 
 from __future__ import annotations
@@ -16,21 +16,30 @@ import time
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from app.session_model import (CURRENT_FAILED, CURRENT_PASSED, NOT_CALIBRATED, OUT_OF_DATE, board_id_problem,
-                               new_board_id, pose_feedback, reconnect_decision, refusal_text)
+from app.model.session import (
+    CURRENT_FAILED,
+    CURRENT_PASSED,
+    NOT_CALIBRATED,
+    OUT_OF_DATE,
+    board_id_problem,
+    new_board_id,
+    pose_feedback,
+    reconnect_decision,
+    refusal_text,
+)
 
-from . import theme
-from .controller import SessionController
-from .coverage_model import CoverageGeometry
-from .coverage_panel import CoveragePanel
-from .device_panel import DevicePanel
-from .export_panel import ExportPanel
-from .live_plot import LivePlot
-from .poses_table import PosesTable
-from .settings import Settings
-from .solve_panel import SolvePanel, cal_one_g
-from .steps_bar import StepsBar
-from .verify_panel import VERIFY_RESTS, VerifyPanel
+from app.gui import theme
+from app.gui.controller import SessionController
+from app.model.coverage import CoverageGeometry
+from app.gui.coverage_panel import CoveragePanel
+from app.gui.device_panel import DevicePanel
+from app.gui.export_panel import ExportPanel
+from app.gui.live_plot import LivePlot
+from app.gui.poses_table import PosesTable
+from app.gui.settings import Settings
+from app.gui.solve_panel import SolvePanel, cal_one_g
+from app.gui.steps_bar import StepsBar
+from app.gui.verify_panel import VERIFY_RESTS, VerifyPanel
 
 TURN_STEP_DEG = 15.0
 MIN_SIZE = (960, 600)  # usable down to this; opens at the screen's available size up to 1440x900
@@ -418,7 +427,7 @@ class MainWindow(QtWidgets.QMainWindow):
         """The stream's first batch showed its units: rescale the plot's axis to them."""
         conn = self.controller.connection
         if conn is not None:
-            from .backend import one_g
+            from app.model.backend import one_g
 
             self.plot.set_units(conn.units, one_g(conn.units, conn.lsb_per_g))
 
@@ -463,7 +472,7 @@ class MainWindow(QtWidgets.QMainWindow):
         conn = self.controller.connection
         if connected and conn is not None:
             self.plot.rate_hz = conn.rate_hz
-            from .backend import one_g
+            from app.model.backend import one_g
 
             self.plot.set_units(conn.units, one_g(conn.units, conn.lsb_per_g))
             board = self.controller.sim_board()
@@ -651,7 +660,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if len(s.files) == 1 and not self.controller.connected:
             return s.files[0]
         if s.files:
-            from app.export_files import session_source
+            from app.model.export_files import session_source
 
             return session_source(list(s.files))
         return None
@@ -743,7 +752,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.messages.show_message("warning", "Connect the board and solve first: "
                                        "only a current calibration goes onto the board it came from.")
             return
-        from .solve_worker import CallJob
+        from app.gui.solve_worker import CallJob
 
         job = self._board_job = CallJob(0, self.controller.backend.send_to_board, conn.stream, cal)
         job.signals.finished.connect(self._board_written)
@@ -799,7 +808,7 @@ class MainWindow(QtWidgets.QMainWindow):
     @QtCore.Slot()
     def offer_recovery(self) -> bool:
         """Offer to open a session that a crash left open; True when one was opened."""
-        from . import session_store
+        from app.model import session_store
 
         crashed = session_store.crashed_sessions(self.controller.backend.sessions_dir)
         if not crashed:
@@ -873,7 +882,7 @@ class MainWindow(QtWidgets.QMainWindow):
         import pyqtgraph
         import PySide6
 
-        from app.cli import version
+        from app.version import version
 
         return "\n".join([
             f"AccelCal {version()}",
@@ -895,7 +904,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     @QtCore.Slot()
     def show_session_files(self) -> None:
-        from .sessions_dialog import SessionFilesDialog
+        from app.gui.sessions_dialog import SessionFilesDialog
 
         dialog = self._sessions_dialog = SessionFilesDialog(self.controller.backend.sessions_dir, self)
         dialog.open()
@@ -921,7 +930,7 @@ class MainWindow(QtWidgets.QMainWindow):
         return None if s is None else s.unexported_work
 
     def closeEvent(self, ev: QtGui.QCloseEvent) -> None:  # noqa: N802 (Qt override)
-        from .close_guard import confirm_close
+        from app.gui.close_guard import confirm_close
 
         if self.ask_on_close and not confirm_close(self, self.unexported_work()):
             ev.ignore()
@@ -934,7 +943,7 @@ class MainWindow(QtWidgets.QMainWindow):
 def default_window(backend=None, settings: Settings | None = None, allow_gl: bool = True,
                    gl_mode: str = "auto") -> MainWindow:
     """The window over the real engine and devices (what ``accelcal gui`` shows)."""
-    from .backend import Backend
+    from app.model.backend import Backend
 
     controller = SessionController(backend or Backend())
     return MainWindow(controller, settings, allow_gl=allow_gl, gl_mode=gl_mode)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from . import session_store
+from app.model import session_store
 
 COLUMNS = ("file", "board", "size", "modified", "state")
 

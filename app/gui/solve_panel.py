@@ -13,12 +13,12 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from calib_engine.models import PARAM_NAMES, UPPER_PARAM_NAMES
+from calib_engine.fit.models import PARAM_NAMES, UPPER_PARAM_NAMES
 
-from app.session_model import refusal_text, vectors_in_words
+from app.model.session import refusal_text, vectors_in_words
 
-from . import theme
-from .solve_worker import SolveOutcome
+from app.gui import theme
+from app.model.outcome import SolveOutcome
 
 GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cross-axis", "bias": "bias",
               "rms_residual": "RMS residual", "sigma_scale": "scale uncertainty (1σ)",

@@ -21,8 +21,8 @@ import pyqtgraph.opengl as gl
 from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 from PySide6 import QtCore, QtGui, QtOpenGL, QtWidgets
 
-from . import sphere_colours as sc
-from .sphere_map import cursor_still
+from app.gui import sphere_colours as sc
+from app.gui.sphere_map import cursor_still
 
 MESH_STEP_DEG = 3.0  # rows and columns of the region-aligned mesh at most this far apart
 AXIS_LABEL_AT = 1.42  # the +X/+Y/+Z labels' distance from the centre (the camera keeps them in view)

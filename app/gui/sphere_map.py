@@ -4,7 +4,7 @@ Used alone where OpenGL is not available (and beside the 3D sphere otherwise, as
 overview). Each equal-area region is a polygon whose fill says how many accepted rests fell in
 it; rests are dots, the live gravity direction a ring, the suggested next pose a star. The
 projection and the region outlines come from ``calib_engine.coverage`` through
-:class:`app.gui.coverage_model.CoverageModel`; this module only draws. Clicking or dragging on
+:class:`app.model.coverage.CoverageModel`; this module only draws. Clicking or dragging on
 the map asks to turn the simulated board towards that direction (``directionPicked``).
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from . import sphere_colours as sc
+from app.gui import sphere_colours as sc
 
 # A live direction that moved less than this since it was last drawn is not redrawn: a board at
 # rest then costs no repaint of the map (or of the 3D sphere) at all.

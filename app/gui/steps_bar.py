@@ -1,6 +1,6 @@
 """The flow as steps: Connect -> Collect -> Solve -> Verify -> Export, the current one highlighted.
 
-A pure view of :meth:`app.session_model.Session.step`; a line under the steps says what the
+A pure view of :meth:`app.model.session.Session.step`; a line under the steps says what the
 current step asks for ("Enough, you can stop" once the target accuracy is reached).
 """
 
@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtWidgets
 
-from app.session_model import STEPS
+from app.model.session import STEPS
 
-from . import theme
+from app.gui import theme
 
 
 class StepsBar(QtWidgets.QWidget):

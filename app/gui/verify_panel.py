@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from app.session_model import VERIFY_RESTS
+from app.model.session import VERIFY_RESTS
 
-from . import theme
+from app.gui import theme
 
 
 

@@ -17,9 +17,9 @@ from typing import Callable
 
 import importlib
 
-from ..atomic import write_text_atomic
-from ..calibration import Calibration
-from .errors import ExportError
+from calib_engine.support.atomic import write_text_atomic
+from calib_engine.calibration.result import Calibration
+from calib_engine.exporters.errors import ExportError
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,8 @@ def get_format(fmt: str) -> Format:
 
 def render(cal: Calibration, fmt: str, **options: object) -> tuple[str, list[str]]:
     """The export as text, and its warnings, without writing anything."""
-    from ..calibration import CalibrationFileError
-    from .units import UnitError
+    from calib_engine.calibration.result import CalibrationFileError
+    from calib_engine.exporters.units import UnitError
 
     try:
         return get_format(fmt).render(cal, **options)

@@ -30,10 +30,16 @@ Every comment is escaped (``text_safety.py``): no input string can start a param
 
 from __future__ import annotations
 
-from ..calibration import Calibration
-from .driver_units import check_int, int32, known_device_id, offset_limits, scale_offset_export
-from .identity import device_id
-from .text_safety import comment_text, safe_line
+from calib_engine.calibration.result import Calibration
+from calib_engine.exporters.driver_units import (
+    check_int,
+    int32,
+    known_device_id,
+    offset_limits,
+    scale_offset_export,
+)
+from calib_engine.exporters.identity import device_id
+from calib_engine.exporters.text_safety import comment_text, safe_line
 
 SUFFIX = ".param"
 DESCRIPTION = "ArduPilot INS_ACCOFFS_*/INS_ACCSCAL_*/INS_ACC_ID (.param, m/s^2, 1 g = 9.80665, no cross-axis terms)"
@@ -91,7 +97,7 @@ def parse(text: str, where: str = "ardupilot.param", instance: int = 0, **_: obj
     """Read INS_ACC*OFFS/SCAL back (Mission Planner ``NAME,VALUE`` or MAVProxy ``NAME VALUE``)."""
     import numpy as np
 
-    from ..calibration import CalibrationFileError
+    from calib_engine.calibration.result import CalibrationFileError
 
     off_name, scal_name = PREFIXES[check_int(instance, "--instance", 0, 2)]
     values: dict[str, float] = {}

@@ -43,11 +43,11 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..calibration import Calibration
-from .diagonal import unknown_cross_axis
-from .identity import c_identifier, device_id
-from .text_safety import MAX_TEXT, ascii_escape, finite_number
-from .units import UnitError, local_gravity
+from calib_engine.calibration.result import Calibration
+from calib_engine.exporters.diagonal import unknown_cross_axis
+from calib_engine.exporters.identity import c_identifier, device_id
+from calib_engine.exporters.text_safety import MAX_TEXT, ascii_escape, finite_number
+from calib_engine.exporters.units import UnitError, local_gravity
 
 SUFFIX = ".h"
 DESCRIPTION = "C header: float, 8-bit integer and 64-bit fixed-point apply functions"

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import models
-from ..calibration import Calibration, CalibrationFileError
-from .identity import device_id
-from .text_safety import csv_text, finite_number
+from calib_engine.fit import models
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.exporters.identity import device_id
+from calib_engine.exporters.text_safety import csv_text, finite_number
 
 SUFFIX = ".csv"
 DESCRIPTION = "CSV, one row per calibration (both gauges with sigma)"

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import models
-from ..calibration import Calibration
-from ..poses import stack
-from ..solvers import solve
+from calib_engine.fit import models
+from calib_engine.calibration.result import Calibration
+from calib_engine.poses import stack
+from calib_engine.fit.solvers import solve
 
 SYMMETRIC_DIAGONAL = "symmetric-diagonal"
 DIRECT = "direct"

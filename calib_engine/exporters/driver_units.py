@@ -28,11 +28,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..calibration import Calibration
-from ..recording import STANDARD_GRAVITY
-from .errors import ExportError
-from .text_safety import finite_number
-from .units import local_gravity
+from calib_engine.calibration.result import Calibration
+from calib_engine.sessions.recording import STANDARD_GRAVITY
+from calib_engine.exporters.errors import ExportError
+from calib_engine.exporters.text_safety import finite_number
+from calib_engine.exporters.units import local_gravity
 
 DRIVER_G = STANDARD_GRAVITY  # ArduPilot GRAVITY_MSS, PX4 CONSTANTS_ONE_G
 
@@ -247,8 +247,8 @@ def scale_offset_export(cal: Calibration, autopilot: str, g_name: str, lsb_per_g
     (``diagonal.best_diagonal_fit``: the diagonal of S or a direct diagonal fit on the file's rests,
     whichever leaves the smaller RMS of |a| - g there), and the warnings every scale+offset
     autopilot export shares."""
-    from .diagonal import best_diagonal_fit
-    from .rotations import lookup
+    from calib_engine.exporters.diagonal import best_diagonal_fit
+    from calib_engine.exporters.rotations import lookup
 
     number, name, rot = lookup(rotation, autopilot) if rotation is not None else (0, "NONE", np.eye(3))
     label = {"ardupilot": "ArduPilot", "px4": "PX4"}[autopilot]

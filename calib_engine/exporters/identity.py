@@ -13,7 +13,7 @@ import os
 import re
 from pathlib import Path
 
-from ..calibration import Calibration
+from calib_engine.calibration.result import Calibration
 
 C_KEYWORDS = frozenset(
     """auto break case char const continue default do double else enum extern float for goto if

@@ -29,12 +29,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import models
-from ..calibration import Calibration, CalibrationFileError
-from .diagonal import unknown_cross_axis
-from .driver_units import TURN_WARN_DEG, frame_turn_deg, frame_turn_warning
-from .errors import ExportError
-from .units import convert
+from calib_engine.fit import models
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.exporters.diagonal import unknown_cross_axis
+from calib_engine.exporters.driver_units import TURN_WARN_DEG, frame_turn_deg, frame_turn_warning
+from calib_engine.exporters.errors import ExportError
+from calib_engine.exporters.units import convert
 
 SUFFIX = ".calib"
 DESCRIPTION = "imu_tk .calib (T, K, b; a = T K (y - b), output m/s^2)"

@@ -6,10 +6,10 @@ missing (only keys are added); reading is ``Calibration.from_dict`` with its che
 
 from __future__ import annotations
 
-from ..calibration import Calibration
-from ..calibration_schema import parse as parse_json
-from .errors import ExportError
-from .identity import with_provenance
+from calib_engine.calibration.result import Calibration
+from calib_engine.calibration.schema import parse as parse_json
+from calib_engine.exporters.errors import ExportError
+from calib_engine.exporters.identity import with_provenance
 
 SUFFIX = ".json"
 DESCRIPTION = "AccelCal calibration JSON (full model, covariance, poses, provenance)"

@@ -35,10 +35,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calibration import Calibration
-from .driver_units import DRIVER_G, check_int, int32, known_device_id, offset_limits, scale_offset_export
-from .identity import device_id
-from .text_safety import comment_text, safe_line
+from calib_engine.calibration.result import Calibration
+from calib_engine.exporters.driver_units import (
+    DRIVER_G,
+    check_int,
+    int32,
+    known_device_id,
+    offset_limits,
+    scale_offset_export,
+)
+from calib_engine.exporters.identity import device_id
+from calib_engine.exporters.text_safety import comment_text, safe_line
 
 SUFFIX = ".params"
 DESCRIPTION = "PX4 CAL_ACCn_* (QGroundControl .params, m/s^2, 1 g = 9.80665, no cross-axis terms)"
@@ -111,7 +118,7 @@ def parse(text: str, where: str = "px4.params", instance: int = 0, **_: object) 
     """Read CAL_ACC<n>_* back from a QGC .params file (tab-separated rows)."""
     import numpy as np
 
-    from ..calibration import CalibrationFileError
+    from calib_engine.calibration.result import CalibrationFileError
 
     p = f"CAL_ACC{check_int(instance, '--instance', 0, 3)}_"
     values: dict[str, str] = {}

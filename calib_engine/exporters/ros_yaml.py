@@ -25,12 +25,12 @@ import re
 
 import numpy as np
 
-from ..calibration import Calibration, CalibrationFileError
-from .diagonal import unknown_cross_axis
-from .driver_units import DRIVER_G, check_lsb_per_g, driver_calibration
-from .errors import ExportError
-from .identity import device_id
-from .text_safety import comment_text, safe_line, yaml_string, yaml_unquote
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.exporters.diagonal import unknown_cross_axis
+from calib_engine.exporters.driver_units import DRIVER_G, check_lsb_per_g, driver_calibration
+from calib_engine.exporters.errors import ExportError
+from calib_engine.exporters.identity import device_id
+from calib_engine.exporters.text_safety import comment_text, safe_line, yaml_string, yaml_unquote
 
 SUFFIX = ".yaml"
 DESCRIPTION = "ROS imu_calib YAML (SM, bias; corrected = SM raw - bias, m/s^2, 1 g = 9.80665 or --gravity)"

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ExportError
+from calib_engine.exporters.errors import ExportError
 
 _SHARED: dict[int, tuple[str, int, int, int]] = {
     0: ("NONE", 0, 0, 0), 1: ("YAW_45", 0, 0, 45), 2: ("YAW_90", 0, 0, 90), 3: ("YAW_135", 0, 0, 135),

@@ -16,8 +16,8 @@ import dataclasses
 
 import numpy as np
 
-from ..calibration import Calibration
-from ..recording import STANDARD_GRAVITY
+from calib_engine.calibration.result import Calibration
+from calib_engine.sessions.recording import STANDARD_GRAVITY
 
 
 class UnitError(ValueError):

@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, TextIO
 
-from ..atomic import write_text_atomic
-from ..errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE, CalibrationError
-from ..progress import ProgressLine
-from .report import SummaryRow, failure_report, summary_page
+from calib_engine.support.atomic import write_text_atomic
+from calib_engine.support.errors import EXIT_FAILED, EXIT_GATE, EXIT_OK, EXIT_USAGE, CalibrationError
+from calib_engine.support.progress import ProgressLine
+from calib_engine.production.report import SummaryRow, failure_report, summary_page
 
 RECORDING_SUFFIXES = (".csv", ".txt", ".tsv", ".dat", ".mat", ".log")
 SUMMARY_COLUMNS = ("device", "source", "status", "poses", "rms_residual", "units", "failed_gates", "reason", "advice",
@@ -139,15 +139,15 @@ def run_job(job: BatchJob) -> JobResult:
 
 
 def _run_job(job: BatchJob, t0: float) -> JobResult:
-    from ..exporters import render
-    from ..exporters.identity import c_identifier, device_id, with_provenance
-    from ..pipeline import CalibrateOptions, calibrate_recording
-    from .report import device_report
+    from calib_engine.exporters import render
+    from calib_engine.exporters.identity import c_identifier, device_id, with_provenance
+    from calib_engine.pipeline import CalibrateOptions, calibrate_recording
+    from calib_engine.production.report import device_report
 
     if job.reader is None and "://" not in job.source and not os.path.exists(job.source):
         raise FileNotFoundError(f"{job.source}: no such file or directory")
     if job.reader is None:
-        from ..session_io import read_session
+        from calib_engine.sessions.reader import read_session
 
         reader = read_session
     else:
@@ -164,7 +164,7 @@ def _run_job(job: BatchJob, t0: float) -> JobResult:
     files[f"{c_identifier(dev)}.h"] = header
     warnings += w
     for fmt in job.exports:
-        from ..exporters import get_format
+        from calib_engine.exporters import get_format
 
         text, w = render(cal, fmt)
         files[f"calibration{get_format(fmt).suffix}" if fmt != "json" else "calibration.json"] = text
@@ -265,7 +265,7 @@ def summary_csv(rows: list[SummaryRow]) -> str:
 
 
 def _unique_folder(device: str, source: str, used: set[str]) -> str:
-    from ..exporters.identity import file_slug
+    from calib_engine.exporters.identity import file_slug
 
     name = file_slug(device)
     if name in used:  # another recording of the same id: tell them apart by where they came from
@@ -316,8 +316,12 @@ class ResultWriter:
                           seconds=res.seconds, failed_gates=res.failed_gates)
 
     def _record_and_certify(self, res: JobResult, path: Path, folder: str) -> list[str]:
-        from ..calibration import Calibration
-        from .certificate import certificate_html, info_from_calibration, info_from_record
+        from calib_engine.calibration.result import Calibration
+        from calib_engine.production.certificate import (
+            certificate_html,
+            info_from_calibration,
+            info_from_record,
+        )
 
         cal = Calibration.from_dict(res.calibration)
         problems, info = [], None
@@ -327,7 +331,7 @@ class ResultWriter:
             except (OSError, ValueError) as e:  # store.StoreError (unreachable server, full disk), a refused document
                 problems.append(f"not stored in the record store ({e}); its calibration.json is in {folder}")
         if info is None:  # not stored: the same station and operator a record would have had
-            from .store import default_operator, default_station
+            from calib_engine.production.store import default_operator, default_station
 
             info = info_from_calibration(cal, self.station or default_station(), self.operator or default_operator())
         html = certificate_html(cal, info)

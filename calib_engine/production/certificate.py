@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
-from ..calibration import Calibration
-from ..exporters.identity import device_id
-from ..recording import STANDARD_GRAVITY
+from calib_engine.calibration.result import Calibration
+from calib_engine.exporters.identity import device_id
+from calib_engine.sessions.recording import STANDARD_GRAVITY
 
 COVERAGE_FACTOR = 2.0
 

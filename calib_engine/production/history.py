@@ -18,17 +18,21 @@ import datetime as _dt
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import Iterator, Protocol
 
 import numpy as np
 
-from ..calibration import Calibration, CalibrationFileError
-from ..exporters.units import convert
-from ..models import PARAM_NAMES
-from ..paths import user_path
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.exporters.units import convert
+from calib_engine.fit.models import PARAM_NAMES
+from calib_engine.support.paths import user_path
 
-if TYPE_CHECKING:
-    from .store import Record
+class Record(Protocol):
+    """What drift needs of a stored record (``calib_engine.production.store.Record`` is one)."""
+
+    created: _dt.datetime
+
+    def load(self) -> Calibration: ...
 
 
 def parse_date(text: str | _dt.datetime | _dt.date, end_of_day: bool = True) -> _dt.datetime:

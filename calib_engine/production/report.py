@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import coverage, models
-from ..calibration import Calibration
-from ..residuals import residual_variances
+from calib_engine import coverage
+from calib_engine.fit import models
+from calib_engine.calibration.result import Calibration
+from calib_engine.fit.residuals import residual_variances
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:24px;color:#222;max-width:1100px}
@@ -184,7 +185,7 @@ def _kv(items: list[tuple[str, object]]) -> str:
 
 def device_report(cal: Calibration, title: str | None = None) -> str:
     """The HTML report of one calibration."""
-    from ..exporters.identity import device_id
+    from calib_engine.exporters.identity import device_id
 
     dev = device_id(cal)
     q, s, src = cal.quality or {}, cal.solver or {}, cal.source or {}

@@ -58,11 +58,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 from urllib.parse import quote, unquote, urlsplit
 
-from ..calibration import Calibration, CalibrationFileError
-from ..errors import InputError
-from ..exporters.identity import device_id, with_provenance
-from ..paths import user_path
-from .history import Drift, drift_between, parse_date, read_legacy_folder
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.support.errors import InputError
+from calib_engine.exporters.identity import device_id, with_provenance
+from calib_engine.support.paths import user_path
+from calib_engine.production.history import Drift, drift_between, parse_date, read_legacy_folder
 
 SCHEMA_VERSION = 1  # the table layout; a store made by a newer AccelCal is read, never written
 RECORD_VERSION = 1  # the meaning of a row; newer rows are skipped when listing

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calibration import Calibration
-from ..models import split_tk, to_upper
+from calib_engine.calibration.result import Calibration
+from calib_engine.fit.models import split_tk, to_upper
 
 _GROUPS = (("scale", ("sx", "sy", "sz")), ("cross-axis", ("sxy", "sxz", "syz")), ("bias", ("bx", "by", "bz")))
 

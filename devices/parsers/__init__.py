@@ -8,11 +8,11 @@ Parsers never raise on bad data: they count it by reason in ``parser.rejects`` a
 
 from __future__ import annotations
 
-from .auto import AutoParser, build, detect_format
-from .binary import BinaryParser, crc16, encode_frame, encode_frames
-from .common import FrameParser, Parsed, Rejects
-from .hid_layout import HidLayout, HidReportParser
-from .text import CsvParser, MotionCalParser, PlotterParser
+from devices.parsers.auto import AutoParser, build, detect_format
+from devices.parsers.binary import BinaryParser, crc16, encode_frame, encode_frames
+from devices.parsers.common import FrameParser, Parsed, Rejects
+from devices.parsers.hid_layout import HidLayout, HidReportParser
+from devices.parsers.text import CsvParser, MotionCalParser, PlotterParser
 
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
 

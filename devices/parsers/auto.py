@@ -17,9 +17,25 @@ from __future__ import annotations
 
 import re
 
-from .binary import BinaryParser
-from .common import BANNER, PARTIAL_AT_LOSS, UNDETECTED, FrameParser, LineSplitter, Parsed, Rejects, is_banner
-from .text import MAX_PENDING, CsvParser, MotionCalParser, PlotterParser, _LineParser, numeric_layouts
+from devices.parsers.binary import BinaryParser
+from devices.parsers.common import (
+    BANNER,
+    PARTIAL_AT_LOSS,
+    UNDETECTED,
+    FrameParser,
+    LineSplitter,
+    Parsed,
+    Rejects,
+    is_banner,
+)
+from devices.parsers.text import (
+    MAX_PENDING,
+    CsvParser,
+    MotionCalParser,
+    PlotterParser,
+    _LineParser,
+    numeric_layouts,
+)
 
 _PLOTTER_PAIR = re.compile(rb"^[A-Za-z_][^:]*:[-+]?(\d|\.\d)")
 _PLOTTER_SPLIT = re.compile(rb"[,\s]+")

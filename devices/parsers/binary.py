@@ -33,7 +33,7 @@ import struct
 
 import numpy as np
 
-from .common import BAD_CRC, BAD_HEADER, GARBAGE, PARTIAL_AT_LOSS, FrameParser, Parsed
+from devices.parsers.common import BAD_CRC, BAD_HEADER, GARBAGE, PARTIAL_AT_LOSS, FrameParser, Parsed
 
 SYNC = b"\xa5\x5a"
 TYPE_BASE = 0x10

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import NOT_FINITE, SHORT_REPORT, WRONG_REPORT_ID, FrameParser, Parsed
+from devices.parsers.common import NOT_FINITE, SHORT_REPORT, WRONG_REPORT_ID, FrameParser, Parsed
 
 PRESETS = {
     "ds4": "id:1,ax:19,ay:21,az:23,i16,le",

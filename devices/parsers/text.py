@@ -29,7 +29,7 @@ from collections import Counter
 
 import numpy as np
 
-from .common import (
+from devices.parsers.common import (
     BANNER,
     MISSING_AXIS,
     NOT_A_NUMBER,

@@ -1,9 +1,9 @@
 """Transports: serial (pyserial), USB HID (hidapi), the simulated board, and session replay."""
 
-from .base import Transport
-from .hid_device import HidTransport
-from .replay import ReplayTransport
-from .serial_port import SerialTransport
-from .simulated import SimTransport, SimulatedBoard
+from devices.transports.base import Transport
+from devices.transports.hid_device import HidTransport
+from devices.transports.replay import ReplayTransport
+from devices.transports.serial_port import SerialTransport
+from devices.transports.simulated import SimTransport, SimulatedBoard
 
 __all__ = ["HidTransport", "ReplayTransport", "SerialTransport", "SimTransport", "SimulatedBoard", "Transport"]

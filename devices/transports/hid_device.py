@@ -4,7 +4,7 @@ Open by VID:PID, plus the USB serial number when several identical boards are pl
 by the OS path from ``hid.enumerate``). ``read`` returns one input report (byte 0 is the
 report id for numbered reports) and always passes a positive timeout: hidapi's
 ``read(n, timeout_ms=0)`` blocks forever. The ``hid`` module is injected (``hid_module=``),
-so tests use a fake that preloads real report bytes (``devices.testing.FakeHid``).
+so tests use a fake that preloads real report bytes (``tests.fakes.hid.FakeHid``).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from __future__ import annotations
 import glob
 import os
 
-from ..errors import ConnectionLost, DeviceError
-from .base import Transport
+from devices.errors import ConnectionLost, DeviceError
+from devices.transports.base import Transport
 
 MAX_REPORT = 64  # full-speed USB HID reports are at most 64 bytes
 

@@ -1,6 +1,6 @@
 """Replay of a recorded session file through the same pipeline as a live board.
 
-The file is read with ``calib_engine.session_io.read_session`` and sent back as text lines
+The file is read with ``calib_engine.sessions.reader.read_session`` and sent back as text lines
 ``t,ax,ay,az[,temp]`` (17 significant digits, so values survive exactly), paced by the file's
 own timestamps divided by ``speed`` (1 = real time, 10 = ten times faster, ``None``/0/inf = as
 fast as the reader takes them). The file's times are the device timestamps downstream, so a
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DeviceError
-from .base import Transport
+from devices.errors import DeviceError
+from devices.transports.base import Transport
 
 FAST_CHUNK = 4096
 
@@ -50,7 +50,7 @@ class ReplayTransport(Transport):
     def open(self) -> None:
         if self.recording is None:
             try:
-                from calib_engine.session_io import read_session
+                from calib_engine.sessions.reader import read_session
             except ImportError as e:  # pragma: no cover - session_io is part of the engine
                 raise DeviceError("session reading is not available", "install the full accelcal engine") from e
             if not self.path.is_file():

@@ -18,8 +18,8 @@ import os
 import serial
 from serial.tools import list_ports
 
-from ..errors import ConnectionLost, DeviceError
-from .base import Transport
+from devices.errors import ConnectionLost, DeviceError
+from devices.transports.base import Transport
 
 RULES_HINT = "packaging/udev/70-accelcal.rules"
 

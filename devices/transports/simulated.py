@@ -28,12 +28,12 @@ import time
 
 import numpy as np
 
-from calib_engine.simulate import PRESETS, BoardSimulator
+from calib_engine.sim.simulate import PRESETS, BoardSimulator
 
-from ..calproto import CAL_COUNTS_PER_G, BoardCalibration
-from ..faults import FaultInjector
-from ..parsers.binary import FLAG_TEMP, FLAG_TIME, OVERHEAD, PAYLOAD_LEN, TYPE_BASE, encode_frames
-from .base import Transport
+from devices.protocol import CAL_COUNTS_PER_G, BoardCalibration
+from devices.faults import FaultInjector
+from devices.parsers.binary import FLAG_TEMP, FLAG_TIME, OVERHEAD, PAYLOAD_LEN, TYPE_BASE, encode_frames
+from devices.transports.base import Transport
 
 MIN_RATE, MAX_RATE = 10.0, 2000.0
 TEXT_HEADER = b"t,ax,ay,az,temp\n"
@@ -80,7 +80,7 @@ class SimulatedBoard:
         self.lock = threading.Lock()
         self.sent = 0
         self._header_due = header and wire == "text"
-        # the calibration protocol (devices/calproto.py): raw is what this wire carries
+        # the calibration protocol (devices/protocol.py): raw is what this wire carries
         self.cal = BoardCalibration(f"SIM-{preset}-{self.seed}" + ("" if part is None else f"-{part}"), raw_units="counts" if wire == "binary" else "g",
                                     lsb_per_g=self.lsb_per_g if wire == "binary" else 0.0)
         self._replies = bytearray()  # protocol replies waiting for the next record boundary

@@ -1,0 +1,75 @@
+"""``accelcal certificate DEVICE --out FILE.pdf|.html``: a board's calibration certificate from the store.
+
+The record is the calibration in force (the latest passed one; ``--at DATE`` for another date,
+``--record N`` for one record, ``--any`` to include failed ones). HTML is written by
+calib_engine; the PDF is that HTML printed by Qt (app.gui.certificate_pdf, imported only here, so
+the rest of the command line stays Qt-free).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from calib_engine.support.atomic import write_text_atomic
+from calib_engine.support.errors import EXIT_GATE, EXIT_OK, InputError
+
+from app.cli.history import STORE_HELP, store_from_args
+from app.cli.types import TEXT
+
+
+def write_certificate(html: str, out: str | Path, title: str) -> Path:
+    """Write ``html`` as ``out``: PDF for a .pdf name, else the HTML itself."""
+    if Path(out).suffix.lower() == ".pdf":
+        from app.gui.certificate_pdf import write_pdf
+
+        return write_pdf(html, out, title)
+    return write_text_atomic(out, html)
+
+
+def run_certificate(args: argparse.Namespace) -> int:
+    from calib_engine.production.certificate import certificate_html, info_from_record, verdict
+
+    if Path(args.out).suffix.lower() not in (".pdf", ".html", ".htm"):
+        raise InputError(f"--out {args.out}: name a .pdf or .html file")
+    with store_from_args(args, always=True) as store:
+        if args.record is not None:
+            rec = store.get(args.record)
+            if rec.device != args.device:
+                raise InputError(f"record {args.record} belongs to {rec.device!r}, not {args.device!r}")
+        else:
+            from calib_engine.production.history import parse_date
+
+            try:
+                at = None if args.at is None else parse_date(args.at)
+            except ValueError as e:
+                raise InputError(f"--at: {e}") from None
+            rec = store.in_force(args.device, at, passed_only=not args.any)  # a damaged newest record: exit 2
+            if rec is None:
+                which = "calibration" if args.any else "passed calibration"
+                known = ", ".join(store.devices()) or "none"
+                raise InputError(f"no {which} of device {args.device!r} in {store.where}"
+                                 + (f" at or before {args.at}" if args.at else "") + f" (devices: {known}"
+                                 + ("" if args.any else "; --any also considers failed ones") + ")")
+    cal = rec.load()
+    path = write_certificate(certificate_html(cal, info_from_record(rec)), args.out,
+                             f"Calibration certificate {rec.device}")
+    ok = verdict(cal, rec.verification)
+    print(f"wrote {path}: certificate of record {rec.id} ({rec.device}, {rec.created.isoformat()}): "
+          f"{'PASS' if ok else 'FAIL'}", file=sys.stdout)
+    return EXIT_OK if ok else EXIT_GATE
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("certificate", help="a board's calibration certificate (PDF or HTML) from the record store",
+                       description=__doc__.split("\n\n")[1] + " Exit status: 0 the board passed, 3 it failed a gate "
+                       "or its verification, 1 the store could not be reached, 2 bad usage or a store (file or record) that "
+                       "cannot be read: the newest record is never replaced by an older one.")
+    p.add_argument("device", type=TEXT, help="the board's device id")
+    p.add_argument("--out", required=True, help="FILE.pdf or FILE.html")
+    p.add_argument("--store", metavar="URL", help=STORE_HELP)
+    p.add_argument("--at", help="the calibration in force at this ISO 8601 date (default: now)")
+    p.add_argument("--record", type=int, help="this record number (from `accelcal history list`)")
+    p.add_argument("--any", action="store_true", help="also consider calibrations that failed their gates")
+    p.set_defaults(func=run_certificate)

@@ -1,0 +1,161 @@
+"""Rests found live, batch by batch: the one loop behind ``calibrate URL``, ``verify`` and the window.
+
+Every live path does the same four things: wait until about a second of samples has shown the
+device's real rate (a serial board's rate is not known before it streams; a timestamp is),
+build the online detector for that rate, feed it each batch, and after each new rest ask
+whether the rests are enough for the solve and which pose to hold next. ``LiveRests`` is that
+loop without threads, clocks or I/O: the caller feeds it what its stream delivers and reads
+the answers, so the command line, ``verify``, the single-board window and the jig find the same
+rests in the same samples (tests feed one recorded stream to all of them).
+
+"Enough" is ``pipeline.ready`` (what the solve will accept) and the next pose is
+``guidance.next_pose`` on the rests' rough directions; both are computed once per rest count,
+never per batch (guidance costs milliseconds).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from calib_engine.detection.config import DetectorConfig
+from calib_engine.detection.online import OnlineDetector
+from calib_engine.poses import Pose, stack
+from calib_engine.sessions.recording import STANDARD_GRAVITY
+
+RATE_PROBE_S = 1.0  # samples looked at before the detector is built for the measured rate
+RATE_PROBE_MIN_SAMPLES = 20  # and at least this many: a rate from two samples is a guess
+MEASURING_RATE = "measuring rate"
+
+
+class LiveRests:
+    """Feed samples, get new rests; ``enough()`` and ``next_pose()`` about all rests so far.
+
+    ``detector``: the ``DetectorConfig`` of the online detector (None: its defaults), or
+    ``make_detector(rate_hz)`` returning any object with ``feed(t, acc) -> list[Pose]`` (the
+    window builds its detector from the part's settings). ``units``, ``lsb_per_g``,
+    ``nominal_offset``, ``gravity`` and ``min_poses`` are the solve's, so "enough" means what
+    the solve accepts. ``accept(rests, pose) -> bool`` filters the rests kept (``verify`` keeps
+    only distinct directions); a rejected pose is neither returned nor counted.
+    """
+
+    def __init__(self, detector: DetectorConfig | None = None, *,
+                 make_detector: Callable[[float], object] | None = None,
+                 units: str = "g", lsb_per_g: float | None = None, nominal_offset=None,
+                 gravity: float | None = None, min_poses: int = 12,
+                 accept: Callable[[list[Pose], Pose], bool] | None = None,
+                 probe_s: float = RATE_PROBE_S, probe_min_samples: int = RATE_PROBE_MIN_SAMPLES):
+        self.config = detector
+        self._make = make_detector or (lambda rate: OnlineDetector(detector, rate_hz=rate))
+        self.units, self.lsb_per_g = units, lsb_per_g
+        self.nominal_offset = nominal_offset
+        self.gravity = STANDARD_GRAVITY if gravity is None else float(gravity)
+        self.min_poses = int(min_poses)
+        self.accept = accept
+        self.probe_s, self.probe_min_samples = float(probe_s), int(probe_min_samples)
+        self.poses: list[Pose] = []
+        self.detector = None
+        self.rate_hz: float | None = None
+        self._probe: list[tuple[np.ndarray, np.ndarray]] = []
+        self._judged: tuple[int, tuple[bool, str]] | None = None
+        self._guided: tuple[int, str] | None = None
+
+    # -- feeding ---------------------------------------------------------------------------------
+    def feed(self, t: np.ndarray, acc: np.ndarray) -> list[Pose]:
+        """The rests this batch completes (in arrival order); empty while the rate is measured."""
+        t = np.asarray(t, float)
+        acc = np.asarray(acc, float).reshape(-1, 3)
+        if not len(t):
+            return []
+        if self.detector is None:
+            self._probe.append((t, acc))
+            tt = np.concatenate([b[0] for b in self._probe])
+            rate = probed_rate(tt, self.probe_s, self.probe_min_samples)
+            if rate is None:
+                return []
+            self.rate_hz = rate
+            self.detector = self._make(self.rate_hz)
+            t, acc = tt, np.concatenate([b[1] for b in self._probe])
+            self._probe = []
+        new = []
+        for pose in self.detector.feed(t, acc):
+            if self.accept is None or self.accept(self.poses, pose):
+                self.poses.append(pose)
+                new.append(pose)
+        return new
+
+    def restart(self) -> None:
+        """Forget the detector's state and the samples probed (the rests found stay): the next
+        samples are not continuous with the last (a pause, a reconnect, a board busy elsewhere)."""
+        self.detector = None
+        self._probe = []
+
+    # -- what the caller shows -------------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        """The detector's state ("moving", "still", ...), or "measuring rate" before it exists."""
+        return MEASURING_RATE if self.detector is None else str(getattr(self.detector, "state", ""))
+
+    @property
+    def still_duration(self) -> float:
+        """Seconds the board has been still now (0 while moving or measuring the rate)."""
+        return float(getattr(self.detector, "still_duration", 0.0) or 0.0) if self.detector else 0.0
+
+    @property
+    def rests(self) -> int:
+        return sum(1 for p in self.poses if p.enabled)
+
+    def enough(self) -> tuple[bool, str]:
+        """(True, why) when the rests pass the solve's own identifiability checks and number at
+        least ``min_poses`` (``pipeline.ready``); else (False, what is missing)."""
+        from calib_engine.pipeline import ready
+
+        n = len(self.poses)
+        if self._judged is None or self._judged[0] != n:
+            try:
+                verdict = ready(self.poses, self.units, self.lsb_per_g, self.gravity,
+                                self.nominal_offset, self.min_poses)
+            except ValueError as e:  # e.g. a lone rest in counts centred on itself has no direction yet
+                verdict = (False, f"{self.rests} rests: need {self.min_poses}, well spread ({e})")
+            self._judged = (n, verdict)
+        return self._judged[1]
+
+    def next_pose(self) -> str:
+        """The orientation to hold next, in words; "" once the rests are enough."""
+        if self.enough()[0]:
+            return ""
+        n = len(self.poses)
+        if self._guided is None or self._guided[0] != n:
+            self._guided = (n, next_pose_text(self.poses, self.units, self.nominal_offset))
+        return self._guided[1]
+
+
+def probed_rate(t: np.ndarray, probe_s: float = RATE_PROBE_S,
+                min_samples: int = RATE_PROBE_MIN_SAMPLES) -> float | None:
+    """The sample rate shown by the first ``probe_s`` seconds of timestamps ``t`` (and at least
+    ``min_samples`` samples), or None while ``t`` does not reach that far. Only those first
+    samples count, so the rate (and every rest after it) does not depend on how the stream was
+    cut into batches."""
+    k = int(np.searchsorted(t, t[0] + probe_s, side="left")) if len(t) else 0
+    k = max(k, max(int(min_samples), 2) - 1)
+    if k >= len(t) or t[k] - t[0] < probe_s:
+        return None
+    return k / float(t[k] - t[0])
+
+
+def next_pose_text(poses: list[Pose], units: str = "g", nominal_offset=None) -> str:
+    """The orientation to hold next, in words ("Turn it upside down: -Z up"), from the rests so
+    far: their directions centred as the solve's coverage check centres them
+    (``pipeline.rough_directions``), then ``guidance.next_pose`` (D-optimal)."""
+    from calib_engine import guidance, pipeline
+
+    used = [p for p in poses if p.enabled]
+    directions = np.zeros((0, 3))
+    if used:
+        means, _ = stack(used)
+        try:
+            directions = pipeline.rough_directions(means, units == "counts", nominal_offset)
+        except ValueError:  # counts centred on the rests' own midpoint: a lone rest has no direction yet
+            pass
+    return guidance.next_pose(directions).description

@@ -1,0 +1,20 @@
+"""``accelcal bench session_io`` prints its table, and its long-recording children read with the
+parser each row names (numpy's where pyarrow is blocked, as where it is not installed)."""
+
+from app.bench import session_io as bench_session_io
+from app.bench.session_io import _child, _synthetic
+from calib_engine.sessions.writer import write_session
+
+
+def test_the_benchmark_prints_its_table(capsys):
+    assert bench_session_io.main(["--rows", "20000", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "read_session synthetic (numpy)" in out and "20,000 rows" in out
+    assert "SessionWriter.write 1 kHz" in out
+
+
+def test_a_child_with_pyarrow_blocked_reads_with_numpy_and_reports_its_peak(tmp_path):
+    path = tmp_path / "s.csv"
+    write_session(path, _synthetic(5000))
+    got = _child("rss", path, "numpy")
+    assert got["parser"] == "numpy" and got["rows"] == 5000 and got["rss"] > 0

@@ -1,0 +1,84 @@
+"""The window paints before the heavy imports: the device layer, the simulator and scipy.signal
+load only after the first frame is on screen (first paint of `accelcal gui --demo`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PROJECT = Path(__file__).resolve().parents[3]
+HEAVY = ("scipy.signal", "calib_engine.sim.simulate", "app.model.device_source")
+
+
+def run_python(code: str, tmp_path: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen", "HOME": str(tmp_path), "XDG_CONFIG_HOME": str(tmp_path),
+           "ACCELCAL_SESSIONS_DIR": str(tmp_path / "sessions")}
+    return subprocess.run([sys.executable, "-c", code], cwd=PROJECT, capture_output=True, text=True, timeout=120,
+                          env=env)
+
+
+def test_importing_the_main_window_does_not_import_scipy_signal_or_the_simulator(tmp_path):
+    proc = run_python("import json, sys; import app.gui.main_window, app.gui.app\n"
+                      f"print(json.dumps([m for m in {list(HEAVY)!r} if m in sys.modules]))", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == []
+
+
+@pytest.mark.gui
+def test_the_demo_window_paints_before_the_simulated_board_is_imported_and_then_connects(tmp_path):
+    code = f"""
+import json, sys
+from app.gui import first_paint
+seen = {{}}
+def probe(window):
+    def report(seconds):
+        seen['seconds'] = seconds
+        seen['loaded_at_paint'] = [m for m in {list(HEAVY)!r} if m in sys.modules]
+    return first_paint.FirstPaintProbe(window, report=report)
+first_paint.install_from_env = probe
+from PySide6 import QtCore
+from app.gui.app import application
+app = application()
+def check():
+    w = app.activeWindow() or [x for x in app.topLevelWidgets() if x.inherits('QMainWindow')][0]
+    seen['connected'] = w.controller.connected
+    seen['loaded_later'] = [m for m in {list(HEAVY)!r} if m in sys.modules]
+    w.ask_on_close = False
+    w.close()
+    app.exit(0)
+QtCore.QTimer.singleShot(4000, check)
+from app.cli.commands import main
+main(['gui', '--demo', '--no-gl'])
+print(json.dumps(seen))
+"""
+    proc = run_python(code, tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    seen = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert seen["seconds"] > 0
+    assert seen["loaded_at_paint"] == []
+    assert seen["connected"] is True
+    assert set(seen["loaded_later"]) == set(HEAVY)
+
+
+@pytest.mark.gui
+def test_a_deferred_start_runs_once_after_the_first_paint(qtbot):
+    from PySide6 import QtWidgets
+
+    from app.gui.first_paint import after_first_paint
+
+    w = QtWidgets.QWidget()
+    qtbot.addWidget(w)
+    calls = []
+    after_first_paint(w, lambda: calls.append(1), fallback_ms=60000)
+    QtWidgets.QApplication.processEvents()
+    assert calls == []  # not shown: not painted, not started
+    w.show()
+    qtbot.waitUntil(lambda: calls == [1], timeout=5000)
+    w.update()
+    qtbot.wait(50)
+    assert calls == [1]

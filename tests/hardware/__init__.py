@@ -1,0 +1,1 @@
+"""Opt-in tests on a real board: skipped unless ``--hw-serial PORT`` is given (see conftest)."""
