@@ -114,36 +114,20 @@ class Backend:
             return None
         return ask(self.hello_timeout_s)
 
-    @staticmethod
-    def _file_metadata(path: str) -> dict:
-        """The session file's leading ``# key: value`` lines (DESIGN.md), without reading its samples."""
-        out: dict = {}
-        try:
-            with open(path, encoding="utf-8", errors="replace") as f:
-                for line in f:
-                    if not line.startswith("#"):
-                        break
-                    key, sep, value = line[1:].partition(":")
-                    if sep:
-                        out.setdefault(key.strip(), value.strip())
-        except OSError:  # unreadable: the file's name stands in
-            pass
-        return out
-
     def board_of_file(self, path: str) -> str:
         """The board a session file was recorded from (its ``# board:`` line, else its name)."""
         from app.model.session import board_id_problem, id_from_file
 
-        board = str(self._file_metadata(path).get("board") or "").strip()
+        board = str(session_store.file_metadata(path).get("board") or "").strip()
         return board if board and board_id_problem(board) is None else id_from_file(path)
 
     def board_reported_in_file(self, path: str) -> bool:
         """The session file says its board reported its id itself (``# board_reported: yes``)."""
-        return str(self._file_metadata(path).get("board_reported") or "").lower() == "yes"
+        return str(session_store.file_metadata(path).get("board_reported") or "").lower() == "yes"
 
     def url_of_file(self, path: str) -> str:
         """The device URL a session file was recorded from ("" when it does not say)."""
-        return str(self._file_metadata(path).get("url") or "")
+        return str(session_store.file_metadata(path).get("url") or "")
 
     def port_of_file(self, path: str) -> str:
         from app.model.session import port_key

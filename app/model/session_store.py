@@ -154,23 +154,26 @@ def session_files(folder: Path) -> list[dict]:
             except (OSError, ValueError):
                 pid = -1
             state = RECORDING if _alive(pid) else INTERRUPTED
-        out.append({"path": path, "size": st.st_size, "modified": st.st_mtime, "board": _board_line(path),
+        out.append({"path": path, "size": st.st_size, "modified": st.st_mtime, "board": file_metadata(path).get("board", ""),
                     "state": state})
     return sorted(out, key=lambda f: f["modified"], reverse=True)
 
 
-def _board_line(path: Path) -> str:
+def file_metadata(path: str | Path) -> dict[str, str]:
+    """A session file's leading ``# key: value`` lines (DESIGN.md), without reading its samples;
+    the first value of a key counts. Empty when the file cannot be read."""
+    out: dict[str, str] = {}
     try:
         with open(path, encoding="utf-8", errors="replace") as f:
             for line in f:
                 if not line.startswith("#"):
                     break
                 key, sep, value = line[1:].partition(":")
-                if sep and key.strip() == "board":
-                    return value.strip()
-    except OSError:
+                if sep:
+                    out.setdefault(key.strip(), value.strip())
+    except OSError:  # unreadable: callers fall back on the file's name
         pass
-    return ""
+    return out
 
 
 def remove_session_files(paths: list) -> tuple[list[Path], list[str]]:
