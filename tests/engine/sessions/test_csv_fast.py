@@ -201,7 +201,7 @@ def test_decimal_strings_next_to_a_rounding_boundary_round_as_python_rounds_them
 
 _PROBE = r"""
 import json, sys
-from calib_engine import csv_fast, session_io
+from calib_engine.sessions import arrow_csv as csv_fast, source
 from calib_engine.sessions.reader import read_session
 if sys.argv[2] != "default":
     csv_fast.MIN_BODY_BYTES, csv_fast.BLOCK_BYTES = 0, int(sys.argv[2])
@@ -213,7 +213,7 @@ before = hwm()
 if sys.argv[3] == "session":
     rows = len(read_session(sys.argv[1], extra_columns=False))
 else:  # the reading alone, keeping t and the acceleration as read_session does
-    table = session_io._read_table(sys.argv[1], delimiter=None, skip_rows=None, skip_bad_rows=False,
+    table = source._read_table(sys.argv[1], delimiter=None, skip_rows=None, skip_bad_rows=False,
                                    plan=lambda lay: [(1, 2, 3), (0,)])
     rows = len(table.body)
 print(json.dumps({"rows": rows, "before": before, "after": hwm(), "pyarrow": "pyarrow" in sys.modules}))
@@ -321,7 +321,7 @@ import os, sys
 if sys.argv[1] == "accelcal":
     from calib_engine.support.blas_threads import use_one_blas_thread
     use_one_blas_thread()  # as the command line does: one thread for numpy's BLAS, none of arrow's limited
-from calib_engine import csv_fast
+from calib_engine.sessions import arrow_csv as csv_fast
 csv_fast.ArrowBlocks(4, ",", False)
 import pyarrow
 print(pyarrow.cpu_count(), os.cpu_count())
