@@ -109,15 +109,10 @@ class LiveRests:
     def enough(self) -> tuple[bool, str]:
         """(True, why) when the rests pass the solve's own identifiability checks and number at
         least ``min_poses`` (``pipeline.ready``); else (False, what is missing)."""
-        from calib_engine.pipeline import ready
-
         n = len(self.poses)
         if self._judged is None or self._judged[0] != n:
-            try:
-                verdict = ready(self.poses, self.units, self.lsb_per_g, self.gravity,
-                                self.nominal_offset, self.min_poses)
-            except ValueError as e:  # e.g. a lone rest in counts centred on itself has no direction yet
-                verdict = (False, f"{self.rests} rests: need {self.min_poses}, well spread ({e})")
+            verdict = enough_rests(self.poses, self.units, self.lsb_per_g, self.nominal_offset,
+                                   self.gravity, self.min_poses)
             self._judged = (n, verdict)
         return self._judged[1]
 
@@ -142,6 +137,22 @@ def probed_rate(t: np.ndarray, probe_s: float = RATE_PROBE_S,
     if k >= len(t) or t[k] - t[0] < probe_s:
         return None
     return k / float(t[k] - t[0])
+
+
+def enough_rests(poses: list[Pose], units: str = "g", lsb_per_g: float | None = None, nominal_offset=None,
+                 gravity: float | None = None, min_poses: int = 12) -> tuple[bool, str]:
+    """(True, why) when ``poses`` are enough for the 9-parameter fit: at least ``min_poses``
+    rests that pass the solve's own identifiability checks (``pipeline.ready`` with the same
+    units, LSB/g, nominal offset and gravity, None: standard gravity); else (False, what is
+    still missing). ``LiveRests.enough`` is this, judged once per rest count."""
+    from calib_engine.pipeline import ready
+
+    g = STANDARD_GRAVITY if gravity is None else float(gravity)
+    try:
+        return ready(poses, units, lsb_per_g, g, nominal_offset, min_poses)
+    except ValueError as e:  # e.g. a lone rest in counts centred on itself has no direction yet
+        n = sum(1 for p in poses if p.enabled)
+        return False, f"{n} rests: need {min_poses}, well spread ({e})"
 
 
 def next_pose_text(poses: list[Pose], units: str = "g", nominal_offset=None) -> str:

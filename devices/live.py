@@ -15,10 +15,12 @@ closed when the loop ends for any reason (including ``break`` and Ctrl-C). A dev
 (the reader thread failed) raises :class:`~devices.errors.DeviceError`; a disconnect without
 reconnection, or the end of a finite source, just ends the iteration.
 
-``record_until_calibratable`` stops on :func:`enough_poses`, which is
+``record_until_calibratable`` feeds each batch to ``calib_engine.live_rests.LiveRests`` (the one
+live loop: rate probe, online detector, enough, next pose) and stops on its ``enough()``, which is
 ``calib_engine.pipeline.ready``: the same rest count, units, gravity, nominal offset and
 identifiability checks as the solve that follows, so "enough" means the solve will accept it.
-Its status line says which orientation to hold next (``calib_engine.guidance.next_pose``).
+Its status line says which orientation to hold next (``LiveRests.next_pose``). :func:`enough_poses`
+is that judgement on a list of rests.
 """
 
 from __future__ import annotations
@@ -28,9 +30,8 @@ import time
 from pathlib import Path
 from typing import Callable, Iterator
 
-import numpy as np
-
-from calib_engine.sessions.recording import STANDARD_GRAVITY, Recording
+from calib_engine.live_rests import LiveRests, enough_rests
+from calib_engine.sessions.recording import Recording
 
 from devices.errors import DeviceError
 from devices.samples import Samples
@@ -95,35 +96,10 @@ def enough_poses(
 ) -> tuple[bool, str]:
     """(True, why) when ``poses`` are enough for the 9-parameter fit: at least ``min_poses``
     rests (imu_tk asks for 12) that pass the same identifiability checks as the solve
-    (``calib_engine.pipeline.ready``, given the same units, lsb_per_g, gravity (None: standard
-    gravity) and nominal offset); else (False, what is still missing)."""
-    from calib_engine.pipeline import ready
-
-    g = STANDARD_GRAVITY if gravity is None else float(gravity)
-    try:
-        return ready(poses, units, lsb_per_g, g, nominal_offset, min_poses)
-    except ValueError as e:  # e.g. a lone rest in counts centred on itself has no direction yet
-        n = sum(1 for p in poses if p.enabled)
-        return False, f"{n} rests: need {min_poses}, well spread ({e})"
-
-
-def next_pose_text(poses, units: str = "g", nominal_offset=None) -> str:
-    """The orientation to hold next, in words ("Turn it upside down: -Z up"), from the rests so
-    far: their directions centred as the solve's coverage check centres them
-    (``calib_engine.pipeline.rough_directions``), then ``calib_engine.guidance.next_pose``
-    (D-optimal). About 3 ms: call it when a rest arrives, not on every batch."""
-    from calib_engine import guidance, pipeline
-    from calib_engine.poses import stack
-
-    used = [p for p in poses if p.enabled]
-    directions = np.zeros((0, 3))
-    if used:
-        means, _ = stack(used)
-        try:
-            directions = pipeline.rough_directions(means, units == "counts", nominal_offset)
-        except ValueError:  # counts centred on the rests' own midpoint: a lone rest has no direction yet
-            pass
-    return guidance.next_pose(directions).description
+    (``calib_engine.live_rests.enough_rests``, which is ``calib_engine.pipeline.ready`` given the
+    same units, lsb_per_g, gravity (None: standard gravity) and nominal offset); else (False,
+    what is still missing)."""
+    return enough_rests(poses, units, lsb_per_g, nominal_offset, gravity, min_poses)
 
 
 def record_until_calibratable(
@@ -145,13 +121,12 @@ def record_until_calibratable(
     or until Ctrl-C; return the Recording (written to session ``out`` as it arrives when given).
 
     ``out`` is checked before the device is opened: FileExistsError naming it when it exists
-    and not ``overwrite``. Rests are found by ``calib_engine.detection.offline.OnlineDetector`` with
-    ``detector`` (a ``DetectorConfig``; None: its defaults) once the first second has measured
-    the sample rate. ``progress`` receives a status line about twice a second ending with the
+    and not ``overwrite``. Rests are found by ``calib_engine.live_rests.LiveRests`` (the online
+    detector with ``detector``, a ``DetectorConfig``; None: its defaults, built once the first
+    second has measured the sample rate), as the window and ``verify`` find them. ``progress`` receives a status line about twice a second ending with the
     orientation to hold next (default: one ``calib_engine.support.progress.ProgressLine`` on stderr:
     in place on a terminal; in a log, a line when the status changes or every 5 s).
     """
-    from calib_engine.detection.online import OnlineDetector
     from calib_engine.support.progress import ProgressLine
     from calib_engine.sessions.writer import SessionWriter
 
@@ -176,40 +151,29 @@ def record_until_calibratable(
                     print(msg, file=sys.stderr, flush=True)
     holder: list[SampleStream] = []
     batches: list[Samples] = []
-    pending: list[Samples] = []
-    online: OnlineDetector | None = None
-    poses: list = []
+    live: LiveRests | None = None
     writer: SessionWriter | None = None
-    state = {"done": False, "why": "", "next": "", "counted": -1}
+    state = {"done": False, "why": "", "next": ""}
     next_line = [time.monotonic() + 0.5]
 
     def until(batch: Samples) -> bool:
-        nonlocal online, writer
+        nonlocal live, writer
         stream = holder[0]
         if out is not None and writer is None:
             writer = open_session_writer(out, stream, batch, overwrite=overwrite)
         if writer is not None:
             write_batch(writer, batch)
-        if online is None:
-            pending.append(batch)
-            got = Samples.concat(pending)
-            if len(got) >= 2 and got.t[-1] - got.t[0] >= 1.0:
-                rate = (len(got) - 1) / (got.t[-1] - got.t[0])
-                online = OnlineDetector(detector, rate_hz=rate)
-                poses.extend(online.feed(got.t, got.acc))
-                pending.clear()
-        else:
-            poses.extend(online.feed(batch.t, batch.acc))
-        if len(poses) != state["counted"]:  # a new rest: judge and guide again (not every batch)
-            state["counted"] = len(poses)
-            ok, why = enough_poses(poses, min_poses, batch.units, batch.lsb_per_g, nominal_offset, gravity)
-            state["done"], state["why"] = ok, why
-            state["next"] = "" if ok else next_pose_text(poses, batch.units, nominal_offset)
+        if live is None:  # the stream's units are known from its first batch
+            live = LiveRests(detector, units=batch.units, lsb_per_g=batch.lsb_per_g,
+                             nominal_offset=nominal_offset, gravity=gravity, min_poses=min_poses)
+        live.feed(batch.t, batch.acc)
+        # judged and guided once per rest count by LiveRests, not on every batch
+        state["done"], state["why"] = live.enough()
+        state["next"] = live.next_pose()
         if time.monotonic() >= next_line[0]:
             st = stream.stats()
             # the next pose before the (long) reason, so a narrow terminal still shows it
-            n_rests = sum(1 for p in poses if p.enabled)
-            status = f"{online.state if online else 'measuring rate'}; {n_rests} rests"
+            status = f"{live.state}; {live.rests} rests"
             if state["next"]:
                 status += f"; next: {state['next']}"
             status += f"; {state['why'].splitlines()[0] if state['why'] else ''}"

@@ -18,7 +18,7 @@ import numpy as np
 
 from calib_engine.calibration.result import Calibration
 from calib_engine.detection.config import DetectorConfig
-from calib_engine.detection.online import OnlineDetector
+from calib_engine.live_rests import LiveRests
 from calib_engine.poses import Pose
 from calib_engine.verification import Verification, verify_rests
 
@@ -122,45 +122,31 @@ def collect_rests(stream: SampleStream, count: int, duration_s: float, to_g: Cal
                   detector: DetectorConfig | None = None,
                   progress: Callable[[str], None] | None = None) -> list[Pose]:
     """Rests (in g: ``to_g(batch)`` converts each batch) from a running stream until ``count``
-    distinct ones or ``duration_s``."""
+    distinct ones or ``duration_s``, found by ``calib_engine.live_rests.LiveRests`` (the live loop
+    the calibration used) keeping only rests that point away from the earlier ones."""
     sub = stream.subscribe("verify", from_now=True)  # only what the board sends from now: corrected
-    online: OnlineDetector | None = None
-    pending_t: list[np.ndarray] = []
-    pending_a: list[np.ndarray] = []
-    rests: list[Pose] = []
+    live = LiveRests(detector, accept=lambda kept, p: len(kept) < count and _distinct(kept, p))
     t_end = time.monotonic() + duration_s
     next_note = 0.0
-    while len(rests) < count and time.monotonic() < t_end:
+    while len(live.poses) < count and time.monotonic() < t_end:
         batch = sub.pull(timeout=0.1)
         if not len(batch):
             if not stream.running:
                 break
             continue
-        acc = to_g(batch)
-        if online is None:
-            pending_t.append(batch.t)
-            pending_a.append(acc)
-            t = np.concatenate(pending_t)
-            if len(t) >= 2 and t[-1] - t[0] >= 1.0:
-                online = OnlineDetector(detector, rate_hz=(len(t) - 1) / (t[-1] - t[0]))
-                found = online.feed(t, np.concatenate(pending_a))
-            else:
-                continue
-        else:
-            found = online.feed(batch.t, acc)
-        for p in found:
-            if len(rests) < count and _distinct(rests, p):
-                rests.append(p)
-                if progress:
-                    progress(f"rest {len(rests)}/{count} captured: |a| = {np.linalg.norm(p.mean):.5f} g")
+        new = live.feed(batch.t, to_g(batch))
+        if progress:
+            for i, p in enumerate(new, len(live.poses) - len(new) + 1):
+                progress(f"rest {i}/{count} captured: |a| = {np.linalg.norm(p.mean):.5f} g")
+        online = live.detector
         if progress and time.monotonic() >= next_note and online is not None:
             hold = ""
             if online.still:
                 need = online.config.min_rest_s - online.still_duration
                 hold = f"hold still: {need:.1f} s more" if need > 0 else "hold still"
-            progress(f"{len(rests)}/{count} rests; {hold or 'turn the board to a new orientation and hold it'}")
+            progress(f"{len(live.poses)}/{count} rests; {hold or 'turn the board to a new orientation and hold it'}")
             next_note = time.monotonic() + 1.0
-    return rests
+    return list(live.poses)
 
 
 def _is_binary(stream: SampleStream) -> bool:

@@ -4,13 +4,15 @@ import numpy as np
 import pytest
 
 import devices.live as live
+import calib_engine.live_rests as live_rests
 from calib_engine.detection.config import DetectorConfig
+from calib_engine.live_rests import next_pose_text
 from calib_engine.poses import poses_from_means
 from calib_engine.sessions.recording import STANDARD_GRAVITY
 from calib_engine.sessions.reader import read_session
 from calib_engine.sessions.writer import write_session
 from calib_engine.sim.simulate import mpu6050, simulate_recording, tour_directions
-from devices.live import enough_poses, next_pose_text, record_until_calibratable
+from devices.live import enough_poses, record_until_calibratable
 
 
 @pytest.fixture(scope="module")
@@ -111,13 +113,23 @@ def test_the_next_pose_is_guidance_on_the_rests_directions_centred_like_the_solv
 
 
 def test_the_next_pose_is_computed_only_when_a_new_rest_arrives(tour, monkeypatch):
+    # how many batches the replay delivers depends on the machine's load; what must not is that
+    # guidance (milliseconds) is asked once per rest count, up to the last, never twice for the same rests
     url, _ = tour
-    calls = []
-    real = live.next_pose_text
-    monkeypatch.setattr(live, "next_pose_text", lambda poses, *a: calls.append(len(poses)) or real(poses, *a))
-    record_until_calibratable(url, progress=lambda line: None)
-    assert len(calls) == len(set(calls))  # once per rest count, not once per batch
-    assert len(calls) >= 2
+    calls, made = [], []
+    real = live_rests.next_pose_text
+    monkeypatch.setattr(live_rests, "next_pose_text", lambda poses, *a: calls.append(len(poses)) or real(poses, *a))
+
+    class Seen(live_rests.LiveRests):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            made.append(self)
+
+    monkeypatch.setattr(live, "LiveRests", Seen)
+    record_until_calibratable(url, min_poses=1000, progress=lambda line: None)  # never enough: guided to the end
+    assert len(made) == 1 and len(made[0].poses) >= 20
+    assert calls == sorted(set(calls)), calls  # once per rest count, in arrival order
+    assert calls[-1] == len(made[0].poses)
 
 
 def test_a_log_gets_the_live_status_when_it_changes_not_twice_a_second(still, capsys):
