@@ -45,7 +45,7 @@ def test_calibrate_verify_and_a_plain_live_loop_find_the_same_rests(session, mon
     (calibrate,) = made
     assert calibrate.enough()[0] and calibrate.rate_hz == plain.rate_hz
     got = [p.t_start for p in calibrate.poses]
-    assert 12 <= len(got) < len(every) and got == every[:len(got)]
+    assert 12 <= len(got) <= len(every) and got == every[:len(got)]  # a late batch may carry it past the 16th
 
     # verify: paced, its subscription sees the stream from the first sample (it starts the
     # stream right after subscribing), keeps only distinct directions and stops at the count
