@@ -14,6 +14,10 @@ board: the held samples are processed in order) or stops this acquisition (anoth
 While :attr:`recording` is off (after an export, during a verification) samples are plotted and
 fed to the detector but not written to the session file, so the file holds exactly the rests the
 calibration came from and a replay of it gives the same calibration.
+
+The rests are found by :class:`calib_engine.live_rests.LiveRests`, the one live loop (rate probe,
+online detector) the command line's live calibrate, ``verify`` and the jig use too, so the window
+finds the same rests in the same samples.
 """
 
 from __future__ import annotations
@@ -28,9 +32,9 @@ import numpy as np
 
 from app.model.logfile import LOGGER, log_path
 from app.model.ring import SampleRing
+from calib_engine.live_rests import LiveRests
 
 POLL_S = 0.005
-RATE_PROBE_S = 1.0  # samples looked at before the detector is built for the measured rate
 CURSOR_SAMPLES = 0.25  # seconds of samples averaged for the live gravity cursor
 
 
@@ -51,8 +55,8 @@ class Acquisition:
 
     ``stream``: ``start()``, ``stop()``, ``read_new() -> (t (n,), acc (n, 3), temp (n,))``.
     ``detector``: ``feed(t, acc) -> list[Pose]`` (and optionally ``still_since``), or None; or
-    ``detector_factory(rate_hz)`` to build it once ``RATE_PROBE_S`` of samples have shown the
-    device's real rate (a serial board's rate is not known before it streams).
+    ``detector_factory(rate_hz)`` to build it once a second of samples has shown the device's
+    real rate (a serial board's rate is not known before it streams): ``LiveRests``'s probe.
     ``writer``: ``write(t, acc, temp)`` / ``close()``, or None (no session file).
     """
 
@@ -60,11 +64,14 @@ class Acquisition:
                  detector_factory=None, stream_started: bool = False):
         self.stream = stream
         self.ring = ring
-        self.detector = detector
         self.detector_factory = detector_factory
         self._stream_started = stream_started
-        self._probe: list[tuple[np.ndarray, np.ndarray]] = []
-        self.rate_hz: float | None = None
+        # the rests found live (None: neither a detector nor a factory, nothing is detected)
+        self.live: LiveRests | None = None
+        if detector is not None or detector_factory is not None:
+            self.live = LiveRests(make_detector=detector_factory or (lambda rate: detector))
+            if detector is not None:  # a detector given ready-made is fed from the first sample
+                self.live.detector = detector
         self.writer = writer
         self.poses: queue.SimpleQueue = queue.SimpleQueue()
         self.messages: queue.SimpleQueue = queue.SimpleQueue()
@@ -108,6 +115,16 @@ class Acquisition:
             writer.close()
         except Exception:
             pass
+
+    @property
+    def detector(self):
+        """The online detector (None until the rate probe has built it, or without a factory)."""
+        return None if self.live is None else self.live.detector
+
+    @property
+    def rate_hz(self) -> float | None:
+        """The device's rate as its first second of timestamps showed it (None before)."""
+        return None if self.live is None else self.live.rate_hz
 
     @property
     def running(self) -> bool:
@@ -190,18 +207,10 @@ class Acquisition:
                 self.messages.put(("warning", f"not recording any more: {e}"))
                 self._drop_writer()
         self._show(t, acc)
-        if self.detector is None and self.detector_factory is not None:
-            self._probe.append((t, acc))
-            tt = np.concatenate([b[0] for b in self._probe])
-            if len(tt) >= 20 and tt[-1] - tt[0] >= RATE_PROBE_S:
-                self.rate_hz = (len(tt) - 1) / (tt[-1] - tt[0])
-                self.detector = self.detector_factory(self.rate_hz)
-                t, acc = tt, np.concatenate([b[1] for b in self._probe])
-                self._probe = []
+        for pose in self.live.feed(t, acc) if self.live is not None else ():
+            self.stats.poses += 1
+            self.poses.put(pose)
         if self.detector is not None:
-            for pose in self.detector.feed(t, acc):
-                self.stats.poses += 1
-                self.poses.put(pose)
             self.still_since = _still_since(self.detector, t[-1])
         self.stats.samples += n
         self.stats.last_t = float(t[-1])

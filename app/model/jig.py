@@ -22,10 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.model.session import NO_RESULT, OUT_OF_DATE, Session, board_id_problem, enough, vectors_in_words
+from calib_engine.live_rests import LiveRests
 
 # what a row's "Live" column says
 IDLE, MOVING, STILL, OFFLINE = "idle", "moving", "still", "OFFLINE"
-STARTING = "starting (learning its rate)"  # the rest detector needs 1 s of samples for the stream's rate
+STARTING = "starting (learning its rate)"  # LiveRests needs 1 s of samples for the stream's rate
 PAUSED = "paused: Collect more"  # streaming, but after Solve all no new rests until asked
 
 
@@ -43,8 +44,7 @@ class JigBoard:
     note: str = ""  # the last task's outcome, in words
     written: bool = False  # the board holds the current result, echoed exactly
     _sub: object | None = None
-    _detector: object | None = None
-    _pending: list = field(default_factory=list)
+    live: LiveRests | None = None  # the board's rests found live (the jig builds it with its detector)
     _guidance: tuple | None = None  # (pose key, (suggestion, predicted sigma)) of the last pose set
     _lock: threading.Lock = field(default_factory=threading.Lock)
     writer: object | None = None  # the board's session file writer (opened at its first samples)
@@ -70,10 +70,9 @@ class JigBoard:
             return f"{self.task}…"
         if not collecting:
             return PAUSED
-        d = self._detector
-        if d is None:
+        if self.live is None or self.live.detector is None:
             return STARTING
-        return d.state
+        return self.live.state
 
     @property
     def verdict(self) -> str:
@@ -120,7 +119,11 @@ class Jig:
         for i, url in enumerate(urls):
             given = (board_ids or [None] * len(urls))[i] if board_ids else None
             bid = given if given and board_id_problem(given) is None else f"jig-{i + 1}"
-            self.boards.append(JigBoard(i, url, Session(board_id=bid, port=url)))
+            board = JigBoard(i, url, Session(board_id=bid, port=url))
+            # the detector is built for the board's measured rate in the units its stream shows by then
+            board.live = LiveRests(make_detector=lambda rate, s=board.session: backend.make_detector(
+                rate, s.units, s.lsb_per_g))
+            self.boards.append(board)
         # Collect, then Solve, Verify, Export: rests are added only while collecting, so a
         # solved (and verified) result stays the result of the rests shown
         self.collecting = True
@@ -196,7 +199,8 @@ class Jig:
         """Take what every board streamed since the last call; True when a rest was added.
 
         Only while collecting, and not from a board busy with a task (a verification takes its
-        samples then): those samples are dropped, and the board's detector starts afresh later."""
+        samples then): those samples are dropped, and the board's detector starts afresh later
+        (``LiveRests.restart``: its rate is measured again)."""
         added = False
         for b in self.boards:
             if b._sub is None:
@@ -204,23 +208,13 @@ class Jig:
             batch = b._sub.pull()
             self._record(b, batch)  # every sample reaches the session file, collecting or not
             if not self.collecting or b.task is not None:
-                b._detector, b._pending = None, []
+                b.live.restart()
                 continue
             if not len(batch):
                 continue
             s = b.session
             s.units, s.lsb_per_g = batch.units or s.units, batch.lsb_per_g
-            if b._detector is None:
-                b._pending.append(batch)
-                t = np.concatenate([p.t for p in b._pending])
-                if len(t) < 2 or t[-1] - t[0] < 1.0:
-                    continue
-                b._detector = self.backend.make_detector((len(t) - 1) / (t[-1] - t[0]), s.units, s.lsb_per_g)
-                acc = np.concatenate([p.acc for p in b._pending])
-                b._pending.clear()
-                new = b._detector.feed(t, acc)
-            else:
-                new = b._detector.feed(batch.t, batch.acc)
+            new = b.live.feed(batch.t, batch.acc)
             if new:
                 s.add_poses(new)
                 added = True
