@@ -6,6 +6,12 @@ poses found so far, the coverage and guidance derived from them, and the solve j
 ``frame``; views redraw from the ring buffer then, never once per sample. Everything that can
 take long (reading, detection, solving) runs off the GUI thread.
 
+This module holds the controller's signals, the session shown (its rests, coverage, guidance,
+collecting or not) and the frame timer; its other jobs are mixins beside it, one per seam:
+``device_connection`` (connect, identify, disconnect, the status line), ``port_reconnect`` (the
+port lost and back), ``replay_recovery`` (a file played back, a crashed session recovered),
+``solve_handover`` (solving off the GUI thread) and ``live_verification``.
+
 Collaborators come in through the constructor (a :class:`Backend`), so tests and the demo use
 the real engine with the simulated board, and nothing here needs patching.
 """
@@ -14,55 +20,28 @@ from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 from PySide6 import QtCore
 
-from app.model.permissions import device_error_text
-from app.model.session import (
-    NO_RESULT,
-    OUT_OF_DATE,
-    Session,
-    enough,
-    enough_for,
-    new_board_id,
-    port_key,
-    reconnect_decision,
-    reconnect_identity,
-)
+from app.gui.device_connection import Connection, DeviceConnection
+from app.gui.live_verification import LiveVerification
+from app.gui.port_reconnect import PortReconnect
+from app.gui.replay_recovery import ReplayRecovery
+from app.gui.solve_handover import SolveHandover
+from app.gui.solve_worker import CallJob, SolveJob
+from app.model.acquisition import Acquisition
+from app.model.outcome import SolveOutcome
+from app.model.reconnect import decide_headless
+from app.model.ring import SampleRing
+from app.model.session import Session, enough, enough_for, new_board_id
 from calib_engine.pipeline import rough_directions
 
-from app.model.acquisition import Acquisition
-from app.model.ring import SampleRing
-from app.gui.solve_worker import CallJob, SolveJob
-from app.model.outcome import SolveOutcome
-
 FRAME_MS = 33
-RING_SECONDS = 120.0
 
 
-@dataclass
-class Connection:
-    """What is open now: the URL, the stream's units and the acquisition around it."""
-
-    url: str
-    units: str
-    lsb_per_g: float | None
-    rate_hz: float
-    acquisition: Acquisition
-    stream: object
-    session_path: str | None = None
-    units_known: bool = False  # units/lsb_per_g re-read from the stream once its first batch arrived
-    is_replay: bool = False
-    replay_path: str | None = None
-    started: float = field(default_factory=time.monotonic)
-    options: dict = field(default_factory=dict)
-    collect_from: float = float("-inf")  # stream time from which rests are collected (after "Collect more")
-    identifying: bool = False  # the port came back: asking the board who it is
-
-
-class SessionController(QtCore.QObject):
+class SessionController(QtCore.QObject, DeviceConnection, PortReconnect, ReplayRecovery, SolveHandover,
+                        LiveVerification):
     """Connection, the session (one board: its rests and result), guidance, solving, verifying."""
 
     frame = QtCore.Signal()  # a timer tick with something new to draw
@@ -100,7 +79,7 @@ class SessionController(QtCore.QObject):
         self.auto_resolve = True  # an out-of-date result is solved again in the background
         # (session, port, board id, reported) -> ("new" | "resume" | "cancel", board id); the window
         # asks "same board?" and gives a new id to a board that is not the same
-        self.decide_session = _decide_headless
+        self.decide_session = decide_headless
         # port -> a board id typed for a board that reports none (None: cancel); the window asks
         self.ask_board_id = lambda port: new_board_id()
         self._identifying = False
@@ -188,289 +167,6 @@ class SessionController(QtCore.QObject):
             self.set_collecting(False)
             self.resultChanged.emit()
 
-    # -- connection ----------------------------------------------------------------------------
-    @property
-    def connected(self) -> bool:
-        return self.connection is not None
-
-    def connect_device(self, url: str, options: dict | None = None, record: bool = True,
-                       board_id: str | None = None, fresh: bool = False) -> bool:
-        """Open ``url``, start reading, recording and detecting. False (with a message) on failure.
-
-        The board is the id it reports itself (USB serial number, protocol HELLO), else
-        ``board_id`` (typed), else the one :attr:`ask_board_id` gets (the window asks; never a
-        leftover of another board). Whether this continues the session shown or starts another is
-        :attr:`decide_session`'s answer (the window asks "same board?" where only a typed id says
-        so); ``fresh`` starts a new session without asking (another board is known to be there).
-        """
-        if self._identifying:
-            self.message.emit("warning", "Still asking the board who it is: wait a moment.")
-            return False
-        if self.connection is not None:
-            self.disconnect_device()
-        options = dict(options or {})
-        try:
-            stream = self.backend.open_stream(url, options)
-        except Exception as e:  # a missing port or a bad URL is a sentence for the user
-            self.message.emit("error", f"Could not open {url}: {e}")
-            self.statusChanged.emit(f"not connected — {e}")
-            return False
-        try:
-            stream.start()  # opens the device: its units and format are known from here on
-        except Exception as e:
-            text = device_error_text(e)  # a permission problem gets this machine's exact fix
-            self.message.emit("error", f"Could not open {url}: {text}")
-            self.statusChanged.emit(f"not connected — {text.splitlines()[0]}")
-            return False
-        is_replay = url.startswith("replay:")
-        port = port_key(url)
-        reported = None
-        if not is_replay:
-            self.statusChanged.emit(f"opened {url}: asking the board who it is…")
-            reported = self._identify(stream)
-        s = self.session
-        if is_replay:
-            choice, ident = "new", board_id or "replay"
-        elif fresh:
-            choice, ident = "new", reported or board_id
-        else:
-            shown = s.board_id if s is not None and s.poses else None
-            guess = reported or board_id or shown
-            if guess is None:
-                choice, ident = "new", None
-            else:
-                choice, ident = self.decide_session(s, port, guess, reported is not None)
-                if choice == "new" and ident == shown and not reported and not board_id:
-                    ident = None  # not that board: it gets an id of its own, never the one shown
-        if choice == "new" and not ident:
-            ident = self.ask_board_id(port)
-            if not ident:
-                choice = "cancel"
-        if choice == "cancel":
-            stream.stop()
-            self.statusChanged.emit("not connected")
-            return False
-        if choice == "resume" and self.session is not None:
-            self.session.port = port
-            self.session.origin = "live"
-            if reported and reported == self.session.board_id:
-                self.session.board_reported = True
-        else:
-            self.new_session(ident, port, "replay" if is_replay else "live", reported is not None and ident == reported)
-        session = self.session
-        # The parser detects units (g, m/s^2, counts) and LSB/g from the first records, so these
-        # are provisional until the first batch arrives (_confirm_units), as devices.recorder does.
-        units = options.get("units") or "g"
-        lsb = options.get("lsb_per_g") if units == "counts" else None
-        rate = float(getattr(stream, "nominal_rate_hz", 0) or 0) or 200.0
-        writer = path = None
-        if record and not is_replay:
-            try:
-                writer, path = self.backend.open_session_writer(url, stream, board=session.board_id,
-                                                                reported=session.board_reported)
-            except Exception as e:
-                self.message.emit("warning", f"This session is not being recorded: {e}")
-        self.ring = SampleRing(int(max(rate, 1000.0) * RING_SECONDS))
-        if not session.poses:
-            session.units, session.lsb_per_g = units, lsb
-        acq = Acquisition(stream, self.ring, writer=writer, stream_started=True,
-                          detector_factory=lambda r, s=stream, u=units, b=lsb: self.backend.make_detector(
-                              r, getattr(s, "units", None) or u, getattr(s, "lsb_per_g", None) or b))
-        acq.recording = session.collecting
-        try:
-            acq.start()
-        except Exception as e:
-            stream.stop()
-            if writer is not None:
-                writer.close()
-            self.message.emit("error", f"Could not start {url}: {e}")
-            return False
-        self.connection = Connection(url, units, lsb, rate, acq, stream, path, is_replay=is_replay, options=options)
-        if path:
-            self.last_session_path = path
-            session.files.append(path)
-        self._last_total = 0
-        self._update_coverage()
-        self.posesChanged.emit()
-        self.timer.start()
-        self.connectionChanged.emit(True)
-        resumed = " (continuing this board's session)" if choice == "resume" else ""
-        self.statusChanged.emit(f"connected to {url}{resumed}")
-        return True
-
-    def _identify(self, stream) -> str | None:
-        """The id the board reports, asked off the GUI thread (HELLO may wait for a board that
-        boots, or never answers); the window keeps painting meanwhile."""
-        result: dict = {}
-        loop = QtCore.QEventLoop()
-        job = CallJob(0, self.backend.reported_board_id, stream)
-
-        def done(_job_id: int, r: tuple) -> None:
-            result["r"] = r
-            loop.quit()
-
-        job.signals.finished.connect(done)
-        self._identifying = True
-        try:
-            QtCore.QThreadPool.globalInstance().start(job)
-            while "r" not in result:
-                loop.exec()
-        finally:
-            self._identifying = False
-        value, error = result["r"]
-        return value if error is None and value else None
-
-    # -- the port lost and back ----------------------------------------------------------------
-    def _on_lost(self, conn: Connection, text: str) -> None:
-        where = _port_words(conn.url)
-        n = len(self.poses)
-        words = (f"Lost the connection to {where}: the cable may be unplugged or the board reset. "
-                 f"Waiting for it to come back; the {n} rests so far are kept.")
-        self.statusChanged.emit(f"lost {where}: waiting for it to come back")
-        self.deviceLost.emit(words)
-
-    def _on_port_back(self, conn: Connection) -> None:
-        """The port is back: who is behind it is asked before anything it sends is used."""
-        if conn.identifying:
-            return
-        conn.identifying = True
-        self.statusChanged.emit(f"{_port_words(conn.url)} is back: asking the board who it is…")
-        job_id = next(self._job_ids)
-        job = CallJob(job_id, self.backend.reported_board_id, conn.stream)
-        job.signals.finished.connect(self._on_reidentified)
-        self._ident_jobs[job_id] = (job, conn)
-        QtCore.QThreadPool.globalInstance().start(job)
-
-    @QtCore.Slot(int, object)
-    def _on_reidentified(self, job_id: int, result: tuple) -> None:
-        _job, conn = self._ident_jobs.pop(job_id, (None, None))
-        if conn is None or conn is not self.connection:
-            return  # disconnected meanwhile
-        conn.identifying = False
-        value, error = result
-        reported = value if error is None and value else None
-        s = self.session
-        where = _port_words(conn.url)
-        verdict = reconnect_identity(s, reported)
-        if verdict == "ask" and not s.poses:
-            verdict = "same"  # nothing collected yet: nothing can be mixed
-        if verdict == "ask":
-            choice, ident = self.decide_session(s, s.port, s.board_id, False)
-            if conn is not self.connection:
-                return
-            if choice == "resume":
-                verdict = "same"
-            elif choice == "cancel":
-                self.disconnect_device()
-                self.deviceBack.emit(f"{where} is back; not knowing which board it is, AccelCal disconnected. "
-                                     f"Board {s.board_id}'s {len(s.poses)} rests are kept.")
-                return
-            else:
-                self._restart_as_new(conn, ident)
-                return
-        if verdict == "same":
-            conn.acquisition.resume()
-            how = "it reports its id" if reported else "as you said"
-            self.statusChanged.emit(self.status_text())
-            self.deviceBack.emit(f"Reconnected to {where}: the same board {s.board_id} ({how}); its session goes on.")
-            return
-        self._restart_as_new(conn, reported)
-
-    def _restart_as_new(self, conn: Connection, board_id: str | None) -> None:
-        """Another board is behind the port now: the old session stops here, the new board starts its own."""
-        old = self.session
-        url, options = conn.url, dict(conn.options)
-        self.disconnect_device()
-        files = ", ".join(_short_path(f) for f in old.files) or "no session file"
-        if self.connect_device(url, options, board_id=board_id, fresh=True):
-            self.deviceBack.emit(f"Another board is behind {_port_words(url)} now ({self.session.board_id}, was "
-                                 f"{old.board_id}): it starts a session of its own. Board {old.board_id}'s "
-                                 f"{len(old.poses)} rests are kept in {files}.")
-        else:
-            self.deviceBack.emit(f"Another board is behind {_port_words(url)} now; it was not connected. Board "
-                                 f"{old.board_id}'s {len(old.poses)} rests are kept in {files}.")
-
-    @QtCore.Slot()
-    def disconnect_device(self) -> None:
-        conn = self.connection
-        if conn is None:
-            return
-        if not conn.units_known and conn.acquisition.stats.samples > 0:
-            self._confirm_units(conn)
-        self.connection = None
-        self.timer.stop()
-        try:
-            conn.acquisition.stop()
-        except Exception as e:
-            self.message.emit("warning", f"Closing {conn.url}: {e}")
-        if self._take_poses(conn.acquisition):
-            self.posesChanged.emit()
-        if conn.session_path:
-            self.backend.session_closed(conn.session_path)
-        self.connectionChanged.emit(False)
-        saved = f"; session saved to {conn.session_path}" if conn.session_path else ""
-        self.statusChanged.emit(f"disconnected ({len(self.poses)} poses{saved})")
-
-    def replay_session(self, path: str, speed: float = 10.0) -> bool:
-        """Play a recorded session through the same pipeline (x``speed``, 0 = as fast as possible).
-
-        A replay is a new session (the file's board). The live view shows the rests the online
-        detector finds as the file plays; when it ends, the rests are found again over the whole
-        file exactly as ``accelcal calibrate`` does, so solving gives the command's result.
-        """
-        ok = self.connect_device(self.backend.replay_url(path, speed), {}, record=False)
-        if ok and self.connection is not None:
-            self.connection.replay_path = str(path)
-            self.session.board_id = self.backend.board_of_file(path)
-            self.sessionChanged.emit()
-        return ok
-
-    def recover_session(self, path: str) -> None:
-        """Resume a session a crash left open: its rests are found over the file, off the GUI
-        thread; connecting the same board afterwards continues it."""
-        if self.connection is not None:
-            self.disconnect_device()
-        self.new_session(self.backend.board_of_file(path), self.backend.port_of_file(path), "recovered",
-                         reported=self.backend.board_reported_in_file(path))
-        self.session.files.append(str(path))
-        self._finish_replay(str(path))
-
-    def _finish_replay(self, path: str) -> None:
-        """Find the rests over the whole file as ``accelcal calibrate`` does, off the GUI thread
-        (an hour at 1 kHz takes seconds to read)."""
-        job_id = next(self._job_ids)
-        job = CallJob(job_id, self.backend.offline_poses, path)
-        job.signals.finished.connect(self._on_replay_read)
-        self._jobs[job_id] = job
-        self._job_generation[job_id] = self.generation
-        self._replay_paths[job_id] = path
-        self.statusChanged.emit(f"finding the rests over the whole of {path}")
-        self._pool.start(job)
-
-    @QtCore.Slot(int, object)
-    def _on_replay_read(self, job_id: int, result: tuple) -> None:
-        self._jobs.pop(job_id, None)
-        path = self._replay_paths.pop(job_id, "")
-        if self._job_generation.pop(job_id, self.generation) != self.generation:
-            return  # the user has moved on to another session meanwhile
-        value, error = result
-        if error is not None:
-            self.message.emit("error", f"Could not read {path} again: {error}")
-            return
-        rec, poses = value
-        live = len(self.poses)
-        s = self.session
-        s.units, s.lsb_per_g, s.gravity = rec.units, rec.lsb_per_g, rec.gravity
-        s.replace_poses(poses, rec)
-        self._rests_changed()
-        self.posesChanged.emit()  # the table shows the rests found, at once, not only after a solve
-        if s.origin == "recovered":
-            self.statusChanged.emit(f"recovered {len(poses)} rests of board {s.board_id} from {path}; "
-                                    "connect the board to continue")
-        else:
-            self.statusChanged.emit(f"replay finished: {live} rests found live, {len(poses)} over the whole file")
-        self.replayFinished.emit()
-
     # -- the frame timer -----------------------------------------------------------------------
     @QtCore.Slot()
     def _tick(self) -> None:
@@ -541,33 +237,6 @@ class SessionController(QtCore.QObject):
         self.poseCaptured.emit(len(self.session.poses))
         return True
 
-    def status_text(self) -> str:
-        conn = self.connection
-        if conn is None:
-            return "not connected"
-        st = self.backend.stream_stats(conn.stream)
-        state = st.get("state", "connected")
-        # the device's own rate (its timestamps); a sped-up simulated board or a fast replay
-        # delivers faster than that, which is said separately rather than passed off as the rate
-        arriving = st.get("rate_hz")
-        rate = conn.acquisition.rate_hz
-        if rate:
-            conn.rate_hz = float(rate)
-        rej = st.get("rejected", 0)
-        board = f"board {self.session.board_id}" if self.session is not None else ""
-        parts = [f"{state}", board, f"{conn.url}"]
-        if rate:
-            text = f"{rate:.0f} Hz"
-            if arriving and arriving > 1.5 * rate:
-                text += f" (arriving x{arriving / rate:.0f})"
-            parts.append(text)
-        elif arriving is not None:
-            parts.append(f"{arriving:.0f} samples/s")
-        parts.append(f"{conn.acquisition.stats.samples:,} samples")
-        parts.append(f"{rej} lines rejected")
-        if conn.session_path:
-            parts.append(f"recording to {_short_path(conn.session_path)}")
-        return " · ".join(p for p in parts if p)
 
     # -- poses, coverage, guidance -------------------------------------------------------------
     def directions(self, enabled_only: bool = True) -> np.ndarray:
@@ -635,123 +304,6 @@ class SessionController(QtCore.QObject):
         self._rests_changed()
         self.posesChanged.emit()
 
-    # -- solving -------------------------------------------------------------------------------
-    @property
-    def solving(self) -> bool:
-        return any(isinstance(job, SolveJob) for job in self._jobs.values())
-
-    @property
-    def state(self) -> str:
-        return NO_RESULT if self.session is None else self.session.state
-
-    def solve(self, methods: list[str], model: str = "symmetric") -> int | None:
-        """Start solving with each method off the GUI thread; the result arrives as ``solved``."""
-        if not self.poses:
-            self.message.emit("warning", "No poses yet: hold the board still in a few orientations first.")
-            return None
-        self._last_solve = (list(methods), model)
-        if self.solving:  # one at a time: the newest request runs when the current one ends
-            self._resolve_pending = True
-            return None
-        s = self.session
-        info = self.units_info()
-        poses = [_copy_pose(p) for p in s.poses]  # the worker gets its own copies
-        job_id = next(self._job_ids)
-        job = SolveJob(job_id, methods, self.backend.solve, poses, info["units"], info["lsb_per_g"], model,
-                       gravity=info["gravity"], recording=s.recording, device=self.device)
-        job.signals.finished.connect(self._on_solved)
-        self._jobs[job_id] = job
-        self._job_generation[job_id] = self.generation
-        self._job_keys[job_id] = (s.key, list(methods), model)
-        self.solveStarted.emit(list(methods))
-        self._pool.start(job)
-        return job_id
-
-    @QtCore.Slot(int, object)
-    def _on_solved(self, job_id: int, outcomes: list) -> None:
-        self._jobs.pop(job_id, None)
-        key, methods, model = self._job_keys.pop(job_id, ("", [], "symmetric"))
-        if self._job_generation.pop(job_id, self.generation) != self.generation:
-            # solved poses the user has since replaced (a new connection, a loaded session)
-            self.message.emit("info", "A solve of the previous session finished after it was replaced: "
-                                      "its result was dropped.")
-            self.solveDropped.emit()
-            return
-        self.session.take_result(outcomes, key, methods, model)
-        self.solved.emit(self.outcomes)
-        self.resultChanged.emit()
-        self.verificationChanged.emit()
-        self._resolve_if_out_of_date(force=self._resolve_pending)
-
-    def _resolve_if_out_of_date(self, force: bool = False) -> None:
-        """Solve again in the background when the rests changed since the result (milliseconds)."""
-        s = self.session
-        if s is None or self._last_solve is None or s.result is None:
-            return
-        if self.solving:
-            self._resolve_pending = self._resolve_pending or s.state == OUT_OF_DATE
-            return
-        self._resolve_pending = False
-        if (force or self.auto_resolve) and s.state == OUT_OF_DATE and s.poses:
-            self.solve(*self._last_solve)
-
-    def residuals_by_pose(self) -> dict[int, float]:
-        """Residual of each pose index in the first successful outcome of the current result."""
-        first = next((o for o in self.outcomes if o.ok), None)
-        if first is None:
-            return {}
-        return {int(i): float(r) for i, r in zip(first.pose_index, first.residuals)}
-
-    def best_calibration(self):
-        """The current result's calibration: None when nothing is solved or the rests changed since."""
-        return None if self.session is None else self.session.current_calibration
-
-    # -- verification ------------------------------------------------------------------------------
-    def start_verification(self) -> bool:
-        """New rests from now on are checked against the current calibration, not added to it."""
-        if self.best_calibration() is None or self.connection is None:
-            return False
-        self.set_collecting(False)  # the verification rests, and the rest lying after them, stay out
-        self.verifying = True
-        self.connection.acquisition.recording = False
-        self.session.verify_rests = []
-        self.session.verification = None
-        self.verificationChanged.emit()
-        return True
-
-    def stop_verification(self) -> None:
-        self.verifying = False
-        conn = self.connection
-        if conn is not None and self.session is not None:
-            conn.acquisition.recording = self.session.collecting
-        self.verificationChanged.emit()
-
-    def _verify(self) -> None:
-        from calib_engine.verification import verify_rests
-
-        s = self.session
-        cal = s.result.calibration if s.result is not None else None
-        if cal is None or not s.verify_rests:
-            return
-        means = np.array([p.mean for p in s.verify_rests], float)
-        covs = np.array([p.mean_cov for p in s.verify_rests], float)
-        s.verification = verify_rests(cal, means, covs)
-        self.verificationChanged.emit()
-
-    def corrected_magnitude_mg(self) -> float | None:
-        """|a| - g now, through the current calibration, in mg (None without both)."""
-        cal = self.best_calibration()
-        raw = self.cursor_raw()
-        if cal is None or raw is None:
-            return None
-        a = cal.apply(raw[None, :])[0]
-        g1 = float(cal.gravity) if cal.output_units == "m/s^2" else 1.0
-        return 1000.0 * (float(np.linalg.norm(a)) - float(cal.gravity)) / g1
-
-    def wait_idle(self, timeout_ms: int = 10000) -> bool:
-        """Block until solve jobs finished (used on close and by the benchmark)."""
-        return self._pool.waitForDone(timeout_ms)
-
     def shutdown(self) -> None:
         self.disconnect_device()
         self.wait_idle()
@@ -784,36 +336,4 @@ class SessionController(QtCore.QObject):
         return True
 
 
-def _decide_headless(session, port: str, board_id: str, reported: bool) -> tuple[str, str | None]:
-    """Without a window to ask: a guessed "same board" starts a new session under an id of its own
-    (never mixes boards, never reuses the shown board's id)."""
-    choice = reconnect_decision(session, port, board_id, reported)
-    return ("new", None) if choice == "ask" else (choice, board_id)
-
-
-def _port_words(url: str) -> str:
-    """The port of ``url`` as a person names it (``/dev/ttyACM0``, ``the simulated board``)."""
-    key = port_key(url)
-    scheme, _, rest = key.partition("://")
-    if scheme == "serial":
-        return rest or url
-    if scheme == "sim":
-        return "the simulated board"
-    return f"{scheme} device {rest}".strip()
-
-
-def _short_path(path: str) -> str:
-    """``path`` with the home folder written as ~ (status lines are read, not pasted)."""
-    import os
-
-    home = os.path.expanduser("~")
-    return "~" + path[len(home):] if home and home != "/" and path.startswith(home + os.sep) else path
-
-
-def _copy_pose(p):
-    from dataclasses import replace
-
-    return replace(p)
-
-
-__all__ = ["SessionController", "Connection"]
+__all__ = ["SessionController"]

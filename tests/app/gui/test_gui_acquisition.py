@@ -57,3 +57,46 @@ def test_a_session_write_error_warns_once_and_streaming_goes_on():
     assert warnings == ["not recording any more: [Errno 28] No space left on device"]
     assert ("ended", "end of the recording") in messages
     assert writer.closed == 1
+
+
+class RecordingStream(ListStream):
+    """Hands out a recording's samples in batches of the given sizes (cycled), as a device would."""
+
+    def __init__(self, rec, sizes):
+        super().__init__([])
+        self.rec, self.sizes, self.i, self.k = rec, sizes, 0, 0
+
+    @property
+    def finished(self):
+        return self.i >= len(self.rec)
+
+    def read_new(self):
+        n = self.sizes[self.k % len(self.sizes)]
+        i, self.i, self.k = self.i, self.i + n, self.k + 1
+        r = self.rec
+        return r.t[i:i + n], r.acc[i:i + n], np.full(len(r.t[i:i + n]), np.nan)
+
+
+def test_the_window_finds_the_rests_live_rests_finds_in_the_same_stream():
+    from calib_engine.detection.online import OnlineDetector
+    from calib_engine.live_rests import LiveRests
+    from calib_engine.sim.simulate import mpu6050, simulate_recording
+
+    rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=12)
+    sizes = [7, 130, 1, 250]
+    acq = Acquisition(RecordingStream(rec, sizes), SampleRing(len(rec)),
+                      detector_factory=lambda rate: OnlineDetector(None, rate_hz=rate))
+    acq.start()
+    deadline = time.monotonic() + 60
+    while acq.running and time.monotonic() < deadline:
+        time.sleep(0.01)
+    acq.stop()
+    live = LiveRests()
+    stream = RecordingStream(rec, sizes)
+    while not stream.finished:
+        t, acc, _ = stream.read_new()
+        live.feed(t, acc)
+    found = acq.drain_poses()
+    assert acq.rate_hz == live.rate_hz and acq.detector is not None
+    assert len(found) >= 8 and [(p.t_start, p.t_end) for p in found] == [(p.t_start, p.t_end) for p in live.poses]
+    assert acq.stats.poses == len(found)
