@@ -12,10 +12,15 @@ Where things are:
 - ``devices.stream``: ``SampleStream`` (reader thread + ring buffer + subscriptions + stats +
   events): the API the GUI and CLI consume; its module docstring is the reference.
 - ``devices.recorder.record``: a stream into a session file; ``devices.live``: ``live_batches``,
-  ``record_until_calibratable`` and its stop rule ``enough_poses`` (for ``accelcal calibrate URL``).
+  ``record_until_calibratable`` (for ``accelcal calibrate URL``; the loop itself is
+  ``calib_engine.live_rests.LiveRests``).
+- ``devices.protocol``: the calibration protocol's wire format (PROTOCOL.md), shared by the host
+  side in ``devices.board`` (write, read back, verify, firmware build) and the simulated board.
+- ``devices.identity``: who a board says it is (USB serial number, else HELLO id).
 - ``devices.virtual_port``: the simulated board on a pty (``accelcal sim --pty``), ``SentLog``.
 - ``devices.discovery``: ``list_devices()`` for ``accelcal devices``.
-- ``tests.fakes.hid``: ``FakeHid``; ``devices.faults``: ``FaultInjector``.
+- ``devices.faults``: ``FaultInjector`` (the hidapi fake for tests is ``tests.fakes.hid``).
 - ``devices.firmware``: an Arduino MPU-6050 sketch and the portable C frame encoder.
-- ``app.bench.devices``: ``accelcal bench devices``.
+
+May import: numpy, pyserial, hidapi and ``calib_engine``; never Qt or ``app``.
 """

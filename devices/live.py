@@ -19,8 +19,7 @@ reconnection, or the end of a finite source, just ends the iteration.
 live loop: rate probe, online detector, enough, next pose) and stops on its ``enough()``, which is
 ``calib_engine.pipeline.ready``: the same rest count, units, gravity, nominal offset and
 identifiability checks as the solve that follows, so "enough" means the solve will accept it.
-Its status line says which orientation to hold next (``LiveRests.next_pose``). :func:`enough_poses`
-is that judgement on a list of rests.
+Its status line says which orientation to hold next (``LiveRests.next_pose``).
 """
 
 from __future__ import annotations
@@ -30,7 +29,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterator
 
-from calib_engine.live_rests import LiveRests, enough_rests
+from calib_engine.live_rests import LiveRests
 from calib_engine.sessions.recording import Recording
 
 from devices.errors import DeviceError
@@ -86,22 +85,6 @@ def live_batches(
                 on_event(ev)
 
 
-def enough_poses(
-    poses,
-    min_poses: int = 12,
-    units: str = "g",
-    lsb_per_g: float | None = None,
-    nominal_offset=None,
-    gravity: float | None = None,
-) -> tuple[bool, str]:
-    """(True, why) when ``poses`` are enough for the 9-parameter fit: at least ``min_poses``
-    rests (imu_tk asks for 12) that pass the same identifiability checks as the solve
-    (``calib_engine.live_rests.enough_rests``, which is ``calib_engine.pipeline.ready`` given the
-    same units, lsb_per_g, gravity (None: standard gravity) and nominal offset); else (False,
-    what is still missing)."""
-    return enough_rests(poses, units, lsb_per_g, nominal_offset, gravity, min_poses)
-
-
 def record_until_calibratable(
     source: str | SampleStream,
     *,
@@ -116,7 +99,7 @@ def record_until_calibratable(
     on_event: Callable[[StreamEvent], None] | None = None,
     **stream_options,
 ) -> Recording:
-    """Record live until the rests seen are enough to calibrate (:func:`enough_poses` with
+    """Record live until the rests seen are enough to calibrate (``LiveRests.enough``, the engine's ``enough_rests``, with
     ``min_poses``, ``nominal_offset`` and ``gravity``: pass the solve's), or for ``duration`` s,
     or until Ctrl-C; return the Recording (written to session ``out`` as it arrives when given).
 

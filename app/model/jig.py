@@ -249,13 +249,13 @@ class Jig:
         identifiability checks (``pipeline.ready``, the CLI's live stop rule), so "enough" never
         contradicts the solve that follows."""
         from app.model.session import Enough
-        from devices.live import enough_poses
+        from calib_engine.live_rests import enough_rests
 
         s = b.session
         gates = self.backend.quality_gates()
         out = enough(self.predicted(b), self.backend.distinct_directions(self._directions(b)), gates)
         if out.reached:
-            ok, why = enough_poses(s.poses, gates.min_poses, s.units, s.lsb_per_g)
+            ok, why = enough_rests(s.poses, s.units, s.lsb_per_g, min_poses=gates.min_poses)
             if not ok:
                 out = Enough(False, [vectors_in_words(why.splitlines()[0])])
         return out

@@ -12,7 +12,8 @@ from calib_engine.sessions.recording import STANDARD_GRAVITY
 from calib_engine.sessions.reader import read_session
 from calib_engine.sessions.writer import write_session
 from calib_engine.sim.simulate import mpu6050, simulate_recording, tour_directions
-from devices.live import enough_poses, record_until_calibratable
+from calib_engine.live_rests import enough_rests
+from devices.live import record_until_calibratable
 
 
 @pytest.fixture(scope="module")
@@ -65,19 +66,19 @@ def test_the_stop_rule_uses_the_nominal_offset_the_solve_will_use():
     # twelve well-spread rests in counts around 0; a nominal offset far along +X puts every
     # rest in one hemisphere, which the solve refuses, so recording must not stop
     poses = poses_from_means(tour_directions(12) * 16384.0)
-    ok_plain, _ = enough_poses(poses, units="counts", lsb_per_g=16384.0)
-    ok_off, why = enough_poses(poses, units="counts", lsb_per_g=16384.0, nominal_offset=[50000.0, 0.0, 0.0])
+    ok_plain, _ = enough_rests(poses, units="counts", lsb_per_g=16384.0)
+    ok_off, why = enough_rests(poses, units="counts", lsb_per_g=16384.0, nominal_offset=[50000.0, 0.0, 0.0])
     assert ok_plain and not ok_off
     assert "hemisphere" in why
 
 
-def test_enough_poses_hands_units_gravity_offset_and_count_to_pipeline_ready(monkeypatch):
+def test_enough_rests_hands_units_gravity_offset_and_count_to_pipeline_ready(monkeypatch):
     import calib_engine.pipeline as pipeline
 
     seen = []
     monkeypatch.setattr(pipeline, "ready", lambda *a: seen.append(a) or (False, "x"))
-    enough_poses([], 14, "m/s^2", None, [0.1, 0.0, 0.0], 9.79)
-    enough_poses([], 12, "g")
+    enough_rests([], "m/s^2", None, [0.1, 0.0, 0.0], 9.79, 14)
+    enough_rests([], "g", min_poses=12)
     assert seen[0] == ([], "m/s^2", None, 9.79, [0.1, 0.0, 0.0], 14)
     assert seen[1] == ([], "g", None, STANDARD_GRAVITY, None, 12)
 

@@ -10,7 +10,8 @@ import pytest
 
 from app.cli.devices import register
 from calib_engine.sessions.reader import read_session
-from devices.live import enough_poses, live_batches, record_until_calibratable
+from calib_engine.live_rests import enough_rests
+from devices.live import live_batches, record_until_calibratable
 from devices.recorder import record
 
 
@@ -100,8 +101,8 @@ def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
     assert len(read_session(tmp_path / "live.csv")) == len(got)
 
 
-def test_enough_poses_explains_what_is_missing():
-    ok, why = enough_poses([])
+def test_enough_rests_explains_what_is_missing():
+    ok, why = enough_rests([])
     assert not ok and "no rests" in why
 
 
