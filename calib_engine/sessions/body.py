@@ -1,6 +1,9 @@
 """The body of a text table parsed into float columns: numpy's strict C parser on 1 MiB chunks of
 whole lines, the exact per-line parser for chunks it refuses (so errors name their line and
 both paths agree), the optional pyarrow parser for long bodies; bad rows counted and named.
+
+The chunk size and the per-line-only switch are parameters of ``_parse_body`` (and of
+``read_session``), so tests and benchmarks tune them without patching this module.
 """
 
 from __future__ import annotations
@@ -311,11 +314,15 @@ def _count_newlines(chunk: bytes) -> int:
 
 
 def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], rows: int,
-                blocks: csv_fast.ArrowBlocks | None = None) -> tuple[_Body, bool]:  # fmt: skip
+                blocks: csv_fast.ArrowBlocks | None = None, *, chunk_bytes: int | None = None,
+                line_by_line: bool = False) -> tuple[_Body, bool]:  # fmt: skip
     """Parse the data lines, given as ``chunks`` of whole lines (the last may lack its newline),
     into the groups of columns ``keep``; returns the body and whether the last chunk ended with a
     newline. With ``blocks`` (a long all-numeric file), each chunk is first offered to that
-    multi-threaded parser; a chunk it refuses is parsed as below, 1 MiB at a time."""
+    multi-threaded parser; a chunk it refuses is parsed as below, ``chunk_bytes`` (default
+    1 MiB) at a time. ``line_by_line`` sends every chunk to the exact per-line parser (no numpy
+    fast path): the reference the fast paths are tested against."""
+    chunk_bytes = chunk_bytes or _CHUNK_BYTES
     all_numeric = all(lay.numeric)
     out = _Rows(keep, rows)
     segments: list[tuple[int, int | np.ndarray]] = []
@@ -326,9 +333,9 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
 
     def numpy_or_exact(chunk: bytes, newlines: int, nlines: int) -> None:
         vals = None
-        if all_numeric:
+        if all_numeric and not line_by_line:
             vals = _fast_chunk(chunk, lay.ncols, nlines, lay.delimiter, lay.decimal_comma)
-        elif (got := _fast_text_chunk(chunk, lay, nlines)) is not None:
+        elif not all_numeric and not line_by_line and (got := _fast_text_chunk(chunk, lay, nlines)) is not None:
             vals, ctext = got
             for j, vals_j in ctext.items():
                 text[j].extend(vals_j)
@@ -360,7 +367,7 @@ def _parse_body(chunks, lay: _Layout, path: Path, keep: list[tuple[int, ...]], r
             numpy_or_exact(chunk, newlines, nlines)
             line0 += newlines
         else:  # refused by the block parser: its lines 1 MiB at a time, as for any file
-            for piece in _line_chunks(chunk, (), _CHUNK_BYTES):
+            for piece in _line_chunks(chunk, (), chunk_bytes):
                 newlines = _count_newlines(piece)
                 nlines = newlines + (0 if piece.endswith(b"\n") else 1)
                 numpy_or_exact(piece, newlines, nlines)

@@ -95,6 +95,9 @@ def read_session(
     time_scale: float | None = None,
     extra_columns: bool = True,
     finite_temperature: bool = False,
+    chunk_bytes: int | None = None,
+    head_bytes: int | None = None,
+    line_by_line: bool = False,
 ) -> Recording:
     """Read a session file (DESIGN.md format, or a comma/semicolon/tab/space-separated table).
 
@@ -124,6 +127,11 @@ def read_session(
       ``skip_bad_rows`` (what ``apply`` asks, so it never writes one through); a column with no
       finite temperature at all is left out ("not measured", said in ``read.temperature``).
       Default False: a NaN temperature means "not measured" and is kept.
+    - ``chunk_bytes``, ``head_bytes``, ``line_by_line``: tuning knobs for tests and benchmarks,
+      which never change the numbers read: the bytes per read and per parse (default 1 MiB), the
+      leading bytes first looked at for the layout (default 1 MiB, grown while it holds no data
+      row), and ``line_by_line=True`` to parse every row by the exact per-line parser instead of
+      numpy's and pyarrow's fast paths (the reference those are checked against).
 
     Returns a Recording with ``sha256`` of the file bytes, ``source`` the path, ``metadata`` the
     ``# key: value`` lines plus the reader's ``read.*`` notes, ``temp`` a temperature column if
@@ -153,7 +161,8 @@ def read_session(
             return None  # other columns to keep as well
         return [tuple(ch.acc)] + [(j,) for j in (ch.time, ch.temp) if j is not None]
 
-    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows, plan=plan)
+    table = _read_table(path, delimiter=delimiter, skip_rows=skip_rows, skip_bad_rows=skip_bad_rows, plan=plan,
+                        chunk_bytes=chunk_bytes, head_bytes=head_bytes, line_by_line=line_by_line)  # fmt: skip
     lay, body, p = table.layout, table.body, table.path
     ch = chosen[0] if chosen else _choose_columns(lay, p, columns, time_column, time_scale, body.values, *hints(lay))
 

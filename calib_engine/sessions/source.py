@@ -35,7 +35,7 @@ class _Source:
     core), a UTF-8 BOM dropped, CR and CRLF line ends made LF, zero bytes at the very end counted
     and dropped (an unclean shutdown), any other zero byte an error naming its line."""
 
-    def __init__(self, path: Path, f) -> None:
+    def __init__(self, path: Path, f, block_bytes: int | None = None) -> None:
         self.path, self.f = path, f
         self.size = os.fstat(f.fileno()).st_size
         self.sha = hashlib.sha256()
@@ -45,7 +45,7 @@ class _Source:
             from concurrent.futures import ThreadPoolExecutor
 
             self._hasher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="accelcal-sha256")
-        self.block_bytes = _CHUNK_BYTES  # bytes per read (raised for a file read by csv_fast)
+        self.block_bytes = block_bytes or _CHUNK_BYTES  # bytes per read (raised for a file read by csv_fast)
         self.in_place = False  # read blocks into bytearrays (csv_fast takes any buffer)
         self.zeros = 0  # zero bytes held back: trailing so far
         self.offset = 0  # raw bytes read so far
@@ -126,9 +126,15 @@ _HEAD_BYTES = 1 << 20  # the leading part looked at for the layout (grown when i
 
 
 def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: int | None,
-                skip_bad_rows: bool, plan=None) -> _Table:  # fmt: skip
+                skip_bad_rows: bool, plan=None, chunk_bytes: int | None = None, head_bytes: int | None = None,
+                line_by_line: bool = False) -> _Table:  # fmt: skip
     """Read a text (or MAT) table. ``plan(layout)`` may name the groups of columns to keep
-    (e.g. [(1, 2, 3), (0,)]) so a long recording holds only those; default: all columns."""
+    (e.g. [(1, 2, 3), (0,)]) so a long recording holds only those; default: all columns.
+
+    Tuning knobs for tests and benchmarks (the defaults are what every reader uses):
+    ``chunk_bytes`` the bytes per read and per parse (default 1 MiB), ``head_bytes`` the leading
+    part first looked at for the layout (default 1 MiB), ``line_by_line`` every row by the exact
+    per-line parser (no numpy or block fast path). None of them changes the numbers read."""
     path = Path(path)
     try:
         f = open(path, "rb")
@@ -144,9 +150,10 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
             if kind is not None:
                 return _read_mat_table(path, kind)
             f.seek(0)
-            src = _Source(path, f)
+            src = _Source(path, f, chunk_bytes)
             try:
-                return _read_text_table(path, src, delimiter, skip_rows, skip_bad_rows, plan)
+                return _read_text_table(path, src, delimiter, skip_rows, skip_bad_rows, plan, chunk_bytes,
+                                        head_bytes or _HEAD_BYTES, line_by_line)  # fmt: skip
             finally:
                 src.close()
     except OSError as e:
@@ -154,11 +161,11 @@ def _read_table(path: str | os.PathLike, *, delimiter: str | None, skip_rows: in
 
 
 def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows: int | None, skip_bad_rows: bool,
-                     plan) -> _Table:  # fmt: skip
+                     plan, chunk_bytes: int | None, head_bytes: int, line_by_line: bool) -> _Table:  # fmt: skip
     blocks = src.blocks()
     parts: list[bytes] = []
     have = 0
-    want = _HEAD_BYTES
+    want = head_bytes
     while True:
         for b in blocks:
             parts.append(b)
@@ -184,13 +191,14 @@ def _read_text_table(path: Path, src: _Source, delimiter: str | None, skip_rows:
         per_row = body_bytes / max(1, buf.count(b"\n", lay.body_start))
         rows = int((src.size - lay.body_start) / per_row * 1.02) + 1024
     fast = None
-    if all(lay.numeric):
+    if all(lay.numeric) and not line_by_line:
         fast = csv_fast.parser_for(lay.ncols, lay.delimiter, lay.decimal_comma, src.size - lay.body_start)
-    size = None
+    size = chunk_bytes
     if fast is not None:
         size = src.block_bytes = csv_fast.BLOCK_BYTES
         src.in_place = True
-    body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks, size), lay, path, keep, rows, fast)
+    body, _ = _parse_body(_line_chunks(buf[lay.body_start :], blocks, size), lay, path, keep, rows, fast,
+                          chunk_bytes=chunk_bytes, line_by_line=line_by_line)  # fmt: skip
     del buf, parts, head
     digest = src.digest()
     zeros = src.zeros

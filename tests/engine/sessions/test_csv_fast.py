@@ -50,12 +50,9 @@ def arrow_blocks(monkeypatch):
     return taken
 
 
-def exact_outcome(path, monkeypatch, skip_bad_rows: bool):
+def exact_outcome(path, skip_bad_rows: bool):
     """What the per-line parser alone gives (no block parser, no numpy fast path)."""
-    with monkeypatch.context() as m:
-        m.setattr(csv_fast, "parser_for", lambda *a, **k: None)
-        m.setattr(body, "_fast_chunk", lambda *a, **k: None)
-        return _outcome(path, skip_bad_rows)
+    return _outcome(path, skip_bad_rows, line_by_line=True)
 
 
 def _rows(n: int, seed: int = 4, spell=repr) -> list[str]:
@@ -82,7 +79,7 @@ def test_full_precision_numbers_read_bit_for_bit_as_the_exact_parser_reads_them(
     p = put(tmp_path, (HEADER + "".join(lines)).encode())
     fast = _outcome(p, False)
     assert arrow_blocks["accepted"] >= 20 and arrow_blocks["refused"] == 0
-    assert fast == exact_outcome(p, monkeypatch, False)
+    assert fast == exact_outcome(p, False)
 
 
 def test_a_bom_and_crlf_line_ends_read_the_same_and_hash_the_raw_bytes(tmp_path, monkeypatch, arrow_blocks):
@@ -118,7 +115,7 @@ def test_lines_the_block_parser_is_unsure_of_get_the_exact_parsers_verdict(tmp_p
     text = HEADER + "".join(lines)
     p = put(tmp_path, text.encode("latin-1" if "latin" in name else "utf-8"))
     for skip in (False, True):
-        assert _outcome(p, skip) == exact_outcome(p, monkeypatch, skip), name
+        assert _outcome(p, skip) == exact_outcome(p, skip), name
     assert arrow_blocks["accepted"] > 10 and arrow_blocks["refused"] >= 1
 
 
@@ -147,7 +144,7 @@ def test_an_unterminated_last_line_of_an_accelcal_session_is_still_skipped(tmp_p
 def test_decimal_commas_in_a_semicolon_file_read_the_same(tmp_path, monkeypatch, arrow_blocks):
     lines = [ln.replace(",", ";").replace(".", ",") for ln in _rows(3000, spell=lambda v: f"{v:.6f}")]
     p = put(tmp_path, ("t;ax;ay;az;temp\n" + "".join(lines)).encode())
-    assert _outcome(p, False) == exact_outcome(p, monkeypatch, False)
+    assert _outcome(p, False) == exact_outcome(p, False)
     assert arrow_blocks["accepted"] > 10 and arrow_blocks["refused"] == 0
 
 
@@ -157,11 +154,10 @@ def test_block_and_exact_readers_agree_on_any_file(tmp_path, monkeypatch, case):
     data, chunk = case
     p = put(tmp_path, data)
     with monkeypatch.context() as m:
-        m.setattr(body, "_CHUNK_BYTES", chunk)
         m.setattr(csv_fast, "MIN_BODY_BYTES", 0)
         m.setattr(csv_fast, "BLOCK_BYTES", 256)
-        fast = [_outcome(p, s) for s in (False, True)]
-    assert fast == [exact_outcome(p, monkeypatch, s) for s in (False, True)]
+        fast = [_outcome(p, s, chunk_bytes=chunk) for s in (False, True)]
+    assert fast == [exact_outcome(p, s) for s in (False, True)]
 
 
 # ---------------------------------------------------------------- single numbers
@@ -201,7 +197,7 @@ def test_decimal_strings_next_to_a_rounding_boundary_round_as_python_rounds_them
 
 _PROBE = r"""
 import json, sys
-from calib_engine import csv_fast, session_io
+from calib_engine.sessions import arrow_csv as csv_fast, source
 from calib_engine.sessions.reader import read_session
 if sys.argv[2] != "default":
     csv_fast.MIN_BODY_BYTES, csv_fast.BLOCK_BYTES = 0, int(sys.argv[2])
@@ -213,8 +209,8 @@ before = hwm()
 if sys.argv[3] == "session":
     rows = len(read_session(sys.argv[1], extra_columns=False))
 else:  # the reading alone, keeping t and the acceleration as read_session does
-    table = session_io._read_table(sys.argv[1], delimiter=None, skip_rows=None, skip_bad_rows=False,
-                                   plan=lambda lay: [(1, 2, 3), (0,)])
+    table = source._read_table(sys.argv[1], delimiter=None, skip_rows=None, skip_bad_rows=False,
+                               plan=lambda lay: [(1, 2, 3), (0,)])
     rows = len(table.body)
 print(json.dumps({"rows": rows, "before": before, "after": hwm(), "pyarrow": "pyarrow" in sys.modules}))
 """
@@ -301,7 +297,7 @@ def test_a_zero_byte_deep_in_a_block_parsed_file_names_its_line(tmp_path, arrow_
 
 def test_cr_only_line_ends_read_the_same_through_the_block_parser(tmp_path, monkeypatch, arrow_blocks):
     p = put(tmp_path, (HEADER + "".join(_rows(3000))).replace("\n", "\r").encode())
-    assert _outcome(p, False) == exact_outcome(p, monkeypatch, False)
+    assert _outcome(p, False) == exact_outcome(p, False)
     assert arrow_blocks["accepted"] > 10
 
 
@@ -321,7 +317,7 @@ import os, sys
 if sys.argv[1] == "accelcal":
     from calib_engine.support.blas_threads import use_one_blas_thread
     use_one_blas_thread()  # as the command line does: one thread for numpy's BLAS, none of arrow's limited
-from calib_engine import csv_fast
+from calib_engine.sessions import arrow_csv as csv_fast
 csv_fast.ArrowBlocks(4, ",", False)
 import pyarrow
 print(pyarrow.cpu_count(), os.cpu_count())

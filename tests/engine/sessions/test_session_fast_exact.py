@@ -10,8 +10,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from calib_engine.sessions import reader as session_io
-from calib_engine.sessions import body
 from calib_engine.sessions import source
 from calib_engine.support.errors import InputError
 from calib_engine.sessions.names import SessionWarning
@@ -24,43 +22,41 @@ def put(tmp_path, data: bytes, name: str = "s.csv"):
     return p
 
 
-def _outcome(path, skip_bad_rows: bool):
-    """What reading ``path`` gives: ("rows", t, acc, problems) or ("error", message)."""
+def _outcome(path, skip_bad_rows: bool, **knobs):
+    """What reading ``path`` gives: ("rows", t, acc, problems) or ("error", message); ``knobs``
+    are the reader's tuning parameters (chunk_bytes, line_by_line)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SessionWarning)
         try:
-            table = source._read_table(path, delimiter=None, skip_rows=None, skip_bad_rows=skip_bad_rows)
+            table = source._read_table(path, delimiter=None, skip_rows=None, skip_bad_rows=skip_bad_rows, **knobs)
         except InputError as e:
             return ("error", str(e))
     body = table.body
     return ("rows", body.values.tobytes(), body.lines.tolist(), [(p.line, p.message) for p in table.skipped])
 
 
-def _both(path, monkeypatch, chunk_bytes: int):
-    monkeypatch.setattr(body, "_CHUNK_BYTES", chunk_bytes)
-    fast = [_outcome(path, s) for s in (False, True)]
-    with monkeypatch.context() as m:
-        m.setattr(body, "_fast_chunk", lambda *a, **k: None)
-        m.setattr(body, "_fast_text_chunk", lambda *a, **k: None)
-        exact = [_outcome(path, s) for s in (False, True)]
+def _both(path, chunk_bytes: int):
+    """The outcomes of the fast paths and of the per-line parser alone, in chunks of ``chunk_bytes``."""
+    fast = [_outcome(path, s, chunk_bytes=chunk_bytes) for s in (False, True)]
+    exact = [_outcome(path, s, chunk_bytes=chunk_bytes, line_by_line=True) for s in (False, True)]
     return fast, exact
 
 
 ROWS = "".join(f"{i * 0.01:.2f},{0.01 * (i % 7):.3f},-0.02,1.0{i % 10}\n" for i in range(40))
 
 
-def test_a_short_row_and_a_later_long_row_do_not_shift_the_rows_between(tmp_path, monkeypatch):
+def test_a_short_row_and_a_later_long_row_do_not_shift_the_rows_between(tmp_path):
     lines = ROWS.splitlines(keepends=True)
     lines[5] = "0.05,0.0,1.0\n"  # a field missing
     lines[9] = "0.09,0.0,-0.02,1.0,7\n"  # a field too many
     p = put(tmp_path, ("t,ax,ay,az\n" + "".join(lines)).encode())
     with pytest.raises(InputError, match=r"line 7: expected 4 numbers, got 3 .*\(and 1 more bad row"):
         read_session(p)
-    fast, exact = _both(p, monkeypatch, 1 << 21)
+    fast, exact = _both(p, 1 << 21)
     assert fast == exact
 
 
-def test_the_same_holds_with_trailing_delimiters(tmp_path, monkeypatch):
+def test_the_same_holds_with_trailing_delimiters(tmp_path):
     lines = [ln.replace("\n", ",\n") for ln in ROWS.splitlines(keepends=True)]
     lines[3] = "0.03,0.0,1.0,\n"
     lines[8] = "0.08,0.0,-0.02,1.0,5,\n"
@@ -85,12 +81,12 @@ def test_a_latin1_no_break_space_is_not_utf8_on_the_fast_path_either(tmp_path):
         read_session(put(tmp_path, data))
 
 
-def test_utf8_labels_in_a_text_column_read_the_same_on_both_paths(tmp_path, monkeypatch):
+def test_utf8_labels_in_a_text_column_read_the_same_on_both_paths(tmp_path):
     rows = "".join(f"{'Ruhe ü' if i < 10 else 'Lage ß'},{i},0,0,1\n" for i in range(20))
     p = put(tmp_path, ("part,samples,acc_x,acc_y,acc_z\n" + rows).encode())
     rec = read_session(p, rate_hz=10)
     assert list(rec.columns["part"]) == ["Ruhe ü"] * 10 + ["Lage ß"] * 10
-    fast, exact = _both(p, monkeypatch, 1 << 21)
+    fast, exact = _both(p, 1 << 21)
     assert fast == exact
 
 
@@ -142,8 +138,8 @@ def _files(draw):
 
 @settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(case=_files())
-def test_fast_and_exact_readers_agree_on_any_file(tmp_path, monkeypatch, case):
+def test_fast_and_exact_readers_agree_on_any_file(tmp_path, case):
     data, chunk = case
     p = put(tmp_path, data)
-    fast, exact = _both(p, monkeypatch, chunk)
+    fast, exact = _both(p, chunk)
     assert fast == exact

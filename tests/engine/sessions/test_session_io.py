@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from calib_engine.sessions import reader as session_io
-from calib_engine.sessions import body
 from calib_engine.support.errors import InputError
 from calib_engine.sessions.recording import STANDARD_GRAVITY, Recording
 from calib_engine.sessions.names import SessionWarning
@@ -230,12 +229,11 @@ def test_a_first_row_with_a_text_column_is_data_not_a_header(tmp_path):
     assert list(rec.columns["col0"]) == ["rest", "rest", "move"]
 
 
-def test_text_columns_read_the_same_by_the_fast_and_the_line_parser(tmp_path, monkeypatch):
+def test_text_columns_read_the_same_by_the_fast_and_the_line_parser(tmp_path):
     rows = "".join(f"{'x_p' if i < 30 else 'y_p'},{i},{i * 0.5},-1,2\n" for i in range(60))
     p = put(tmp_path, "part,samples,acc_x,acc_y,acc_z\n" + rows)
     fast = read_session(p, rate_hz=10, units="counts")
-    monkeypatch.setattr(body, "_fast_text_chunk", lambda *a: None)
-    slow = read_session(p, rate_hz=10, units="counts")
+    slow = read_session(p, rate_hz=10, units="counts", line_by_line=True)
     np.testing.assert_array_equal(fast.acc, slow.acc)
     np.testing.assert_array_equal(fast.t, slow.t)
     assert list(fast.columns["part"]) == list(slow.columns["part"]) == ["x_p"] * 30 + ["y_p"] * 30
@@ -477,21 +475,19 @@ def test_nan_in_a_used_column_names_its_line(tmp_path):
         assert len(read_session(p, skip_bad_rows=True)) == 2
 
 
-def test_errors_name_the_right_line_across_parse_chunks(tmp_path, monkeypatch):
-    monkeypatch.setattr(body, "_CHUNK_BYTES", 64)  # many chunks, fast and slow ones
+def test_errors_name_the_right_line_across_parse_chunks(tmp_path):
     lines = ["# units: g", "t,ax,ay,az"] + [f"{i},0.{i % 7},0.5,0.9" for i in range(200)]
     lines[150] = "148,0.1,0.5"
     with pytest.raises(InputError, match="line 151: expected 4 numbers, got 3"):
-        read_session(put(tmp_path, "\n".join(lines) + "\n"))
+        read_session(put(tmp_path, "\n".join(lines) + "\n"), chunk_bytes=64)  # many chunks, fast and slow ones
 
 
-def test_chunked_parsing_gives_the_same_numbers(tmp_path, monkeypatch):
+def test_chunked_parsing_gives_the_same_numbers(tmp_path):
     lines = ["t,ax,ay,az"] + [f"{i},0.{i % 7},0.5,0.9" for i in range(300)]
     lines.insert(100, "")  # a blank line sends one chunk to the line parser
     p = put(tmp_path, "\n".join(lines) + "\n")
     whole = read_session(p)
-    monkeypatch.setattr(body, "_CHUNK_BYTES", 50)
-    chunked = read_session(p)
+    chunked = read_session(p, chunk_bytes=50)
     np.testing.assert_array_equal(whole.acc, chunked.acc)
     np.testing.assert_array_equal(whole.t, np.arange(300))
 
@@ -732,7 +728,7 @@ def test_a_writer_never_closed_is_flushed_at_interpreter_exit(tmp_path):
         w.write(np.arange(10) / 100.0, np.tile([0.0, 0.0, 1.0], (10, 1)))
         """
     )
-    env = dict(os.environ, PYTHONPATH=str(session_io.Path(session_io.__file__).parents[1]))
+    env = dict(os.environ, PYTHONPATH=str(session_io.Path(session_io.__file__).parents[2]))
     subprocess.run([sys.executable, "-c", code, str(p)], check=True, env=env, timeout=60)
     assert len(read_session(p)) == 10
 
@@ -740,7 +736,7 @@ def test_a_writer_never_closed_is_flushed_at_interpreter_exit(tmp_path):
 @pytest.mark.parametrize("pause", [0.4, 0.0])
 def test_a_killed_recorder_leaves_a_readable_prefix(tmp_path, pause):
     p = tmp_path / "crash.csv"
-    env = dict(os.environ, PYTHONPATH=str(session_io.Path(session_io.__file__).parents[1]))
+    env = dict(os.environ, PYTHONPATH=str(session_io.Path(session_io.__file__).parents[2]))
     out = subprocess.run([sys.executable, "-c", CRASH_CHILD, str(p), str(pause)], capture_output=True, text=True,
                          env=env, timeout=60)  # fmt: skip
     assert out.returncode == -signal.SIGKILL, out.stderr
