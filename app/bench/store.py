@@ -53,7 +53,7 @@ def fill(store, doc: dict, n: int, devices: int, start: int, chunk: int = 5000) 
     import hashlib
     import json
 
-    from calib_engine.production.store import RECORD_VERSION, TABLE, _now, _us
+    from calib_engine.production.store_records import RECORD_VERSION, TABLE, epoch_us, now_iso
 
     texts = {}
     for passed in (True, False):
@@ -82,8 +82,8 @@ def fill(store, doc: dict, n: int, devices: int, start: int, chunk: int = 5000) 
         rid = next_id
         next_id += 1
         batch.append((rid, RECORD_VERSION, dev, serial, "bench", "bench", created.isoformat(timespec="microseconds"),
-                      _us(created), int(passed), text, hashlib.sha256(text.encode()).hexdigest(), sha,
-                      f"/sessions/{k}.csv", _now(), last.get(dev) if passed else None))
+                      epoch_us(created), int(passed), text, hashlib.sha256(text.encode()).hexdigest(), sha,
+                      f"/sessions/{k}.csv", now_iso(), last.get(dev) if passed else None))
         if passed:
             last[dev] = rid
         if len(batch) >= chunk:
@@ -95,9 +95,9 @@ def fill(store, doc: dict, n: int, devices: int, start: int, chunk: int = 5000) 
 
 
 def _size_mb(store) -> float:
-    from calib_engine.production.store import _SQLite
+    from calib_engine.production.store_sqlite import SQLiteBackend
 
-    if isinstance(store.backend, _SQLite):
+    if isinstance(store.backend, SQLiteBackend):
         p = store.backend.path
         return sum(os.path.getsize(x) for x in (p, Path(f"{p}-wal")) if x.exists()) / 1e6
     return store._run(lambda c: c.execute("SELECT pg_database_size(current_database())").fetchone()[0]) / 1e6

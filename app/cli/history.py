@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING
 from app.cli.types import TEXT
 
 if TYPE_CHECKING:  # the store (sqlite3, psycopg) is imported when a command uses it: not at calibrate's start-up
-    from calib_engine.production.store import Skipped, Store
+    from calib_engine.production.store import Store
+    from calib_engine.production.store_records import Skipped
 
 STORE_HELP = ("record store: sqlite:////ABSOLUTE/PATH.db or postgresql://user@host:port/db (?host=/socket/dir); "
               "default $ACCELCAL_STORE, else accelcal.db in the per-user data folder")
@@ -69,7 +70,7 @@ def record_calibration(cal: Calibration, args: argparse.Namespace, kept: str | N
     store = store_from_args(args)
     if store is None:
         return None
-    from calib_engine.production.store import StoreError
+    from calib_engine.production.store_errors import StoreError
 
     try:
         with store:

@@ -331,7 +331,7 @@ class ResultWriter:
             except (OSError, ValueError) as e:  # store.StoreError (unreachable server, full disk), a refused document
                 problems.append(f"not stored in the record store ({e}); its calibration.json is in {folder}")
         if info is None:  # not stored: the same station and operator a record would have had
-            from calib_engine.production.store import default_operator, default_station
+            from calib_engine.production.store_records import default_operator, default_station
 
             info = info_from_calibration(cal, self.station or default_station(), self.operator or default_operator())
         html = certificate_html(cal, info)

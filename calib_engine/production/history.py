@@ -28,7 +28,7 @@ from calib_engine.fit.models import PARAM_NAMES
 from calib_engine.support.paths import user_path
 
 class Record(Protocol):
-    """What drift needs of a stored record (``calib_engine.production.store.Record`` is one)."""
+    """What drift needs of a stored record (``calib_engine.production.store_records.Record`` is one)."""
 
     created: _dt.datetime
 

@@ -1,8 +1,8 @@
 """The record store: every calibration of every board, shared by stations, SQLite or PostgreSQL.
 
-One table, the same on both back ends (``_schema`` below): a row per calibration holding the
-calibration JSON document (validated, compact), the device id and serial, station, operator, the
-calibration's created time (ISO text and integer microseconds since the epoch, which is what
+One table, the same on both back ends (``store_records``: the schema, ``Record``, ``Skipped``): a
+row per calibration holding the calibration JSON document (validated, compact), the device id
+and serial, station, operator, the calibration's created time (ISO text and integer microseconds since the epoch, which is what
 dates are compared on), pass/fail, the raw session's sha256 and where the session is kept, the
 verification result (nullable JSON text, attached later by ``accelcal verify``), which record it
 superseded (for a passed one: the device's passed calibration just before it in time, kept
@@ -38,158 +38,31 @@ Behaviour both back ends share, and why:
   calibrations); a server that is still starting up ("the database system is starting up",
   SQLSTATE 57P03) is polled for up to ``startup_wait_s``; an unreachable server is a
   ``StoreError`` naming the URL (without password).
+
+Here: ``Store`` (connections, transactions, writing and the questions asked of it) and choosing
+its URL; the back ends are ``store_sqlite`` and ``store_postgres``, the errors ``store_errors``.
 """
 
 from __future__ import annotations
 
-import copy
 import datetime as _dt
-import errno
-import getpass
 import hashlib
 import json
 import os
-import re
-import socket
-import sqlite3
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
-from urllib.parse import quote, unquote, urlsplit
 
 from calib_engine.calibration.result import Calibration, CalibrationFileError
 from calib_engine.support.errors import InputError
 from calib_engine.exporters.identity import device_id, with_provenance
 from calib_engine.support.paths import user_path
 from calib_engine.production.history import Drift, drift_between, parse_date, read_legacy_folder
-
-SCHEMA_VERSION = 1  # the table layout; a store made by a newer AccelCal is read, never written
-RECORD_VERSION = 1  # the meaning of a row; newer rows are skipped when listing
-TABLE = "calibration_records"
-
-
-class StoreError(OSError):
-    """The store could not be opened, reached or written; the message says which and what to do."""
-
-
-class StoreDamaged(StoreError, InputError):
-    """The store's file, or the record a question is about, cannot be read: unreadable input
-    (exit 2), named with what is wrong; nothing is answered from another record instead."""
-
-
-class StoreReadOnly(StoreError):
-    """The store can be read but not written (a read-only mount or file)."""
-
-
-_SQLITE_DAMAGE = {11: "its pages are corrupt or the file is truncated",  # SQLITE_CORRUPT
-                  26: "it is not an SQLite database (garbage bytes, or another kind of file)"}  # SQLITE_NOTADB
-
-
-def sqlite_damage(path: Path, e: BaseException) -> StoreDamaged | None:
-    """The ``StoreDamaged`` for an sqlite3 error that says the file is damaged, else None."""
-    why = _SQLITE_DAMAGE.get(int(getattr(e, "sqlite_errorcode", 0) or 0) & 0xFF)
-    if why is None:
-        return None
-    return StoreDamaged(f"record store {path}: the file is damaged: {why} (sqlite: {e}); nothing can be read from "
-                        f"or written to it: restore it from a backup (`sqlite3 {path} .recover` saves what is "
-                        "readable), or name another store with --store")
-
-
-def _schema(identity: str) -> list[str]:
-    return [
-        "CREATE TABLE IF NOT EXISTS accelcal_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
-        f"""CREATE TABLE IF NOT EXISTS {TABLE} (
-            id {identity},
-            record_version INTEGER NOT NULL,
-            device TEXT NOT NULL,
-            serial TEXT,
-            station TEXT,
-            operator TEXT,
-            created TEXT NOT NULL,
-            created_us BIGINT NOT NULL,
-            passed INTEGER NOT NULL,
-            document TEXT NOT NULL,
-            digest TEXT NOT NULL UNIQUE,
-            session_sha256 TEXT,
-            session_location TEXT,
-            verification TEXT,
-            verified_at TEXT,
-            supersedes BIGINT REFERENCES {TABLE} (id),
-            stored_at TEXT NOT NULL
-        )""",
-        f"CREATE INDEX IF NOT EXISTS {TABLE}_device_created ON {TABLE} (device, created_us)",
-    ]
-
-
-COLUMNS = ("id", "record_version", "device", "serial", "station", "operator", "created", "created_us", "passed",
-           "document", "session_sha256", "session_location", "verification", "verified_at", "supersedes", "stored_at")
-_SELECT = f"SELECT {', '.join(COLUMNS)} FROM {TABLE}"
-
-
-@dataclass(frozen=True)
-class Record:
-    """One stored calibration (its document already validated)."""
-
-    id: int
-    device: str
-    serial: str | None
-    station: str | None
-    operator: str | None
-    created: _dt.datetime
-    passed: bool
-    session_sha256: str | None
-    session_location: str | None
-    verification: dict | None
-    verified_at: str | None
-    supersedes: int | None
-    stored_at: str
-    calibration: Calibration = field(repr=False, compare=False)
-
-    def load(self) -> Calibration:
-        """The calibration (a fresh copy, safe to modify)."""
-        return copy.deepcopy(self.calibration)
-
-
-@dataclass(frozen=True)
-class Skipped:
-    """A row that could not be read: which one and why (it stays in the store untouched)."""
-
-    id: int
-    device: str
-    reason: str
-
-    def __str__(self) -> str:
-        return f"record {self.id} of {self.device!r} skipped: {self.reason}"
-
-
-class Listing(list):
-    """Records, plus ``skipped``: the rows that could not be read."""
-
-    def __init__(self, records: Iterable[Record] = (), skipped: Iterable[Skipped] = ()):
-        super().__init__(records)
-        self.skipped: list[Skipped] = list(skipped)
-
-
-def _us(d: _dt.datetime) -> int:
-    return int((d - _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)) // _dt.timedelta(microseconds=1))
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
-
-
-def default_station() -> str:
-    return os.environ.get("ACCELCAL_STATION") or socket.gethostname()
-
-
-def default_operator() -> str:
-    if os.environ.get("ACCELCAL_OPERATOR"):
-        return os.environ["ACCELCAL_OPERATOR"]
-    try:
-        return getpass.getuser()
-    except (KeyError, OSError):  # no passwd entry (containers)
-        return "unknown"
+from calib_engine.production.store_errors import StoreDamaged, StoreError, StoreReadOnly, display_url
+from calib_engine.production.store_postgres import PostgresBackend
+from calib_engine.production.store_records import (RECORD_VERSION, SCHEMA_VERSION, SELECT_RECORDS, TABLE, Listing,
+                                                   Record, Skipped, default_operator, default_station, epoch_us,
+                                                   now_iso, record_from_row, schema_statements)
+from calib_engine.production.store_sqlite import SQLiteBackend
 
 
 def default_sqlite_path() -> Path:
@@ -215,198 +88,13 @@ def resolve_url(url: str | os.PathLike | None = None) -> str:
                      "postgresql://user@host:port/db (a unix socket: ?host=/socket/dir)")
 
 
-def display_url(url: str) -> str:
-    """``url`` without its password, for messages."""
-    parts = urlsplit(url)
-    if parts.password:
-        netloc = parts.netloc.replace(":" + parts.password + "@", ":***@")
-        return parts._replace(netloc=netloc).geturl()
-    return url
-
-
-# ------------------------------------------------------------------------------ back ends
-
-
-class _SQLite:
-    """stdlib sqlite3 in autocommit mode; transactions are explicit BEGIN IMMEDIATE ... COMMIT."""
-
-    name = "sqlite"
-    identity = "INTEGER PRIMARY KEY AUTOINCREMENT"
-    read_only = False
-    begin = "BEGIN IMMEDIATE"
-    busy_timeout_s = 60.0
-
-    def __init__(self, url: str):
-        path = url.split("://", 1)[1]
-        if path.startswith("/"):
-            path = path[1:]  # sqlite:///rel.db -> rel.db, sqlite:////abs.db -> /abs.db
-        self.path = Path(unquote(path.split("?", 1)[0]))
-        self.url = url
-
-    def _is_read_only(self) -> bool:
-        """An existing store this process cannot write: the file, or (WAL needs its ``-wal`` and
-        ``-shm`` files beside it) the folder when those cannot be made. ``access`` answers for a
-        read-only mount even to root."""
-        p = self.path
-        if not p.exists():
-            return False
-        if not os.access(p, os.W_OK):
-            return True
-        if os.access(p.parent, os.W_OK):
-            return False
-        return not all(os.access(Path(f"{p}{suffix}"), os.W_OK) for suffix in ("-wal", "-shm"))
-
-    def _connect_read_only(self):
-        """The store opened for reading only: ``mode=ro``; a WAL store whose ``-shm`` cannot be
-        made opens only as ``immutable``, which is right when no write-ahead log is waiting."""
-        base = "file:" + quote(str(self.path))
-        conn = sqlite3.connect(base + "?mode=ro", uri=True, timeout=self.busy_timeout_s, isolation_level=None)
-        try:
-            conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
-            return conn
-        except sqlite3.OperationalError:
-            conn.close()
-        wal = Path(f"{self.path}-wal")
-        if wal.exists() and wal.stat().st_size > 0:
-            raise StoreReadOnly(f"record store {self.path}: read-only, and its write-ahead log {wal} holds records "
-                                "not yet in the file, which a read-only folder cannot merge: open it once where it "
-                                "is writable, or copy the .db, -wal and -shm files to a writable folder")
-        conn = sqlite3.connect(base + "?immutable=1", uri=True, timeout=self.busy_timeout_s, isolation_level=None)
-        conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
-        return conn
-
-    def connect(self):
-        self.read_only = self._is_read_only()
-        try:
-            if self.read_only:
-                conn = self._connect_read_only()
-                conn.execute("PRAGMA foreign_keys=ON")
-                return conn
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
-        except sqlite3.Error as e:
-            raise sqlite_damage(self.path, e) or StoreError(f"record store {self.path}: cannot open: {e}") from e
-        except OSError as e:
-            if getattr(e, "errno", None) in (errno.EROFS, errno.EACCES):
-                raise StoreReadOnly(f"record store {self.path}: cannot be created: {e.strerror} (a read-only folder "
-                                    "or mount); name a writable --store") from e
-            raise StoreError(f"record store {self.path}: cannot open: {e}") from e
-        deadline = time.monotonic() + self.busy_timeout_s
-        while True:  # the first switch to WAL needs the file to itself for an instant
-            try:
-                conn.execute("PRAGMA journal_mode=WAL")
-                break
-            except sqlite3.Error as e:
-                retry = isinstance(e, sqlite3.OperationalError) and ("locked" in str(e) or "busy" in str(e))
-                if not retry or time.monotonic() > deadline:
-                    conn.close()
-                    raise sqlite_damage(self.path, e) or StoreError(f"record store {self.path}: {e}") from e
-                time.sleep(0.05)
-        conn.execute("PRAGMA foreign_keys=ON")
-        return conn
-
-    def damage(self, e: BaseException) -> StoreDamaged | None:
-        return sqlite_damage(self.path, e)
-
-    def sql(self, text: str) -> str:
-        return text
-
-    def lock_device(self, conn, device: str) -> None:
-        pass  # BEGIN IMMEDIATE already holds the one write lock
-
-    def lock_schema(self, conn) -> None:
-        pass
-
-    def errors(self) -> tuple[type[BaseException], ...]:
-        return (sqlite3.Error,)
-
-    def broken(self, conn) -> bool:
-        return False
-
-
-class _Postgres:
-    """psycopg 3 in autocommit mode; transactions are explicit BEGIN ... COMMIT."""
-
-    name = "postgresql"
-    identity = "BIGINT GENERATED BY DEFAULT AS IDENTITY PRIMARY KEY"
-    begin = "BEGIN"
-    connect_timeout_s = 5
-    startup_wait_s = 30.0  # how long a server that is starting up (recovery after a crash, a restart) is waited for
-    read_only = False
-
-    def __init__(self, url: str):
-        try:
-            import psycopg
-        except ImportError:
-            raise StoreError(f"record store {display_url(url)}: PostgreSQL needs psycopg 3; "
-                             "install it with: pip install 'accelcal[postgres]'") from None
-        self.psycopg = psycopg
-        self.url = url if not url.startswith("postgres://") else "postgresql://" + url.split("://", 1)[1]
-
-    # SQLSTATE 57P03 (cannot_connect_now) while a server starts: libpq gives no SQLSTATE for a
-    # refused connection (psycopg's ``sqlstate`` is None there), so the server's words are matched
-    NOT_YET = re.compile(r"the database system is (starting up|in recovery mode|not yet accepting connections"
-                         r"|not accepting connections)")
-
-    @classmethod
-    def starting_up(cls, e: BaseException) -> bool:
-        """The server answers but does not take connections yet: starting up, in crash recovery,
-        before a consistent state, or a standby not (yet) promoted."""
-        return getattr(e, "sqlstate", None) == "57P03" or cls.NOT_YET.search(str(e)) is not None
-
-    def connect(self, wait: Callable[[float], object] = time.sleep):
-        """A connection; a server still starting up is asked again (every 0.1 s, growing to 1 s) for
-        up to ``startup_wait_s``, then the error says it never finished starting. ``wait(s)``
-        pauses between attempts (tests pass one that signals an event)."""
-        deadline = time.monotonic() + self.startup_wait_s
-        pause = 0.1
-        while True:
-            try:
-                return self.psycopg.connect(self.url, autocommit=True, connect_timeout=self.connect_timeout_s)
-            except self.psycopg.Error as e:
-                first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                if self.starting_up(e):
-                    first = " ".join(line.strip() for line in str(e).strip().splitlines())  # with its DETAIL
-                    left = deadline - time.monotonic()
-                    if left > 0:
-                        wait(min(pause, left))
-                        pause = min(pause * 2, 1.0)
-                        continue
-                    raise StoreError(f"record store {display_url(self.url)}: the PostgreSQL server is still starting "
-                                     f"up after {self.startup_wait_s:g} s ({first}); wait until it accepts "
-                                     "connections (pg_isready) and try again") from e
-                raise StoreError(f"record store {display_url(self.url)}: cannot reach the PostgreSQL server ({first}); "
-                                 "check that it runs and the URL (host, port or ?host=/socket/dir, user, database)") from e
-
-    def damage(self, e: BaseException) -> StoreDamaged | None:
-        return None
-
-    def sql(self, text: str) -> str:
-        return text.replace("?", "%s")
-
-    def lock_device(self, conn, device: str) -> None:
-        conn.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (device,))
-
-    def lock_schema(self, conn) -> None:
-        conn.execute("SELECT pg_advisory_xact_lock(74414)")  # concurrent CREATE IF NOT EXISTS can collide
-
-    def errors(self) -> tuple[type[BaseException], ...]:
-        return (self.psycopg.Error,)
-
-    def broken(self, conn) -> bool:
-        return bool(conn.closed or conn.broken)
-
-
-# ---------------------------------------------------------------------------------- store
-
-
 class Store:
     """A record store (``open_store`` picks the back end from a URL)."""
 
     def __init__(self, url: str | os.PathLike | None = None):
         self.url = resolve_url(url)
         scheme = self.url.split("://", 1)[0].lower()
-        self.backend = _SQLite(self.url) if scheme == "sqlite" else _Postgres(self.url)
+        self.backend = SQLiteBackend(self.url) if scheme == "sqlite" else PostgresBackend(self.url)
         self._conn = None
         self._schema_checked = False
 
@@ -416,7 +104,7 @@ class Store:
     @property
     def where(self) -> str:
         """What to tell a user: the SQLite file, or the PostgreSQL URL without a password."""
-        return str(self.backend.path) if isinstance(self.backend, _SQLite) else display_url(self.url)
+        return str(self.backend.path) if isinstance(self.backend, SQLiteBackend) else display_url(self.url)
 
     def close(self) -> None:
         if self._conn is not None:
@@ -482,7 +170,7 @@ class Store:
     def _ensure_schema(self, conn) -> None:
         def create(c):
             self.backend.lock_schema(c)
-            for stmt in _schema(self.backend.identity):
+            for stmt in schema_statements(self.backend.identity):
                 c.execute(stmt)
             self._q(c, "INSERT INTO accelcal_meta (key, value) VALUES (?, ?) ON CONFLICT (key) DO NOTHING",
                     ("schema_version", str(SCHEMA_VERSION)))
@@ -523,7 +211,7 @@ class Store:
         """Validate one calibration document and make its row: (device, digest, passed, created_us, values)."""
         cal = with_provenance(Calibration.from_dict(dict(doc)), device=device)
         if not cal.created:
-            cal.created = _now()
+            cal.created = now_iso()
         created = parse_date(cal.created, end_of_day=False)
         dev = device_id(cal)
         d = {**doc, "device": cal.device, "source": cal.source, "created": cal.created}
@@ -535,9 +223,9 @@ class Store:
             f = Path(str(src["file"]))
             session_location = str(f.absolute()) if f.exists() else str(f)
         values = (RECORD_VERSION, dev, None if serial is None else str(serial), station or default_station(),
-                  operator or default_operator(), created.isoformat(timespec="microseconds"), _us(created),
-                  int(cal.passed), document, digest, src.get("sha256"), session_location, _now())
-        return dev, digest, cal.passed, _us(created), values
+                  operator or default_operator(), created.isoformat(timespec="microseconds"), epoch_us(created),
+                  int(cal.passed), document, digest, src.get("sha256"), session_location, now_iso())
+        return dev, digest, cal.passed, epoch_us(created), values
 
     def _insert(self, conn, prepared: tuple[str, str, bool, int, tuple]) -> int:
         """Insert one prepared row (inside a write transaction); the existing id for a known document."""
@@ -612,7 +300,7 @@ class Store:
 
         def update(conn):
             n = self._q(conn, f"UPDATE {TABLE} SET verification = ?, verified_at = ? WHERE id = ?",
-                        (text, _now(), int(record_id))).rowcount
+                        (text, now_iso(), int(record_id))).rowcount
             if n != 1:
                 raise KeyError(record_id)
 
@@ -636,44 +324,15 @@ class Store:
 
     # -- reading
 
-    def _record(self, row) -> Record | Skipped:
-        r = dict(zip(COLUMNS, row))
-        rid, dev = int(r["id"]), str(r["device"])
-        if int(r["record_version"]) > RECORD_VERSION:
-            return Skipped(rid, dev, f"written by a newer AccelCal (record version {r['record_version']}, "
-                                     f"this one reads {RECORD_VERSION}); upgrade to read it")
-        try:
-            doc = json.loads(r["document"])
-        except (TypeError, ValueError) as e:
-            return Skipped(rid, dev, f"its calibration document is not valid JSON ({e})")
-        try:
-            cal = Calibration.from_dict(doc, where=f"record {rid}")
-        except CalibrationFileError as e:
-            return Skipped(rid, dev, str(e))
-        verification = None
-        if r["verification"] is not None:
-            try:
-                verification = json.loads(r["verification"])
-            except (TypeError, ValueError) as e:
-                return Skipped(rid, dev, f"its verification is not valid JSON ({e})")
-        try:
-            created = parse_date(r["created"], end_of_day=False)
-        except ValueError as e:
-            return Skipped(rid, dev, f"created {e}")
-        return Record(id=rid, device=dev, serial=r["serial"], station=r["station"], operator=r["operator"],
-                      created=created, passed=bool(r["passed"]), session_sha256=r["session_sha256"],
-                      session_location=r["session_location"], verification=verification,
-                      verified_at=r["verified_at"], supersedes=None if r["supersedes"] is None else int(r["supersedes"]),
-                      stored_at=str(r["stored_at"]), calibration=cal)
 
     def _rows(self, sql: str, params: tuple = ()) -> list:
         return self._run(lambda conn: self._q(conn, sql, params).fetchall())
 
     def get(self, record_id: int) -> Record:
-        rows = self._rows(f"{_SELECT} WHERE id = ?", (int(record_id),))
+        rows = self._rows(f"{SELECT_RECORDS} WHERE id = ?", (int(record_id),))
         if not rows:
             raise InputError(f"record store {self.where}: no record {record_id}")
-        rec = self._record(rows[0])
+        rec = record_from_row(rows[0])
         if isinstance(rec, Skipped):
             raise StoreDamaged(f"record store {self.where}: record {rec.id} of {rec.device!r} cannot be read: {rec.reason}")
         return rec
@@ -693,8 +352,8 @@ class Store:
     def entries(self, device: str) -> Listing:
         """The device's readable records, oldest first; ``.skipped`` lists the unreadable ones."""
         out = Listing()
-        for row in self._rows(f"{_SELECT} WHERE device = ? ORDER BY created_us, id", (device,)):
-            rec = self._record(row)
+        for row in self._rows(f"{SELECT_RECORDS} WHERE device = ? ORDER BY created_us, id", (device,)):
+            rec = record_from_row(row)
             (out.skipped if isinstance(rec, Skipped) else out).append(rec)
         return out
 
@@ -708,11 +367,11 @@ class Store:
         certify the wrong numbers."""
         when = parse_date(at) if at is not None else _dt.datetime.now(_dt.timezone.utc)
         cond = " AND passed = 1" if passed_only else ""
-        rows = self._rows(f"{_SELECT} WHERE device = ? AND created_us <= ?{cond} "
-                          "ORDER BY created_us DESC, id DESC LIMIT 1", (device, _us(when)))
+        rows = self._rows(f"{SELECT_RECORDS} WHERE device = ? AND created_us <= ?{cond} "
+                          "ORDER BY created_us DESC, id DESC LIMIT 1", (device, epoch_us(when)))
         if not rows:
             return None
-        rec = self._record(rows[0])
+        rec = record_from_row(rows[0])
         if isinstance(rec, Skipped):
             if skipped is not None:
                 skipped.append(rec)
@@ -729,9 +388,10 @@ class Store:
         return [drift_between(a, b) for a, b in zip(entries, entries[1:])]
 
     def superseded_by(self, record_id: int) -> Record | None:
-        rows = self._rows(f"{_SELECT} WHERE supersedes = ? ORDER BY id LIMIT 1", (int(record_id),))
-        rec = self._record(rows[0]) if rows else None
+        rows = self._rows(f"{SELECT_RECORDS} WHERE supersedes = ? ORDER BY id LIMIT 1", (int(record_id),))
+        rec = record_from_row(rows[0]) if rows else None
         return rec if isinstance(rec, Record) else None
+
 
 
 def open_store(url: str | os.PathLike | None = None) -> Store:

@@ -12,7 +12,8 @@ import pytest
 
 from calib_engine.calibration.result import Calibration, CalibrationFileError
 from calib_engine.support.errors import InputError
-from calib_engine.production.store import StoreDamaged, Store, StoreError, open_store, resolve_url
+from calib_engine.production.store import Store, open_store, resolve_url
+from calib_engine.production.store_errors import StoreDamaged, StoreError
 from tests.export_fixtures import make_calibration
 from tests.store_fixtures import store, store_url  # noqa: F401
 
@@ -260,9 +261,9 @@ def _answers_57p03(backend) -> None:
 
 
 def test_a_server_that_never_finishes_starting_is_waited_for_a_bounded_time_then_named(not_yet_accepting):
-    from calib_engine.production.store import _Postgres
+    from calib_engine.production.store_postgres import PostgresBackend
 
-    backend = _Postgres(not_yet_accepting.url())
+    backend = PostgresBackend(not_yet_accepting.url())
     _answers_57p03(backend)
     backend.startup_wait_s = 0.5
     pauses = []
@@ -274,9 +275,9 @@ def test_a_server_that_never_finishes_starting_is_waited_for_a_bounded_time_then
 def test_a_server_that_is_starting_up_is_waited_out_and_then_used(not_yet_accepting):
     import threading
 
-    from calib_engine.production.store import _Postgres
+    from calib_engine.production.store_postgres import PostgresBackend
 
-    backend = _Postgres(not_yet_accepting.url())
+    backend = PostgresBackend(not_yet_accepting.url())
     _answers_57p03(backend)
     refused = threading.Event()
     result = {}
@@ -303,10 +304,10 @@ def test_a_server_that_is_starting_up_is_waited_out_and_then_used(not_yet_accept
 
 def test_the_words_of_a_starting_server_are_recognised_on_the_real_psycopg_error_class():
     psycopg = pytest.importorskip("psycopg")
-    from calib_engine.production.store import _Postgres
+    from calib_engine.production.store_postgres import PostgresBackend
 
     starting = psycopg.OperationalError('connection failed: connection to server on socket "/s/.s.PGSQL.5432" '
                                         "failed: FATAL:  the database system is starting up")
     gone = psycopg.OperationalError('connection failed: connection to server on socket "/s/.s.PGSQL.5432" '
                                     "failed: No such file or directory")
-    assert _Postgres.starting_up(starting) and not _Postgres.starting_up(gone)
+    assert PostgresBackend.starting_up(starting) and not PostgresBackend.starting_up(gone)

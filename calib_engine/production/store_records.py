@@ -1,0 +1,154 @@
+"""What the record store holds: its one table (the schema, identical on SQLite and PostgreSQL,
+and the columns read back), a stored calibration as a ``Record``, an unreadable row as a
+``Skipped``, and a row turned into one of them; plus the station and operator a record is
+stored under by default. See ``calib_engine.production.store`` for the store itself.
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import getpass
+import json
+import os
+import socket
+from dataclasses import dataclass, field
+from typing import Iterable
+
+from calib_engine.calibration.result import Calibration, CalibrationFileError
+from calib_engine.production.history import parse_date
+
+SCHEMA_VERSION = 1  # the table layout; a store made by a newer AccelCal is read, never written
+RECORD_VERSION = 1  # the meaning of a row; newer rows are skipped when listing
+TABLE = "calibration_records"
+
+
+def schema_statements(identity: str) -> list[str]:
+    """The statements that create the tables (``identity``: the back end's id column type)."""
+    return [
+        "CREATE TABLE IF NOT EXISTS accelcal_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+        f"""CREATE TABLE IF NOT EXISTS {TABLE} (
+            id {identity},
+            record_version INTEGER NOT NULL,
+            device TEXT NOT NULL,
+            serial TEXT,
+            station TEXT,
+            operator TEXT,
+            created TEXT NOT NULL,
+            created_us BIGINT NOT NULL,
+            passed INTEGER NOT NULL,
+            document TEXT NOT NULL,
+            digest TEXT NOT NULL UNIQUE,
+            session_sha256 TEXT,
+            session_location TEXT,
+            verification TEXT,
+            verified_at TEXT,
+            supersedes BIGINT REFERENCES {TABLE} (id),
+            stored_at TEXT NOT NULL
+        )""",
+        f"CREATE INDEX IF NOT EXISTS {TABLE}_device_created ON {TABLE} (device, created_us)",
+    ]
+
+
+COLUMNS = ("id", "record_version", "device", "serial", "station", "operator", "created", "created_us", "passed",
+           "document", "session_sha256", "session_location", "verification", "verified_at", "supersedes", "stored_at")
+SELECT_RECORDS = f"SELECT {', '.join(COLUMNS)} FROM {TABLE}"
+
+
+@dataclass(frozen=True)
+class Record:
+    """One stored calibration (its document already validated)."""
+
+    id: int
+    device: str
+    serial: str | None
+    station: str | None
+    operator: str | None
+    created: _dt.datetime
+    passed: bool
+    session_sha256: str | None
+    session_location: str | None
+    verification: dict | None
+    verified_at: str | None
+    supersedes: int | None
+    stored_at: str
+    calibration: Calibration = field(repr=False, compare=False)
+
+    def load(self) -> Calibration:
+        """The calibration (a fresh copy, safe to modify)."""
+        return copy.deepcopy(self.calibration)
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A row that could not be read: which one and why (it stays in the store untouched)."""
+
+    id: int
+    device: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"record {self.id} of {self.device!r} skipped: {self.reason}"
+
+
+class Listing(list):
+    """Records, plus ``skipped``: the rows that could not be read."""
+
+    def __init__(self, records: Iterable[Record] = (), skipped: Iterable[Skipped] = ()):
+        super().__init__(records)
+        self.skipped: list[Skipped] = list(skipped)
+
+
+def record_from_row(row) -> Record | Skipped:
+    """A row of ``SELECT_RECORDS`` as a Record, or why it cannot be read (a Skipped)."""
+    r = dict(zip(COLUMNS, row))
+    rid, dev = int(r["id"]), str(r["device"])
+    if int(r["record_version"]) > RECORD_VERSION:
+        return Skipped(rid, dev, f"written by a newer AccelCal (record version {r['record_version']}, "
+                                 f"this one reads {RECORD_VERSION}); upgrade to read it")
+    try:
+        doc = json.loads(r["document"])
+    except (TypeError, ValueError) as e:
+        return Skipped(rid, dev, f"its calibration document is not valid JSON ({e})")
+    try:
+        cal = Calibration.from_dict(doc, where=f"record {rid}")
+    except CalibrationFileError as e:
+        return Skipped(rid, dev, str(e))
+    verification = None
+    if r["verification"] is not None:
+        try:
+            verification = json.loads(r["verification"])
+        except (TypeError, ValueError) as e:
+            return Skipped(rid, dev, f"its verification is not valid JSON ({e})")
+    try:
+        created = parse_date(r["created"], end_of_day=False)
+    except ValueError as e:
+        return Skipped(rid, dev, f"created {e}")
+    return Record(id=rid, device=dev, serial=r["serial"], station=r["station"], operator=r["operator"],
+                  created=created, passed=bool(r["passed"]), session_sha256=r["session_sha256"],
+                  session_location=r["session_location"], verification=verification,
+                  verified_at=r["verified_at"], supersedes=None if r["supersedes"] is None else int(r["supersedes"]),
+                  stored_at=str(r["stored_at"]), calibration=cal)
+
+
+def epoch_us(d: _dt.datetime) -> int:
+    """``d`` as integer microseconds since the epoch (what dates are compared on)."""
+    return int((d - _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)) // _dt.timedelta(microseconds=1))
+
+
+def now_iso() -> str:
+    """Now, UTC, as ISO text with microseconds."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
+
+
+def default_station() -> str:
+    return os.environ.get("ACCELCAL_STATION") or socket.gethostname()
+
+
+def default_operator() -> str:
+    if os.environ.get("ACCELCAL_OPERATOR"):
+        return os.environ["ACCELCAL_OPERATOR"]
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no passwd entry (containers)
+        return "unknown"
