@@ -5,7 +5,7 @@ import numpy as np
 from calib_engine.fit import models
 from calib_engine.sim.montecarlo import draw_means as _draw
 from calib_engine.sim.montecarlo import noise_covs
-from calib_engine.sim.simulate import tour_directions
+from calib_engine.sim.render import tour_directions
 
 # An MPU-6050-like part in g: scale errors of a few percent, 1 % cross-axis, 20-60 mg biases.
 TRUE_S = np.array([[1.025, 0.008, -0.012], [0.008, 0.978, 0.010], [-0.012, 0.010, 1.041]])

@@ -18,7 +18,8 @@ from calib_engine.fit.fisher import crlb, ideal_means
 from calib_engine.fit.models import sb_to_theta, to_symmetric
 from calib_engine.pipeline import calibrate_poses, calibrate_recording
 from calib_engine.poses import pose_from_samples
-from calib_engine.sim.simulate import SensorErrors, mpu6050, noisy, simulate_recording
+from calib_engine.sim.parts import SensorErrors, mpu6050, noisy
+from calib_engine.sim.simulate import simulate_recording
 
 
 @dataclass

@@ -37,7 +37,8 @@ from app.bench.accuracy_profiles import PROFILES, format_results, run_profile
 from calib_engine.detection.config import DetectorConfig
 from calib_engine.detection.online import OnlineDetector
 from calib_engine.detection.offline import detect_offline
-from calib_engine.sim.simulate import mpu6050, simulate_recording
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.simulate import simulate_recording
 
 DEFAULT_SIZES = (36_000, 360_000, 3_600_000)
 

@@ -219,7 +219,7 @@ def inject_rests(controller, n: int, seed: int = 11) -> None:
     the poses table and every view. Directions spread over the sphere (the tour's), means in g
     with a rest's noise; their times lie before the plot's window, as a long session's do."""
     from calib_engine.poses import Pose
-    from calib_engine.sim.simulate import tour_directions
+    from calib_engine.sim.render import tour_directions
 
     acq = controller.connection.acquisition
     d = tour_directions(n, seed=seed)

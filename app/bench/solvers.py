@@ -24,7 +24,7 @@ from scipy.optimize import least_squares
 from calib_engine.fit.models import PARAM_NAMES, sb_to_theta, theta_to_sb
 from calib_engine.sim.montecarlo import draw_means, noise_covs, run_trials
 from calib_engine.fit.residuals import evaluate, jacobian
-from calib_engine.sim.simulate import tour_directions
+from calib_engine.sim.render import tour_directions
 from calib_engine.fit.solvers import ellipsoid_fit, solve
 
 THETA = sb_to_theta(

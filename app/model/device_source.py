@@ -13,7 +13,7 @@ from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
 import numpy as np
 
-from calib_engine.sim.simulate import BoardSimulator  # type of the simulated board SimControl turns
+from calib_engine.sim.live_board import BoardSimulator  # type of the simulated board SimControl turns
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, deg: float) -> np.ndarray:

@@ -1,14 +1,15 @@
 """The record store: every calibration of every board, shared by stations, SQLite or PostgreSQL.
 
-One table, the same on both back ends (``store_records``: the schema, ``Record``, ``Skipped``): a
-row per calibration holding the calibration JSON document (validated, compact), the device id
-and serial, station, operator, the calibration's created time (ISO text and integer microseconds since the epoch, which is what
-dates are compared on), pass/fail, the raw session's sha256 and where the session is kept, the
-verification result (nullable JSON text, attached later by ``accelcal verify``), which record it
-superseded (for a passed one: the device's passed calibration just before it in time, kept
-right when records arrive out of date order) and when it was stored. Documents are
-TEXT, not PostgreSQL ``jsonb``, so both back ends hold byte-identical documents and a damaged
-one is reported by us rather than refused or rewritten by the driver.
+One table, the same on both back ends (``store_records``: the schema, ``Record``, ``Skipped``):
+a row per calibration holding the calibration JSON document (validated, compact), the device id
+and serial, station, operator, the calibration's created time (ISO text and integer microseconds
+since the epoch, which is what dates are compared on), pass/fail, the raw session's sha256 and
+where the session is kept, the verification result (nullable JSON text, attached later by
+``accelcal verify``), which record it superseded (for a passed one: the device's passed
+calibration just before it in time, kept right when records arrive out of date order) and when
+it was stored. Documents are TEXT, not PostgreSQL ``jsonb``, so both back ends hold
+byte-identical documents and a damaged one is reported by us rather than refused or rewritten by
+the driver.
 
 Choosing the store (``open_store``): a URL (``--store``), else ``$ACCELCAL_STORE``, else the
 embedded default, SQLite file ``accelcal.db`` in the per-user data folder

@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from calib_engine.sim.simulate import PRESETS, BoardSimulator
+from calib_engine.sim.live_board import BoardSimulator
+from calib_engine.sim.parts import PRESETS
 
 from devices.protocol import CAL_COUNTS_PER_G, BoardCalibration
 from devices.faults import FaultInjector

@@ -9,7 +9,9 @@ from calib_engine.poses import poses_from_means
 from calib_engine.sessions.recording import STANDARD_GRAVITY
 from calib_engine.sessions.reader import read_session
 from calib_engine.sessions.writer import write_session
-from calib_engine.sim.simulate import mpu6050, simulate_recording, tour_directions
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.render import tour_directions
+from calib_engine.sim.simulate import simulate_recording
 from devices.live import enough_poses, next_pose_text, record_until_calibratable
 
 

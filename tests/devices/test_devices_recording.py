@@ -87,7 +87,8 @@ def test_live_batches_stop_when_the_caller_says_so():
 
 def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
     from calib_engine.sessions.writer import write_session
-    from calib_engine.sim.simulate import mpu6050, simulate_recording
+    from calib_engine.sim.parts import mpu6050
+    from calib_engine.sim.simulate import simulate_recording
 
     rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=40)
     write_session(tmp_path / "long.csv", rec)

@@ -7,7 +7,8 @@ from calib_engine.detection.config import DetectorConfig
 from calib_engine.detection.online import OnlineDetector
 from calib_engine.live_rests import MEASURING_RATE, LiveRests
 from calib_engine.pipeline import ready
-from calib_engine.sim.simulate import mpu6050, simulate_recording
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.simulate import simulate_recording
 
 
 @pytest.fixture(scope="module")

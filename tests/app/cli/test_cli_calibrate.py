@@ -9,7 +9,8 @@ from app.cli.commands import main
 from calib_engine.fit.models import to_symmetric
 from calib_engine.sessions.reader import read_session
 from calib_engine.sessions.writer import write_session
-from calib_engine.sim.simulate import mpu6050, simulate_recording
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.simulate import simulate_recording
 
 
 @pytest.fixture(scope="module")

@@ -232,7 +232,7 @@ def test_export_of_every_realdata_calibration_writes_every_format(realdata, tmp_
 def test_calibrate_export_that_the_autopilot_would_refuse_is_a_usage_error_not_a_traceback(tmp_path, capsys):
     import numpy as np
 
-    from calib_engine.sim.simulate import SensorErrors
+    from calib_engine.sim.parts import SensorErrors
 
     errors = SensorErrors(matrix=np.eye(3), bias=np.array([0.5, 0.0, 0.0]), noise_sd=np.full(3, 1e-3))
     rec, _ = simulate_recording(errors=errors, seed=5)

@@ -73,7 +73,8 @@ def test_a_command_loads_its_own_module_only():
 
 def test_calibrating_without_exports_loads_no_export_format_and_no_scipy(tmp_path):
     from calib_engine.sessions.writer import write_session
-    from calib_engine.sim.simulate import mpu6050, simulate_recording
+    from calib_engine.sim.parts import mpu6050
+    from calib_engine.sim.simulate import simulate_recording
 
     session = tmp_path / "session.csv"
     write_session(session, simulate_recording(mpu6050(), rate_hz=100, n_poses=16, seed=5)[0])

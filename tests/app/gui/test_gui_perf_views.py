@@ -11,7 +11,7 @@ pytest.importorskip("pytestqt")
 
 from app.model.coverage import CoverageGeometry  # noqa: E402
 from calib_engine import coverage  # noqa: E402
-from calib_engine.sim.simulate import tour_directions  # noqa: E402
+from calib_engine.sim.render import tour_directions  # noqa: E402
 
 pytestmark = pytest.mark.gui
 

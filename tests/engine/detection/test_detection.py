@@ -11,7 +11,8 @@ from calib_engine.detection.offline import detect_offline, detect_recording
 from calib_engine.detection import offline as detection
 from calib_engine.detection import scoring
 from calib_engine.fit.models import apply
-from calib_engine.sim.simulate import low_noise, mpu6050, noisy, simulate_recording
+from calib_engine.sim.parts import low_noise, mpu6050, noisy
+from calib_engine.sim.simulate import simulate_recording
 
 
 def matches(result_intervals, truth_rests, slack=0):
@@ -431,7 +432,7 @@ def _count_scoring_iterations(monkeypatch):
 def test_a_box_faces_session_is_scored_without_running_the_solver_to_its_limit(monkeypatch, jitter_deg):
     # box faces only (exact, or tilted up to 12 deg so there are more than 9 "distinct" ones):
     # the cross-axis terms are undetermined and the scoring solve can never converge
-    from calib_engine.sim.simulate import rotation_matrix
+    from calib_engine.sim.parts import rotation_matrix
 
     rng = np.random.default_rng(4)
     faces = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 3, axis=0)

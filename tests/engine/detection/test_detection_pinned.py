@@ -24,7 +24,8 @@ from calib_engine.detection.offline import detect_offline
 from calib_engine.pipeline import CalibrateOptions, detect
 from calib_engine.poses import sample_cov
 from calib_engine.sessions.recording import Recording, median_exact
-from calib_engine.sim.simulate import mpu6050, simulate_recording
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.simulate import simulate_recording
 
 PINNED = json.loads((Path(__file__).resolve().parents[2] / "fixtures" / "detection_before_speedup.json").read_text())
 

@@ -19,7 +19,9 @@ from calib_engine.pipeline import CalibrateOptions, calibrate_recording
 from calib_engine.quality import Gates
 from calib_engine.sessions.recording import Recording
 from calib_engine.sessions.reader import read_session
-from calib_engine.sim.simulate import Environment, mpu6050, simulate_recording, simulate_slow_rotation
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.render import Environment
+from calib_engine.sim.simulate import simulate_recording, simulate_slow_rotation
 
 
 def logger_csv(path, t, acc, counts=False):

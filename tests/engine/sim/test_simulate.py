@@ -1,19 +1,13 @@
-"""The simulator of realistic recordings and of the live board (calib_engine.sim.simulate)."""
+"""The simulator of realistic recordings and of the live board (calib_engine.sim)."""
 
 import numpy as np
 import pytest
 
 from calib_engine.fit.models import apply, to_symmetric
-from calib_engine.sim.simulate import (
-    BoardSimulator,
-    Environment,
-    SensorErrors,
-    low_noise,
-    mpu6050,
-    noisy,
-    simulate_recording,
-    tour_directions,
-)
+from calib_engine.sim.live_board import BoardSimulator
+from calib_engine.sim.parts import SensorErrors, low_noise, mpu6050, noisy
+from calib_engine.sim.render import Environment, tour_directions
+from calib_engine.sim.simulate import simulate_recording
 
 
 def rest_samples(rec, truth, k):
