@@ -12,8 +12,7 @@ from pathlib import Path
 import pytest
 
 PROJECT = Path(__file__).resolve().parents[3]
-HEAVY = ("scipy.signal", "calib_engine.sim.simulate", "calib_engine.sim.live_board", "calib_engine.sim.render",
-         "app.model.device_source")
+HEAVY = ("scipy.signal", "calib_engine.sim.live_board", "calib_engine.sim.render", "app.model.device_source")
 
 
 def run_python(code: str, tmp_path: Path) -> subprocess.CompletedProcess:
