@@ -4,6 +4,10 @@ Formats (``make_parser(name, **options)``): ``auto`` (default), ``csv``, ``plott
 ``motioncal``, ``binary`` for byte streams, and ``hid`` for whole HID input reports. Options:
 ``units``, ``lsb_per_g``, ``columns``, ``delimiter``, ``time_unit`` (text), ``layout`` (hid).
 Parsers never raise on bad data: they count it by reason in ``parser.rejects`` and go on.
+
+Modules: ``common`` (batches, reject reasons, units and time guesses), ``line_parser`` (the text
+parsers' base), ``delimited`` (csv), ``plotter``, ``motioncal``, ``binary``, ``hid_layout``, and
+``auto`` (detects the format of a byte stream).
 """
 
 from __future__ import annotations
@@ -12,7 +16,9 @@ from devices.parsers.auto import AutoParser, build, detect_format
 from devices.parsers.binary import BinaryParser, crc16, encode_frame, encode_frames
 from devices.parsers.common import FrameParser, Parsed, Rejects
 from devices.parsers.hid_layout import HidLayout, HidReportParser
-from devices.parsers.text import CsvParser, MotionCalParser, PlotterParser
+from devices.parsers.delimited import CsvParser
+from devices.parsers.motioncal import MotionCalParser
+from devices.parsers.plotter import PlotterParser
 
 FORMATS = ("auto", "csv", "plotter", "motioncal", "binary", "hid")
 

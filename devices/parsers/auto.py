@@ -28,14 +28,10 @@ from devices.parsers.common import (
     Rejects,
     is_banner,
 )
-from devices.parsers.text import (
-    MAX_PENDING,
-    CsvParser,
-    MotionCalParser,
-    PlotterParser,
-    _LineParser,
-    numeric_layouts,
-)
+from devices.parsers.delimited import CsvParser, numeric_layouts
+from devices.parsers.line_parser import MAX_PENDING, LineParser
+from devices.parsers.motioncal import MotionCalParser
+from devices.parsers.plotter import PlotterParser
 
 _PLOTTER_PAIR = re.compile(rb"^[A-Za-z_][^:]*:[-+]?(\d|\.\d)")
 _PLOTTER_SPLIT = re.compile(rb"[,\s]+")
@@ -113,7 +109,7 @@ class AutoParser(FrameParser):
         self._text = False  # the stream is text (no more binary check)
         self._held: list[tuple[bytes, str | None]] = []  # lines seen while no text format is chosen
         self._first = True  # the next line is the stream's first
-        self._previous: _LineParser | None = None  # the text parser before a re-detection
+        self._previous: LineParser | None = None  # the text parser before a re-detection
         self.redetections = 0
 
     @property
@@ -166,7 +162,7 @@ class AutoParser(FrameParser):
             kinds = [k for k in (line_kind(ln) for ln, _ in self._held) if k]  # the first line counts now
             self._choose(_majority(kinds[:DECIDE_LINES]) if kinds else "csv")
             parts.append(self._prime_held())
-        if isinstance(self.inner, _LineParser):
+        if isinstance(self.inner, LineParser):
             parts.append(self.inner.end())
         return self._sync(Parsed.join(parts))
 
