@@ -6,13 +6,14 @@ import pytest
 import devices.live as live
 import calib_engine.live_rests as live_rests
 from calib_engine.detection.config import DetectorConfig
-from calib_engine.live_rests import next_pose_text
+from calib_engine.live_rests import enough_rests, next_pose_text
 from calib_engine.poses import poses_from_means
 from calib_engine.sessions.recording import STANDARD_GRAVITY
 from calib_engine.sessions.reader import read_session
 from calib_engine.sessions.writer import write_session
-from calib_engine.sim.simulate import mpu6050, simulate_recording, tour_directions
-from calib_engine.live_rests import enough_rests
+from calib_engine.sim.parts import mpu6050
+from calib_engine.sim.render import tour_directions
+from calib_engine.sim.simulate import simulate_recording
 from devices.live import record_until_calibratable
 
 
