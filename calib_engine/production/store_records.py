@@ -17,6 +17,7 @@ from typing import Iterable
 
 from calib_engine.calibration.result import Calibration, CalibrationFileError
 from calib_engine.production.history import parse_date
+from calib_engine.support.errors import InputError
 
 SCHEMA_VERSION = 1  # the table layout; a store made by a newer AccelCal is read, never written
 RECORD_VERSION = 1  # the meaning of a row; newer rows are skipped when listing
@@ -141,13 +142,31 @@ def now_iso() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
 
 
+def _env_text(name: str) -> str | None:
+    """``$name`` as text a record can hold, None when unset or empty. Bytes that are not UTF-8
+    arrive as lone surrogates (surrogateescape) that no store or file can encode: an InputError
+    naming the variable and the byte, instead of a UnicodeEncodeError at the write."""
+    value = os.environ.get(name)
+    if not value:
+        return None
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as e:
+        bad = value[e.start]
+        byte = f"byte 0x{ord(bad) - 0xDC00:02x}" if 0xDC80 <= ord(bad) <= 0xDCFF else repr(bad)
+        raise InputError(f"${name} is not valid UTF-8 text ({byte} at character {e.start + 1}): set it in "
+                         "UTF-8, or give the value with its command-line option") from None
+    return value
+
+
 def default_station() -> str:
-    return os.environ.get("ACCELCAL_STATION") or socket.gethostname()
+    return _env_text("ACCELCAL_STATION") or socket.gethostname()
 
 
 def default_operator() -> str:
-    if os.environ.get("ACCELCAL_OPERATOR"):
-        return os.environ["ACCELCAL_OPERATOR"]
+    operator = _env_text("ACCELCAL_OPERATOR")
+    if operator:
+        return operator
     try:
         return getpass.getuser()
     except (KeyError, OSError):  # no passwd entry (containers)

@@ -131,3 +131,19 @@ def test_an_option_with_bytes_that_are_not_utf8_exits_2_naming_it(option, argv, 
     assert proc.returncode == 2, err
     assert f"argument {option}: not valid UTF-8 text (byte 0xff at character 7)" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("variable", ["ACCELCAL_OPERATOR", "ACCELCAL_STATION"])
+def test_a_store_default_from_the_environment_with_bytes_that_are_not_utf8_exits_2_naming_it(variable, valid_text,
+                                                                                             tmp_path):
+    """$ACCELCAL_OPERATOR / $ACCELCAL_STATION fill a record when no option gives them: bytes that
+    are not UTF-8 there are named like a bad option, never a UnicodeEncodeError at the write."""
+    cal = tmp_path / "cal.json"
+    cal.write_text(valid_text, encoding="utf-8")
+    env = {**{k.encode(): v.encode() for k, v in os.environ.items()}, b"PYTHONPATH": str(ROOT).encode(),
+           b"PYTHONIOENCODING": b"utf-8", variable.encode(): b"bench-\xff2"}
+    proc = subprocess.run([sys.executable, "-m", "app", "history", "--store", f"sqlite:///{tmp_path}/s.db", "add",
+                           str(cal)], capture_output=True, cwd=tmp_path, env=env, timeout=120)
+    err = proc.stderr.decode("utf-8", "replace")
+    assert proc.returncode == 2, err
+    assert f"${variable} is not valid UTF-8 text (byte 0xff at character 7)" in err and "Traceback" not in err
