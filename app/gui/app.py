@@ -146,7 +146,7 @@ def run_gui(args) -> int:
     def start() -> None:  # after the first paint: opening a device imports the device layer and scipy
         if args.demo or args.screenshot and not (args.url or args.session):
             speed = 3.0 if args.speed is None else max(args.speed, 0.1)
-            window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"}, board_id="sim-demo-1")
+            window.connect_device(DEMO_URL.format(speed=f"{speed:g}"), {"units": "g"})  # the board names itself
             DemoDriver(window, speed)
         elif args.url:
             window.connect_device(args.url, window.device_panel.options())

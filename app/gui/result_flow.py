@@ -86,7 +86,7 @@ class ResultFlow:
         self.verify_panel.set_available(st == CURRENT_PASSED and c.connected,
                                         "connect the board to verify" if st == CURRENT_PASSED else
                                         "solve first: verification checks a passed, current calibration")
-        self._show_step()
+        self.on_guidance()  # the next-pose box and the steps line: "enough" depends on the result too
 
     def _source_file(self, s) -> str | dict | None:
         """Where every rest of ``s`` came from, for the JSON's ``source``: the one finished session

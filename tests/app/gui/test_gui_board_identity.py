@@ -149,7 +149,7 @@ def test_without_a_window_an_unknown_board_behind_the_port_is_never_merged(qtbot
 def test_after_the_demo_a_board_that_reports_no_id_is_asked_for_one_with_an_empty_prompt(
         qtbot, window, tmp_path, monkeypatch):
     c = window.controller
-    assert window.connect_device(FAST_SIM, {"units": "g"}, board_id="sim-demo-1")  # as the demo does
+    assert window.connect_device(FAST_SIM, {"units": "g"}, board_id="sim-demo-1")  # a typed id the board overrides
     assert c.session.board_id == "SIM-mpu6050-1"  # the simulated board says who it is
     c.disconnect_device()
     prompts = []

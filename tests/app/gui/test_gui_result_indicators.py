@@ -127,6 +127,7 @@ def test_enough_is_never_said_beside_a_failed_result(qtbot, strict, session_file
     solve(qtbot, strict)
     assert strict.controller.state == CURRENT_FAILED and not strict.controller.enough.reached
     assert "you can stop" not in strict.steps.todo.text().lower()
+    assert "you can stop" not in strict.coverage.guide.text().lower()  # the next-pose box too
 
 
 def test_enough_is_never_said_beside_could_not_calibrate(qtbot, window, session_file):
@@ -136,6 +137,7 @@ def test_enough_is_never_said_beside_could_not_calibrate(qtbot, window, session_
     solve(qtbot, window)
     assert c.session.result.calibration is None and not c.enough.reached
     assert "you can stop" not in window.steps.todo.text().lower()
+    assert "you can stop" not in window.coverage.guide.text().lower()  # the next-pose box too
 
 
 def test_a_refusal_says_directions_in_words():
