@@ -87,18 +87,13 @@ def test_live_batches_stop_when_the_caller_says_so():
 
 
 def test_record_until_calibratable_stops_once_the_rests_are_enough(tmp_path):
-    from calib_engine.sessions.writer import write_session
-    from calib_engine.sim.parts import mpu6050
-    from calib_engine.sim.simulate import simulate_recording
-
-    rec, _ = simulate_recording(mpu6050(), rate_hz=100, seed=2, n_poses=40)
-    write_session(tmp_path / "long.csv", rec)
+    # an endless simulated tour: only the stop rule can end the recording (the duration is a
+    # fail-safe whose end would say "recording ended"), however the samples are batched
     lines = []
-    # paced (not speed=max), so the reader cannot hand over the whole file before the check runs
-    got = record_until_calibratable(f"replay://{tmp_path}/long.csv?speed=100", out=tmp_path / "live.csv",
-                                    progress=lines.append)
-    assert 0 < len(got) < len(rec)  # stopped before the end: enough rests were seen
-    assert lines[-1].startswith("enough rests")
+    got = record_until_calibratable("sim://?seed=2&rate=100&tour=1&speed=50&rest=2.5", out=tmp_path / "live.csv",
+                                    duration=60, progress=lines.append)
+    assert len(got) > 0
+    assert lines[-1].startswith("enough rests"), lines[-1]
     assert len(read_session(tmp_path / "live.csv")) == len(got)
 
 
