@@ -46,7 +46,6 @@ class LiveRests:
                  gravity: float | None = None, min_poses: int = 12,
                  accept: Callable[[list[Pose], Pose], bool] | None = None,
                  probe_s: float = RATE_PROBE_S, probe_min_samples: int = RATE_PROBE_MIN_SAMPLES):
-        self.config = detector
         self._make = make_detector or (lambda rate: OnlineDetector(detector, rate_hz=rate))
         self.units, self.lsb_per_g = units, lsb_per_g
         self.nominal_offset = nominal_offset
@@ -98,11 +97,6 @@ class LiveRests:
         return MEASURING_RATE if self.detector is None else str(getattr(self.detector, "state", ""))
 
     @property
-    def still_duration(self) -> float:
-        """Seconds the board has been still now (0 while moving or measuring the rate)."""
-        return float(getattr(self.detector, "still_duration", 0.0) or 0.0) if self.detector else 0.0
-
-    @property
     def rests(self) -> int:
         return sum(1 for p in self.poses if p.enabled)
 
@@ -132,9 +126,11 @@ def probed_rate(t: np.ndarray, probe_s: float = RATE_PROBE_S,
     ``min_samples`` samples), or None while ``t`` does not reach that far. Only those first
     samples count, so the rate (and every rest after it) does not depend on how the stream was
     cut into batches."""
-    k = int(np.searchsorted(t, t[0] + probe_s, side="left")) if len(t) else 0
-    k = max(k, max(int(min_samples), 2) - 1)
-    if k >= len(t) or t[k] - t[0] < probe_s:
+    if not len(t):
+        return None
+    end = t[0] + probe_s  # compared as searchsorted compares: t[k] - t[0] may round below probe_s
+    k = max(int(np.searchsorted(t, end, side="left")), max(int(min_samples), 2) - 1)
+    if k >= len(t) or t[k] < end or t[k] <= t[0]:
         return None
     return k / float(t[k] - t[0])
 

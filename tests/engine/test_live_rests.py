@@ -100,3 +100,12 @@ def test_a_detector_of_the_callers_making_is_built_for_the_measured_rate(tour):
     live = LiveRests(make_detector=make)
     feed_in(live, tour, [500])
     assert rates == [pytest.approx(100.0, rel=1e-6)] and live.detector.config.min_rest_s == 2.0
+
+
+def test_the_rate_is_found_when_the_probes_span_rounds_just_below_a_second():
+    # text timestamps as a board sends them: t[200] - t[0] is 0.99999999999 in floating point
+    # although t[200] >= t[0] + 1.0 (a probe that compared the difference waited forever)
+    from calib_engine.live_rests import probed_rate
+
+    t = np.round(0.0666854 + 0.005 * np.arange(4000), 7)
+    assert probed_rate(t) == pytest.approx(200.0, rel=1e-6)
