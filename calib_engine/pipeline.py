@@ -292,7 +292,7 @@ def calibrate_recording(rec: Recording, opts: CalibrateOptions | None = None) ->
     # rests left out as clipped are a verdict, not only a note: the part cannot read gravity there
     cal.quality["checks"].append(quality.clipping_check(detection.extra.get("clipped_rests", []), cal.matrix,
                                                         cal.offset, cal.gravity, rec.units))
-    cal.quality["pass"] = all(c["pass"] for c in cal.quality["checks"])
+    quality.refresh_pass(cal.quality)
     cal.source = {"file": rec.source, "sha256": rec.sha256, "samples": len(rec), "rate_hz": rec.rate_hz}
     cal.extra["detection"] = detection.summary()
     if not cal.device and rec.metadata.get("device"):

@@ -17,7 +17,8 @@ import numpy as np
 from calib_engine.calibration.result import Calibration
 from calib_engine.fit.models import fit_model
 from calib_engine.pipeline import CalibrateOptions, calibrate_poses
-from calib_engine.poses import poses_from_means
+from calib_engine.poses import DEFAULT_RELATIVE_SIGMA, poses_from_means
+from calib_engine.quality import refresh_pass
 
 MIN_SCATTER_DOF = 5  # fewer degrees of freedom in the scatter: the sigma gates are not judged
 SIGMA_GATES = ("sigma_scale", "sigma_bias")
@@ -37,7 +38,7 @@ def _skip_sigma_gates(cal: Calibration, dof: int) -> None:
         if c["name"] in SIGMA_GATES:
             c.update(display=f"{c['display']}: {why}", skipped=True, reason="", advice="")
             c["pass"] = True
-    cal.quality["pass"] = all(c["pass"] for c in checks)
+    refresh_pass(cal.quality)
 
 
 def calibrate_means(means: np.ndarray, units: str, lsb_per_g: float | None, gravity: float, opts: CalibrateOptions,
@@ -71,12 +72,13 @@ def calibrate_means(means: np.ndarray, units: str, lsb_per_g: float | None, grav
         for p in poses:
             p.cov, p.mean_cov = p.cov * chi2, p.mean_cov * chi2
         cal = calibrate_poses(poses, **kwargs)
-        sigma = 1e-3 * np.sqrt(chi2) * float(np.median(np.linalg.norm(means, axis=1)))
+        sigma = DEFAULT_RELATIVE_SIGMA * np.sqrt(chi2) * float(np.median(np.linalg.norm(means, axis=1)))
         how = (f"sigma {sigma:.3g} {unit} from the fit's own scatter: chi2/dof = 1 by construction; "
                f"{dof} degree(s) of freedom ({len(means)} rests - {len(means) - dof} parameters), "
                "so every +- is as uncertain as that")  # fmt: skip
     else:
-        how = "too few rests to estimate sigma from the scatter: 1e-3 of each mean's norm assumed"
+        how = (f"too few rests to estimate sigma from the scatter: {DEFAULT_RELATIVE_SIGMA:g} of each mean's norm "
+               "assumed")
     cal.quality["sigma_source"] = {"kind": "scatter", "dof": int(dof), "min_dof": MIN_SCATTER_DOF}
     if dof < MIN_SCATTER_DOF:
         _skip_sigma_gates(cal, dof)

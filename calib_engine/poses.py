@@ -19,6 +19,9 @@ MIN_SAMPLES_FOR_BATCHES = 50
 # variance estimates with ~9 dof each exceeds 2 by chance only a few percent of the time.
 CORRELATION_RATIO = 2.0
 
+# the noise of a pose mean given without one (a pose-means table), relative to its norm
+DEFAULT_RELATIVE_SIGMA = 1e-3
+
 
 @dataclass
 class Pose:
@@ -148,7 +151,7 @@ def poses_from_means(means: np.ndarray, sigma: float | np.ndarray | None = None)
     means = np.asarray(means, dtype=float)
     out = []
     for k, m in enumerate(means):
-        s = np.asarray(sigma, dtype=float) if sigma is not None else 1e-3 * float(np.linalg.norm(m))
+        s = np.asarray(sigma, dtype=float) if sigma is not None else DEFAULT_RELATIVE_SIGMA * float(np.linalg.norm(m))
         c = np.diag(np.broadcast_to(np.square(s), (3,))).astype(float)
         out.append(Pose(t_start=float(k), t_end=float(k), n=1, mean=m, cov=c, mean_cov=c.copy()))
     return out

@@ -396,6 +396,11 @@ def poses_check(rests: int, gates: Gates, directions: np.ndarray | None, diagona
     return check
 
 
+def refresh_pass(quality: dict) -> None:
+    """``quality["pass"]`` again from its checks, after a gate was added or marked not judged."""
+    quality["pass"] = all(c["pass"] for c in quality.get("checks", []))
+
+
 def clipping_check(clipped_rests: list[dict], matrix: np.ndarray, offset: np.ndarray, output_g: float,
                    input_units: str = "g") -> dict:
     """The clipping gate: fails when any rest sat with an axis pinned at a clip level.

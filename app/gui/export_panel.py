@@ -21,7 +21,7 @@ from PySide6 import QtCore, QtWidgets
 from app.gui import theme
 from app.gui.flow_layout import FlowLayout
 
-from app.model.export_files import COMMENT_LINE, FAILED_NOTE, default_stem, free_stem, write_export  # noqa: F401
+from app.model.export_files import default_stem, free_stem, write_export
 
 DEFAULT_CHECKED = ("json", "header")
 

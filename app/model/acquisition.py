@@ -161,7 +161,7 @@ class Acquisition:
             with self._lock:
                 held, self._held = self._held or [], None
             for batch in held:
-                self._process(*batch)
+                self._process(*batch, held=True)
         lost = False
         events = getattr(self.stream, "events", None)
         if events is not None:
@@ -194,8 +194,8 @@ class Acquisition:
             self._cursor = acc[-k:].mean(axis=0)
             self._cursor_n = min(k, len(t))
 
-    def _process(self, t: np.ndarray, acc: np.ndarray, temp) -> None:
-        """Record, plot and detect one batch."""
+    def _process(self, t: np.ndarray, acc: np.ndarray, temp, held: bool = False) -> None:
+        """Record, plot and detect one batch (``held``: plotted and counted when it arrived)."""
         n = len(t)
         arrived = time.monotonic()
         if self.writer is not None and self.recording:
@@ -206,13 +206,15 @@ class Acquisition:
                 self.stats.errors += 1
                 self.messages.put(("warning", f"not recording any more: {e}"))
                 self._drop_writer()
-        self._show(t, acc)
+        if not held:
+            self._show(t, acc)
         for pose in self.live.feed(t, acc) if self.live is not None else ():
             self.stats.poses += 1
             self.poses.put(pose)
         if self.detector is not None:
             self.still_since = _still_since(self.detector, t[-1])
-        self.stats.samples += n
+        if not held:
+            self.stats.samples += n
         self.stats.last_t = float(t[-1])
         self.stats.lag_s = time.monotonic() - arrived
 

@@ -231,12 +231,6 @@ class Backend:
         return FORMATS
 
     @staticmethod
-    def export(cal, fmt: str, path: str):
-        from calib_engine.exporters import export
-
-        return export(cal, fmt, path)
-
-    @staticmethod
     def send_to_board(stream, cal) -> str:
         """Write ``cal`` to the board behind ``stream`` and read it back (``accelcal write``'s code);
         a sentence on an exact echo (then stored on the board), else a ValueError/ProtocolError."""

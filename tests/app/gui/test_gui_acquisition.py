@@ -100,3 +100,44 @@ def test_the_window_finds_the_rests_live_rests_finds_in_the_same_stream():
     assert acq.rate_hz == live.rate_hz and acq.detector is not None
     assert len(found) >= 8 and [(p.t_start, p.t_end) for p in found] == [(p.t_start, p.t_end) for p in live.poses]
     assert acq.stats.poses == len(found)
+
+
+class LosingStream(ListStream):
+    """ListStream whose second read comes with the port's loss (the batch read then came before it)."""
+
+    def __init__(self, batches):
+        super().__init__(batches)
+        self.reads = 0
+
+    def events(self):
+        return [("lost", "port lost")] if self.reads == 1 else []
+
+    def read_new(self):
+        self.reads += 1
+        return super().read_new()
+
+
+class ListWriter:
+    def __init__(self):
+        self.t = []
+
+    def write(self, t, acc, temp=None):
+        self.t += list(t)
+
+    def close(self):
+        pass
+
+
+def test_samples_held_while_the_port_was_lost_are_plotted_and_counted_once_and_recorded_on_resume():
+    batches = [np.arange(i * 10, i * 10 + 10) / 100.0 for i in range(4)]
+    ring, writer = SampleRing(1000), ListWriter()
+    acq = Acquisition(LosingStream(batches), ring, writer=writer)
+    acq._pull_once()  # batch 0
+    acq._pull_once()  # the loss, with batch 1 read before it: what comes next waits for its board
+    acq._pull_once()  # batch 2 is held: plotted, not recorded
+    assert acq.holding and ring.total == 30 and len(writer.t) == 20
+    acq.resume()  # the same board is back
+    acq._pull_once()  # batch 2 recorded from the hold, batch 3 as it comes
+    assert not acq.holding
+    assert ring.total == 40 and acq.stats.samples == 40  # each sample plotted and counted once
+    assert writer.t == list(np.concatenate(batches))

@@ -62,7 +62,7 @@ def test_a_full_calibration_fills_the_cross_axis_columns():
 
 
 def test_the_guis_failed_export_of_a_diagonal_calibration_has_its_biases_in_bx_by_bz(tmp_path):
-    from app.gui.export_panel import write_export
+    from app.model.export_files import write_export
 
     cal = _calibration("diagonal")
     write_export(cal, "csv", tmp_path / "board-FAILED.csv", tag="FAILED")

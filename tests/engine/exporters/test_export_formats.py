@@ -187,7 +187,7 @@ def test_every_export_ends_with_a_newline(fmt):
 
 def test_the_ardupilot_file_of_every_writer_ends_with_a_newline_and_loads_in_pymavlink(tmp_path):
     from app.cli.commands import main
-    from app.gui.export_panel import write_export
+    from app.model.export_files import write_export
     from calib_engine.production.batch import BatchJob, run_job
     from calib_engine.sessions.writer import write_session
     from calib_engine.sim.simulate import simulate_recording
