@@ -166,7 +166,17 @@ def simple_directions(step_deg: float = 15.0) -> np.ndarray:
                     v[others[0]], v[others[1]] = s1, s2
                     out.append(v)
     corners = np.array([[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)], float) / np.sqrt(3)
-    return np.unique(np.round(np.vstack([np.array(out), corners]), 12), axis=0)
+    return _unique_rows(np.round(np.vstack([np.array(out), corners]), 12))
+
+
+def _unique_rows(a: np.ndarray) -> np.ndarray:
+    """``np.unique(a, axis=0)`` of a float (n, k) array: the distinct rows in lexicographic order.
+    Why not np.unique itself: with ``axis`` it imports numpy.ma, 45 ms of the window's connect."""
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    keep = np.ones(len(s), bool)
+    keep[1:] = np.any(s[1:] != s[:-1], axis=1)
+    return s[keep]
 
 
 # --------------------------------------------------------------------------- information

@@ -25,6 +25,8 @@ from collections import deque
 
 import numpy as np
 
+from calib_engine.support.median import median
+
 JUMP_STEPS = 8  # a forward step longer than this many typical steps is checked against the next sample
 
 
@@ -90,7 +92,7 @@ class Timestamper:
     def _learn_step(self, steps: np.ndarray) -> None:
         pos = steps[steps > 0]
         if len(pos):
-            new = float(np.median(pos))
+            new = median(pos)  # np.median's value; its first call would import numpy.ma (50 ms)
             w = min(1.0, len(pos) / 8)
             self._step = new if np.isnan(self._step) else (1 - w) * self._step + w * new
 

@@ -31,9 +31,6 @@ def application(argv: list[str] | None = None) -> QtWidgets.QApplication:
         icon = Path(__file__).resolve().parents[2] / "packaging" / "icons" / "accelcal.png"
         if icon.exists():
             app.setWindowIcon(QtGui.QIcon(str(icon)))
-    import pyqtgraph as pg
-
-    pg.setConfigOptions(antialias=False, foreground=app.palette().color(QtGui.QPalette.WindowText))
     return app
 
 
@@ -130,7 +127,9 @@ def run_gui(args) -> int:
     theme.apply(args.palette or settings.dark(), app)  # before the window: its colours follow the palette
     backend = Backend(history_root=getattr(args, "store", None), part=getattr(args, "part", None))
     gl_mode = "never" if args.no_gl else ("always" if args.screenshot or args.sphere_3d else "auto")
-    window = default_window(backend, settings, allow_gl=not args.no_gl, gl_mode=gl_mode)
+    # pyqtgraph loads in the background once the window is live (a screenshot waits for nothing)
+    window = default_window(backend, settings, allow_gl=not args.no_gl, gl_mode=gl_mode,
+                            plots_later=not args.screenshot)
     if args.palette:
         window.palette_actions[args.palette].setChecked(True)  # this run only: not remembered
     fit_to_screen(window, _size(args.size) if args.size else None)
@@ -164,26 +163,14 @@ def run_gui(args) -> int:
 
     def start_and_preload() -> None:
         start()
-        if starts_device:  # the first rest measures the part's noise (scipy.special): loaded on another
-            import threading  # thread meanwhile, so the GUI thread never stalls on the import then
-
-            threading.Thread(target=_preload, args=("calib_engine.noise.profile",), daemon=True,
-                             name="accelcal-preload").start()
+        # pyqtgraph in the background; before it, the first rest measures the part's noise
+        # (scipy.special), so the GUI thread never stalls on that import either
+        window.load_plots(first=("calib_engine.noise.profile",) if starts_device else ())
 
     after_first_paint(window, start_and_preload)
     if args.screenshot:
         screenshot_later(app, window, args.screenshot, args.after)
     return int(app.exec())
-
-
-def _preload(module: str) -> None:
-    """Import ``module`` (on a helper thread); a failure is left for the real import to report."""
-    import importlib
-
-    try:
-        importlib.import_module(module)
-    except Exception:  # noqa: BLE001 (the GUI thread's own import raises it where it matters)
-        pass
 
 
 def self_check(seconds: float = 2.0) -> int:

@@ -15,7 +15,6 @@ from PySide6 import QtCore, QtWidgets
 from calib_engine import guidance
 from app.gui import theme
 from app.gui.qt import opengl_context_problem, software_opengl
-from app.gui.sphere_map import SphereMap
 from app.gui.temperature_axis import TemperatureAxis
 
 
@@ -40,25 +39,20 @@ class CoveragePanel(QtWidgets.QWidget):
     tourToggled = QtCore.Signal(bool)
 
     def __init__(self, geometry, parent: QtWidgets.QWidget | None = None, allow_gl: bool = True,
-                 gl_mode: str = "auto"):
+                 gl_mode: str = "auto", views_later: bool = False):
         """``gl_mode``: "auto" (3D where OpenGL is hardware-accelerated), "always" (3D wherever
-        OpenGL works at all, e.g. for screenshots under Xvfb) or "never" (``allow_gl=False``)."""
+        OpenGL works at all, e.g. for screenshots under Xvfb) or "never" (``allow_gl=False``).
+        ``views_later``: the map and the sphere wait for ``build_views`` (or its steps)."""
         super().__init__(parent)
         self.geometry = geometry
         self.sphere = None
-        # the context alone before the first paint: pyqtgraph.opengl is imported when the sphere is
-        # built (at once where it is shown from the start; a failure then disables the button)
-        self.gl_problem = opengl_context_problem() if allow_gl and gl_mode != "never" else "3D view turned off"
-        soft = software_opengl() if self.gl_problem is None else None
-        self.map = SphereMap(geometry)
-        self.map.directionPicked.connect(self.directionPicked)
+        self.map = None  # the views come with pyqtgraph (build_views): the window is live before it
+        self._gl_allowed = allow_gl and gl_mode != "never"
+        self._gl_mode = gl_mode
+        self.gl_problem: str | None = None if self._gl_allowed else "3D view turned off"
         self.view_button = QtWidgets.QToolButton(text="3D sphere")
         self.view_button.setCheckable(True)
-        self.view_button.setEnabled(self.gl_problem is None)
-        self.view_button.setToolTip(
-            f"2D map only: {self.gl_problem}" if self.gl_problem else
-            (f"OpenGL is software-rendered here ({soft}): the 3D sphere slows the live plot" if soft else
-             "Show the coverage on a 3D sphere"))
+        self.view_button.setEnabled(False)
         self.view_button.toggled.connect(self.set_3d)
 
         self.headline = theme.emphasise(QtWidgets.QLabel("poses: 0 / 20 · coverage 0 %"), 1.25)
@@ -120,17 +114,80 @@ class CoveragePanel(QtWidgets.QWidget):
         lay.setContentsMargins(4, 4, 4, 4)
         lay.addLayout(left, 3)
         lay.addLayout(self.info, 2)
-        self.map.setMinimumSize(250, 200)
-        self.main_slot.addWidget(self.map)
+        self.loading = QtWidgets.QLabel("The coverage sphere opens in a moment…")
+        self.loading.setAlignment(QtCore.Qt.AlignCenter)
+        theme.mark_hint(self.loading)
+        self.loading.setMinimumSize(250, 200)
+        self.main_slot.addWidget(self.loading)
         self._last = {}
-        want_3d = self.gl_problem is None and (gl_mode == "always" or soft is None)
-        if want_3d:
-            self.view_button.setChecked(True)
         self._update_hint()
+        if not views_later:
+            self.build_views()
+
+    @property
+    def views_built(self) -> bool:
+        return self.map is not None
+
+    @property
+    def gl_wanted(self) -> bool:
+        """The 3D sphere may be shown (allowed, and OpenGL not ruled out yet)."""
+        return self._gl_allowed and self.gl_problem is None
+
+    def build_views(self) -> None:
+        """The 2D map, and the 3D sphere where OpenGL is fit for it (once): what the panel was
+        told meanwhile is drawn on them at once."""
+        for step in self.view_steps():
+            step()
+
+    def view_steps(self) -> list:
+        """``build_views`` as steps of about a tenth of a second each (the window runs one per
+        turn of its event loop, so it keeps answering): the OpenGL context is probed (without
+        pyqtgraph.opengl, imported when the sphere is built; a failure there turns the 3D button
+        off with the reason), the map is made, then the sphere if it is wanted."""
+        if self.map is not None:
+            return []
+
+        def probe() -> None:
+            if self._gl_allowed and self.gl_problem is None:
+                self.gl_problem = opengl_context_problem()
+
+        def make_map() -> None:
+            from app.gui.sphere_map import SphereMap
+
+            if self.map is not None:
+                return
+            soft = software_opengl() if self.gl_problem is None else None
+            self.view_button.setEnabled(self.gl_problem is None)
+            self.view_button.setToolTip(
+                f"2D map only: {self.gl_problem}" if self.gl_problem else
+                (f"OpenGL is software-rendered here ({soft}): the 3D sphere slows the live plot" if soft else
+                 "Show the coverage on a 3D sphere"))
+            self.map = SphereMap(self.geometry)
+            self.map.directionPicked.connect(self.directionPicked)
+            self.main_slot.removeWidget(self.loading)
+            self.loading.deleteLater()
+            self.map.setMinimumSize(250, 200)
+            self.main_slot.addWidget(self.map)
+            self._catch_up(self.map)
+            self._update_hint()
+
+        def maybe_3d() -> None:
+            soft = software_opengl() if self.gl_problem is None else None
+            if self.gl_problem is None and (self._gl_mode == "always" or soft is None):
+                self.view_button.setChecked(True)
+
+        return [probe, make_map, maybe_3d]
+
+    def _catch_up(self, view) -> None:
+        """Draw on ``view`` what the panel was last told (rests, counts, guide, cursor)."""
+        for key, value in self._last.items():
+            getattr(view, key)(value)
 
     @QtCore.Slot(bool)
     def set_3d(self, on: bool) -> None:
         """Show the 3D sphere (built on first use) with the 2D map beside it, or the map alone."""
+        if self.map is None:
+            return  # build_views turns the sphere on if it is wanted
         if on and self.sphere is None:
             if self.gl_problem is not None:
                 self.view_button.setChecked(False)
@@ -151,8 +208,7 @@ class CoveragePanel(QtWidgets.QWidget):
         if self.sphere is not None:
             self.sphere.setVisible(on)
             if on:
-                for key, value in self._last.items():  # catch the view up on what it missed
-                    getattr(self.sphere, key)(value)
+                self._catch_up(self.sphere)  # what it missed while hidden
         if on:
             self.main_slot.removeWidget(self.map)
             self.small_map_slot.addWidget(self.map)

@@ -1,19 +1,22 @@
 """The live plot: ax, ay, az and |a| over the last seconds, rests shaded as they are found.
 
 Built for 1 kHz and more (PRACTICES.md, measured): width-1 pens made once, a fixed Y range
-(autorange only on request), peak downsampling with clipToView, and x = t - now so the view
-range never changes while running. One ``setData`` per curve per frame; the caller skips the
-frame when the ring has nothing new. Paused, the plot freezes on the last frame and holds the
-whole ring, so the user can scroll and zoom back in time with the mouse.
+(autorange only on request), peak downsampling to the pixel columns in view, and x = t - now so
+the view range never changes while running. One ``set_data`` per curve per frame; the caller
+skips the frame when the ring has nothing new. Paused, the plot freezes on the last frame and
+holds the whole ring, so the user can scroll and zoom back in time with the mouse.
+
+It draws with :class:`app.gui.trace_view.TraceView` (QPainter), not pyqtgraph: the live signal is
+on screen before pyqtgraph has loaded (issue 24).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.gui import theme
+from app.gui.trace_view import TraceView
 from app.model.acquisition import LatestSamples
 
 # Colour-blind-safe (Okabe-Ito) curve colours: ax, ay, az, |a|.
@@ -38,29 +41,10 @@ class LivePlot(QtWidgets.QWidget):
         self._y_range = (-1.6, 1.6)
         self._units = "g"
 
-        self.plot = pg.PlotWidget()
-        self.plot.setBackground(None)
-        pi = self.plot.getPlotItem()
-        pi.showGrid(x=True, y=True, alpha=0.25)
-        pi.setLabel("bottom", "time", units="s")
-        pi.setLabel("left", "acceleration (g)")
-        pi.setDownsampling(auto=True, mode="peak")
-        pi.setClipToView(True)
-        pi.setMenuEnabled(False)
-        pi.hideButtons()
-        self.legend = pi.addLegend(offset=(8, 4), colCount=4, labelTextSize="9pt")
-        self.curves = []
-        for name, colour in zip(CURVE_NAMES, CURVE_COLOURS):
-            pen = pg.mkPen(colour, width=1)
-            curve = pi.plot(pen=pen, name=name, skipFiniteCheck=True)
-            self.curves.append(curve)
-        self._regions: list[pg.LinearRegionItem] = []
+        self.plot = TraceView(CURVE_NAMES, CURVE_COLOURS)
+        self.plot.set_labels("time (s)", "acceleration (g)")
         self._rest_key: tuple = ()
         self._rest_times = np.zeros((0, 2))
-        self._still_region = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*STILL_BRUSH), pen=pg.mkPen(None))
-        self._still_region.setZValue(-10)
-        self._still_region.hide()
-        pi.addItem(self._still_region)
         self._apply_ranges()
 
         self.pause_button = QtWidgets.QToolButton(text="Pause")
@@ -104,7 +88,7 @@ class LivePlot(QtWidgets.QWidget):
         """Label and fixed Y range for samples in ``units`` where 1 g reads ``one_g``."""
         self._units = units
         label = {"g": "g", "m/s^2": "m/s²", "counts": "counts"}.get(units, units)
-        self.plot.getPlotItem().setLabel("left", f"acceleration ({label})")
+        self.plot.set_labels("time (s)", f"acceleration ({label})")
         self._y_range = (-1.6 * one_g, 1.6 * one_g)
         self._apply_ranges()
 
@@ -114,11 +98,8 @@ class LivePlot(QtWidgets.QWidget):
         self._last_total = -1
 
     def _apply_ranges(self) -> None:
-        pi = self.plot.getPlotItem()
-        pi.setYRange(*self._y_range, padding=0)
-        if not self.paused:
-            pi.setXRange(-self.window_s, 0, padding=0)
-        pi.setMouseEnabled(x=self.paused, y=self.paused)
+        self.plot.set_range(None if self.paused else (-self.window_s, 0.0), self._y_range)
+        self.plot.set_mouse_enabled(self.paused)
 
     def show_temperature(self, text: str) -> None:
         """The board's temperature in words ("24.3 °C (rising 0.8 °C/min)", or "—")."""
@@ -127,14 +108,14 @@ class LivePlot(QtWidgets.QWidget):
     @QtCore.Slot()
     def fit_y(self) -> None:
         """Autorange Y once, over what is drawn (continuous autorange costs ~25 % per frame)."""
-        ys = [c.yData for c in self.curves if c.yData is not None and len(c.yData)]
+        ys = [y for _x, y in (self.plot.data(i) for i in range(len(CURVE_NAMES))) if len(y)]
         if not ys:
             return
         lo = min(float(np.nanmin(y)) for y in ys)
         hi = max(float(np.nanmax(y)) for y in ys)
         pad = 0.05 * max(hi - lo, 1e-6)
         self._y_range = (lo - pad, hi + pad)
-        self.plot.getPlotItem().setYRange(*self._y_range, padding=0)
+        self.plot.set_range(y=self._y_range)
 
     @QtCore.Slot(bool)
     def set_paused(self, paused: bool) -> None:
@@ -168,16 +149,17 @@ class LivePlot(QtWidgets.QWidget):
             t, acc = view.latest(k)
         self._last_total = total
         if len(t) == 0:
-            for c in self.curves:
-                c.setData([], [])
+            for i in range(len(CURVE_NAMES)):
+                self.plot.set_data(i, np.zeros(0), np.zeros(0))
+            self.plot.set_spans([])
             return True
         now = t[-1]
         self.last_drawn_t = float(now)
         x = t - now
         norm = np.sqrt(np.einsum("ij,ij->i", acc, acc))
         for i in range(3):
-            self.curves[i].setData(x, acc[:, i])
-        self.curves[3].setData(x, norm)
+            self.plot.set_data(i, x, acc[:, i])
+        self.plot.set_data(3, x, norm)
         self._draw_rests(rests, now, x[0], still_since)
         self.frames_drawn += 1
         return True
@@ -194,23 +176,10 @@ class LivePlot(QtWidgets.QWidget):
     def _draw_rests(self, rests, now: float, x_min: float, still_since: float | None) -> None:
         times = self._rest_array(rests)
         shown = times[times[:, 1] - now >= x_min] - now
-        visible = [(float(a), float(b)) for a, b in shown]
-        pi = self.plot.getPlotItem()
-        while len(self._regions) < len(visible):
-            reg = pg.LinearRegionItem(movable=False, brush=pg.mkBrush(*REST_BRUSH), pen=pg.mkPen(None))
-            reg.setZValue(-10)
-            pi.addItem(reg)
-            self._regions.append(reg)
-        for reg, (a, b) in zip(self._regions, visible):
-            reg.setRegion((a, b))
-            reg.show()
-        for reg in self._regions[len(visible):]:
-            reg.hide()
+        spans = [((float(a), float(b)), REST_BRUSH) for a, b in shown]
         if still_since is not None and still_since <= now:
-            self._still_region.setRegion((still_since - now, 0.0))
-            self._still_region.show()
-        else:
-            self._still_region.hide()
+            spans.append(((still_since - now, 0.0), STILL_BRUSH))
+        self.plot.set_spans(spans)
 
     def keyPressEvent(self, ev: QtGui.QKeyEvent) -> None:  # noqa: N802 (Qt override)
         if ev.key() == QtCore.Qt.Key_Space:

@@ -48,8 +48,14 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
     :mod:`app.gui.live_feedback`, :mod:`app.gui.result_flow`, :mod:`app.gui.session_dialogs`,
     :mod:`app.gui.messages`."""
 
+    plotsBuilt = QtCore.Signal()  # the coverage views and the result's plots exist (build_plots)
+
     def __init__(self, controller: SessionController, settings: Settings | None = None,
-                 allow_gl: bool = True, parent: QtWidgets.QWidget | None = None, gl_mode: str = "auto"):
+                 allow_gl: bool = True, parent: QtWidgets.QWidget | None = None, gl_mode: str = "auto",
+                 plots_later: bool = False):
+        """``plots_later``: the pyqtgraph views (coverage, the result's plots) are built by
+        ``load_plots`` once pyqtgraph has loaded in the background, not here (``accelcal gui``:
+        the live signal is on screen first)."""
         super().__init__(parent)
         self.controller = controller
         self.settings = settings or Settings()
@@ -64,8 +70,8 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
         self.steps = StepsBar()
         self.messages = MessageBar()
         self.plot = LivePlot()
-        self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl, gl_mode=gl_mode)
-        self.solve_panel = SolvePanel()
+        self.coverage = CoveragePanel(CoverageGeometry(), allow_gl=allow_gl, gl_mode=gl_mode, views_later=True)
+        self.solve_panel = SolvePanel(plots_later=True)
         self.poses_table = PosesTable()
         self.export_panel = ExportPanel(backend.export_formats(), self.settings)
         self.verify_panel = VerifyPanel()
@@ -131,6 +137,50 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
         self._fps_t0 = time.monotonic()
         self._fps_frames = 0
         self.fps = 0.0
+        self.plots_built = False
+        self._plot_loader = None
+        if not plots_later:
+            self.build_plots()
+
+    # -- the plots that need pyqtgraph -----------------------------------------------------------
+    def build_plots(self) -> None:
+        """The coverage views and the result's plots, at once (pyqtgraph is imported if needed)."""
+        for step in self._plot_steps():
+            step()
+
+    def load_plots(self, first: tuple[str, ...] = ()) -> None:
+        """Load pyqtgraph without stalling the window (:class:`app.gui.plot_library.PlotLibraryLoader`,
+        which imports ``first`` before it), then build the plots one per turn of the event loop;
+        ``plotsBuilt`` says when they exist."""
+        if self.plots_built or self._plot_loader is not None:
+            return
+        from app.gui.plot_library import PlotLibraryLoader
+
+        extra = ("pyqtgraph.opengl",) if self.coverage.gl_wanted else ()
+        self._plot_loader = PlotLibraryLoader(extra, self, first=first)
+        self._plot_loader.loaded.connect(self._build_plots_stepwise)
+        self._plot_loader.failed.connect(lambda _why: self._build_plots_stepwise())  # each view says why there
+        self._plot_loader.start()
+
+    def _plot_steps(self) -> list:
+        def done() -> None:
+            if not self.plots_built:
+                theme.restyle_plots(self)
+                self.plots_built = True
+                self.plotsBuilt.emit()
+
+        return [*self.coverage.view_steps(), self.solve_panel.build_plots, done]
+
+    @QtCore.Slot()
+    def _build_plots_stepwise(self) -> None:
+        steps = self._plot_steps()
+
+        def next_step() -> None:
+            steps.pop(0)()
+            if steps:
+                QtCore.QTimer.singleShot(0, self, next_step)
+
+        next_step()
 
     def showEvent(self, ev: QtGui.QShowEvent) -> None:  # noqa: N802 (Qt override)
         super().showEvent(ev)
@@ -197,12 +247,12 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
 
 
 def default_window(backend=None, settings: Settings | None = None, allow_gl: bool = True,
-                   gl_mode: str = "auto") -> MainWindow:
+                   gl_mode: str = "auto", plots_later: bool = False) -> MainWindow:
     """The window over the real engine and devices (what ``accelcal gui`` shows)."""
     from app.model.backend import Backend
 
     controller = SessionController(backend or Backend())
-    return MainWindow(controller, settings, allow_gl=allow_gl, gl_mode=gl_mode)
+    return MainWindow(controller, settings, allow_gl=allow_gl, gl_mode=gl_mode, plots_later=plots_later)
 
 
 __all__ = ["MIN_SIZE", "MainWindow", "default_window"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 
 import numpy as np
-import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from calib_engine.fit.models import PARAM_NAMES, UPPER_PARAM_NAMES
@@ -18,6 +17,7 @@ from calib_engine.fit.models import PARAM_NAMES, UPPER_PARAM_NAMES
 from app.model.session import refusal_text, vectors_in_words
 
 from app.gui import theme
+from app.gui.plot_library import pyqtgraph
 from app.model.outcome import SolveOutcome
 
 GATE_WORDS = {"poses": "rests", "scale_error": "scale error", "cross_axis": "cross-axis", "bias": "bias",
@@ -87,7 +87,8 @@ class SolvePanel(QtWidgets.QWidget):
     gaugeChanged = QtCore.Signal(str)
     priorToggled = QtCore.Signal(bool)
 
-    def __init__(self, parent: QtWidgets.QWidget | None = None):
+    def __init__(self, parent: QtWidgets.QWidget | None = None, plots_later: bool = False):
+        """``plots_later``: the two plots wait for ``build_plots`` (or the first result)."""
         super().__init__(parent)
         self.outcomes: list[SolveOutcome] = []
         self.next_pose: str | None = None  # the Next pose box's advice: refusals point to it, never contradict it
@@ -121,30 +122,10 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setMinimumHeight(120)
         self.params.setHorizontalHeaderLabels(["(not solved yet)"])
 
-        self.residual_plot = pg.PlotWidget()
-        self.residual_plot.setBackground(None)
-        rp = self.residual_plot.getPlotItem()
-        rp.setTitle("residual per pose", size="9pt")
-        rp.setLabel("left", "|a| − g", units="")
-        rp.setLabel("bottom", "pose")
-        rp.showGrid(y=True, alpha=0.25)
-        rp.setMenuEnabled(False)
-        rp.hideButtons()
-        rp.getAxis("left").enableAutoSIPrefix(False)
-        self.residual_plot.setMinimumHeight(110)
-        self.convergence_plot = pg.PlotWidget()
-        self.convergence_plot.setBackground(None)
-        cp = self.convergence_plot.getPlotItem()
-        # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the fraction
-        # of its own starting cost, so the curves show convergence, not incomparable magnitudes
-        cp.setTitle("cost per iteration, relative to its start", size="9pt")
-        cp.setLogMode(y=True)
-        cp.setLabel("bottom", "iteration")
-        cp.showGrid(x=True, y=True, alpha=0.25)
-        cp.setMenuEnabled(False)
-        cp.hideButtons()
-        cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
-        self.convergence_plot.setMinimumHeight(110)
+        # the two plots come with pyqtgraph (build_plots): the window is live before it has loaded
+        self.residual_plot = None
+        self.convergence_plot = None
+        self.plots = QtWidgets.QHBoxLayout()
 
         self.gates = QtWidgets.QListWidget()
         self.gates.setWordWrap(True)
@@ -159,9 +140,6 @@ class SolvePanel(QtWidgets.QWidget):
         gauge = QtWidgets.QHBoxLayout()
         gauge.addWidget(QtWidgets.QLabel("gauge"))
         gauge.addWidget(self.gauge_box, 1)
-        plots = QtWidgets.QHBoxLayout()
-        plots.addWidget(self.residual_plot)
-        plots.addWidget(self.convergence_plot)
         lay = QtWidgets.QVBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
         lay.addLayout(top)
@@ -169,10 +147,12 @@ class SolvePanel(QtWidgets.QWidget):
         lay.addWidget(self.prior_box)
         lay.addWidget(self.status)
         lay.addWidget(self.params, 3)
-        lay.addLayout(plots, 2)
+        lay.addLayout(self.plots, 2)
         lay.addWidget(self.verdict)
         lay.addWidget(self.gates, 2)
         self._show_param_names()
+        if not plots_later:
+            self.build_plots()
 
     # -- requests ------------------------------------------------------------------------------
     def methods(self) -> list[str]:
@@ -220,6 +200,42 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setVerticalHeaderLabels(
             [f"{ROW_WORDS[n]} ({n}, {unit if n.startswith('b') else ('%' if relative else 'raw')})" for n in names])
 
+    def build_plots(self) -> None:
+        """The residual and convergence plots (pyqtgraph), once; what was solved before is drawn
+        on them. Called when pyqtgraph has loaded, or by the first result that needs them."""
+        if self.residual_plot is not None:
+            return
+        pg = pyqtgraph()
+        self.residual_plot = pg.PlotWidget()
+        self.residual_plot.setBackground(None)
+        rp = self.residual_plot.getPlotItem()
+        rp.setTitle("residual per pose", size="9pt")
+        rp.setLabel("left", "|a| − g", units="")
+        rp.setLabel("bottom", "pose")
+        rp.showGrid(y=True, alpha=0.25)
+        rp.setMenuEnabled(False)
+        rp.hideButtons()
+        rp.getAxis("left").enableAutoSIPrefix(False)
+        self.residual_plot.setMinimumHeight(110)
+        self.convergence_plot = pg.PlotWidget()
+        self.convergence_plot.setBackground(None)
+        cp = self.convergence_plot.getPlotItem()
+        # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the fraction
+        # of its own starting cost, so the curves show convergence, not incomparable magnitudes
+        cp.setTitle("cost per iteration, relative to its start", size="9pt")
+        cp.setLogMode(y=True)
+        cp.setLabel("bottom", "iteration")
+        cp.showGrid(x=True, y=True, alpha=0.25)
+        cp.setMenuEnabled(False)
+        cp.hideButtons()
+        cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
+        self.convergence_plot.setMinimumHeight(110)
+        self.plots.addWidget(self.residual_plot)
+        self.plots.addWidget(self.convergence_plot)
+        if self.outcomes:
+            self._draw_residuals(self.outcomes)
+            self._draw_convergence(self.outcomes)
+
     def clear(self) -> None:
         """Nothing solved (a new session): no numbers, plots, gates or verdict of another board."""
         self.outcomes = []
@@ -227,8 +243,9 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setColumnCount(1)
         self.params.setHorizontalHeaderLabels(["(not solved yet)"])
         self._show_param_names()
-        self.residual_plot.getPlotItem().clear()
-        self.convergence_plot.getPlotItem().clear()
+        if self.residual_plot is not None:
+            self.residual_plot.getPlotItem().clear()
+            self.convergence_plot.getPlotItem().clear()
         self.gates.clear()
         self.verdict.setText("")
         self.verdict.setStyleSheet("")
@@ -298,6 +315,8 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setItem(r, c, item)
 
     def _draw_residuals(self, outcomes: list[SolveOutcome]) -> None:
+        self.build_plots()
+        pg = pyqtgraph()
         rp = self.residual_plot.getPlotItem()
         rp.clear()
         good = [o for o in outcomes if o.ok and len(o.residuals)]
@@ -318,6 +337,8 @@ class SolvePanel(QtWidgets.QWidget):
         rp.setLabel("left", "|a| − g (mg)")
 
     def _draw_convergence(self, outcomes: list[SolveOutcome]) -> None:
+        self.build_plots()
+        pg = pyqtgraph()
         cp = self.convergence_plot.getPlotItem()
         cp.clear()
         for o in outcomes:

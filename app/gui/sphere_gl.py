@@ -18,8 +18,12 @@ window). As a native child window the sphere repaints only itself, only when it 
 from __future__ import annotations
 
 import numpy as np
-import pyqtgraph.opengl as gl
-from pyqtgraph.opengl.GLViewWidget import GLViewMixin
+
+from app.gui.plot_library import pyqtgraph
+
+pyqtgraph()  # set up for this application before any view is made
+import pyqtgraph.opengl as gl  # noqa: E402
+from pyqtgraph.opengl.GLViewWidget import GLViewMixin  # noqa: E402
 from PySide6 import QtCore, QtGui, QtOpenGL, QtWidgets
 
 from app.gui import sphere_colours as sc

@@ -11,10 +11,12 @@ the map asks to turn the simulated board towards that direction (``directionPick
 from __future__ import annotations
 
 import numpy as np
-import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.gui import sphere_colours as sc
+from app.gui.plot_library import pyqtgraph
+
+pg = pyqtgraph()  # set up for this application before any plot is made
 
 # A live direction that moved less than this since it was last drawn is not redrawn: a board at
 # rest then costs no repaint of the map (or of the 3D sphere) at all.

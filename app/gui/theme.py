@@ -66,9 +66,9 @@ def apply(mode: str, app: QtWidgets.QApplication | None = None) -> None:
     # hints are marked (mark_hint) rather than styled one by one, so a palette switch reaches them all
     light, dark_hint = _COLOURS["hint"]
     app.setStyleSheet(f'QLabel[{HINT_PROPERTY}="true"] {{ color: {dark_hint if dark else light}; }}')
-    import pyqtgraph as pg
+    from app.gui import plot_library
 
-    pg.setConfigOptions(foreground=app.palette().color(QtGui.QPalette.WindowText))
+    plot_library.follow_palette()
 
 
 def emphasise(label: QtWidgets.QLabel, scale: float = 1.0) -> QtWidgets.QLabel:
@@ -98,8 +98,9 @@ def mark_hint(label: QtWidgets.QWidget) -> QtWidgets.QWidget:
 def restyle_plots(root: QtWidgets.QWidget) -> None:
     """Give every plot under ``root`` the palette's colours: its base colour behind the plots (the
     live plot, the result's plots, the 2D map, the 3D sphere) and its text colour for axes, ticks,
-    titles and map labels, so a switch of palette at run time reaches every one of them."""
-    import pyqtgraph as pg
+    titles and map labels, so a switch of palette at run time reaches every one of them. (The
+    live trace paints in the palette's colours by itself.)"""
+    import sys
 
     palette = QtWidgets.QApplication.palette()
     fg = palette.color(QtGui.QPalette.WindowText)
@@ -107,6 +108,10 @@ def restyle_plots(root: QtWidgets.QWidget) -> None:
     for w in root.findChildren(QtWidgets.QWidget):
         if hasattr(w, "set_background") and hasattr(w, "grabFramebuffer"):  # the 3D sphere
             w.set_background(base)
+    if "pyqtgraph" not in sys.modules:
+        return  # no pyqtgraph plot exists yet: each takes the palette when it is made
+    import pyqtgraph as pg
+
     for w in root.findChildren(pg.PlotWidget):
         w.setBackground(base)
         item = w.getPlotItem()

@@ -9,12 +9,13 @@ one-sigma bands come from the terms' own covariance, never recomputed here.
 from __future__ import annotations
 
 import numpy as np
-import pyqtgraph as pg
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
 
 from calib_engine.calibration.thermal import AXES
 from calib_engine.thermal.drift_curves import DriftCurves, drift_curves
 
+from app.gui import theme
+from app.gui.plot_library import pyqtgraph
 from app.gui.solve_panel import bias_scale, bias_unit
 
 AXIS_COLOURS = {"x": "#D55E00", "y": "#009E73", "z": "#0072B2"}
@@ -52,10 +53,20 @@ class ThermalPlot(QtWidgets.QWidget):
 
     def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
-        lay = QtWidgets.QVBoxLayout(self)
-        lay.setContentsMargins(0, 0, 0, 0)
+        self._lay = QtWidgets.QVBoxLayout(self)
+        self._lay.setContentsMargins(0, 0, 0, 0)
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
+        self._lay.addWidget(self.summary)
+        self.bias_plot = None  # made with the first thermal result (the tab is hidden until then)
+        self.scale_plot = None
+        self.curves: DriftCurves | None = None
+        self.show_calibration(None)
+
+    def _build_plots(self) -> None:
+        if self.bias_plot is not None:
+            return
+        pg = pyqtgraph()
         self.bias_plot = pg.PlotWidget()
         self.scale_plot = pg.PlotWidget()
         for p, label in ((self.bias_plot, "bias drift"), (self.scale_plot, "sensitivity drift (ppm)")):
@@ -63,24 +74,27 @@ class ThermalPlot(QtWidgets.QWidget):
             p.setLabel("left", label)
             p.addLegend(offset=(5, 5))
             p.setMinimumHeight(120)
-        lay.addWidget(self.summary)
-        lay.addWidget(self.bias_plot, 1)
-        lay.addWidget(self.scale_plot, 1)
-        self.curves: DriftCurves | None = None
-        self.show_calibration(None)
+            self._lay.addWidget(p, 1)
+        theme.restyle_plots(self)
 
     def show_calibration(self, cal) -> None:
         """Draw ``cal``'s thermal terms; hide the plots (and say why) when it has none."""
-        self.bias_plot.clear()
-        self.scale_plot.clear()
         th = None if cal is None else getattr(cal, "thermal", None)
         self.curves = None if th is None else drift_curves(th)
-        self.bias_plot.setVisible(th is not None)
-        self.scale_plot.setVisible(th is not None and th.scale_drift is not None)
         if th is None:
+            if self.bias_plot is not None:
+                for p in (self.bias_plot, self.scale_plot):
+                    p.clear()
+                    p.setVisible(False)
             self.summary.setText("No thermal terms: the calibration holds at one temperature."
                                  if cal is not None else "")
             return
+        self._build_plots()
+        pg = pyqtgraph()
+        self.bias_plot.clear()
+        self.scale_plot.clear()
+        self.bias_plot.setVisible(True)
+        self.scale_plot.setVisible(th.scale_drift is not None)
         c = self.curves
         to_mg, unit = bias_scale(cal), bias_unit(cal)
         self.bias_plot.setLabel("left", f"bias drift ({unit})")
@@ -91,7 +105,7 @@ class ThermalPlot(QtWidgets.QWidget):
                 half = 0.5 * float(c.hysteresis[j]) * to_mg
                 for sign in (-1, 1):
                     self.bias_plot.plot(c.temps, c.bias[:, j] * to_mg + sign * half,
-                                        pen=pg.mkPen(colour, width=1, style=pg.QtCore.Qt.PenStyle.DashLine))
+                                        pen=pg.mkPen(colour, width=1, style=QtCore.Qt.PenStyle.DashLine))
             self.bias_plot.plot(c.temps, c.bias[:, j] * to_mg, pen=pg.mkPen(colour, width=2), name=ax)
             if c.scale is not None:
                 _band(self.scale_plot, c.temps, c.scale[:, j] * 1e6, c.scale_sigma[:, j] * 1e6, colour)
@@ -103,11 +117,12 @@ class ThermalPlot(QtWidgets.QWidget):
             "temperature is clamped). Drift per °C:\n" + "\n".join(drift_lines(cal)))
 
 
-def _band(plot: pg.PlotWidget, x: np.ndarray, y: np.ndarray, sigma: np.ndarray, colour: str) -> None:
+def _band(plot, x: np.ndarray, y: np.ndarray, sigma: np.ndarray, colour: str) -> None:
     """A translucent +- sigma band around y (nothing where the sigma is unknown)."""
     if not np.all(np.isfinite(sigma)):
         return
     lo = plot.plot(x, y - sigma, pen=None)
     hi = plot.plot(x, y + sigma, pen=None)
+    pg = pyqtgraph()
     fill = pg.FillBetweenItem(lo, hi, brush=pg.mkBrush(colour + "40"))
     plot.addItem(fill)

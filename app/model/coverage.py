@@ -8,6 +8,8 @@ into a direction for the simulated board.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from calib_engine import coverage
@@ -18,8 +20,7 @@ class CoverageGeometry:
 
     def __init__(self, outline_step_deg: float = 3.0):
         self.n_regions = coverage.N_REGIONS
-        self.outlines = coverage.region_outlines(outline_step_deg)
-        self.outline_curves = coverage.region_outlines_3d(outline_step_deg)
+        self._step_deg = outline_step_deg
         o = coverage.MAP_DISC_OFFSET
         self.extent = (-o - 1.2, o + 1.2, -1.45, 1.2)
         marks = coverage.map_axis_markers()
@@ -36,6 +37,16 @@ class CoverageGeometry:
         labels.append(("+Z up half", (-o, -1.32)))
         labels.append(("−Z up half", (o, -1.32)))
         self.labels = labels
+
+    @cached_property
+    def outlines(self):
+        """The regions' outlines on the map (computed when a view first draws them)."""
+        return coverage.region_outlines(self._step_deg)
+
+    @cached_property
+    def outline_curves(self):
+        """The regions' outlines on the unit sphere, for the 3D view."""
+        return coverage.region_outlines_3d(self._step_deg)
 
     @staticmethod
     def region_of(directions: np.ndarray) -> np.ndarray:

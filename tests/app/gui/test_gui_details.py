@@ -35,13 +35,18 @@ def light_then_back():
 def test_switching_to_the_dark_palette_at_run_time_darkens_every_plot(window, light_then_back):
     import pyqtgraph as pg
 
+    def live_background() -> int:  # the live trace paints itself (QPainter) in the palette's base colour
+        return window.plot.plot.grab().toImage().pixelColor(2, 2).lightness()
+
     window.set_palette("light", remember=False)
     plots = window.findChildren(pg.PlotWidget)
-    assert len(plots) >= 4  # the live plot, the 2D map, the result's two plots
+    assert len(plots) >= 3  # the 2D map, the result's two plots
     assert all(p.backgroundBrush().color().lightness() > 200 for p in plots)
+    assert live_background() > 200
     window.set_palette("dark", remember=False)
     assert all(p.backgroundBrush().color().lightness() < 60 for p in plots), \
         [p.backgroundBrush().color().name() for p in plots]
+    assert live_background() < 60
     labels = [it for it in window.coverage.map.getPlotItem().getViewBox().addedItems if isinstance(it, pg.TextItem)]
     assert labels and all(lb.color.lightness() > 150 for lb in labels)  # readable on the dark map
 

@@ -249,13 +249,13 @@ def test_a_paused_plot_freezes_on_the_whole_ring_for_scrolling(qtbot, window):
     drawn = window.plot.frames_drawn
     window.plot.set_paused(True)
     qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=60000)  # the one paused draw: the whole ring
-    frozen = window.plot.curves[0].xData.copy()
+    frozen = window.plot.plot.data(0)[0].copy()
     drawn, total = window.plot.frames_drawn, ring.total
     qtbot.waitUntil(lambda: ring.total > total + 2000, timeout=60000)  # 10 s more of board time, redraw ticks between
     assert window.plot.frames_drawn == drawn  # nothing redrawn while paused
-    np.testing.assert_array_equal(window.plot.curves[0].xData, frozen)
+    np.testing.assert_array_equal(window.plot.plot.data(0)[0], frozen)
     assert frozen[0] < -window.plot.window_s  # the whole ring is there to scroll back to
-    assert window.plot.plot.getPlotItem().getViewBox().state["mouseEnabled"][0]
+    assert window.plot.plot.mouse_enabled  # pan and zoom back in time with the mouse
     window.plot.set_paused(False)
     qtbot.waitUntil(lambda: window.plot.frames_drawn > drawn, timeout=60000)
 

@@ -172,8 +172,7 @@ def test_the_live_plot_shades_only_the_rests_inside_its_window_of_a_long_session
 
     rests = [(float(a), float(a) + 1.0) for a in np.arange(-2000.0, 29.0, 3.0)]  # 677 rests, 4 in view
     plot.refresh(LatestSamples(Stream()), rests)
-    shown = [r for r in plot._regions if r.isVisible()]
+    shown = plot.plot.spans()
     in_view = [(a, b) for a, b in rests if b - t[-1] >= -12.5]
-    assert len(shown) == len(in_view) and len(plot._regions) == len(in_view)
-    assert [tuple(round(v, 6) for v in r.getRegion()) for r in shown] == \
+    assert [tuple(round(v, 6) for v in r) for r in shown] == \
         [(round(a - t[-1], 6), round(b - t[-1], 6)) for a, b in in_view]
