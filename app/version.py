@@ -1,15 +1,14 @@
-"""The installed version of AccelCal, looked up only when asked (the lookup costs more than the CLI's parser)."""
+"""The version of AccelCal: the one place it is written (pyproject.toml reads it from here).
+
+Why not ``importlib.metadata``: its import costs 60 ms, half of ``accelcal --version``, and a
+frozen app may carry no package metadata at all.
+"""
 
 from __future__ import annotations
 
-import importlib
-import os
+__version__ = "0.1.0"
 
 
 def version() -> str:
-    from importlib import metadata  # only for --version: it costs more than the whole parser
-
-    try:
-        return metadata.version("accelcal")
-    except metadata.PackageNotFoundError:  # running from a source tree that was never installed
-        return "0+unknown"
+    """The version, e.g. "0.1.0"."""
+    return __version__

@@ -166,9 +166,9 @@ def test_installed_gui_passes_its_offscreen_self_check(installed, tmp_path, exe)
 
 
 def _project_version() -> str:
-    import tomllib
+    from app.version import __version__  # the one place it is written (pyproject.toml reads it)
 
-    return tomllib.loads((PROJECT / "pyproject.toml").read_text())["project"]["version"]
+    return __version__
 
 
 def test_installed_accelcal_lists_devices(installed, tmp_path):

@@ -54,7 +54,11 @@ def peak_envelope(x: np.ndarray, y: np.ndarray, x0: float, x1: float, columns: i
         x, y = x[finite], y[finite]
     if len(x) <= 2 * columns:
         return x, y
-    col = np.clip(((x - x0) * (columns / (x1 - x0))).astype(np.int64), -1, columns)
+    # the columns 0 .. columns-1 in view (x1 itself in the last one); the neighbours outside
+    # the view keep a column of their own each side (-1, columns), so the line reaches the edges
+    col = np.clip(np.floor((x - x0) * (columns / (x1 - x0))).astype(np.int64), 0, columns - 1)
+    col[x < x0] = -1
+    col[x > x1] = columns
     starts = np.concatenate(([0], np.flatnonzero(np.diff(col)) + 1))
     lo = np.minimum.reduceat(y, starts)
     hi = np.maximum.reduceat(y, starts)

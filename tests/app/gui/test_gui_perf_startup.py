@@ -1,5 +1,6 @@
 """The window paints before the heavy imports: the device layer, the simulator and scipy.signal
-load only after the first frame is on screen (first paint of `accelcal gui --demo`)."""
+load only after the first frame is on screen (first paint of `accelcal gui --demo`), and the live
+signal is on screen before pyqtgraph has loaded; the plots that need it follow."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from pathlib import Path
 import pytest
 
 PROJECT = Path(__file__).resolve().parents[3]
-HEAVY = ("scipy.signal", "calib_engine.sim.live_board", "calib_engine.sim.render", "app.model.device_source")
+HEAVY = ("scipy.signal", "calib_engine.sim.live_board", "calib_engine.sim.render", "app.model.device_source",
+         "pyqtgraph")
 # what the demo loads after its first paint (scipy.signal never: the simulator filters short series itself)
 LATER = set(HEAVY) - {"scipy.signal"}
 
@@ -50,11 +52,12 @@ import time
 deadline = time.monotonic() + 90  # only a hung connection reaches it; a loaded machine just takes longer
 def check():
     wins = [x for x in app.topLevelWidgets() if x.inherits('QMainWindow')]
-    if not wins or not (wins[0].controller.connected or time.monotonic() > deadline):
+    if not wins or not (wins[0].controller.connected and wins[0].plots_built or time.monotonic() > deadline):
         QtCore.QTimer.singleShot(50, check)  # wait on the event (connected), not on a fixed time
         return
     w = wins[0]
     seen['connected'] = w.controller.connected
+    seen['map'] = w.coverage.map is not None and w.solve_panel.residual_plot is not None
     seen['loaded_later'] = [m for m in {list(HEAVY)!r} if m in sys.modules]
     w.ask_on_close = False
     w.close()
@@ -69,8 +72,33 @@ print(json.dumps(seen))
     seen = json.loads(proc.stdout.strip().splitlines()[-1])
     assert seen["seconds"] > 0
     assert seen["loaded_at_paint"] == []
-    assert seen["connected"] is True
+    assert seen["connected"] is True and seen["map"] is True
     assert set(seen["loaded_later"]) == LATER
+
+
+@pytest.mark.gui
+def test_the_live_signal_is_on_screen_before_pyqtgraph_is_imported(tmp_path):
+    code = """
+import json, sys
+from app.gui import first_paint
+seen = {}
+def probe(window, live_plot=None, has_samples=None, **kwargs):
+    def report(what, seconds):
+        seen[what] = 'pyqtgraph' in sys.modules
+        if what == 'interactive':
+            window.ask_on_close = False
+            window.close()
+            sys.modules['PySide6.QtCore'].QCoreApplication.exit(0)
+    return first_paint.StartupProbe(window, live_plot, has_samples, report=report)
+first_paint.install_from_env = probe
+from app.cli.commands import main
+main(['gui', '--demo', '--no-gl'])
+print(json.dumps(seen))
+"""
+    proc = run_python(code, tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    seen = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert seen["first paint"] is False and seen["first live sample"] is False
 
 
 @pytest.mark.gui
