@@ -254,8 +254,10 @@ class PaintMeter:
         """Wrap the paint methods before any view is built (Qt binds overrides when it builds one)."""
         import pyqtgraph as pg
 
+        from app.gui.trace_view import TraceView
+
         self.names: dict[int, str] = {}
-        classes = [(pg.GraphicsView, "paintEvent")]
+        classes = [(pg.GraphicsView, "paintEvent"), (TraceView, "paintEvent")]  # the map; the live plot
         if with_gl:
             from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 

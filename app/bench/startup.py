@@ -31,6 +31,7 @@ import contextlib
 import os
 import re
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -135,11 +136,11 @@ def importtime(cmd: list[str], repeat: int) -> list[tuple[str, int, int, int]]:
     return list(best.values())
 
 
-def gui_times(cmd: list[str], repeat: int) -> tuple[dict[str, float], float, int]:
-    """Best (smallest) seconds of each start-up event ``cmd`` prints over ``repeat`` runs (after
-    one warm-up run that writes the bytecode), the least CPU seconds of a run, and how many runs
+def gui_times(cmd: list[str], repeat: int) -> tuple[dict[str, list[float]], float, int]:
+    """Seconds of each start-up event ``cmd`` prints, one per run of ``repeat`` runs (after one
+    warm-up run that writes the bytecode), the least CPU seconds of a run, and how many runs
     reported their events."""
-    best: dict[str, float] = {}
+    seen_all: dict[str, list[float]] = {}
     cpu = float("inf")
     complete = 0
     with tempfile.TemporaryDirectory(prefix="accelcal-bench-gui-") as home:
@@ -158,27 +159,31 @@ def gui_times(cmd: list[str], repeat: int) -> tuple[dict[str, float], float, int
             complete += 1
             cpu = min(cpu, c)
             for k, v in seen.items():
-                best[k] = min(best.get(k, float("inf")), v)
-    return best, cpu, complete
+                seen_all.setdefault(k, []).append(v)
+    return seen_all, cpu, complete
 
 
 def gui_table(repeat: int) -> str:
-    """The window's start-up rows (see the module doc)."""
+    """The window's start-up rows (see the module doc): the best run of each event, which the
+    target is judged on, and the median run beside it (this machine's spread is wide)."""
     py = sys.executable
     floor, floor_cpu, _ = gui_times([py, "-c", _EMPTY_WINDOW], repeat)
     demo, demo_cpu, runs = gui_times([py, "-m", "app", "gui", "--demo"], repeat)
-    base = floor.get("first paint", float("nan"))
-    rows = [("empty Qt window: first paint", f"{base:.3f}", "1.00", "-", "-", f"{floor_cpu:.2f}")]
+    nan = [float("nan")]
+    base = min(floor.get("first paint", nan))
+    rows = [("empty Qt window: first paint", f"{base:.3f}", f"{statistics.median(floor.get('first paint', nan)):.3f}",
+             "1.00", "-", "-", f"{floor_cpu:.2f}")]
     for what in ("first paint", "first live sample", "interactive"):
-        v = demo.get(what, float("nan"))
+        values = demo.get(what, nan)
+        v = min(values)
         target = GUI_TARGETS.get(what)
-        rows.append((f"accelcal gui --demo: {what}", f"{v:.3f}", f"{v / base:.2f}",
+        rows.append((f"accelcal gui --demo: {what}", f"{v:.3f}", f"{statistics.median(values):.3f}", f"{v / base:.2f}",
                      f"<= {target:g}" if target else "-", ("yes" if v <= target else "NO") if target else "-",
                      f"{demo_cpu:.2f}" if what == "interactive" else ""))
     where = "offscreen" if not os.environ.get("DISPLAY") else f"display {os.environ['DISPLAY']}"
-    return (f"window start-up ({where}), seconds after process start, best of {repeat} ({runs} complete); "
+    return (f"window start-up ({where}), seconds after process start, best and median of {repeat} ({runs} complete); "
             f"load average {os.getloadavg()[0]:.2f}\n"
-            + _table(("event", "s", "x empty window", "target s", "met", "CPU s (whole run)"), rows))
+            + _table(("event", "best s", "median s", "x empty window", "target s", "met", "CPU s (whole run)"), rows))
 
 
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:

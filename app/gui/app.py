@@ -133,6 +133,9 @@ def run_gui(args) -> int:
     if args.palette:
         window.palette_actions[args.palette].setChecked(True)  # this run only: not remembered
     fit_to_screen(window, _size(args.size) if args.size else None)
+    import gc
+
+    gc.freeze()  # the modules and the window live as long as the process: no full collection rescans them
     from app.gui.first_paint import after_first_paint, install_from_env
 
     starts_device = bool(args.demo or args.url or args.session or args.screenshot)

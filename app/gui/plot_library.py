@@ -22,6 +22,7 @@ never changes what is drawn, only when.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 import threading
@@ -73,16 +74,18 @@ class PlotLibraryLoader(QtCore.QObject):
     reports that error there).
 
     ``first``: modules the session needs soon (the noise profile its first rest measures), imported
-    by the same worker before pyqtgraph, while the GUI thread builds the Qt classes. One worker
-    only: every thread that runs Python takes turns with the GUI thread for the interpreter, so
-    each more one lengthens the window's pauses. For the same reason the interpreter hands over
-    every millisecond while the worker runs (``sys.setswitchinterval``; 5 ms otherwise), so the
-    GUI thread waits at most that long each time it asks for it back.
+    by the same worker before anything else: the Qt classes are built only after them, so the
+    first rest never waits for its import. One worker only: every thread that runs Python takes
+    turns with the GUI thread for the interpreter, so each more one lengthens the window's
+    pauses. For the same reason the interpreter hands over every millisecond while the worker
+    runs (``sys.setswitchinterval``; 5 ms otherwise), so the GUI thread waits at most that long
+    each time it asks for it back.
     """
 
     loaded = QtCore.Signal()
     failed = QtCore.Signal(str)
     _imported = QtCore.Signal(str)  # from the worker thread: "" or the error
+    _first_imported = QtCore.Signal()  # from the worker thread: the Qt classes may be built now
 
     SWITCH_INTERVAL_S = 0.001
 
@@ -96,6 +99,7 @@ class PlotLibraryLoader(QtCore.QObject):
         self._classes_built = threading.Event()
         self._switch_interval = sys.getswitchinterval()
         self._imported.connect(self._finish, QtCore.Qt.QueuedConnection)
+        self._first_imported.connect(self._build_classes, QtCore.Qt.QueuedConnection)
 
     def start(self) -> None:
         """Begin (once); returns at once."""
@@ -114,7 +118,6 @@ class PlotLibraryLoader(QtCore.QObject):
             self._names.extend((module, attr) for attr in dir(module) if attr[:1] == "Q")
         sys.setswitchinterval(self.SWITCH_INTERVAL_S)
         threading.Thread(target=self._work, name="accelcal-imports", daemon=True).start()
-        QtCore.QTimer.singleShot(0, self, self._build_classes)
 
     @QtCore.Slot()
     def _build_classes(self) -> None:
@@ -133,6 +136,7 @@ class PlotLibraryLoader(QtCore.QObject):
                 importlib.import_module(name)
             except Exception:  # noqa: BLE001 (the session's own import reports it where it matters)
                 pass
+        self._first_imported.emit()
         self._classes_built.wait()
         try:
             importlib.import_module("pyqtgraph")
@@ -146,6 +150,9 @@ class PlotLibraryLoader(QtCore.QObject):
     @QtCore.Slot(str)
     def _finish(self, error: str) -> None:
         sys.setswitchinterval(self._switch_interval)
+        # what the imports made lives as long as the process: moved out of the collector's sight,
+        # so its full collections (30-60 ms each, measured here) stop pausing the live window
+        gc.freeze()
         if error:
             self.failed.emit(error)
             return
