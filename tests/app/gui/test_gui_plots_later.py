@@ -14,7 +14,6 @@ from app.model.backend import Backend
 pytestmark = pytest.mark.gui
 
 FAST_SIM = "sim://?seed=1&rate=200&speed=10&rest=1.2"
-TOUR_SIM = "sim://?seed=1&rate=200&tour=1&speed=10&rest=1.2"  # well-spread rests: the solve succeeds
 
 
 @pytest.fixture
@@ -45,9 +44,9 @@ def test_the_map_built_later_shows_the_rests_found_before_it_existed(qtbot, late
 
 
 def test_a_result_before_the_plots_were_loaded_builds_the_result_plots_it_needs(qtbot, later):
-    assert later.connect_device(TOUR_SIM, {"units": "g"})
-    qtbot.waitUntil(lambda: later.controller.session is not None and later.controller.session.enabled_count >= 12,
-                    timeout=120000)
+    assert later.connect_device(FAST_SIM, {"units": "g"})
+    qtbot.waitUntil(lambda: len(later.controller.poses) >= 18, timeout=60000)  # the tour's well-spread rests
+    later.controller.disconnect_device()
     later.solve()
     qtbot.waitUntil(lambda: not later.controller.solving and bool(later.controller.outcomes), timeout=60000)
     assert later.controller.outcomes[0].ok, later.controller.outcomes[0].error
@@ -65,3 +64,28 @@ def test_the_loader_builds_the_plots_once_even_when_asked_twice(qtbot, later):
     qtbot.wait(50)
     assert built == [1]
     assert np.isfinite(later.coverage.coverage_bar.value())
+
+
+def test_a_module_that_fails_to_load_in_the_background_is_reported_with_its_name(qtbot):
+    from app.gui.plot_library import PlotLibraryLoader
+
+    errors = []
+    loader = PlotLibraryLoader(("accelcal_no_such_module",))
+    loader.failed.connect(errors.append)
+    loader.start()
+    qtbot.waitUntil(lambda: bool(errors), timeout=60000)
+    assert "accelcal_no_such_module" in errors[0]
+
+
+def test_the_interpreter_hands_over_as_before_once_the_loader_is_done(qtbot):
+    import sys
+
+    from app.gui.plot_library import PlotLibraryLoader
+
+    before = sys.getswitchinterval()
+    done = []
+    loader = PlotLibraryLoader(first=("json",))
+    loader.loaded.connect(lambda: done.append(sys.getswitchinterval()))
+    loader.start()
+    qtbot.waitUntil(lambda: bool(done), timeout=60000)
+    assert done == [before]
