@@ -8,13 +8,14 @@ modules. The window shows the live signal without it (``app.gui.trace_view``) an
 other plots when it has arrived (``MainWindow.build_plots``). :class:`PlotLibraryLoader` splits
 the import so that the window keeps answering meanwhile:
 
-1. On the GUI thread, a few milliseconds per turn of the event loop: every class of the Qt
+1. On a worker thread: the modules the session needs first (the noise profile).
+2. On the GUI thread, a few milliseconds per turn of the event loop: every class of the Qt
    modules pyqtgraph uses is touched, so PySide6 builds each of them there, once. Two threads
    never build the same class (PySide6 builds a class on first use, and nothing says that is
    safe to race).
-2. On a worker thread: the import itself, then only Python modules and subclasses of classes
+3. On the worker thread: the import itself, then only Python modules and subclasses of classes
    that exist (pyqtgraph makes no QObject at import).
-3. Back on the GUI thread: ``loaded`` is emitted.
+4. Back on the GUI thread: ``loaded`` is emitted.
 
 Whatever needs pyqtgraph before that just imports it (:func:`pyqtgraph`), so the order of events
 never changes what is drawn, only when.
@@ -22,6 +23,7 @@ never changes what is drawn, only when.
 
 from __future__ import annotations
 
+import functools
 import gc
 import importlib
 import sys
@@ -67,6 +69,36 @@ def is_loaded() -> bool:
     return "pyqtgraph" in sys.modules and _configured
 
 
+class _Imports:
+    """What the worker thread shares with the loader: plain events, never a Qt object (a loader
+    whose window closed may be deleted while the worker runs; the worker never touches it)."""
+
+    def __init__(self, first: tuple[str, ...], then: tuple[str, ...]):
+        self.first, self.then = first, then
+        self.first_done = threading.Event()
+        self.classes_built = threading.Event()
+        self.cancelled = threading.Event()
+        self.done = threading.Event()
+        self.error = ""
+
+    def run(self) -> None:
+        for name in self.first:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 (the session's own import reports it where it matters)
+                pass
+        self.first_done.set()
+        while not self.classes_built.wait(0.5):
+            if self.cancelled.is_set():
+                return
+        try:
+            for name in self.then:
+                importlib.import_module(name)
+        except Exception as e:  # noqa: BLE001 (reported on the GUI thread; the real import raises it again)
+            self.error = f"{type(e).__name__}: {e}"
+        self.done.set()
+
+
 class PlotLibraryLoader(QtCore.QObject):
     """Loads pyqtgraph (and ``extra`` modules, e.g. pyqtgraph.opengl) without stalling the GUI
     thread; ``loaded`` is emitted on the GUI thread once they are importable at no cost, ``failed``
@@ -79,35 +111,33 @@ class PlotLibraryLoader(QtCore.QObject):
     turns with the GUI thread for the interpreter, so each more one lengthens the window's
     pauses. For the same reason the interpreter hands over every millisecond while the worker
     runs (``sys.setswitchinterval``; 5 ms otherwise), so the GUI thread waits at most that long
-    each time it asks for it back.
+    each time it asks for it back. The GUI thread follows the worker on a timer (``POLL_MS``):
+    the worker never emits a signal, so a loader deleted with its window is never reached.
     """
 
     loaded = QtCore.Signal()
     failed = QtCore.Signal(str)
-    _imported = QtCore.Signal(str)  # from the worker thread: "" or the error
-    _first_imported = QtCore.Signal()  # from the worker thread: the Qt classes may be built now
 
     SWITCH_INTERVAL_S = 0.001
+    POLL_MS = 20
 
     def __init__(self, extra: tuple[str, ...] = (), parent: QtCore.QObject | None = None,
                  first: tuple[str, ...] = ()):
         super().__init__(parent)
-        self.extra = tuple(extra)
-        self.first = tuple(first)
+        self._imports = _Imports(tuple(first), ("pyqtgraph", *extra))
         self._names: list[tuple[object, str]] = []
         self._started = False
-        self._classes_built = threading.Event()
-        self._switch_interval = sys.getswitchinterval()
-        self._imported.connect(self._finish, QtCore.Qt.QueuedConnection)
-        self._first_imported.connect(self._build_classes, QtCore.Qt.QueuedConnection)
+        self._building = False
+        self._poll = QtCore.QTimer(self)
+        self._poll.setInterval(self.POLL_MS)
+        self._poll.timeout.connect(self._follow)
 
     def start(self) -> None:
         """Begin (once); returns at once."""
         if self._started:
             return
         self._started = True
-        wanted = ("pyqtgraph", *self.extra, *self.first)
-        if is_loaded() and all(m in sys.modules for m in wanted):
+        if is_loaded() and all(m in sys.modules for m in (*self._imports.first, *self._imports.then)):
             QtCore.QTimer.singleShot(0, self, self.loaded.emit)
             return
         for name in QT_MODULES:
@@ -116,8 +146,22 @@ class PlotLibraryLoader(QtCore.QObject):
             except ImportError:
                 continue  # an optional module pyqtgraph does without
             self._names.extend((module, attr) for attr in dir(module) if attr[:1] == "Q")
+        # a loader deleted mid-way (its window closed) stops the worker and hands back the interpreter
+        self.destroyed.connect(functools.partial(_cancel, self._imports, sys.getswitchinterval()))
+        self._switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(self.SWITCH_INTERVAL_S)
-        threading.Thread(target=self._work, name="accelcal-imports", daemon=True).start()
+        threading.Thread(target=self._imports.run, name="accelcal-imports", daemon=True).start()
+        self._poll.start()
+
+    @QtCore.Slot()
+    def _follow(self) -> None:
+        imports = self._imports
+        if imports.first_done.is_set() and not self._building:
+            self._building = True
+            self._build_classes()
+        if imports.done.is_set():
+            self._poll.stop()
+            self._finish(imports.error)
 
     @QtCore.Slot()
     def _build_classes(self) -> None:
@@ -128,26 +172,8 @@ class PlotLibraryLoader(QtCore.QObject):
         if self._names:
             QtCore.QTimer.singleShot(0, self, self._build_classes)
             return
-        self._classes_built.set()
+        self._imports.classes_built.set()
 
-    def _work(self) -> None:
-        for name in self.first:
-            try:
-                importlib.import_module(name)
-            except Exception:  # noqa: BLE001 (the session's own import reports it where it matters)
-                pass
-        self._first_imported.emit()
-        self._classes_built.wait()
-        try:
-            importlib.import_module("pyqtgraph")
-            for name in self.extra:
-                importlib.import_module(name)
-        except Exception as e:  # noqa: BLE001 (reported on the GUI thread; the real import raises it again)
-            self._imported.emit(f"{type(e).__name__}: {e}")
-            return
-        self._imported.emit("")
-
-    @QtCore.Slot(str)
     def _finish(self, error: str) -> None:
         sys.setswitchinterval(self._switch_interval)
         # what the imports made lives as long as the process: moved out of the collector's sight,
@@ -158,3 +184,9 @@ class PlotLibraryLoader(QtCore.QObject):
             return
         pyqtgraph()  # the set-up, on the GUI thread
         self.loaded.emit()
+
+
+def _cancel(imports: _Imports, switch_interval: float, *_args) -> None:
+    if not imports.done.is_set():
+        imports.cancelled.set()
+        sys.setswitchinterval(switch_interval)

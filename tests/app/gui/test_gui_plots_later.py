@@ -89,3 +89,18 @@ def test_the_interpreter_hands_over_as_before_once_the_loader_is_done(qtbot):
     loader.start()
     qtbot.waitUntil(lambda: bool(done), timeout=60000)
     assert done == [before]
+
+
+def test_a_window_closed_while_pyqtgraph_loads_ends_its_loader_quietly(qtbot, capfd):
+    import threading
+
+    from PySide6 import QtWidgets
+
+    from app.gui.plot_library import PlotLibraryLoader
+
+    parent = QtWidgets.QWidget()
+    loader = PlotLibraryLoader(first=("json",), parent=parent)
+    loader.start()
+    parent.deleteLater()  # the window goes before the worker has reported
+    qtbot.waitUntil(lambda: not any(t.name == "accelcal-imports" for t in threading.enumerate()), timeout=60000)
+    assert "Traceback" not in capfd.readouterr().err
