@@ -47,8 +47,11 @@ def test_samples_are_on_disk_while_the_recording_runs(tmp_path):
 
 def test_ctrl_c_stops_cleanly_and_keeps_what_arrived(tmp_path):
     out = tmp_path / "s.csv"
+    # Ctrl-C as a terminal delivers it: a suite started in the background (`pytest &`) hands its
+    # children SIGINT ignored, and Python then installs no KeyboardInterrupt handler of its own
     code = (
-        "import sys; from app.cli.commands import main; sys.exit(main(['record', 'sim://?rate=200', '--out', %r]))" % str(out)
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from app.cli.commands import main; sys.exit(main(['record', 'sim://?rate=200', '--out', %r]))" % str(out)
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 20
