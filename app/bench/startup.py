@@ -14,7 +14,8 @@
   seconds from process start to the first paint, the first live sample on screen and an
   interactive window (issue 24: both of the last two under 1.5 s at low load), beside the
   first paint of an empty Qt main window (the floor: Python, PySide6 and a window), on the
-  display this runs on (``xvfb-run`` for the OpenGL sphere), else offscreen;
+  display this runs on (``xvfb-run`` for the OpenGL sphere), else offscreen; then when the
+  plots that wait for pyqtgraph were built, and the longest pause of the window until then;
 
 and prints CPU (user + system of the child) and wall seconds, the best of R, with the ratio to
 the baseline. Bytecode is cached (in a temporary ``PYTHONPYCACHEPREFIX``, after one warm-up run
@@ -46,7 +47,8 @@ CALIBRATE_ARGS = ["--units", "counts", "--gravity", "9.81744", "--output-units",
                   "--nominal-offset", "32768", "--model", "upper-triangular"]
 TARGETS = {"accelcal --version": 0.1, "accelcal calibrate xsens_acc.mat": 0.27}
 GUI_TARGETS = {"first live sample": 1.5, "interactive": 1.5}
-_GUI_TIME = re.compile(r"^(first paint|first live sample|interactive): ([0-9.]+) s after process start$", re.M)
+_GUI_TIME = re.compile(r"^(first paint|first live sample|interactive|plots built|longest pause): ([0-9.]+) s"
+                       r"(?: after process start)?$", re.M)
 # the floor of a window's first paint: the interpreter, PySide6, one empty main window
 _EMPTY_WINDOW = """
 import os, sys
@@ -173,15 +175,17 @@ def gui_table(repeat: int) -> str:
     base = min(floor.get("first paint", nan))
     rows = [("empty Qt window: first paint", f"{base:.3f}", f"{statistics.median(floor.get('first paint', nan)):.3f}",
              "1.00", "-", "-", f"{floor_cpu:.2f}")]
-    for what in ("first paint", "first live sample", "interactive"):
+    for what in ("first paint", "first live sample", "interactive", "plots built", "longest pause"):
         values = demo.get(what, nan)
         v = min(values)
         target = GUI_TARGETS.get(what)
-        rows.append((f"accelcal gui --demo: {what}", f"{v:.3f}", f"{statistics.median(values):.3f}", f"{v / base:.2f}",
+        ratio = "-" if what == "longest pause" else f"{v / base:.2f}"  # a duration, not a moment
+        rows.append((f"accelcal gui --demo: {what}", f"{v:.3f}", f"{statistics.median(values):.3f}", ratio,
                      f"<= {target:g}" if target else "-", ("yes" if v <= target else "NO") if target else "-",
                      f"{demo_cpu:.2f}" if what == "interactive" else ""))
     where = "offscreen" if not os.environ.get("DISPLAY") else f"display {os.environ['DISPLAY']}"
-    return (f"window start-up ({where}), seconds after process start, best and median of {repeat} ({runs} complete); "
+    return (f"window start-up ({where}), seconds after process start (the longest pause: seconds), best and median of "
+            f"{repeat} ({runs} complete); "
             f"load average {os.getloadavg()[0]:.2f}\n"
             + _table(("event", "best s", "median s", "x empty window", "target s", "met", "CPU s (whole run)"), rows))
 

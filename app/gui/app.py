@@ -139,8 +139,10 @@ def run_gui(args) -> int:
     from app.gui.first_paint import after_first_paint, install_from_env
 
     starts_device = bool(args.demo or args.url or args.session or args.screenshot)
-    # ACCELCAL_FIRST_PAINT=1: print the times to the first paint, the first live sample, interactive
-    install_from_env(window, window.plot if starts_device else None, lambda: window.plot.frames_drawn > 0)
+    # ACCELCAL_FIRST_PAINT=1: print the times to the first paint, the first live sample, interactive,
+    # the plots built (and the longest pause until then)
+    install_from_env(window, window.plot if starts_device else None, lambda: window.plot.frames_drawn > 0,
+                     plots_ready=None if args.screenshot else window.plotsBuilt)
     window.show()
     if getattr(args, "tab", None):
         names = [window.tabs.tabText(i).lower() for i in range(window.tabs.count())]

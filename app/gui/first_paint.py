@@ -11,6 +11,10 @@ and an interactive window, for ``accelcal gui``.
   ``INTERACTIVE_HOLD_S``, and that stretch reached past the first live sample (a window that
   paints and then stalls while a device opens is not interactive yet).
 
+- "plots built: 2.40 s after process start" and "longest pause: 0.21 s": for a window whose
+  plots come later (``accelcal gui``), when they were built, and the longest the event loop
+  was away from the first paint until then (what building them cost a user, once).
+
 ``ACCELCAL_FIRST_PAINT=exit`` also quits once all of them are known (``accelcal bench startup``
 runs it in a loop). The process start comes from ``/proc/self/stat`` where there is one (so the
 interpreter's own start-up and every import are counted), else from when this module was
@@ -104,7 +108,8 @@ _HEARTBEAT_MS = 10
 
 
 def _print(what: str, seconds: float) -> None:
-    print(f"{what}: {seconds:.2f} s after process start", file=sys.stderr, flush=True)
+    when = "" if what == "longest pause" else " after process start"  # a duration, not a moment
+    print(f"{what}: {seconds:.2f} s{when}", file=sys.stderr, flush=True)
 
 
 class StartupProbe(QtCore.QObject):
@@ -112,13 +117,20 @@ class StartupProbe(QtCore.QObject):
 
     ``live_plot`` is the plot widget whose paint counts as "on screen" once ``has_samples()``
     is true (None: no device is started, only the first paint and interactive are reported).
-    ``report(what, seconds)`` receives "first paint", "first live sample" and "interactive".
+    ``report(what, seconds)`` receives "first paint", "first live sample" and "interactive"; with
+    ``plots_ready`` (a signal: the window's plots were built) also "plots built" and then
+    "longest pause" (a duration, not a time after the start).
     """
 
-    def __init__(self, window, live_plot=None, has_samples=None, report=None, quit_after: bool = False):
+    def __init__(self, window, live_plot=None, has_samples=None, report=None, quit_after: bool = False,
+                 plots_ready=None):
         super().__init__(window)
         self.window = window
         self.times: dict[str, float] = {}
+        self.longest_pause = 0.0  # seconds, from the first paint until the plots were built
+        self._plots_later = plots_ready is not None
+        if plots_ready is not None:
+            plots_ready.connect(self._plots_built)
         self._plot = live_plot
         self._has_samples = has_samples
         self._report = report or _print
@@ -136,7 +148,16 @@ class StartupProbe(QtCore.QObject):
             self._report(what, self.times[what])
 
     def _wanted(self) -> tuple[str, ...]:
-        return ("first paint", "interactive") + (("first live sample",) if self._plot is not None else ())
+        return (("first paint", "interactive") + (("first live sample",) if self._plot is not None else ())
+                + (("plots built",) if self._plots_later else ()))
+
+    @QtCore.Slot()
+    def _plots_built(self) -> None:
+        if "plots built" not in self.times:
+            self._heartbeat()  # the pause that building them made ends here
+            self._mark("plots built")
+            self._report("longest pause", self.longest_pause)
+            self._check_done()
 
     def eventFilter(self, obj, ev) -> bool:  # noqa: N802 (Qt override)
         if ev.type() != QtCore.QEvent.Paint or not hasattr(obj, "window") or obj.window() is not self.window:
@@ -153,6 +174,8 @@ class StartupProbe(QtCore.QObject):
     @QtCore.Slot()
     def _heartbeat(self) -> None:
         now = time.monotonic()
+        if "first paint" in self.times and "plots built" not in self.times:
+            self.longest_pause = max(self.longest_pause, now - self._last_beat)
         if now - self._last_beat > INTERACTIVE_GAP_S:
             self._since = now  # the loop was away too long: a new stretch begins here
         self._last_beat = now
@@ -163,6 +186,9 @@ class StartupProbe(QtCore.QObject):
             age = process_age_s()
             self.times["interactive"] = age - (now - self._since)
             self._report("interactive", self.times["interactive"])
+        self._check_done()
+
+    def _check_done(self) -> None:
         if all(w in self.times for w in self._wanted()):
             self._beat.stop()
             QtCore.QCoreApplication.instance().removeEventFilter(self)
@@ -172,10 +198,10 @@ class StartupProbe(QtCore.QObject):
                 QtCore.QTimer.singleShot(0, QtCore.QCoreApplication.quit)
 
 
-def install_from_env(window, live_plot=None, has_samples=None) -> StartupProbe | None:
+def install_from_env(window, live_plot=None, has_samples=None, plots_ready=None) -> StartupProbe | None:
     """A probe on ``window`` when ``ACCELCAL_FIRST_PAINT`` is set (``exit``: quit once its times are
-    known); ``live_plot`` and ``has_samples`` as in ``StartupProbe`` when a device is started."""
+    known); ``live_plot``, ``has_samples`` and ``plots_ready`` as in ``StartupProbe``."""
     mode = os.environ.get("ACCELCAL_FIRST_PAINT", "")
     if mode in ("", "0"):
         return None
-    return StartupProbe(window, live_plot, has_samples, quit_after=mode == "exit")
+    return StartupProbe(window, live_plot, has_samples, quit_after=mode == "exit", plots_ready=plots_ready)

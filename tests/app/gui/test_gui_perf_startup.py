@@ -142,3 +142,26 @@ def test_the_startup_probe_reports_first_paint_then_the_first_live_sample_then_i
     assert [what for what, _ in seen] == ["first paint", "first live sample", "interactive"]
     paint, live, interactive = (s for _, s in seen)
     assert paint <= live and paint <= interactive
+
+
+@pytest.mark.gui
+def test_the_startup_probe_reports_when_the_plots_were_built_and_the_longest_pause_before(qtbot):
+    import time as _time
+
+    from PySide6 import QtCore, QtWidgets
+
+    from app.gui.first_paint import StartupProbe
+
+    class Window(QtWidgets.QWidget):
+        built = QtCore.Signal()
+
+    w = Window()
+    qtbot.addWidget(w)
+    seen = {}
+    StartupProbe(w, report=lambda what, s: seen.setdefault(what, s), plots_ready=w.built)
+    w.show()
+    qtbot.waitUntil(lambda: "interactive" in seen, timeout=10000)
+    assert "plots built" not in seen  # still waited for
+    _time.sleep(0.3)  # the window is away building its plots (a pause of at least this long)
+    w.built.emit()
+    assert "plots built" in seen and seen["longest pause"] >= 0.3
