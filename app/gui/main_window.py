@@ -169,7 +169,7 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
                 self.plots_built = True
                 self.plotsBuilt.emit()
 
-        return [*self.coverage.view_steps(), self.solve_panel.build_plots, done]
+        return [*self.coverage.view_steps(), *self.solve_panel.plot_steps(), done]
 
     @QtCore.Slot()
     def _build_plots_stepwise(self) -> None:

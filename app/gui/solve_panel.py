@@ -203,38 +203,60 @@ class SolvePanel(QtWidgets.QWidget):
     def build_plots(self) -> None:
         """The residual and convergence plots (pyqtgraph), once; what was solved before is drawn
         on them. Called when pyqtgraph has loaded, or by the first result that needs them."""
-        if self.residual_plot is not None:
-            return
-        pg = pyqtgraph()
-        self.residual_plot = pg.PlotWidget()
-        self.residual_plot.setBackground(None)
-        rp = self.residual_plot.getPlotItem()
-        rp.setTitle("residual per pose", size="9pt")
-        rp.setLabel("left", "|a| − g", units="")
-        rp.setLabel("bottom", "pose")
-        rp.showGrid(y=True, alpha=0.25)
-        rp.setMenuEnabled(False)
-        rp.hideButtons()
-        rp.getAxis("left").enableAutoSIPrefix(False)
-        self.residual_plot.setMinimumHeight(110)
-        self.convergence_plot = pg.PlotWidget()
-        self.convergence_plot.setBackground(None)
-        cp = self.convergence_plot.getPlotItem()
-        # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the fraction
-        # of its own starting cost, so the curves show convergence, not incomparable magnitudes
-        cp.setTitle("cost per iteration, relative to its start", size="9pt")
-        cp.setLogMode(y=True)
-        cp.setLabel("bottom", "iteration")
-        cp.showGrid(x=True, y=True, alpha=0.25)
-        cp.setMenuEnabled(False)
-        cp.hideButtons()
-        cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
-        self.convergence_plot.setMinimumHeight(110)
-        self.plots.addWidget(self.residual_plot)
-        self.plots.addWidget(self.convergence_plot)
-        if self.outcomes:
-            self._draw_residuals(self.outcomes)
-            self._draw_convergence(self.outcomes)
+        for step in self.plot_steps():
+            step()
+
+    def plot_steps(self) -> list:
+        """``build_plots`` as steps (the window runs one per turn of its event loop): the residual
+        plot, the convergence plot, then the result so far drawn on both."""
+        if self.residual_plot is not None and self.convergence_plot is not None:
+            return []
+
+        def residual() -> None:
+            if self.residual_plot is not None:
+                return
+            self.residual_plot = pyqtgraph().PlotWidget()
+            self.residual_plot.setBackground(None)
+            rp = self.residual_plot.getPlotItem()
+            rp.setTitle("residual per pose", size="9pt")
+            rp.setLabel("left", "|a| − g", units="")
+            rp.setLabel("bottom", "pose")
+            rp.showGrid(y=True, alpha=0.25)
+            rp.setMenuEnabled(False)
+            rp.hideButtons()
+            rp.getAxis("left").enableAutoSIPrefix(False)
+            self.residual_plot.setMinimumHeight(110)
+            self.plots.insertWidget(0, self.residual_plot)
+
+        def convergence() -> None:
+            if self.convergence_plot is not None:
+                return
+            self.convergence_plot = pyqtgraph().PlotWidget()
+            self.convergence_plot.setBackground(None)
+            cp = self.convergence_plot.getPlotItem()
+            # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the
+            # fraction of its own starting cost, so the curves show convergence, not magnitudes
+            cp.setTitle("cost per iteration, relative to its start", size="9pt")
+            cp.setLogMode(y=True)
+            cp.setLabel("bottom", "iteration")
+            cp.showGrid(x=True, y=True, alpha=0.25)
+            cp.setMenuEnabled(False)
+            cp.hideButtons()
+            cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
+            self.convergence_plot.setMinimumHeight(110)
+            self.plots.addWidget(self.convergence_plot)
+
+        def draw() -> None:
+            if self.outcomes:
+                self._draw_residuals(self.outcomes)
+                self._draw_convergence(self.outcomes)
+
+        return [residual, convergence, draw]
+
+    def _ensure_plots(self) -> None:
+        """Both plots exist (made now if pyqtgraph's loader has not made them yet)."""
+        for step in self.plot_steps()[:2]:
+            step()
 
     def clear(self) -> None:
         """Nothing solved (a new session): no numbers, plots, gates or verdict of another board."""
@@ -243,9 +265,9 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setColumnCount(1)
         self.params.setHorizontalHeaderLabels(["(not solved yet)"])
         self._show_param_names()
-        if self.residual_plot is not None:
-            self.residual_plot.getPlotItem().clear()
-            self.convergence_plot.getPlotItem().clear()
+        for plot in (self.residual_plot, self.convergence_plot):
+            if plot is not None:
+                plot.getPlotItem().clear()
         self.gates.clear()
         self.verdict.setText("")
         self.verdict.setStyleSheet("")
@@ -315,7 +337,7 @@ class SolvePanel(QtWidgets.QWidget):
         self.params.setItem(r, c, item)
 
     def _draw_residuals(self, outcomes: list[SolveOutcome]) -> None:
-        self.build_plots()
+        self._ensure_plots()
         pg = pyqtgraph()
         rp = self.residual_plot.getPlotItem()
         rp.clear()
@@ -337,7 +359,7 @@ class SolvePanel(QtWidgets.QWidget):
         rp.setLabel("left", "|a| − g (mg)")
 
     def _draw_convergence(self, outcomes: list[SolveOutcome]) -> None:
-        self.build_plots()
+        self._ensure_plots()
         pg = pyqtgraph()
         cp = self.convergence_plot.getPlotItem()
         cp.clear()
