@@ -50,6 +50,7 @@ class CoveragePanel(QtWidgets.QWidget):
         self._gl_allowed = allow_gl and gl_mode != "never"
         self._gl_mode = gl_mode
         self.gl_problem: str | None = None if self._gl_allowed else "3D view turned off"
+        self._probed = False
         self.view_button = QtWidgets.QToolButton(text="3D sphere")
         self.view_button.setCheckable(True)
         self.view_button.setEnabled(False)
@@ -128,11 +129,6 @@ class CoveragePanel(QtWidgets.QWidget):
     def views_built(self) -> bool:
         return self.map is not None
 
-    @property
-    def gl_wanted(self) -> bool:
-        """The 3D sphere may be shown (allowed, and OpenGL not ruled out yet)."""
-        return self._gl_allowed and self.gl_problem is None
-
     def build_views(self) -> None:
         """The 2D map, and the 3D sphere where OpenGL is fit for it (once): what the panel was
         told meanwhile is drawn on them at once."""
@@ -146,10 +142,6 @@ class CoveragePanel(QtWidgets.QWidget):
         off with the reason), the map is made, then the sphere if it is wanted."""
         if self.map is not None:
             return []
-
-        def probe() -> None:
-            if self._gl_allowed and self.gl_problem is None:
-                self.gl_problem = opengl_context_problem()
 
         def make_map() -> None:
             from app.gui.sphere_map import SphereMap
@@ -172,11 +164,22 @@ class CoveragePanel(QtWidgets.QWidget):
             self._update_hint()
 
         def maybe_3d() -> None:
-            soft = software_opengl() if self.gl_problem is None else None
-            if self.gl_problem is None and (self._gl_mode == "always" or soft is None):
+            if self.wants_3d():
                 self.view_button.setChecked(True)
 
-        return [probe, make_map, maybe_3d]
+        return [self.probe_gl, make_map, maybe_3d]
+
+    def probe_gl(self) -> None:
+        """Ask once whether an OpenGL context works here (about 60-90 ms: the driver loads)."""
+        if self._gl_allowed and self.gl_problem is None and not self._probed:
+            self._probed = True
+            self.gl_problem = opengl_context_problem()
+
+    def wants_3d(self) -> bool:
+        """The sphere is shown from the start: OpenGL works and is not a software rasteriser (or
+        the 3D view was asked for anyway). Probes OpenGL if that was not done yet."""
+        self.probe_gl()
+        return self.gl_problem is None and (self._gl_mode == "always" or software_opengl() is None)
 
     def _catch_up(self, view) -> None:
         """Draw on ``view`` what the panel was last told (rests, counts, guide, cursor)."""

@@ -156,8 +156,9 @@ class MainWindow(MenusAndActions, BoardConnection, LiveFeedback, ResultFlow, Ses
             return
         from app.gui.plot_library import PlotLibraryLoader
 
-        extra = ("pyqtgraph.opengl",) if self.coverage.gl_wanted else ()
-        self._plot_loader = PlotLibraryLoader(extra, self, first=first)
+        # pyqtgraph.opengl too when the sphere will be shown at once (asked once the Qt classes exist)
+        self._plot_loader = PlotLibraryLoader(lambda: ("pyqtgraph.opengl",) if self.coverage.wants_3d() else (),
+                                              self, first=first)
         self._plot_loader.loaded.connect(self._build_plots_stepwise)
         self._plot_loader.failed.connect(lambda _why: self._build_plots_stepwise())  # each view says why there
         self._plot_loader.start()

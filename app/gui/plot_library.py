@@ -100,7 +100,8 @@ class _Imports:
 
 
 class PlotLibraryLoader(QtCore.QObject):
-    """Loads pyqtgraph (and ``extra`` modules, e.g. pyqtgraph.opengl) without stalling the GUI
+    """Loads pyqtgraph (and ``extra`` modules, e.g. pyqtgraph.opengl; or a function that names
+    them, asked on the GUI thread once the Qt classes are built) without stalling the GUI
     thread; ``loaded`` is emitted on the GUI thread once they are importable at no cost, ``failed``
     with the reason when an import failed (the caller then imports again where it matters, and
     reports that error there).
@@ -121,10 +122,10 @@ class PlotLibraryLoader(QtCore.QObject):
     SWITCH_INTERVAL_S = 0.001
     POLL_MS = 20
 
-    def __init__(self, extra: tuple[str, ...] = (), parent: QtCore.QObject | None = None,
-                 first: tuple[str, ...] = ()):
+    def __init__(self, extra=(), parent: QtCore.QObject | None = None, first: tuple[str, ...] = ()):
         super().__init__(parent)
-        self._imports = _Imports(tuple(first), ("pyqtgraph", *extra))
+        self._extra = extra
+        self._imports = _Imports(tuple(first), ("pyqtgraph",) if callable(extra) else ("pyqtgraph", *extra))
         self._names: list[tuple[object, str]] = []
         self._started = False
         self._building = False
@@ -172,6 +173,8 @@ class PlotLibraryLoader(QtCore.QObject):
         if self._names:
             QtCore.QTimer.singleShot(0, self, self._build_classes)
             return
+        if callable(self._extra):
+            self._imports.then = ("pyqtgraph", *self._extra())  # read by the worker only after the event
         self._imports.classes_built.set()
 
     def _finish(self, error: str) -> None:
