@@ -80,6 +80,20 @@ def relative_params(cal, gauge: str) -> tuple[dict, dict] | None:
     return rel, rel_s
 
 
+def _result_plot(title: str, bottom: str, grid_x: bool = True):
+    """A small plot of the result (its widget and plot item): titled, gridded, no menu or buttons."""
+    widget = pyqtgraph().PlotWidget()
+    widget.setBackground(None)
+    item = widget.getPlotItem()
+    item.setTitle(title, size="9pt")
+    item.setLabel("bottom", bottom)
+    item.showGrid(x=grid_x, y=True, alpha=0.25)
+    item.setMenuEnabled(False)
+    item.hideButtons()
+    widget.setMinimumHeight(110)
+    return widget, item
+
+
 class SolvePanel(QtWidgets.QWidget):
     """Controls and results of the fit. Emits ``solveRequested(methods)`` and ``gaugeChanged``."""
 
@@ -215,35 +229,19 @@ class SolvePanel(QtWidgets.QWidget):
         def residual() -> None:
             if self.residual_plot is not None:
                 return
-            self.residual_plot = pyqtgraph().PlotWidget()
-            self.residual_plot.setBackground(None)
-            rp = self.residual_plot.getPlotItem()
-            rp.setTitle("residual per pose", size="9pt")
+            self.residual_plot, rp = _result_plot("residual per pose", "pose", grid_x=False)
             rp.setLabel("left", "|a| − g", units="")
-            rp.setLabel("bottom", "pose")
-            rp.showGrid(y=True, alpha=0.25)
-            rp.setMenuEnabled(False)
-            rp.hideButtons()
             rp.getAxis("left").enableAutoSIPrefix(False)
-            self.residual_plot.setMinimumHeight(110)
             self.plots.insertWidget(0, self.residual_plot)
 
         def convergence() -> None:
             if self.convergence_plot is not None:
                 return
-            self.convergence_plot = pyqtgraph().PlotWidget()
-            self.convergence_plot.setBackground(None)
-            cp = self.convergence_plot.getPlotItem()
             # each solver minimises its own cost (gnls weighted, lm/gn unweighted): compared as the
             # fraction of its own starting cost, so the curves show convergence, not magnitudes
-            cp.setTitle("cost per iteration, relative to its start", size="9pt")
+            self.convergence_plot, cp = _result_plot("cost per iteration, relative to its start", "iteration")
             cp.setLogMode(y=True)
-            cp.setLabel("bottom", "iteration")
-            cp.showGrid(x=True, y=True, alpha=0.25)
-            cp.setMenuEnabled(False)
-            cp.hideButtons()
             cp.addLegend(offset=(-4, 4), labelTextSize="8pt")
-            self.convergence_plot.setMinimumHeight(110)
             self.plots.addWidget(self.convergence_plot)
 
         def draw() -> None:
