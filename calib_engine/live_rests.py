@@ -51,8 +51,8 @@ class LiveRests:
     """Feed samples, get new rests; ``enough()`` and ``next_pose()`` about all rests so far.
 
     ``detector``: the ``DetectorConfig`` of the online detector (None: its defaults), or
-    ``make_detector(rate_hz)`` returning any object with ``feed(t, acc) -> list[Pose]`` (the
-    window builds its detector from the part's settings). ``units``, ``lsb_per_g``,
+    ``make_detector(rate_hz)`` returning any object with ``feed(t, acc) -> list[Pose]`` (a test's
+    own detector; the window and the jig pass a ``DetectorConfig`` through ``Backend.live_rests``). ``units``, ``lsb_per_g``,
     ``nominal_offset``, ``gravity`` and ``min_poses`` are the solve's, so "enough" means what
     the solve accepts. ``accept(rests, pose) -> bool`` filters the rests kept (``verify`` keeps
     only distinct directions); a rejected pose is neither returned nor counted. ``rate_hz``: the

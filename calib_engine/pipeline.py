@@ -560,8 +560,8 @@ def calibrate_recording(rec: Recording | StreamedRecording, opts: CalibrateOptio
 
     ``rec`` may be kept on disk (``sessions.spill.StreamedRecording``): the same calibration,
     bit for bit, in memory that does not grow with its length; where only the whole recording
-    can decide (``NeedsMemory``: implausible samples, irregular time steps, a temperature column
-    the screen drops samples of) it is loaded whole and calibrated as before."""
+    can decide (``NeedsMemory``: implausible samples, a detection threshold that is not finite, a
+    temperature column the screen drops samples of) it is loaded whole and calibrated as before."""
     if isinstance(rec, StreamedRecording):
         try:
             return calibrate_where_kept(rec, opts)

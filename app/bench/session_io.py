@@ -335,7 +335,7 @@ def _write_calibration_session(path: Path, hours: float, base_s: float = 1800.0)
 def calibrate_memory_rows(tmp: Path, parsers: list[str], lengths_h=CALIBRATE_LENGTHS_H,
                           tour_s: float = 1800.0) -> list[tuple[str, str, str, str]]:
     """Peak resident memory of read + detect + solve (``calibrate_recording``, each in a fresh
-    process) against the recording's length: 30 min, 2 h and 10 h at 1 kHz, beside the issue's
+    process) against the recording's length (``lengths_h`` hours at 1 kHz), beside the issue's
     bound, for both paths: the samples kept on disk (``read_session_streamed``: what
     ``calibrate FILE`` does from STREAM_MIN_BYTES up) and in memory (``read_session``, what it does
     below); bytes a sample above a process that only imported the reader; and whether the two

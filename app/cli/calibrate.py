@@ -180,7 +180,7 @@ STREAM_MIN_BYTES = 32 << 20
 
 
 def read_recording(path: str, args: argparse.Namespace, extra_columns: bool = True,
-                   spill=None) -> Recording:
+                   spill=None) -> "Recording | StreamedRecording":
     """The recording at ``path`` read with the command's input options (``extra_columns=False``:
     only time, acceleration and temperature, all that calibrating needs; a long file costs less).
     With a ``spill`` (calib_engine.sessions.spill.Spill) and ``extra_columns=False``, a file of
@@ -241,7 +241,7 @@ def _pose_means_calibration(args: argparse.Namespace, opts: CalibrateOptions):
     return cal
 
 
-def _noise_profile(args: argparse.Namespace, live: bool):
+def _noise_profile(args: argparse.Namespace):
     """``--noise-profile FILE`` read (None for "measure" or none given)."""
     spec = getattr(args, "noise_profile", None)
     if spec is None or spec == "measure":
@@ -289,7 +289,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             raise InputError(f"--base {args.base}: {e.strerror or e}") from None
     exports = parse_exports(args.export)
     live = is_live(args.session)
-    profile = _noise_profile(args, live)
+    profile = _noise_profile(args)
     if live:
         from devices.live import record_until_calibratable
 

@@ -36,7 +36,7 @@ def _file_source(args: argparse.Namespace):
 
 def _live_analysis(args: argparse.Namespace, line):
     """(analyser of everything read, BlockSource of its units and of the samples again for
-    ``--segment``) of a live device: ``--duration`` seconds of board time (default 60), analysed as
+    ``--segment``, the LiveNoise that read them: closed by the caller) of a live device: ``--duration`` seconds of board time (default 60), analysed as
     the batches arrive (app.cli.noise_live); Ctrl-C or the end of the stream stops it early."""
     from calib_engine.noise.blocks import BlockSource
     from calib_engine.noise.characterise import NoiseAnalyser, ug_per_unit

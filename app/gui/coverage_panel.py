@@ -125,10 +125,6 @@ class CoveragePanel(QtWidgets.QWidget):
         if not views_later:
             self.build_views()
 
-    @property
-    def views_built(self) -> bool:
-        return self.map is not None
-
     def build_views(self) -> None:
         """The 2D map, and the 3D sphere where OpenGL is fit for it (once): what the panel was
         told meanwhile is drawn on them at once."""

@@ -65,10 +65,6 @@ def _foreground() -> QtGui.QColor:
     return QtWidgets.QApplication.palette().color(QtGui.QPalette.WindowText)
 
 
-def is_loaded() -> bool:
-    return "pyqtgraph" in sys.modules and _configured
-
-
 class _Imports:
     """What the worker thread shares with the loader: plain events, never a Qt object (a loader
     whose window closed may be deleted while the worker runs; the worker never touches it)."""
@@ -100,9 +96,8 @@ class _Imports:
 
 
 class PlotLibraryLoader(QtCore.QObject):
-    """Loads pyqtgraph (and ``extra`` modules, e.g. pyqtgraph.opengl; or a function that names
-    them, asked on the GUI thread once the Qt classes are built) without stalling the GUI
-    thread; ``loaded`` is emitted on the GUI thread once they are importable at no cost, ``failed``
+    """Loads pyqtgraph (and the modules ``extra()`` names, e.g. pyqtgraph.opengl: asked on the GUI
+    thread once the Qt classes are built) without stalling the GUI thread; ``loaded`` is emitted on the GUI thread once they are importable at no cost, ``failed``
     with the reason when an import failed (the caller then imports again where it matters, and
     reports that error there).
 
@@ -122,10 +117,10 @@ class PlotLibraryLoader(QtCore.QObject):
     SWITCH_INTERVAL_S = 0.001
     POLL_MS = 20
 
-    def __init__(self, extra=(), parent: QtCore.QObject | None = None, first: tuple[str, ...] = ()):
+    def __init__(self, extra=lambda: (), parent: QtCore.QObject | None = None, first: tuple[str, ...] = ()):
         super().__init__(parent)
         self._extra = extra
-        self._imports = _Imports(tuple(first), ("pyqtgraph",) if callable(extra) else ("pyqtgraph", *extra))
+        self._imports = _Imports(tuple(first), ("pyqtgraph",))
         self._names: list[tuple[object, str]] = []
         self._started = False
         self._building = False
@@ -137,19 +132,16 @@ class PlotLibraryLoader(QtCore.QObject):
         """Begin (once); returns at once."""
         if self._started:
             return
-        self._started = True
-        if is_loaded() and all(m in sys.modules for m in (*self._imports.first, *self._imports.then)):
-            QtCore.QTimer.singleShot(0, self, self.loaded.emit)
-            return
+        self._started = True  # (already loaded, every step below takes no time)
         for name in QT_MODULES:
             try:
                 module = importlib.import_module(name)
             except ImportError:
                 continue  # an optional module pyqtgraph does without
             self._names.extend((module, attr) for attr in dir(module) if attr[:1] == "Q")
-        # a loader deleted mid-way (its window closed) stops the worker and hands back the interpreter
-        self.destroyed.connect(functools.partial(_cancel, self._imports, sys.getswitchinterval()))
         self._switch_interval = sys.getswitchinterval()
+        # a loader deleted mid-way (its window closed) stops the worker and hands back the interpreter
+        self.destroyed.connect(functools.partial(_cancel, self._imports, self._switch_interval))
         sys.setswitchinterval(self.SWITCH_INTERVAL_S)
         threading.Thread(target=self._imports.run, name="accelcal-imports", daemon=True).start()
         self._poll.start()
@@ -173,8 +165,7 @@ class PlotLibraryLoader(QtCore.QObject):
         if self._names:
             QtCore.QTimer.singleShot(0, self, self._build_classes)
             return
-        if callable(self._extra):
-            self._imports.then = ("pyqtgraph", *self._extra())  # read by the worker only after the event
+        self._imports.then = ("pyqtgraph", *self._extra())  # read by the worker only after the event
         self._imports.classes_built.set()
 
     def _finish(self, error: str) -> None:

@@ -64,13 +64,13 @@ def peak_envelope(x: np.ndarray, y: np.ndarray, x0: float, x1: float, columns: i
     hi = np.maximum.reduceat(y, starts)
     # which of the column's extremes came first: the line then runs through them in time order
     seg = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(y))))
-    first_is_low = _first_index(y == lo[seg], seg, len(starts)) <= _first_index(y == hi[seg], seg, len(starts))
+    first_is_low = _first_index(y == lo[seg], seg) <= _first_index(y == hi[seg], seg)
     xc = x0 + (col[starts] + 0.5) * ((x1 - x0) / columns)
     ys = np.where(first_is_low[:, None], np.stack([lo, hi], 1), np.stack([hi, lo], 1)).ravel()
     return np.repeat(xc, 2), ys
 
 
-def _first_index(hit: np.ndarray, seg: np.ndarray, n: int) -> np.ndarray:
+def _first_index(hit: np.ndarray, seg: np.ndarray) -> np.ndarray:
     """Per segment, the position of its first True in ``hit`` (segments are ascending runs and
     each holds at least one True: its own extreme)."""
     where = np.flatnonzero(hit)

@@ -194,8 +194,7 @@ def _density(allan: AllanResult, ax: int) -> tuple[float, str]:
             return float(dev[ax]), "ADEV at tau = 1 s"
         return (float(dev[ax] * math.sqrt(tau)),
                 f"ADEV at tau = {tau:.4g} s (the sample nearest 1 s), along the -1/2 slope to 1 s")
-    if t[-1] >= 1.0:
-        return float(adev_at(allan, 1.0)[ax]), "ADEV at tau = 1 s, between its octaves"
+    # (a recording that reaches tau = 1 s always has one_s: its octave there has m >= round(rate))
     # the longest tau whose local slope is near -1/2 (white noise), else the longest tau
     k = len(t) - 1
     if len(t) >= 2:

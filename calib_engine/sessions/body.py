@@ -106,8 +106,9 @@ class _Body:
     def _drop_last(self, idx: np.ndarray) -> None:
         """``drop`` of rows kept on disk: only the last rows (an unterminated last line) can go
         without rewriting the files; any other row is NeedsMemory."""
-        n, k = len(self), len(np.unique(idx))
-        if not np.array_equal(np.sort(np.unique(idx)), np.arange(n - k, n)):
+        n, gone = len(self), np.unique(idx)  # sorted
+        k = len(gone)
+        if not np.array_equal(gone, np.arange(n - k, n)):
             raise NeedsMemory("rows to drop in the middle of a recording kept on disk")
         self.groups = [(cols, arr.truncated(n - k)) for cols, arr in self.groups]
         segments, left = [], n - k

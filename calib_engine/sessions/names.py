@@ -4,7 +4,6 @@ index columns; unit spellings. Shared by the layout sniffer, the column choice a
 
 from __future__ import annotations
 
-import functools
 import io
 import os
 import re
@@ -73,11 +72,9 @@ _TIME_SCALES = {
 }  # fmt: skip
 
 
-# The name patterns (_RE_*) are compiled on first use: a file without a header never needs them,
-# and compiling their alternations costs every start-up a millisecond or two (bench startup).
-@functools.cache
-def _rx(pattern: str) -> re.Pattern:
-    return re.compile(pattern)
+# The name patterns (_RE_*) are strings, compiled where they are used (re keeps what it compiled):
+# a file without a header never needs them, and compiling their alternations at import would
+# cost every start-up a millisecond or two (bench startup).
 
 
 _TIME_BASES = (
@@ -134,7 +131,7 @@ def _name_key(name: str) -> tuple[str, str | None]:
 def _time_scale_of(name: str) -> float | None:
     """Seconds per unit when ``name`` names a time column ("t", "time_ms", "time (us)"), else None."""
     key, unit = _name_key(name)
-    m = _rx(_RE_TIME).match(key)
+    m = re.compile(_RE_TIME).match(key)
     if not m:
         return None
     scale = _TIME_SCALES.get(m.group("scale") or "", 1.0)
@@ -173,7 +170,7 @@ def _acc_triplets(names: Sequence[str], prefer_means: bool = False) -> list[tupl
     ``prefer_means`` names like x_mean come first (pose-mean tables).
     """
     out: list[tuple[int, tuple[int, int, int], str]] = []
-    for gk, axes in _axis_groups(names, _rx(_RE_ACC_AXIS_LAST), _rx(_RE_ACC_AXIS_FIRST)).items():
+    for gk, axes in _axis_groups(names, re.compile(_RE_ACC_AXIS_LAST), re.compile(_RE_ACC_AXIS_FIRST)).items():
         _, pre, suf = gk
         is_mean = pre in ("mean", "avg") or suf in ("mean", "avg")
         if prefer_means and is_mean:
@@ -205,5 +202,5 @@ _RE_GYRO_AXIS_FIRST = r"^(?P<ax>[xyz])(?P<pre>gyroscope|gyro|gyr|omega)$"
 def _gyro_triplets(names: Sequence[str]) -> list[tuple[int, int, int]]:
     """Groups of three columns named like one gyroscope's x, y, z (gx/gy/gz, gyr_x, gyro_x,
     wx, omega_x, angular_velocity_x, x_gyro...), in column order; a name given twice spoils its group."""
-    groups = _axis_groups(names, _rx(_RE_GYRO_AXIS_LAST), _rx(_RE_GYRO_AXIS_FIRST))
+    groups = _axis_groups(names, re.compile(_RE_GYRO_AXIS_LAST), re.compile(_RE_GYRO_AXIS_FIRST))
     return sorted((a["x"], a["y"], a["z"]) for a in groups.values())

@@ -20,7 +20,6 @@ fresh in-memory array. ``np.asarray(x)`` reads it whole (short arrays, fallbacks
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -50,6 +49,8 @@ class Spill:
 
     def writer(self, ncols: int) -> "SpillWriter":
         folder = self.directory if self.directory is not None else spill_folder()
+        import tempfile  # here: every read imports this module, and few recordings spill
+
         f = tempfile.TemporaryFile(prefix="accelcal-spill-", dir=folder)
         self._files.append(f)
         return SpillWriter(f, ncols)
@@ -79,6 +80,8 @@ def spill_folder() -> str:
     chosen = os.environ.get("ACCELCAL_SPILL_DIR")
     if chosen:
         return chosen
+    import tempfile
+
     tmp = tempfile.gettempdir()
     if _file_system(tmp) not in _IN_MEMORY_FS:
         return tmp
@@ -217,7 +220,9 @@ class SpilledArray:
 
     def _strided(self, a: int, b: int, step: int) -> np.ndarray:
         idx = np.arange(a, b, step)
-        if step >= 64:  # a sample of a long column: row by row
+        # row by row only where that reads less: a one-row read costs about 10 us, a block read
+        # about 8 ns a row (so a[::63] read in blocks took 0.05 s, a[::64] row by row 0.56 s)
+        if step >= 1300:
             return np.array([self.read(int(i), int(i) + 1)[0] for i in idx]).reshape((len(idx),) + self.shape[1:])
         parts = []
         for lo in range(a, b, BLOCK_ROWS - BLOCK_ROWS % step):
@@ -279,8 +284,8 @@ class StreamedRecording:
 
     @property
     def rate_hz(self) -> float:
-        """Median sample rate, as ``Recording.rate_hz`` (its exact value; NeedsMemory when the
-        time steps are too irregular to confirm it block by block)."""
+        """Median sample rate, as ``Recording.rate_hz``: its exact value (irregular steps are
+        resolved by ``streamed_median_step``'s exact passes)."""
         if self._rate is None:
             if len(self.t) < 2:
                 self._rate = 0.0

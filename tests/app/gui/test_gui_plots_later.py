@@ -70,7 +70,7 @@ def test_a_module_that_fails_to_load_in_the_background_is_reported_with_its_name
     from app.gui.plot_library import PlotLibraryLoader
 
     errors = []
-    loader = PlotLibraryLoader(("accelcal_no_such_module",))
+    loader = PlotLibraryLoader(lambda: ("accelcal_no_such_module",))
     loader.failed.connect(errors.append)
     loader.start()
     qtbot.waitUntil(lambda: bool(errors), timeout=60000)
