@@ -43,8 +43,8 @@ def refine_edges(x: np.ndarray, ranges: list[tuple[int, int]], reach: int, step:
             continue
         lo = out[-1][1] if out else 0
         hi = ranges[k + 1][0] if k + 1 < len(ranges) else len(x)
-        new_a = _change_point(x, mu, sd, max(a - reach, lo), a, min(a + reach, b - 2), start=True)
-        new_b = _change_point(x, mu, sd, max(b - reach, new_a + 2), b, min(b + reach, hi), start=False)
+        new_a = change_point(x, mu, sd, max(a - reach, lo), a, min(a + reach, b - 2), start=True)
+        new_b = change_point(x, mu, sd, max(b - reach, new_a + 2), b, min(b + reach, hi), start=False)
         out.append((new_a, new_b) if new_b - new_a >= 2 else (a, b))
     return out
 
@@ -57,7 +57,7 @@ def _std(seg: np.ndarray, mean: np.ndarray) -> np.ndarray:
     return np.sqrt(column_sums(d) / (len(seg) - 1))
 
 
-def _change_point(x, mu, sd, lo: int, edge: int, hi: int, start: bool) -> int:
+def change_point(x, mu, sd, lo: int, edge: int, hi: int, start: bool) -> int:
     """The best edge in [lo, hi]: inside [edge, hi] for a start (trimming) the cost per sample
     is EDGE_CHI2, outside EDGE_CHI2_GROW (mirror for an end). The cost of each candidate is a
     running sum of the samples' z^2 - c from the far end of the window, the candidate at the

@@ -360,6 +360,11 @@ class NoiseAnalyser:
     def _sample_time(self, i: np.ndarray) -> np.ndarray:
         return self._t0 + np.asarray(i, float) / self.rate_hz
 
+    @property
+    def chunks_kept(self) -> int:
+        """How many chunks of windowed variance it holds for ``motion`` (at most ``max_chunks``)."""
+        return sum(len(c) for c in self._chunk_max)
+
     def motion(self) -> Motion:
         """Where the windowed variance exceeds what moving means to the detector (its online
         multiplier times its hysteresis over the rest level), and the longest still part."""

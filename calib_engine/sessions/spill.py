@@ -55,6 +55,11 @@ class Spill:
         self._files.append(f)
         return SpillWriter(f, ncols)
 
+    @property
+    def open_files(self) -> int:
+        """How many of its files are open (written and not freed yet)."""
+        return len(self._files)
+
     def clear(self) -> None:
         """Close and free the files written so far (a read that falls back to memory)."""
         for f in self._files:

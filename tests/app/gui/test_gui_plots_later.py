@@ -55,13 +55,21 @@ def test_a_result_before_the_plots_were_loaded_builds_the_result_plots_it_needs(
     assert later.coverage.map is None  # the coverage views still wait for pyqtgraph's loader
 
 
-def test_the_loader_builds_the_plots_once_even_when_asked_twice(qtbot, later):
+def test_the_loader_builds_the_plots_once_even_when_asked_twice(qtbot, later, monkeypatch):
+    import threading
+
+    from app.gui.plot_library import PlotLibraryLoader
+
+    started = []
+    start = PlotLibraryLoader.start
+    monkeypatch.setattr(PlotLibraryLoader, "start", lambda self: (started.append(self), start(self)))
     built = []
     later.plotsBuilt.connect(lambda: built.append(1))
     later.load_plots()
     later.load_plots()
     qtbot.waitUntil(lambda: later.plots_built, timeout=60000)
-    qtbot.wait(50)
+    qtbot.waitUntil(lambda: not any(t.name == "accelcal-imports" for t in threading.enumerate()), timeout=60000)
+    assert len(started) == 1  # the second call starts no second loader
     assert built == [1]
     assert np.isfinite(later.coverage.coverage_bar.value())
 

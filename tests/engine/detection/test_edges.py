@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from calib_engine.detection.edges import EDGE_CHI2, EDGE_CHI2_GROW, _change_point
+from calib_engine.detection.edges import EDGE_CHI2, EDGE_CHI2_GROW, change_point
 
 
 def first_lowest_cost(x, mu, sd, lo, edge, hi, start):
@@ -36,4 +36,4 @@ def test_the_edge_is_the_first_lowest_cost_of_every_candidate(start):
             lo = int(rng.integers(0, 19_000))
             hi, edge = lo + int(rng.integers(-2, 80)), lo + int(rng.integers(-5, 90))
             mu, sd = rng.normal(size=3) * 0.5, np.abs(rng.normal(size=3)) + 0.5
-            assert _change_point(x, mu, sd, lo, edge, hi, start) == first_lowest_cost(x, mu, sd, lo, edge, hi, start)
+            assert change_point(x, mu, sd, lo, edge, hi, start) == first_lowest_cost(x, mu, sd, lo, edge, hi, start)

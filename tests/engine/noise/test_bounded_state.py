@@ -28,7 +28,7 @@ def test_the_analysers_state_does_not_grow_with_the_stream():
             sizes[k + 1] = state_bytes(an)
     assert an.n == 800_000
     assert sizes[40] <= 1.05 * sizes[10]  # four times the samples, the same state
-    assert sum(len(c) for c in an._chunk_max) <= 256
+    assert an.chunks_kept <= 256
 
 
 def test_a_motion_long_before_the_chunks_are_merged_is_still_found():

@@ -123,7 +123,7 @@ def test_a_file_whose_rows_only_memory_can_drop_is_read_into_memory_and_warned_a
         got = read_session_streamed(path, spill, skip_bad_rows=True)
     assert not isinstance(got, StreamedRecording) and len(got) == len(rec) - 1
     assert len([w for w in caught if "non-finite" in str(w.message)]) == 1
-    assert not spill._files  # what was written before the fallback is freed
+    assert spill.open_files == 0  # what was written before the fallback is freed
 
 
 def test_a_spill_leaves_no_file_behind_even_while_open(tmp_path, rng):
