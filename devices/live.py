@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 from typing import Callable, Iterator
 
+import numpy as np
+
 from calib_engine.live_rests import LiveRests
 from calib_engine.sessions.recording import Recording
 
@@ -83,6 +85,18 @@ def live_batches(
         if on_event:
             for ev in stream.poll_events():
                 on_event(ev)
+
+
+JUDGE_EVERY_S = 0.2  # board seconds fed to the rest detector between two judgements of "enough"
+
+
+def _piece_ends(t: np.ndarray, span_s: float) -> list[int]:
+    """Where to cut a batch with times ``t`` into consecutive pieces of at most ``span_s`` of board
+    time (the last end is ``len(t)``)."""
+    if len(t) == 0:
+        return []
+    cuts = np.unique(np.searchsorted(t, np.arange(t[0] + span_s, t[-1], span_s), "right"))
+    return [*(int(i) for i in cuts if 0 < i < len(t)), len(t)]
 
 
 def record_until_calibratable(
@@ -154,8 +168,6 @@ def record_until_calibratable(
         stream = holder[0]
         if out is not None and writer is None:
             writer = open_session_writer(out, stream, batch, overwrite=overwrite)
-        if writer is not None:
-            write_batch(writer, batch)
         if live is None:  # the stream's units are known from its first batch
             live = LiveRests(detector, units=batch.units, lsb_per_g=batch.lsb_per_g,
                              nominal_offset=nominal_offset, gravity=gravity, min_poses=min_poses,
@@ -163,9 +175,22 @@ def record_until_calibratable(
                              reach_deg=reach_deg, prior=prior)
             if live_out is not None:
                 live_out.append(live)
-        live.feed(batch.t, batch.acc, batch.temp)  # rests keep their temperature (thermal terms)
-        # judged and guided once per rest count by LiveRests, not on every batch
-        state["done"], state["why"] = live.enough()
+        # "enough" is judged every JUDGE_EVERY_S of board time, not once a batch: a batch's length
+        # follows the machine's scheduling (at speed=max, or on a loaded machine, it can hold
+        # several rests), and the recording then ends at most that long after the deciding rest
+        start = 0
+        for end in _piece_ends(batch.t, JUDGE_EVERY_S):
+            # rests keep their temperature (thermal terms); judged once per rest count by LiveRests
+            live.feed(batch.t[start:end], batch.acc[start:end], batch.temp[start:end])
+            state["done"], state["why"] = live.enough()
+            start = end
+            if state["done"]:
+                break
+        if start < len(batch):
+            batch = Samples(batch.t[:start], batch.acc[:start], batch.temp[:start], batch.units, batch.lsb_per_g)
+        batches.append(batch)
+        if writer is not None:
+            write_batch(writer, batch)
         state["next"] = live.next_pose()
         if time.monotonic() >= next_line[0]:
             st = stream.stats()
@@ -181,9 +206,9 @@ def record_until_calibratable(
         return state["done"]
 
     try:
-        for batch in live_batches(source, until=until, duration=duration, on_event=on_event,
-                                  stream_out=holder, **stream_options):
-            batches.append(batch)
+        for _batch in live_batches(source, until=until, duration=duration, on_event=on_event,
+                                   stream_out=holder, **stream_options):
+            pass  # until() keeps (and writes) each batch, cut where the rests became enough
     except KeyboardInterrupt:
         if line is not None:
             line.note("stopped by Ctrl-C: calibrating with what was recorded")
